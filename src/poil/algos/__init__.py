@@ -1,0 +1,20 @@
+"""Registry of algorithms by name."""
+
+from __future__ import annotations
+
+from poil.algos import bc, poil
+from poil.algos.base import Algorithm
+
+REGISTRY: dict[str, Algorithm] = {a.name: a for a in (poil.ALGORITHM, bc.BC, bc.BC_MSE)}
+
+
+class UnknownAlgorithmError(ValueError):
+    """Raised for an algorithm name that is not registered."""
+
+
+def get_algorithm(name: str) -> Algorithm:
+    if name not in REGISTRY:
+        raise UnknownAlgorithmError(
+            f"unknown algorithm {name!r}: expected one of {sorted(REGISTRY)}"
+        )
+    return REGISTRY[name]

@@ -1,0 +1,92 @@
+"""What every algorithm provides, and the pieces shared by algorithms that train only a policy.
+
+An algorithm is a module of pure functions over explicit state (see ``algos/poil.py``):
+a frozen ``Config`` (static: the policy's shape, switches), a pytree ``Hparams`` of traced scalars
+(so a grid of beta x lambda x seeds trains as one vmapped program), ``init`` and ``update``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field, fields
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import optax
+from flax import struct
+
+from poil.nets.policy import PolicyParams, PolicySpec, init_policy
+
+Batch = dict[str, jnp.ndarray]
+Metrics = dict[str, jnp.ndarray]
+
+# Adam with PyTorch's defaults (b1 0.9, b2 0.999, eps 1e-8). The learning rate is applied by
+# hand so that it can be a traced, per-member hyper-parameter.
+ADAM = optax.scale_by_adam()
+
+
+class DataStats(NamedTuple):
+    """What ``init`` needs from the data: state normalisation and the action bounds."""
+
+    obs_mean: jnp.ndarray
+    obs_std: jnp.ndarray
+    action_low: jnp.ndarray
+    action_high: jnp.ndarray
+
+
+@struct.dataclass
+class PolicyState:
+    """Training state of a policy-only algorithm."""
+
+    params: PolicyParams
+    opt_state: Any
+    key: jax.Array
+    step: jnp.ndarray
+
+
+def init_policy_state(key: jax.Array, spec: PolicySpec, stats: DataStats) -> PolicyState:
+    k_params, k_state = jax.random.split(key)
+    params = init_policy(k_params, spec, **stats._asdict())
+    return PolicyState(params, ADAM.init(params["net"]), k_state, jnp.zeros((), jnp.int32))
+
+
+def policy_gradient_step(
+    state: PolicyState,
+    loss_fn: Callable[[PolicyParams, jax.Array], tuple[jnp.ndarray, Metrics]],
+    lr: jnp.ndarray,
+) -> tuple[PolicyState, Metrics]:
+    """One Adam step on ``loss_fn(params, key)``; only ``params['net']`` is trained."""
+    key, sub = jax.random.split(state.key)
+
+    def on_net(net):
+        return loss_fn({**state.params, "net": net}, sub)
+
+    (loss, metrics), grads = jax.value_and_grad(on_net, has_aux=True)(state.params["net"])
+    updates, opt_state = ADAM.update(grads, state.opt_state)
+    net = jax.tree.map(lambda p, u: p - lr * u, state.params["net"], updates)
+    params = {**state.params, "net": net}
+    return PolicyState(params, opt_state, key, state.step + 1), {"loss": loss, **metrics}
+
+
+@dataclass(frozen=True)
+class Algorithm:
+    """A registry entry: everything the training loop, CLI and evaluation need to know."""
+
+    name: str
+    config_cls: type
+    hparams_cls: type
+    init: Callable[[jax.Array, Any, Any, DataStats], Any]
+    update: Callable[[Any, Any, Batch, Any], tuple[Any, Metrics]]
+    policy_params: Callable[[Any], PolicyParams]
+    summary: str
+    batch_fields: tuple[str, ...] = ("observations", "actions")
+    presets: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+    @property
+    def hparam_names(self) -> tuple[str, ...]:
+        return tuple(f.name for f in fields(self.hparams_cls))
+
+    @property
+    def option_names(self) -> tuple[str, ...]:
+        return tuple(f.name for f in fields(self.config_cls) if f.name != "policy")

@@ -1,0 +1,84 @@
+"""Behaviour cloning on the same policy as POIL.
+
+* ``bc``: Gaussian negative log-likelihood, -log pi(a_E|s) (paper Eq. 4; POIL's lambda term alone).
+* ``bc_mse``: mean squared error between the deterministic action and a_E. For the tanh head the
+  deterministic action is tanh(mu(s)); for the gauss head it is mu(s) itself (the environment
+  clips), so that the gradient does not vanish where the expert sits at a bound.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from poil.algos.base import (
+    Algorithm,
+    Batch,
+    DataStats,
+    Metrics,
+    PolicyState,
+    init_policy_state,
+    policy_gradient_step,
+)
+from poil.losses import nll_loss
+from poil.nets.policy import PolicySpec, distribution, log_prob, normalize_action
+
+
+@dataclass(frozen=True)
+class Config:
+    policy: PolicySpec
+
+
+@struct.dataclass
+class Hparams:
+    lr: float = 3e-4
+
+
+def init(key: jax.Array, cfg: Config, hp: Hparams, stats: DataStats) -> PolicyState:
+    return init_policy_state(key, cfg.policy, stats)
+
+
+def update_nll(
+    cfg: Config, state: PolicyState, batch: Batch, hp: Hparams
+) -> tuple[PolicyState, Metrics]:
+    def loss_fn(params, key):
+        mean, log_std = distribution(cfg.policy, params, batch["observations"])
+        logp = log_prob(cfg.policy, mean, log_std, normalize_action(params, batch["actions"]))
+        return nll_loss(logp), {"logp_expert": jnp.mean(logp), "log_std": jnp.mean(log_std)}
+
+    return policy_gradient_step(state, loss_fn, hp.lr)
+
+
+def update_mse(
+    cfg: Config, state: PolicyState, batch: Batch, hp: Hparams
+) -> tuple[PolicyState, Metrics]:
+    def loss_fn(params, key):
+        mean, _ = distribution(cfg.policy, params, batch["observations"])
+        action = jnp.tanh(mean) if cfg.policy.head == "tanh" else mean
+        target = normalize_action(params, batch["actions"])
+        return jnp.mean(jnp.sum((action - target) ** 2, axis=-1)), {}
+
+    return policy_gradient_step(state, loss_fn, hp.lr)
+
+
+BC = Algorithm(
+    name="bc",
+    config_cls=Config,
+    hparams_cls=Hparams,
+    init=init,
+    update=update_nll,
+    policy_params=lambda state: state.params,
+    summary="behaviour cloning, Gaussian negative log-likelihood (Eq. 4)",
+)
+BC_MSE = Algorithm(
+    name="bc_mse",
+    config_cls=Config,
+    hparams_cls=Hparams,
+    init=init,
+    update=update_mse,
+    policy_params=lambda state: state.params,
+    summary="behaviour cloning, mean squared error of the deterministic action",
+)

@@ -1,0 +1,115 @@
+"""POIL: Preference Optimization for Imitation Learning (Liu et al., ACML 2025), Eq. 3 and 5.
+
+For expert pairs (s, a_E) and an agent action a ~ pi(.|s) drawn from the current policy:
+
+    L = -log sigma(beta (log pi(a_E|s) - log pi(a|s))) + lambda * (-log pi(a_E|s))
+
+Switches for the paper's ablations (Section 4.3.1):
+* ``sigmoid=False``: the linear loss of Eq. 6, -beta (log pi(a_E|s) - log pi(a|s)).
+* ``negative="mean"``: the negative is the policy's mean mu(s) ("w/o stochastic").
+* ``negative_grad``: the paper does not say whether gradients flow through the sampled negative.
+  ``"reparam"`` (default) keeps the pathwise gradient of a = mu + sigma * noise, the way a
+  reparameterised sample is normally used (SAC-style code, SPIN's self-generated responses are
+  scored by the same differentiable model); its gradient then contains the entropy-gradient term
+  that Section 4.3.1's discussion turns on. ``"detach"`` stops it: with a linear loss the negative
+  then contributes only zero-mean noise (score-function identity), so the choice matters most for
+  the ablation rows; both are kept so the difference is measured.
+
+What was measured before choosing defaults (``../shared/notes/poil-probes.md``, one Hopper
+demonstration, 3 seeds, last-3 evaluations): a tanh-squashed head stays at 280-580 for every POIL
+variant tried (raw or normalised states, eps 1e-6 or 1e-2, detached negative) because 28-61% of
+expert action dimensions sit exactly at +-1; a plain Gaussian head with normalised states reaches
+3668 +- 80. poil's own measurements with both heads are in the README.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from poil.algos.base import (
+    Algorithm,
+    Batch,
+    DataStats,
+    Metrics,
+    PolicyState,
+    init_policy_state,
+    policy_gradient_step,
+)
+from poil.losses import poil_loss
+from poil.nets.policy import (
+    PolicySpec,
+    distribution,
+    latent_log_prob,
+    log_prob,
+    normalize_action,
+    sample_latent,
+)
+
+
+@dataclass(frozen=True)
+class Config:
+    policy: PolicySpec
+    sigmoid: bool = True
+    negative: Literal["sample", "mean"] = "sample"
+    negative_grad: Literal["reparam", "detach"] = "reparam"
+
+
+@struct.dataclass
+class Hparams:
+    beta: float = 0.2
+    lam: float = 0.0
+    lr: float = 3e-4
+
+
+def init(key: jax.Array, cfg: Config, hp: Hparams, stats: DataStats) -> PolicyState:
+    return init_policy_state(key, cfg.policy, stats)
+
+
+def log_probs(
+    cfg: Config, params, batch: Batch, key: jax.Array
+) -> tuple[jnp.ndarray, jnp.ndarray, jnp.ndarray]:
+    """(log pi(a_E|s), log pi(a|s) of the negative, log_std) for a batch."""
+    spec = cfg.policy
+    mean, log_std = distribution(spec, params, batch["observations"])
+    logp_expert = log_prob(spec, mean, log_std, normalize_action(params, batch["actions"]))
+    u = sample_latent(mean, log_std, key) if cfg.negative == "sample" else mean
+    if cfg.negative_grad == "detach":
+        u = jax.lax.stop_gradient(u)
+    return logp_expert, latent_log_prob(spec, mean, log_std, u), log_std
+
+
+def update(
+    cfg: Config, state: PolicyState, batch: Batch, hp: Hparams
+) -> tuple[PolicyState, Metrics]:
+    def loss_fn(params, key):
+        logp_expert, logp_agent, log_std = log_probs(cfg, params, batch, key)
+        loss = poil_loss(logp_expert, logp_agent, beta=hp.beta, lam=hp.lam, sigmoid=cfg.sigmoid)
+        margin = logp_expert - logp_agent
+        return loss, {
+            "logp_expert": jnp.mean(logp_expert),
+            "logp_agent": jnp.mean(logp_agent),
+            "preference_accuracy": jnp.mean(margin > 0),
+            "log_std": jnp.mean(log_std),
+        }
+
+    return policy_gradient_step(state, loss_fn, hp.lr)
+
+
+ALGORITHM = Algorithm(
+    name="poil",
+    config_cls=Config,
+    hparams_cls=Hparams,
+    init=init,
+    update=update,
+    policy_params=lambda state: state.params,
+    summary="POIL, preference optimisation against the policy's own samples (Eq. 3 + 5)",
+    presets={
+        "mujoco-single-demo": {"beta": 0.2, "lam": 0.0},  # Section 4.1
+        "adroit": {"beta": 1.0, "lam": 0.0},  # Section 4.2
+    },
+)

@@ -1,0 +1,145 @@
+"""The ``poil`` command: train, eval, collect."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Annotated, Literal
+
+import tyro
+
+from poil.train.run import TrainConfig
+
+
+@dataclass(frozen=True)
+class TrainArgs(TrainConfig):
+    """Train an algorithm on expert demonstrations; seeds x hyper-parameters train as one program."""
+
+    out: str | None = None
+    """Run directory (default: runs/<algo>_<task>_<selection>_<config hash>)."""
+    resume: bool = False
+    """Continue an interrupted run in --out from its last checkpoint."""
+    progress: bool = True
+    """Show a progress bar."""
+
+    def config(self) -> TrainConfig:
+        names = {f.name for f in dataclasses.fields(TrainConfig)}
+        return TrainConfig(**{k: v for k, v in dataclasses.asdict(self).items() if k in names})
+
+
+@dataclass(frozen=True)
+class EvalArgs:
+    """Evaluate the latest checkpoint of a run directory and print its summary."""
+
+    run: str
+    """Run directory written by `poil train`."""
+    episodes: int = 10
+    """Evaluation episodes per member."""
+    eval_seed: int | None = None
+    """First evaluation seed (default: the run's)."""
+
+
+@dataclass(frozen=True)
+class CollectArgs:
+    """Roll an expert policy out and write the demonstrations as a Minari dataset."""
+
+    expert: str
+    """Expert weights (.npz, formats in ../shared/experts/*/README.md)."""
+    task: str
+    """Task name (see `poil train --help`)."""
+    out: str
+    """Minari dataset id to write, e.g. poil/hopper/expert-v0."""
+    episodes: int = 10
+    actions: Literal["sample", "mean"] = "mean"
+    """'mean': deterministic expert actions; 'sample': drawn from the expert's Gaussian and clipped."""
+    seed: int = 0
+    """Episode i resets with seed + i; its action noise uses default_rng([seed, i])."""
+    root: str | None = None
+    """Minari root to write into (default: MINARI_DATASETS_PATH or ~/.minari/datasets)."""
+    workers: int = 1
+    """Parallel rollout processes."""
+    overwrite: bool = False
+
+
+def format_summary(summary: dict) -> str:
+    """A small markdown table: one row per hyper-parameter setting."""
+    source = summary["reference_scores"]["source"]
+    lines = [
+        f"{summary['algo']} on {summary['task']} ({summary['env_id']}); "
+        + (f"scores normalised with {source}" if source else "no reference scores for this task"),
+        "",
+        "| hparams | seeds | last-10 return | last-10 score | final return | best return |",
+        "|---|---|---|---|---|---|",
+    ]
+
+    def cell(entry, key):
+        v = entry.get(key)
+        return "n/a" if v is None else f"{v['mean']:.1f} ± {v['std']:.1f}"
+
+    for g in summary["groups"]:
+        hp = ", ".join(f"{k}={v:g}" for k, v in g["hparams"].items())
+        lines.append(
+            f"| {hp} | {len(g['seeds'])} | {cell(g, 'last10_return')} | {cell(g, 'last10_score')} "
+            f"| {cell(g, 'final_return')} | {cell(g, 'best_return')} |"
+        )
+    return "\n".join(lines)
+
+
+def run_train(args: TrainArgs) -> None:
+    from poil.train.run import train
+
+    summary = train(args.config(), args.out, resume=args.resume, progress=args.progress)
+    print(format_summary(summary))
+
+
+def run_eval(args: EvalArgs) -> None:
+    from poil.train.evaluate_run import evaluate_run
+
+    print(json.dumps(evaluate_run(Path(args.run), args.episodes, args.eval_seed), indent=2))
+
+
+def run_collect(args: CollectArgs) -> None:
+    from poil.data.collect import collect
+
+    path = collect(
+        args.expert,
+        args.task,
+        episodes=args.episodes,
+        actions=args.actions,
+        seed=args.seed,
+        dataset_id=args.out,
+        root=args.root,
+        workers=args.workers,
+        overwrite=args.overwrite,
+    )
+    print(path)
+
+
+Commands = (
+    Annotated[TrainArgs, tyro.conf.subcommand("train")]
+    | Annotated[EvalArgs, tyro.conf.subcommand("eval")]
+    | Annotated[CollectArgs, tyro.conf.subcommand("collect")]
+)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Entry point of the ``poil`` console script."""
+    from poil.algos import UnknownAlgorithmError
+    from poil.data.dataset import DataError
+    from poil.tasks import UnknownTaskError
+    from poil.train.run import RunExistsError
+
+    args = tyro.cli(Commands, args=argv, description=__doc__)
+    handlers = {TrainArgs: run_train, EvalArgs: run_eval, CollectArgs: run_collect}
+    try:
+        handlers[type(args)](args)
+    except (DataError, UnknownTaskError, UnknownAlgorithmError, RunExistsError, ValueError) as e:
+        print(f"poil: error: {e}", file=sys.stderr)
+        raise SystemExit(2) from e
+
+
+if __name__ == "__main__":
+    main()

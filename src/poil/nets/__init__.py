@@ -1,0 +1,1 @@
+"""Networks and policy heads shared by every algorithm."""

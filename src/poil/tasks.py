@@ -1,0 +1,141 @@
+"""Task registry: a task name maps to a pinned environment, its episode semantics and the
+reference scores used to normalise returns.
+
+Normalised score = 100 * (R - ref_min) / (ref_max - ref_min), with the D4RL constants
+(``d4rl/infos.py`` and ``d4rl/hand_manipulation_suite/__init__.py``). Every score poil reports
+carries ``ref_source`` so that a reader knows which reference it used.
+
+Any other registered gymnasium id (e.g. ``Ant-v5``) is accepted as a task of its own, with no
+reference scores (its normalised score is ``None``).
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+D4RL_SOURCE = "D4RL reference scores (d4rl/infos.py, d4rl/hand_manipulation_suite/__init__.py)"
+PEN_DROP_HEIGHT = 0.075  # D4RL pen-v0: the episode ends when the pen's z falls below this
+
+
+class UnknownTaskError(ValueError):
+    """Raised for a task name that is neither registered here nor a gymnasium id."""
+
+
+@dataclass(frozen=True)
+class Task:
+    """A benchmark task: which environment, how long an episode lasts, how scores normalise."""
+
+    name: str
+    env_id: str
+    max_episode_steps: int
+    ref_min: float | None = None
+    ref_max: float | None = None
+    ref_source: str | None = None
+    terminate_on_pen_drop: bool = False
+    suite: str = "gymnasium"
+
+    def make_env(self, **kwargs: Any) -> gym.Env:
+        """A fresh environment with this task's episode semantics."""
+        _register_robotics()
+        env = gym.make(self.env_id, max_episode_steps=self.max_episode_steps, **kwargs)
+        if self.terminate_on_pen_drop:
+            env = PenDropTermination(env)
+        return env
+
+    def normalized_score(self, ret: float | np.ndarray) -> float | np.ndarray | None:
+        """100 * (R - min) / (max - min), or None when the task has no reference scores."""
+        if self.ref_min is None or self.ref_max is None:
+            return None
+        return (
+            100.0
+            * (np.asarray(ret, dtype=np.float64) - self.ref_min)
+            / (self.ref_max - self.ref_min)
+        )
+
+
+class PenDropTermination(gym.Wrapper):
+    """Ends a pen episode when the pen drops, as D4RL's ``pen-v0`` did.
+
+    gymnasium-robotics' ``AdroitHandPen-v1`` never terminates (its drop check is commented out).
+    """
+
+    def step(self, action):  # noqa: D102
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        base = self.env.unwrapped
+        obj_z = float(base.data.xpos[base.obj_body_id][2])
+        if obj_z < PEN_DROP_HEIGHT:
+            terminated = True
+        return obs, reward, terminated, truncated, info
+
+
+def _mujoco(name: str, env_id: str, ref_min: float, ref_max: float) -> Task:
+    return Task(name, env_id, 1000, ref_min, ref_max, D4RL_SOURCE, suite="mujoco")
+
+
+def _adroit(name: str, env_id: str, steps: int, ref_min: float, ref_max: float, **kw) -> Task:
+    return Task(name, env_id, steps, ref_min, ref_max, D4RL_SOURCE, suite="adroit", **kw)
+
+
+TASKS: dict[str, Task] = {
+    t.name: t
+    for t in (
+        _mujoco("halfcheetah", "HalfCheetah-v5", -280.178953, 12135.0),
+        _mujoco("hopper", "Hopper-v5", -20.272305, 3234.3),
+        _mujoco("walker2d", "Walker2d-v5", 1.629008, 4592.3),
+        _adroit("door", "AdroitHandDoor-v1", 200, -56.512833, 2880.5693087298737),
+        _adroit("hammer", "AdroitHandHammer-v1", 200, -274.856578, 12794.134825156867),
+        _adroit(
+            "pen",
+            "AdroitHandPen-v1",
+            100,
+            96.262799,
+            3076.8331017826877,
+            terminate_on_pen_drop=True,
+        ),
+        _adroit("relocate", "AdroitHandRelocate-v1", 200, -6.425911, 4233.877797728884),
+    )
+}
+
+
+def _register_robotics() -> None:
+    with warnings.catch_warnings():
+        # gymnasium-robotics warns at import that v1 dense rewards changed in 1.2.1 (PR #220).
+        warnings.simplefilter("ignore")
+        import gymnasium_robotics
+
+    gym.register_envs(gymnasium_robotics)
+
+
+def get_task(name: str) -> Task:
+    """The registered task ``name``, or a reference-free task for any gymnasium id."""
+    if name in TASKS:
+        return TASKS[name]
+    _register_robotics()
+    if name in gym.registry:
+        spec = gym.registry[name]
+        return Task(name, name, int(spec.max_episode_steps or 1000))
+    raise UnknownTaskError(
+        f"unknown task {name!r}: expected one of {sorted(TASKS)} or a registered gymnasium id"
+    )
+
+
+def env_spaces(task: Task) -> tuple[int, int, np.ndarray, np.ndarray]:
+    """(obs_dim, act_dim, action_low, action_high) of the task's environment."""
+    env = task.make_env()
+    try:
+        obs_space, act_space = env.observation_space, env.action_space
+        if not isinstance(act_space, gym.spaces.Box) or len(act_space.shape) != 1:
+            raise ValueError(f"task {task.name}: expected a 1-D Box action space, got {act_space}")
+        return (
+            int(np.prod(obs_space.shape)),
+            int(act_space.shape[0]),
+            act_space.low.astype(np.float32),
+            act_space.high.astype(np.float32),
+        )
+    finally:
+        env.close()

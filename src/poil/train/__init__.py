@@ -1,0 +1,1 @@
+"""The fused training loop, the member axis and checkpoints."""

@@ -1,0 +1,52 @@
+"""Evaluate a run directory's latest checkpoint (``poil eval``)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from poil.evaluate.rollout import Evaluator
+from poil.tasks import get_task
+from poil.train.checkpoint import atomic_write_text, load_checkpoint
+from poil.train.run import TrainConfig, prepare_data, trainer_for
+
+
+def evaluate_run(run_dir: Path, episodes: int = 10, eval_seed: int | None = None) -> dict[str, Any]:
+    """Roll out every member of the run's latest checkpoint; writes ``eval_latest.json``."""
+    record = json.loads((run_dir / "config.json").read_text())
+    cfg = TrainConfig.from_json(record["config"])
+    task = get_task(cfg.task)
+    data = prepare_data(cfg, task)
+    trainer, members, spec = trainer_for(cfg, data, task)
+    state, meta = load_checkpoint(run_dir / "checkpoint.npz", trainer.init())
+    seed = cfg.eval_seed if eval_seed is None else eval_seed
+    evaluator = Evaluator(task, spec, len(members), episodes, seed)
+    try:
+        result = evaluator(trainer.policy_params(state))
+    finally:
+        evaluator.close()
+    out = {
+        "run": str(run_dir),
+        "step": meta["step"],
+        "episodes": episodes,
+        "eval_seed": seed,
+        "members": [
+            {
+                "seed": m.seed,
+                "hparams": m.hparams,
+                "return_mean": float(result.returns[i].mean()),
+                "return_std": float(result.returns[i].std()),
+                "score": None
+                if task.normalized_score(0.0) is None
+                else float(task.normalized_score(result.returns[i].mean())),
+                "length_mean": float(np.mean(result.lengths[i])),
+            }
+            for i, m in enumerate(members)
+        ],
+        "reference_scores": task.ref_source,
+    }
+    atomic_write_text(run_dir / "eval_latest.json", json.dumps(out, indent=2))
+    return out

@@ -1,0 +1,107 @@
+"""One fused training loop for every algorithm.
+
+The dataset lives on the device. For each member (a seed x hyper-parameter setting), batches are
+drawn with ``jax.random`` inside ``lax.scan`` over a chunk of updates; members are stacked on a
+leading axis with ``vmap``; the whole chunk is one ``jit`` call. The host only sees chunk means.
+
+Randomness: member keys come from the seed alone (``PRNGKey(seed)``; ``fold_in`` 0 for the
+algorithm's state, 1 for batch sampling), so a member with seed s starts and samples identically
+whatever grid it is trained in (common random numbers across hyper-parameters).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+
+from poil.algos.base import Algorithm, DataStats
+
+
+@struct.dataclass
+class LoopState:
+    """Stacked algorithm states and batch-sampling keys of all members."""
+
+    algo_state: Any
+    data_key: jax.Array
+
+
+def stack(trees: Sequence[Any]) -> Any:
+    """Stack a list of identical pytrees along a new leading (member) axis."""
+    return jax.tree.map(lambda *xs: jnp.stack([jnp.asarray(x) for x in xs]), *trees)
+
+
+def member_keys(seed: int) -> tuple[jax.Array, jax.Array]:
+    root = jax.random.PRNGKey(seed)
+    return jax.random.fold_in(root, 0), jax.random.fold_in(root, 1)
+
+
+@dataclass
+class Trainer:
+    """Trains ``len(seeds)`` members of ``algo`` at once on one dataset."""
+
+    algo: Algorithm
+    config: Any
+    hparams: Sequence[Any]
+    seeds: Sequence[int]
+    data: dict[str, np.ndarray]
+    stats: DataStats
+    batch_size: int = 256
+
+    def __post_init__(self) -> None:
+        if len(self.hparams) != len(self.seeds):
+            raise ValueError("one hyper-parameter setting per member is required")
+        self.hp = stack(self.hparams)
+        self.device_data = {f: jnp.asarray(self.data[f]) for f in self.algo.batch_fields}
+        self.num_rows = int(next(iter(self.device_data.values())).shape[0])
+        self._chunks: dict[int, Any] = {}
+
+    @property
+    def num_members(self) -> int:
+        return len(self.seeds)
+
+    def init(self) -> LoopState:
+        states, data_keys = [], []
+        for seed, hp in zip(self.seeds, self.hparams, strict=True):
+            k_algo, k_data = member_keys(seed)
+            states.append(self.algo.init(k_algo, self.config, hp, self.stats))
+            data_keys.append(k_data)
+        return LoopState(stack(states), stack(data_keys))
+
+    def _chunk_fn(self, length: int):
+        if length not in self._chunks:
+            algo, cfg, batch_size, n = self.algo, self.config, self.batch_size, self.num_rows
+
+            def one_member(algo_state, data_key, hp, data):
+                def step(carry, _):
+                    state, key = carry
+                    key, sub = jax.random.split(key)
+                    idx = jax.random.randint(sub, (batch_size,), 0, n)
+                    batch = {f: x[idx] for f, x in data.items()}
+                    state, metrics = algo.update(cfg, state, batch, hp)
+                    return (state, key), metrics
+
+                (algo_state, data_key), metrics = jax.lax.scan(
+                    step, (algo_state, data_key), None, length=length
+                )
+                return algo_state, data_key, jax.tree.map(jnp.mean, metrics)
+
+            vmapped = jax.vmap(one_member, in_axes=(0, 0, 0, None))
+            self._chunks[length] = jax.jit(vmapped, donate_argnums=(0, 1))
+        return self._chunks[length]
+
+    def run(self, state: LoopState, length: int) -> tuple[LoopState, dict[str, np.ndarray]]:
+        """``length`` updates of every member; returns the new state and per-member chunk means."""
+        fn = self._chunk_fn(length)
+        algo_state, data_key, metrics = fn(
+            state.algo_state, state.data_key, self.hp, self.device_data
+        )
+        return LoopState(algo_state, data_key), {k: np.asarray(v) for k, v in metrics.items()}
+
+    def policy_params(self, state: LoopState) -> Any:
+        return self.algo.policy_params(state.algo_state)

@@ -1,0 +1,400 @@
+"""A training run: config -> run directory with checkpoints, metrics, evaluations and a summary.
+
+A run directory holds ``config.json``, ``metrics.jsonl`` (chunk means per member),
+``eval.csv`` (one row per step x member x episode), ``checkpoint.npz`` (the whole training state
+and every record so far, written atomically at each evaluation) and, when finished,
+``summary.json``. ``metrics.jsonl`` and ``eval.csv`` are rewritten from the checkpoint's records,
+so an interrupted run resumed with ``resume=True`` ends with the same files and numbers as an
+uninterrupted one.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import hashlib
+import io
+import itertools
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from poil.algos import get_algorithm
+from poil.algos.base import Algorithm, DataStats
+from poil.data.dataset import ExpertDataset
+from poil.data.loaders import load_dataset
+from poil.evaluate.rollout import Evaluator, evaluation_steps
+from poil.nets.policy import PolicySpec
+from poil.provenance import provenance
+from poil.tasks import Task, env_spaces, get_task
+from poil.train.checkpoint import atomic_write_text, load_checkpoint, save_checkpoint
+from poil.train.loop import Trainer
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Everything that determines a run's numbers."""
+
+    algo: str = "poil"
+    """Algorithm name (see `poil train --help` for the list)."""
+    task: str = "hopper"
+    """Task name (halfcheetah, hopper, walker2d, door, hammer, pen, relocate) or a gymnasium id."""
+    dataset: str = ""
+    """Expert data: a poil .npz, a D4RL-layout .hdf5, a Minari dataset directory, or a Minari id in the local root."""
+    traj: int | None = None
+    """Keep only the K-th trajectory (1-based, the paper's traj1..traj3)."""
+    demos: int | None = None
+    """Keep only the first N trajectories."""
+    steps: int = 100_000
+    """Gradient steps per member."""
+    seeds: int = 3
+    """Number of seeds per hyper-parameter setting (seeds seed_offset .. seed_offset + seeds - 1)."""
+    seed_offset: int = 0
+    """First seed."""
+    beta: tuple[float, ...] | None = None
+    """POIL's beta (several values train as members of one program); None: the algorithm's default."""
+    lam: tuple[float, ...] | None = None
+    """POIL's lambda, the BC weight; None: the algorithm's default."""
+    lr: tuple[float, ...] | None = None
+    """Adam learning rate(s); None: the algorithm's default (3e-4)."""
+    sigmoid: bool | None = None
+    """POIL: log-sigmoid preference loss (True) or the linear loss of Eq. 6 (False)."""
+    negative: Literal["sample", "mean"] | None = None
+    """POIL: negative action drawn from the policy ('sample') or its mean ('mean')."""
+    negative_grad: Literal["reparam", "detach"] | None = None
+    """POIL: let gradients flow through the sampled negative ('reparam') or not ('detach')."""
+    head: Literal["gauss", "tanh"] = "gauss"
+    """Policy head: plain Gaussian clipped at the environment, or tanh-squashed Gaussian."""
+    hidden: tuple[int, ...] = (256, 256)
+    """Hidden layer widths of the policy MLP."""
+    normalize_obs: bool = True
+    """Normalise states with the demonstrations' mean and std (+1e-3); stored with the policy."""
+    tanh_eps: float = 1e-6
+    """tanh head: expert actions are clipped to +-(1 - eps) before atanh."""
+    log_std_min: float = -5.0
+    log_std_max: float = 2.0
+    batch_size: int = 256
+    chunk: int = 1000
+    """Updates per jitted call (the host logs, evaluates and checkpoints between chunks)."""
+    eval_every: int = 10_000
+    eval_dense_every: int = 1_000
+    """Over the last `eval_dense_window` steps, evaluate this often."""
+    eval_dense_window: int = 10_000
+    eval_episodes: int = 10
+    eval_seed: int = 10_000
+    """Evaluation episode e resets with seed eval_seed + e (apart from training seeds)."""
+
+    def to_json(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_json(cls, d: dict[str, Any]) -> TrainConfig:
+        known = {f.name for f in dataclasses.fields(cls)}
+        d = {k: (tuple(v) if isinstance(v, list) else v) for k, v in d.items() if k in known}
+        return cls(**d)
+
+    def digest(self) -> str:
+        return hashlib.sha256(json.dumps(self.to_json(), sort_keys=True).encode()).hexdigest()[:8]
+
+    def default_run_dir(self, root: str | Path = "runs") -> Path:
+        sel = f"traj{self.traj}" if self.traj else (f"demos{self.demos}" if self.demos else "all")
+        return Path(root) / f"{self.algo}_{self.task}_{sel}_{self.digest()}"
+
+
+class RunExistsError(RuntimeError):
+    """The run directory already holds a run with a different config, or needs --resume."""
+
+
+@dataclass
+class Member:
+    seed: int
+    hparams: dict[str, float] = field(default_factory=dict)
+
+
+def expand_members(algo: Algorithm, cfg: TrainConfig) -> list[Member]:
+    """Seeds x the grid of the algorithm's traced hyper-parameters, as a list of members."""
+    given = {"beta": cfg.beta, "lam": cfg.lam, "lr": cfg.lr}
+    defaults = algo.hparams_cls()
+    grid: dict[str, tuple[float, ...]] = {}
+    for name, values in given.items():
+        if values is not None and name not in algo.hparam_names:
+            raise ValueError(
+                f"algorithm {algo.name!r} has no hyper-parameter {name!r} "
+                f"(it has {', '.join(algo.hparam_names)})"
+            )
+    for name in algo.hparam_names:
+        values = given.get(name)
+        grid[name] = tuple(values) if values else (float(getattr(defaults, name)),)
+    seeds = range(cfg.seed_offset, cfg.seed_offset + cfg.seeds)
+    names = list(grid)
+    return [
+        Member(seed, dict(zip(names, combo, strict=True)))
+        for combo in itertools.product(*grid.values())
+        for seed in seeds
+    ]
+
+
+def make_algo_config(algo: Algorithm, cfg: TrainConfig, spec: PolicySpec) -> Any:
+    options = {"sigmoid": cfg.sigmoid, "negative": cfg.negative, "negative_grad": cfg.negative_grad}
+    chosen = {k: v for k, v in options.items() if v is not None}
+    unknown = set(chosen) - set(algo.option_names)
+    if unknown:
+        raise ValueError(f"algorithm {algo.name!r} has no option(s) {sorted(unknown)}")
+    return algo.config_cls(policy=spec, **chosen)
+
+
+def prepare_data(cfg: TrainConfig, task: Task) -> ExpertDataset:
+    data = load_dataset(cfg.dataset).select(traj=cfg.traj, demos=cfg.demos)
+    data.validate_for(task)
+    return data
+
+
+def data_stats(cfg: TrainConfig, data: ExpertDataset, task: Task) -> DataStats:
+    _, _, low, high = env_spaces(task)
+    if cfg.normalize_obs:
+        mean, std = data.obs_stats()
+    else:
+        mean, std = np.zeros(data.obs_dim, np.float32), np.ones(data.obs_dim, np.float32)
+    return DataStats(*(jnp.asarray(x, jnp.float32) for x in (mean, std, low, high)))
+
+
+def trainer_for(
+    cfg: TrainConfig, data: ExpertDataset, task: Task
+) -> tuple[Trainer, list[Member], PolicySpec]:
+    """The trainer, its members and the policy spec that ``cfg`` describes for ``data``."""
+    algo = get_algorithm(cfg.algo)
+    spec = PolicySpec(
+        data.obs_dim,
+        data.act_dim,
+        tuple(cfg.hidden),
+        cfg.head,
+        cfg.log_std_min,
+        cfg.log_std_max,
+        cfg.tanh_eps,
+    )
+    members = expand_members(algo, cfg)
+    hps = [algo.hparams_cls(**{k: jnp.float32(v) for k, v in m.hparams.items()}) for m in members]
+    arrays = {
+        "observations": data.observations,
+        "actions": data.actions,
+        "next_observations": data.next_observations,
+        "rewards": data.rewards,
+        "terminations": data.terminations.astype(np.float32),
+    }
+    trainer = Trainer(
+        algo,
+        make_algo_config(algo, cfg, spec),
+        hps,
+        [m.seed for m in members],
+        arrays,
+        data_stats(cfg, data, task),
+        cfg.batch_size,
+    )
+    return trainer, members, spec
+
+
+def _csv(rows: list[dict[str, Any]]) -> str:
+    if not rows:
+        return ""
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=list(rows[0]))
+    writer.writeheader()
+    writer.writerows(rows)
+    return buf.getvalue()
+
+
+def _eval_rows(task: Task, members: list[Member], step: int, result) -> list[dict[str, Any]]:
+    rows = []
+    for m, member in enumerate(members):
+        for e in range(result.returns.shape[1]):
+            ret = float(result.returns[m, e])
+            score = task.normalized_score(ret)
+            rows.append(
+                {
+                    "step": step,
+                    "member": m,
+                    "seed": member.seed,
+                    **member.hparams,
+                    "episode": e,
+                    "return": ret,
+                    "score": None if score is None else float(score),
+                    "length": int(result.lengths[m, e]),
+                }
+            )
+    return rows
+
+
+def summarize(
+    cfg: TrainConfig, task: Task, members: list[Member], eval_rows: list[dict[str, Any]]
+) -> dict[str, Any]:
+    """Per-member headline numbers and their mean and std (population, ddof=0) over seeds."""
+    per_member = []
+    for m, member in enumerate(members):
+        rows = [r for r in eval_rows if r["member"] == m]
+        steps = sorted({r["step"] for r in rows})
+        curve = np.array([np.mean([r["return"] for r in rows if r["step"] == s]) for s in steps])
+        last10 = float(np.mean(curve[-10:]))
+        score = task.normalized_score(last10)
+        per_member.append(
+            {
+                "member": m,
+                "algo": cfg.algo,
+                "task": cfg.task,
+                "dataset": cfg.dataset,
+                "selection": _selection(cfg),
+                "seed": member.seed,
+                "hparams": member.hparams,
+                "last10_return": last10,
+                "last10_score": None if score is None else float(score),
+                "final_return": float(curve[-1]),
+                "best_return": float(curve.max()),
+                "best_step": int(steps[int(curve.argmax())]),
+                "eval_steps_in_last10": steps[-10:],
+            }
+        )
+    groups = []
+    keys = sorted({json.dumps(m["hparams"], sort_keys=True) for m in per_member})
+    for key in keys:
+        group = [m for m in per_member if json.dumps(m["hparams"], sort_keys=True) == key]
+        entry: dict[str, Any] = {"hparams": json.loads(key), "seeds": [m["seed"] for m in group]}
+        for metric in ("last10_return", "last10_score", "final_return", "best_return"):
+            values = [m[metric] for m in group if m[metric] is not None]
+            if values:
+                entry[metric] = {"mean": float(np.mean(values)), "std": float(np.std(values))}
+        groups.append(entry)
+    return {
+        "algo": cfg.algo,
+        "task": cfg.task,
+        "env_id": task.env_id,
+        "reference_scores": {"min": task.ref_min, "max": task.ref_max, "source": task.ref_source},
+        "headline": "last10_return: mean over the last 10 evaluations of the mean episode return",
+        "std": "population std (ddof=0) over seeds",
+        "members": per_member,
+        "groups": groups,
+    }
+
+
+def _selection(cfg: TrainConfig) -> str:
+    if cfg.traj:
+        return f"traj={cfg.traj}"
+    return f"demos={cfg.demos}" if cfg.demos else "all"
+
+
+def train(
+    cfg: TrainConfig,
+    out: str | Path | None = None,
+    *,
+    resume: bool = False,
+    progress: bool = True,
+    stop_after: int | None = None,
+) -> dict[str, Any] | None:
+    """Train, evaluate and summarise; returns the summary (None if stopped by ``stop_after``).
+
+    ``stop_after`` ends the process's work after that many steps (as if interrupted), leaving a
+    resumable checkpoint; tests and schedulers use it.
+    """
+    algo = get_algorithm(cfg.algo)
+    task = get_task(cfg.task)
+    run_dir = Path(out) if out is not None else cfg.default_run_dir()
+    config_path, ckpt_path = run_dir / "config.json", run_dir / "checkpoint.npz"
+    summary_path = run_dir / "summary.json"
+
+    if config_path.exists():
+        saved = TrainConfig.from_json(json.loads(config_path.read_text())["config"])
+        if saved != cfg:
+            raise RunExistsError(
+                f"{run_dir} holds a run with a different config; use another --out"
+            )
+        if summary_path.exists():
+            return json.loads(summary_path.read_text())
+        if ckpt_path.exists() and not resume:
+            raise RunExistsError(f"{run_dir} holds an unfinished run: pass --resume to continue it")
+
+    data = prepare_data(cfg, task)
+    trainer, members, spec = trainer_for(cfg, data, task)
+    algo_cfg = trainer.config
+
+    run_dir.mkdir(parents=True, exist_ok=True)
+    if not config_path.exists():
+        record = {
+            "config": cfg.to_json(),
+            "algo_config": repr(algo_cfg),
+            "members": [dataclasses.asdict(m) for m in members],
+            "env_id": task.env_id,
+            "max_episode_steps": task.max_episode_steps,
+            "reference_scores": {
+                "min": task.ref_min,
+                "max": task.ref_max,
+                "source": task.ref_source,
+            },
+            "data": {
+                "source": data.source,
+                "selection": data.selection,
+                "transitions": data.num_transitions,
+                "episodes": data.num_episodes,
+                "episode_returns": [float(r) for r in data.episode_returns()],
+            },
+            **provenance(),
+        }
+        atomic_write_text(config_path, json.dumps(record, indent=2))
+
+    state = trainer.init()
+    step, metrics_rows, eval_rows = 0, [], []
+    if ckpt_path.exists():
+        state, meta = load_checkpoint(ckpt_path, state)
+        step, metrics_rows, eval_rows = meta["step"], meta["metrics"], meta["eval"]
+        state = jax.tree.map(jnp.asarray, state)
+
+    evals = evaluation_steps(cfg.steps, cfg.eval_every, cfg.eval_dense_every, cfg.eval_dense_window)
+    boundaries = sorted(set(evals) | set(range(cfg.chunk, cfg.steps + 1, cfg.chunk)) | {cfg.steps})
+    evaluator = Evaluator(task, spec, len(members), cfg.eval_episodes, cfg.eval_seed)
+    bar = _progress(cfg.steps, step, progress)
+    try:
+        for end in boundaries:
+            if end <= step:
+                continue
+            if stop_after is not None and step >= stop_after:
+                return None
+            t0 = time.perf_counter()
+            state, chunk_metrics = trainer.run(state, end - step)
+            dt = time.perf_counter() - t0
+            for m in range(len(members)):
+                row = {
+                    "step": end,
+                    "member": m,
+                    **{k: float(v[m]) for k, v in chunk_metrics.items()},
+                }
+                metrics_rows.append(row)
+            bar.set_postfix_str(f"{(end - step) / dt:,.0f} steps/s/member", refresh=False)
+            bar.update(end - step)
+            step = end
+            if step in evals:
+                result = evaluator(trainer.policy_params(state))
+                eval_rows.extend(_eval_rows(task, members, step, result))
+                bar.set_description(f"return {result.returns.mean():.0f}")
+                save_checkpoint(
+                    ckpt_path, state, {"step": step, "metrics": metrics_rows, "eval": eval_rows}
+                )
+                atomic_write_text(
+                    run_dir / "metrics.jsonl", "".join(json.dumps(r) + "\n" for r in metrics_rows)
+                )
+                atomic_write_text(run_dir / "eval.csv", _csv(eval_rows))
+    finally:
+        bar.close()
+        evaluator.close()
+
+    summary = summarize(cfg, task, members, eval_rows)
+    atomic_write_text(summary_path, json.dumps(summary, indent=2))
+    return summary
+
+
+def _progress(total: int, initial: int, enabled: bool):
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, initial=initial, disable=not enabled, unit="step", dynamic_ncols=True)

@@ -1,0 +1,82 @@
+"""The fused loop: scan equals a plain Python loop, member i of a vmapped grid equals a solo run."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from poil.algos import get_algorithm
+from poil.algos.base import DataStats
+from poil.nets.policy import PolicySpec
+from poil.train.loop import Trainer, member_keys
+
+SPEC = PolicySpec(4, 2, hidden=(16, 16))
+STATS = DataStats(jnp.zeros(4), jnp.ones(4), -jnp.ones(2), jnp.ones(2))
+
+
+@pytest.fixture(scope="module")
+def data():
+    rng = np.random.default_rng(0)
+    obs = rng.normal(size=(64, 4)).astype(np.float32)
+    return {"observations": obs, "actions": np.tanh(obs[:, :2]).astype(np.float32)}
+
+
+def make(data, algo="poil", hps=None, seeds=(0,)):
+    a = get_algorithm(algo)
+    hps = hps or [a.hparams_cls()] * len(seeds)
+    return Trainer(a, a.config_cls(policy=SPEC), hps, list(seeds), data, STATS, batch_size=8)
+
+
+def leaves(tree):
+    return [np.asarray(x) for x in jax.tree.leaves(tree)]
+
+
+def test_scan_equals_python_loop(data):
+    trainer = make(data)
+    state, _ = trainer.run(trainer.init(), 5)
+
+    a = get_algorithm("poil")
+    cfg, hp = a.config_cls(policy=SPEC), a.hparams_cls()
+    k_algo, key = member_keys(0)
+    s = a.init(k_algo, cfg, hp, STATS)
+    update = jax.jit(lambda s, b: a.update(cfg, s, b, hp))
+    for _ in range(5):
+        key, sub = jax.random.split(key)
+        idx = jax.random.randint(sub, (8,), 0, 64)
+        s, _ = update(s, {k: jnp.asarray(v)[idx] for k, v in data.items()})
+    for x, y in zip(leaves(state.algo_state), leaves(s), strict=True):
+        np.testing.assert_allclose(x[0], y, rtol=2e-5, atol=1e-6)
+
+
+def test_vmapped_member_equals_solo_run(data):
+    a = get_algorithm("poil")
+    hps = [a.hparams_cls(beta=jnp.float32(b)) for b in (0.2, 0.2, 1.0)]
+    grid = make(data, hps=hps, seeds=(0, 1, 2))
+    gstate, gmetrics = grid.run(grid.init(), 20)
+    for i, (seed, hp) in enumerate(zip((0, 1, 2), hps, strict=True)):
+        solo = make(data, hps=[hp], seeds=(seed,))
+        sstate, smetrics = solo.run(solo.init(), 20)
+        for x, y in zip(leaves(gstate.algo_state), leaves(sstate.algo_state), strict=True):
+            np.testing.assert_allclose(x[i], y[0], rtol=1e-4, atol=1e-5)
+        np.testing.assert_allclose(gmetrics["loss"][i], smetrics["loss"][0], rtol=1e-4)
+
+
+def test_same_seed_same_numbers_and_seeds_differ(data):
+    one, two = make(data, seeds=(0, 1)), make(data, seeds=(0, 1))
+    s1, m1 = one.run(one.init(), 10)
+    s2, m2 = two.run(two.init(), 10)
+    for x, y in zip(leaves(s1.algo_state), leaves(s2.algo_state), strict=True):
+        np.testing.assert_array_equal(x, y)
+    assert m1["loss"][0] != m1["loss"][1]
+
+
+@pytest.mark.parametrize("algo", ["poil", "bc", "bc_mse"])
+def test_update_changes_params_and_metrics_are_finite(data, algo):
+    trainer = make(data, algo=algo)
+    init = trainer.init()
+    before = leaves(init.algo_state.params["net"])
+    state, metrics = trainer.run(init, 3)
+    after = leaves(state.algo_state.params["net"])
+    assert any(not np.allclose(b, c) for b, c in zip(before, after, strict=True))
+    assert all(np.isfinite(v).all() for v in metrics.values())
+    assert int(state.algo_state.step[0]) == 3
