@@ -17,7 +17,10 @@ def test_poil_loss_matches_hand_computation():
     le, la = jnp.array([1.0, -2.0]), jnp.array([0.5, 1.0])
     beta, lam = 0.2, 0.7
     expected = np.mean(
-        [-log_sigmoid(beta * (1.0 - 0.5)) + lam * -1.0, -log_sigmoid(beta * (-2.0 - 1.0)) + lam * 2.0]
+        [
+            -log_sigmoid(beta * (1.0 - 0.5)) + lam * -1.0,
+            -log_sigmoid(beta * (-2.0 - 1.0)) + lam * 2.0,
+        ]
     )
     got = poil_loss(le, la, beta=beta, lam=lam)
     assert float(got) == pytest.approx(expected, rel=1e-6)

@@ -12,8 +12,8 @@ from poil.nets.policy import (
     gaussian_log_prob,
     init_policy,
     log_prob,
-    to_env_action,
     normalize_action,
+    to_env_action,
 )
 
 
@@ -60,8 +60,12 @@ def test_deterministic_action_in_env_bounds_and_normalisation(head):
     spec = PolicySpec(3, 2, hidden=(8,), head=head)
     low, high = np.array([-3.0, 0.0]), np.array([3.0, 1.0])
     params = init_policy(
-        jax.random.PRNGKey(0), spec, obs_mean=np.ones(3), obs_std=2 * np.ones(3),
-        action_low=low, action_high=high,
+        jax.random.PRNGKey(0),
+        spec,
+        obs_mean=np.ones(3),
+        obs_std=2 * np.ones(3),
+        action_low=low,
+        action_high=high,
     )
     obs = 100.0 * jax.random.normal(jax.random.PRNGKey(1), (64, 3))
     a = np.asarray(act(spec, params, obs))

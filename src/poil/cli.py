@@ -16,7 +16,7 @@ from poil.train.run import TrainConfig
 
 @dataclass(frozen=True)
 class TrainArgs(TrainConfig):
-    """Train an algorithm on expert demonstrations; seeds x hyper-parameters train as one program."""
+    """Train on expert demonstrations; seeds x hyper-parameters train as one program."""
 
     out: str | None = None
     """Run directory (default: runs/<algo>_<task>_<selection>_<config hash>)."""
@@ -54,7 +54,7 @@ class CollectArgs:
     """Minari dataset id to write, e.g. poil/hopper/expert-v0."""
     episodes: int = 10
     actions: Literal["sample", "mean"] = "mean"
-    """'mean': deterministic expert actions; 'sample': drawn from the expert's Gaussian and clipped."""
+    """'mean': deterministic expert actions; 'sample': from the expert's Gaussian, clipped."""
     seed: int = 0
     """Episode i resets with seed + i; its action noise uses default_rng([seed, i])."""
     root: str | None = None

@@ -41,9 +41,7 @@ def controller_demonstrations(episodes: int = 1, seed: int = 0) -> ExpertDataset
             action = np.clip(np.array([GAINS @ obs]), low, high).astype(np.float32)
             executed = np.clip(action + NOISE * rng.normal(size=action.shape), low, high)
             nxt, reward, terminated, truncated, _ = env.step(executed.astype(np.float32))
-            for k, v in zip(
-                cols, (obs, action, nxt, reward, terminated, truncated), strict=True
-            ):
+            for k, v in zip(cols, (obs, action, nxt, reward, terminated, truncated), strict=True):
                 cols[k].append(v)
             obs = nxt
             if terminated or truncated:

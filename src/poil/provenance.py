@@ -1,4 +1,4 @@
-"""What produced a result: package versions (those that change rewards and dynamics first), commit."""
+"""What produced a result: package versions (reward- and dynamics-changing ones first), commit."""
 
 from __future__ import annotations
 

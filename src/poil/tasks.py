@@ -58,11 +58,17 @@ class Task:
         )
 
 
-class PenDropTermination(gym.Wrapper):
+class PenDropTermination(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """Ends a pen episode when the pen drops, as D4RL's ``pen-v0`` did.
 
     gymnasium-robotics' ``AdroitHandPen-v1`` never terminates (its drop check is commented out).
+    Recording the constructor arguments puts the wrapper in the env spec, so a Minari dataset's
+    ``recover_environment()`` rebuilds the same semantics.
     """
+
+    def __init__(self, env: gym.Env) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self)
+        gym.Wrapper.__init__(self, env)
 
     def step(self, action):  # noqa: D102
         obs, reward, terminated, truncated, info = self.env.step(action)

@@ -34,7 +34,7 @@ _LOG_2PI = float(np.log(2.0 * np.pi))
 
 @dataclass(frozen=True)
 class PolicySpec:
-    """Static description of a policy (shapes and switches; hashable, so jit treats it as static)."""
+    """Static description of a policy (shapes, switches); hashable, so jit treats it as static."""
 
     obs_dim: int
     act_dim: int
@@ -135,7 +135,7 @@ def sample_latent(mean: jnp.ndarray, log_std: jnp.ndarray, key: jax.Array) -> jn
 
 
 def latent_to_action(spec: PolicySpec, u: jnp.ndarray) -> jnp.ndarray:
-    """The normalised action in [-1, 1] that the latent u stands for (clipped for the gauss head)."""
+    """The normalised action in [-1, 1] for the latent u (clipped for the gauss head)."""
     return jnp.tanh(u) if spec.head == "tanh" else jnp.clip(u, -1.0, 1.0)
 
 

@@ -1,4 +1,4 @@
-"""Whole-state checkpoints: every leaf of a pytree plus JSON metadata in one npz, written atomically."""
+"""Whole-state checkpoints: every leaf of a pytree plus JSON metadata in one atomic npz."""
 
 from __future__ import annotations
 
@@ -12,6 +12,8 @@ import jax
 import numpy as np
 
 _META = "__meta__"
+_UMASK = os.umask(0)
+os.umask(_UMASK)
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
@@ -24,6 +26,7 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
+        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp creates 0600; give the file normal permissions
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

@@ -46,7 +46,7 @@ class TrainConfig:
     task: str = "hopper"
     """Task name (halfcheetah, hopper, walker2d, door, hammer, pen, relocate) or a gymnasium id."""
     dataset: str = ""
-    """Expert data: a poil .npz, a D4RL-layout .hdf5, a Minari dataset directory, or a Minari id in the local root."""
+    """Expert data: poil .npz, D4RL-layout .hdf5, Minari dataset directory, or local Minari id."""
     traj: int | None = None
     """Keep only the K-th trajectory (1-based, the paper's traj1..traj3)."""
     demos: int | None = None
@@ -54,11 +54,11 @@ class TrainConfig:
     steps: int = 100_000
     """Gradient steps per member."""
     seeds: int = 3
-    """Number of seeds per hyper-parameter setting (seeds seed_offset .. seed_offset + seeds - 1)."""
+    """Seeds per hyper-parameter setting (seed_offset .. seed_offset + seeds - 1)."""
     seed_offset: int = 0
     """First seed."""
     beta: tuple[float, ...] | None = None
-    """POIL's beta (several values train as members of one program); None: the algorithm's default."""
+    """POIL's beta (several values train as members of one program); None: default."""
     lam: tuple[float, ...] | None = None
     """POIL's lambda, the BC weight; None: the algorithm's default."""
     lr: tuple[float, ...] | None = None
@@ -299,7 +299,7 @@ def train(
     ``stop_after`` ends the process's work after that many steps (as if interrupted), leaving a
     resumable checkpoint; tests and schedulers use it.
     """
-    algo = get_algorithm(cfg.algo)
+    get_algorithm(cfg.algo)  # an unknown name fails before any data is read
     task = get_task(cfg.task)
     run_dir = Path(out) if out is not None else cfg.default_run_dir()
     config_path, ckpt_path = run_dir / "config.json", run_dir / "checkpoint.npz"

@@ -1,0 +1,402 @@
+"""Readers for expert data: Minari datasets (local root only), D4RL-layout HDF5 files and poil's
+own ``.npz``. Each returns a validated :class:`~poil.data.dataset.ExpertDataset`.
+
+Nothing is ever downloaded: a Minari id that is not in the local root is an error that says how
+to get it.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from poil.data.dataset import DataError, ExpertDataset, _flags
+
+NPZ_FORMAT = "poil-dataset/1"
+_FILE_SUFFIXES = {".npz", ".hdf5", ".h5"}
+_D4RL_REQUIRED = ("observations", "actions", "rewards", "terminals", "timeouts")
+
+
+def minari_root(root: str | os.PathLike | None = None) -> Path:
+    """The local Minari datasets folder: ``root``, else ``$MINARI_DATASETS_PATH``, else
+    ``~/.minari/datasets`` (the same rule minari itself follows)."""
+    if root is not None:
+        return Path(root).expanduser()
+    env = os.environ.get("MINARI_DATASETS_PATH")
+    if env:
+        return Path(env).expanduser()
+    return Path.home() / ".minari" / "datasets"
+
+
+def load_dataset(spec: str, *, root: str | None = None) -> ExpertDataset:
+    """Load expert data from ``spec``.
+
+    * an existing ``*.npz``: poil's own format (:func:`load_npz`);
+    * an existing ``*.hdf5`` / ``*.h5``: the D4RL layout (:func:`load_d4rl_hdf5`);
+    * an existing directory holding ``data/``: a Minari dataset, read by path;
+    * anything else: a Minari dataset id, looked up in the local root (see :func:`minari_root`).
+    """
+    path = Path(spec).expanduser()
+    suffix = path.suffix.lower()
+    if path.is_file():
+        if suffix == ".npz":
+            return load_npz(path)
+        if suffix in (".hdf5", ".h5"):
+            return load_d4rl_hdf5(path)
+        raise DataError(
+            f"{spec}: file type: expected a .npz (poil), .hdf5/.h5 (D4RL layout) file or a "
+            f"Minari dataset directory, got a {suffix or 'suffix-less'} file"
+        )
+    if path.is_dir():
+        if (path / "data").is_dir():
+            return load_minari(path)
+        raise DataError(
+            f"{spec}: directory: expected a Minari dataset directory holding data/, "
+            f"got a directory without data/"
+        )
+    if suffix in _FILE_SUFFIXES or spec.startswith(("/", "./", "../", "~")):
+        raise DataError(f"{spec}: file not found")
+    return load_minari(spec, root=root)
+
+
+# ----------------------------------------------------------------------------------- Minari
+
+
+def _not_local(dataset_id: str, root: Path) -> DataError:
+    return DataError(
+        f"{dataset_id}: Minari dataset not in {root} (the local root: root=, else "
+        f"$MINARI_DATASETS_PATH, else ~/.minari/datasets). Nothing is downloaded implicitly. "
+        f"To get it, either run `minari download {dataset_id}` on a machine with internet and "
+        f"copy the folder {dataset_id}/ into {root}, or make it from an expert with "
+        f"`poil collect --expert FILE.npz --task TASK --out {dataset_id}`."
+    )
+
+
+def _flatten_infos(infos: dict | None, prefix: str = "") -> dict[str, np.ndarray]:
+    out: dict[str, np.ndarray] = {}
+    for key, value in (infos or {}).items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict):
+            out.update(_flatten_infos(value, f"{name}/"))
+        else:
+            out[name] = np.asarray(value)
+    return out
+
+
+def _step_infos(infos: dict[str, np.ndarray], t: int) -> dict[str, np.ndarray]:
+    """The per-step infos of a T-step episode, one row per transition. Minari's DataCollector
+    stores T+1 rows (the reset info first), so the first row is dropped; T rows are kept as they
+    are; anything else (scalars, other lengths, strings) is not per-step and is dropped."""
+    out = {}
+    for key, arr in infos.items():
+        if arr.ndim == 0 or arr.dtype.kind not in "biuf":
+            continue
+        if arr.shape[0] == t + 1:
+            out[key] = arr[1:]
+        elif arr.shape[0] == t:
+            out[key] = arr
+    return out
+
+
+def load_minari(id_or_path: str | os.PathLike, root: str | None = None) -> ExpertDataset:
+    """Read a local Minari dataset, by id (in the local root) or by the dataset's directory.
+
+    Minari episodes store T+1 observations (the last is the observation after the final step);
+    they are flattened to T transitions with ``next_observations = observations[1:]``. Infos that
+    are per-step arrays in every episode are kept (see :func:`_step_infos`); others are dropped.
+    """
+    from minari import MinariDataset  # deferred: importing minari costs about a second
+
+    spec = str(id_or_path)
+    path = Path(spec).expanduser()
+    if path.is_dir():
+        source, data_path = spec, path / "data"
+        if not data_path.is_dir():
+            raise DataError(f"{spec}: directory: expected a Minari dataset holding data/")
+    else:
+        base = minari_root(root)
+        source, data_path = spec, base / spec / "data"
+        if not data_path.is_dir():
+            raise _not_local(spec, base)
+    try:
+        ds = MinariDataset(data_path)
+    except Exception as e:  # minari raises ValueError/KeyError/OSError for broken folders
+        raise DataError(f"{source}: Minari dataset at {data_path}: could not be read: {e}") from e
+
+    import gymnasium as gym
+
+    for name, space in (("observations", ds.observation_space), ("actions", ds.action_space)):
+        if not isinstance(space, gym.spaces.Box) or len(space.shape) != 1:
+            raise DataError(
+                f"{source}: field {name!r}: expected a 1-D Box space, got {space} "
+                "(dict/image spaces are not supported)"
+            )
+
+    obs, act, nxt, rew, term, trunc, lengths = [], [], [], [], [], [], []
+    infos: list[dict[str, np.ndarray]] = []
+    try:
+        episodes = list(ds.iterate_episodes())
+    except Exception as e:
+        raise DataError(f"{source}: Minari episodes at {data_path}: could not be read: {e}") from e
+    if not episodes:
+        raise DataError(f"{source}: episodes: expected at least one episode, got 0")
+    for ep in episodes:
+        o = np.asarray(ep.observations)
+        t = len(ep.rewards)
+        if o.ndim != 2 or o.shape[0] != t + 1:
+            raise DataError(
+                f"{source}: episode {ep.id}: field 'observations': expected shape "
+                f"({t + 1}, obs_dim) (T+1 rows for T={t} steps), got {o.shape}"
+            )
+        obs.append(o[:-1])
+        nxt.append(o[1:])
+        act.append(np.asarray(ep.actions))
+        rew.append(np.asarray(ep.rewards))
+        term.append(np.asarray(ep.terminations, dtype=bool))
+        tr = np.asarray(ep.truncations, dtype=bool).copy()
+        # Every episode ends: one that is neither terminated nor truncated at its last step was
+        # cut off (minari's own collector marks these as truncated too).
+        if t and not (tr[-1] or term[-1][-1]):
+            tr[-1] = True
+        trunc.append(tr)
+        lengths.append(t)
+        infos.append(_step_infos(_flatten_infos(ep.infos), t))
+    keep = [ln > 0 for ln in lengths]
+    if not any(keep):
+        raise DataError(f"{source}: episodes: expected at least one step, got only empty episodes")
+
+    def cat(parts: list[np.ndarray]) -> np.ndarray:
+        return np.concatenate([p for p, k in zip(parts, keep, strict=True) if k])
+
+    # Keep only info keys that are per-step, with one trailing shape, in every episode.
+    kept_infos = [i for i, k in zip(infos, keep, strict=True) if k]
+    first = kept_infos[0]
+    common = {
+        key
+        for key in first
+        if all(key in i and i[key].shape[1:] == first[key].shape[1:] for i in kept_infos)
+    }
+    lens = np.array([ln for ln in lengths if ln > 0], dtype=np.int64)
+    return ExpertDataset(
+        observations=cat(obs),
+        actions=cat(act),
+        next_observations=cat(nxt),
+        rewards=cat(rew),
+        terminations=cat(term),
+        truncations=cat(trunc),
+        episode_starts=np.concatenate([[0], np.cumsum(lens)[:-1]]),
+        source=source,
+        infos={k: np.concatenate([i[k] for i in kept_infos]) for k in sorted(common)},
+    )
+
+
+# ------------------------------------------------------------------------------- D4RL HDF5
+
+
+def _h5_numeric(f, path: Path, key: str) -> np.ndarray:
+    import h5py
+
+    node = f.get(key)
+    if node is None:
+        raise DataError(f"{path}: missing key {key!r} (D4RL layout: {', '.join(_D4RL_REQUIRED)})")
+    if not isinstance(node, h5py.Dataset):
+        raise DataError(f"{path}: field {key!r}: expected an array, got a {type(node).__name__}")
+    arr = node[()]
+    if not isinstance(arr, np.ndarray) or arr.dtype.kind not in "biuf":
+        dtype = getattr(arr, "dtype", type(arr).__name__)
+        raise DataError(f"{path}: field {key!r}: expected a numeric array, got dtype {dtype}")
+    return arr
+
+
+def _h5_infos(f, path: Path, n: int) -> dict[str, np.ndarray]:
+    import h5py
+
+    out: dict[str, np.ndarray] = {}
+    group = f.get("infos")
+    if group is None:
+        return out
+    if not isinstance(group, h5py.Group):
+        raise DataError(f"{path}: field 'infos': expected a group of per-step arrays")
+
+    def visit(name: str, node) -> None:
+        if isinstance(node, h5py.Dataset):
+            key = f"infos/{name}"
+            arr = node[()]
+            if not isinstance(arr, np.ndarray) or arr.ndim == 0 or arr.shape[0] != n:
+                shape = getattr(arr, "shape", ())
+                raise DataError(f"{path}: field {key!r}: expected shape ({n}, ...), got {shape}")
+            if arr.dtype.kind not in "biuf":
+                raise DataError(f"{path}: field {key!r}: expected numeric, got dtype {arr.dtype}")
+            out[name] = arr
+
+    group.visititems(visit)
+    return out
+
+
+def load_d4rl_hdf5(path: str | os.PathLike) -> ExpertDataset:
+    """Read a flat D4RL-layout HDF5 file.
+
+    Keys: ``observations``, ``actions``, ``rewards``, ``terminals``, ``timeouts``, optional
+    ``next_observations`` and optional per-step ``infos/*`` (``metadata/*`` is ignored). An
+    episode ends where ``terminals | timeouts``; a trailing partial episode counts as truncated.
+
+    Without ``next_observations``, the next observation is ``observations[i+1]`` within an episode.
+    The last transition of an episode that ended by timeout (or trailing) then has no valid next
+    observation and is **dropped**, as ``d4rl.qlearning_dataset`` does; the transition before it
+    becomes the episode's last and is marked truncated. A terminal last step keeps its own
+    observation as next observation (it is masked by the termination anyway).
+    """
+    import h5py
+
+    path = Path(path)
+    if not path.is_file():
+        raise DataError(f"{path}: file not found")
+    try:
+        f = h5py.File(path, "r")
+    except OSError as e:
+        raise DataError(f"{path}: not a readable HDF5 file (corrupt or another format): {e}") from e
+    with f:
+        if "observations" not in f and any(k.startswith("episode_") for k in f):
+            raise DataError(
+                f"{path}: missing key 'observations': this looks like a Minari main_data.hdf5; "
+                "pass the Minari dataset directory (the folder above data/) instead"
+            )
+        raw = {k: _h5_numeric(f, path, k) for k in _D4RL_REQUIRED}
+        has_next = "next_observations" in f
+        if has_next:
+            raw["next_observations"] = _h5_numeric(f, path, "next_observations")
+        obs = raw["observations"]
+        if obs.ndim != 2 or obs.shape[0] == 0:
+            raise DataError(
+                f"{path}: field 'observations': expected shape (N, obs_dim), got {obs.shape}"
+            )
+        n = obs.shape[0]
+        act = raw["actions"]
+        if act.ndim != 2 or act.shape[0] != n:
+            raise DataError(
+                f"{path}: field 'actions': expected shape ({n}, act_dim), got {act.shape}"
+            )
+        for key in ("rewards", "terminals", "timeouts"):
+            # Some D4RL writers store (N, 1); anything else is wrong.
+            if raw[key].shape == (n, 1):
+                raw[key] = raw[key][:, 0]
+            if raw[key].shape != (n,):
+                got = raw[key].shape
+                raise DataError(f"{path}: field {key!r}: expected shape ({n},), got {got}")
+        infos = _h5_infos(f, path, n)
+
+    src = str(path)
+    terminals = _flags(src, "terminals", raw["terminals"], n)
+    # A step flagged both terminal and timeout is a termination (nothing to bootstrap from).
+    truncs = _flags(src, "timeouts", raw["timeouts"], n) & ~terminals
+    truncs[-1] |= not terminals[-1]  # a trailing partial episode ends by truncation
+    ends = terminals | truncs
+    end_idx = np.flatnonzero(ends)
+
+    if has_next:
+        keep = np.ones(n, dtype=bool)
+        next_obs = raw["next_observations"]
+        if next_obs.shape != obs.shape:
+            raise DataError(
+                f"{path}: field 'next_observations': expected shape {obs.shape}, got "
+                f"{next_obs.shape}"
+            )
+    else:
+        next_obs = np.empty_like(obs)
+        next_obs[:-1] = obs[1:]
+        next_obs[end_idx] = obs[end_idx]  # terminal: own obs (masked); truncated: dropped below
+        keep = ~truncs
+        # The transition before a dropped one is now the last of its episode: it is truncated.
+        prev = np.flatnonzero(truncs) - 1
+        prev = prev[(prev >= 0) & ~ends[np.maximum(prev, 0)]]
+        truncs[prev] = True
+
+    episode_id = np.cumsum(np.concatenate([[0], ends[:-1]]))
+    kept_ids = episode_id[keep]
+    if kept_ids.size == 0:
+        raise DataError(
+            f"{path}: transitions: expected at least one transition with a valid next "
+            "observation, got none (every episode is one timeout step long)"
+        )
+    new_starts = np.flatnonzero(np.concatenate([[True], kept_ids[1:] != kept_ids[:-1]]))
+    return ExpertDataset(
+        observations=obs[keep],
+        actions=raw["actions"][keep],
+        next_observations=next_obs[keep],
+        rewards=raw["rewards"][keep],
+        terminations=terminals[keep],
+        truncations=truncs[keep],
+        episode_starts=new_starts,
+        source=src,
+        infos={k: v[keep] for k, v in infos.items()},
+    )
+
+
+# ------------------------------------------------------------------------------------ npz
+
+_NPZ_ARRAYS = (
+    "observations",
+    "actions",
+    "next_observations",
+    "rewards",
+    "terminations",
+    "truncations",
+    "episode_starts",
+)
+
+
+def save_npz(ds: ExpertDataset, path: str | os.PathLike) -> None:
+    """Write ``ds`` to ``path`` in poil's npz format, atomically (temp file + ``os.replace``)."""
+    path = Path(path)
+    arrays: dict[str, np.ndarray] = {k: getattr(ds, k) for k in _NPZ_ARRAYS}
+    arrays.update({f"infos/{k}": v for k, v in ds.infos.items()})
+    arrays["format"] = np.array(NPZ_FORMAT)
+    arrays["source"] = np.array(ds.source)
+    arrays["selection"] = np.array(ds.selection)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            np.savez(f, **arrays)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def load_npz(path: str | os.PathLike) -> ExpertDataset:
+    """Read poil's npz format. ``source`` becomes ``"<path> (saved from <stored source>)"``, so
+    errors name the file being read and provenance keeps where the data came from."""
+    path = Path(path)
+    if not path.is_file():
+        raise DataError(f"{path}: file not found")
+    try:
+        z = np.load(path, allow_pickle=False)
+    except Exception as e:  # zipfile.BadZipFile, ValueError, OSError
+        raise DataError(f"{path}: not a readable npz file: {e}") from e
+    try:
+        with z:
+            files = set(z.files)
+            fmt = str(z["format"]) if "format" in files else NPZ_FORMAT
+            if fmt != NPZ_FORMAT:
+                raise DataError(f"{path}: field 'format': expected {NPZ_FORMAT!r}, got {fmt!r}")
+            missing = [k for k in _NPZ_ARRAYS if k not in files]
+            if missing:
+                raise DataError(
+                    f"{path}: missing key {missing[0]!r} (poil npz keys: {', '.join(_NPZ_ARRAYS)})"
+                )
+            arrays = {k: z[k] for k in _NPZ_ARRAYS}
+            infos = {k[len("infos/") :]: z[k] for k in sorted(files) if k.startswith("infos/")}
+            stored = str(z["source"]) if "source" in files else ""
+            selection = str(z["selection"]) if "selection" in files else "all"
+    except ValueError as e:
+        if isinstance(e, DataError):
+            raise
+        # np.load refuses object arrays (pickles) with a ValueError.
+        msg = f"{path}: could not read arrays (object arrays are not allowed): {e}"
+        raise DataError(msg) from e
+    source = f"{path} (saved from {stored})" if stored and stored != str(path) else str(path)
+    return ExpertDataset(**arrays, source=source, infos=infos, selection=selection)

@@ -1,0 +1,381 @@
+"""Expert npz formats (tiny synthetic files in the documented layouts) and expert rollouts
+written as Minari datasets."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from poil.data import DataError, load_dataset, load_expert
+from poil.data.collect import collect
+from poil.tasks import get_task
+
+# ------------------------------------------------------------------ synthetic expert files
+
+
+def berkeley_arrays(obs_dim=11, act_dim=3, hidden=8, seed=0, scale=0.3, bound=1.0) -> dict:
+    """The Berkeley hw1 layout of shared/experts/mujoco/README.md: W (in, out), tanh, linear."""
+    rng = np.random.default_rng(seed)
+    sizes = [obs_dim, hidden, hidden, act_dim]
+    z = {"n_layers": np.array(3)}
+    for i in range(3):
+        z[f"W{i}"] = (rng.normal(size=(sizes[i], sizes[i + 1])) * scale).astype(np.float32)
+        z[f"b{i}"] = (rng.normal(size=sizes[i + 1]) * 0.1).astype(np.float32)
+    z.update(
+        obs_mean=rng.normal(size=obs_dim),
+        obs_std=rng.uniform(0.5, 2.0, size=obs_dim),
+        action_low=np.full(act_dim, -bound, np.float32),
+        action_high=np.full(act_dim, bound, np.float32),
+        hidden_activation=np.array("tanh"),
+        output_activation=np.array("identity"),
+        logstd_const=np.array([-1.0, -0.5, -2.0][:act_dim], np.float32),
+        forward_pass=np.array("x = (obs - obs_mean) / obs_std; ..."),
+        env=np.array("synthetic"),
+        source=np.array("test"),
+    )
+    return z
+
+
+def tqc_arrays(obs_dim=5, act_dim=2, hidden=6, seed=1) -> dict:
+    """The TQC layout: relu hidden layers, tanh output, a log-std head on the last hidden layer."""
+    z = berkeley_arrays(obs_dim, act_dim, hidden, seed)
+    del z["logstd_const"]
+    rng = np.random.default_rng(seed + 10)
+    z.update(
+        obs_mean=np.zeros(obs_dim),
+        obs_std=np.ones(obs_dim),
+        hidden_activation=np.array("relu"),
+        output_activation=np.array("tanh"),
+        W_logstd=(rng.normal(size=(hidden, act_dim)) * 0.1).astype(np.float32),
+        b_logstd=np.array([-1.5, 5.0][:act_dim], np.float32),  # 5.0 is clipped to 2
+    )
+    return z
+
+
+def dapg_arrays(obs_dim=6, act_dim=3, hidden=4, seed=2, log_std=-3.0) -> dict:
+    """The DAPG layout of shared/experts/adroit/README.md: W (out, in), in/out normalisation."""
+    rng = np.random.default_rng(seed)
+    sizes = [obs_dim, hidden, hidden, act_dim]
+    z = {"n_layers": np.array(3)}
+    for i in range(3):
+        z[f"W{i}"] = (rng.normal(size=(sizes[i + 1], sizes[i])) * 0.3).astype(np.float32)
+        z[f"b{i}"] = (rng.normal(size=sizes[i + 1]) * 0.1).astype(np.float32)
+    z.update(
+        in_shift=rng.normal(size=obs_dim).astype(np.float32),
+        in_scale=rng.uniform(0.5, 2.0, size=obs_dim).astype(np.float32),
+        out_shift=(rng.normal(size=act_dim) * 0.1).astype(np.float32),
+        out_scale=rng.uniform(0.2, 0.5, size=act_dim).astype(np.float32),
+        log_std=np.full(act_dim, log_std),
+        log_std_param=np.full(act_dim, log_std, np.float32),
+        forward_pass=np.array('{"format": "dapg-mlp-npz/1"}'),
+        meta_json=np.array("{}"),
+    )
+    return z
+
+
+def write(path: Path, arrays: dict) -> str:
+    np.savez(path, **arrays)
+    return str(path)
+
+
+def mlp_forward(z: dict, obs: np.ndarray) -> np.ndarray:
+    """shared/experts/mujoco/README.md 'Minimal use', verbatim in spirit."""
+    Ws = [z[f"W{i}"].astype(np.float64) for i in range(int(z["n_layers"]))]
+    bs = [z[f"b{i}"].astype(np.float64) for i in range(int(z["n_layers"]))]
+    act = {"relu": lambda v: np.maximum(v, 0), "tanh": np.tanh}[str(z["hidden_activation"])]
+    h = (obs - z["obs_mean"]) / z["obs_std"]
+    for W, b in zip(Ws[:-1], bs[:-1], strict=True):
+        h = act(h @ W + b)
+    y = h @ Ws[-1] + bs[-1]
+    if str(z["output_activation"]) == "tanh":
+        return np.tanh(y), h
+    return np.clip(y, z["action_low"], z["action_high"]), y
+
+
+def dapg_forward(z: dict, obs: np.ndarray) -> np.ndarray:
+    """shared/experts/adroit/README.md forward pass, one observation at a time."""
+    out = []
+    for x in obs:
+        h = (x - z["in_shift"]) / (z["in_scale"] + 1e-8)
+        h = np.tanh(z["W0"] @ h + z["b0"])
+        h = np.tanh(z["W1"] @ h + z["b1"])
+        out.append((z["W2"] @ h + z["b2"]) * z["out_scale"] + z["out_shift"])
+    return np.array(out)
+
+
+# ---------------------------------------------------------------------------- formats
+
+
+def test_berkeley_mean_action_matches_hand_forward(tmp_path):
+    z = berkeley_arrays(scale=1.5)  # large weights: raw outputs leave [-1, 1]
+    expert = load_expert(write(tmp_path / "b.npz", z))
+    assert (expert.kind, expert.variant, expert.obs_dim, expert.act_dim) == (
+        "mlp-npz",
+        "berkeley",
+        11,
+        3,
+    )
+    assert len(expert.sha256) == 64
+    obs = np.random.default_rng(3).normal(size=(50, 11)) * 3
+    want, raw = mlp_forward(z, obs)
+    assert np.abs(raw).max() > 1.0  # the clip is exercised
+    np.testing.assert_allclose(expert.mean_action(obs), want, atol=1e-12)
+    np.testing.assert_allclose(expert.mean_action(obs[0]), want[0], atol=1e-12)  # unbatched
+
+
+def test_berkeley_sample_statistics_and_clipping(tmp_path):
+    wide = load_expert(write(tmp_path / "wide.npz", berkeley_arrays(bound=100.0)))
+    obs = np.random.default_rng(4).normal(size=(1, 11))
+    batch = np.repeat(obs, 20000, axis=0)
+    a, mean, log_std = wide.sample_action(batch, np.random.default_rng(0))
+    std = np.exp([-1.0, -0.5, -2.0])
+    np.testing.assert_allclose(log_std, np.broadcast_to([-1.0, -0.5, -2.0], a.shape), atol=1e-7)
+    np.testing.assert_allclose(mean[0], wide.mean_action(obs)[0], atol=1e-12)
+    # 5 standard errors: a fixed seed, but a tolerance a correct sampler always meets
+    np.testing.assert_allclose(a.mean(0), mean[0], atol=5 * std.max() / np.sqrt(len(a)))
+    np.testing.assert_allclose(a.std(0), std, rtol=0.05)
+
+    tight = load_expert(write(tmp_path / "tight.npz", berkeley_arrays(scale=1.5)))
+    many = np.random.default_rng(5).normal(size=(2000, 11)) * 3
+    a, mean, _ = tight.sample_action(many, np.random.default_rng(1))
+    assert a.min() >= -1.0 and a.max() <= 1.0
+    assert np.abs(mean).max() > 1.0  # the returned mean is the Gaussian's, before clipping
+    # same rng seed, same draws
+    a2, _, _ = tight.sample_action(many, np.random.default_rng(1))
+    np.testing.assert_array_equal(a, a2)
+
+
+def test_tqc_mean_and_squashed_sample(tmp_path):
+    z = tqc_arrays()
+    expert = load_expert(write(tmp_path / "t.npz", z))
+    assert (expert.kind, expert.variant) == ("mlp-npz", "tqc")
+    obs = np.random.default_rng(6).normal(size=(20, 5))
+    want, h_last = mlp_forward(z, obs)
+    np.testing.assert_allclose(expert.mean_action(obs), want, atol=1e-12)
+
+    x = obs[:1]
+    _, h = mlp_forward(z, x)
+    pre = h @ z["W2"].astype(np.float64) + z["b2"]
+    want_ls = np.clip(h @ z["W_logstd"].astype(np.float64) + z["b_logstd"], -20, 2)
+    assert want_ls[0, 1] == 2.0  # the clip at LOG_STD_MAX is exercised
+    batch = np.repeat(x, 20000, axis=0)
+    a, mean, log_std = expert.sample_action(batch, np.random.default_rng(0))
+    np.testing.assert_allclose(log_std[0], want_ls[0], atol=1e-12)
+    np.testing.assert_allclose(mean[0], np.tanh(pre[0]), atol=1e-12)
+    assert np.abs(a).max() <= 1.0
+    u = np.arctanh(np.clip(a[:, 0], -1 + 1e-12, 1 - 1e-12))  # dim 0 rarely saturates
+    sd0 = np.exp(want_ls[0, 0])
+    assert abs(u.mean() - pre[0, 0]) < 5 * sd0 / np.sqrt(len(u))
+    assert abs(u.std() - sd0) < 0.05 * sd0
+
+
+def test_dapg_mean_and_sample(tmp_path):
+    z = dapg_arrays()
+    expert = load_expert(write(tmp_path / "d.npz", z))
+    assert (expert.kind, expert.obs_dim, expert.act_dim) == ("dapg", 6, 3)
+    obs = np.random.default_rng(7).normal(size=(30, 6))
+    want = dapg_forward(z, obs)
+    assert np.abs(want).max() < 1.0  # within bounds: the mean is not clipped here
+    # float32 weights, float64 maths: agrees with the float64 reference exactly
+    np.testing.assert_allclose(expert.mean_action(obs), want, atol=1e-9)
+
+    batch = np.repeat(obs[:1], 20000, axis=0)
+    a, mean, log_std = expert.sample_action(batch, np.random.default_rng(0))
+    np.testing.assert_allclose(mean[0], want[0], atol=1e-9)
+    np.testing.assert_allclose(log_std, -3.0)
+    sd = np.exp(-3.0)
+    np.testing.assert_allclose(a.mean(0), want[0], atol=5 * sd / np.sqrt(len(a)))
+    np.testing.assert_allclose(a.std(0), sd, rtol=0.05)
+
+    noisy = load_expert(write(tmp_path / "noisy.npz", dapg_arrays(log_std=1.0)))
+    a, mean, _ = noisy.sample_action(batch, np.random.default_rng(1))
+    assert a.min() == -1.0 and a.max() == 1.0  # clipped to the Adroit bounds, D4RL-style
+    np.testing.assert_allclose(mean[0], want[0], atol=1e-9)
+
+
+def test_expert_bad_inputs(tmp_path):
+    with pytest.raises(DataError, match="file not found"):
+        load_expert(tmp_path / "none.npz")
+
+    z = berkeley_arrays()
+    del z["b1"]
+    path = write(tmp_path / "missing.npz", z)
+    with pytest.raises(DataError) as err:
+        load_expert(path)
+    assert path in str(err.value) and "missing key 'b1'" in str(err.value)
+    assert "mlp-npz" in str(err.value)
+
+    z = dapg_arrays()
+    del z["out_scale"]
+    with pytest.raises(DataError, match="missing key 'out_scale' \\(dapg"):
+        load_expert(write(tmp_path / "dapg_missing.npz", z))
+
+    z = berkeley_arrays()
+    z["W1"] = np.zeros((7, 8), np.float32)  # layer 0 has 8 outputs
+    with pytest.raises(DataError, match="field 'W1': expected 8 inputs"):
+        load_expert(write(tmp_path / "chain.npz", z))
+
+    z = berkeley_arrays()
+    z["hidden_activation"] = np.array("gelu")
+    with pytest.raises(DataError, match="field 'hidden_activation'"):
+        load_expert(write(tmp_path / "act.npz", z))
+
+    with pytest.raises(DataError) as err:
+        load_expert(write(tmp_path / "unknown.npz", {"weights": np.zeros(3)}))
+    assert "unknown expert format" in str(err.value) and "'weights'" in str(err.value)
+
+    with pytest.raises(DataError, match="field 'format': .*got 'poil-actor/1'"):
+        load_expert(write(tmp_path / "actor.npz", {"format": np.array("poil-actor/1")}))
+
+    garbage = tmp_path / "garbage.npz"
+    garbage.write_bytes(b"garbage")
+    with pytest.raises(DataError, match="not a readable npz"):
+        load_expert(garbage)
+
+    z = berkeley_arrays()
+    z["obs_mean"] = np.array([None] * 11, dtype=object)
+    with pytest.raises(DataError, match="field 'obs_mean': expected a plain array"):
+        load_expert(write(tmp_path / "pickled.npz", z))
+
+    expert = load_expert(write(tmp_path / "ok.npz", berkeley_arrays()))
+    with pytest.raises(DataError, match=r"expected shape \(B, 11\)"):
+        expert.mean_action(np.zeros((2, 5)))
+
+
+# ---------------------------------------------------------------------------- collect
+
+
+@pytest.fixture(scope="module")
+def hopper_expert(tmp_path_factory) -> str:
+    # Small random weights: the hopper falls within some tens of steps, keeping rollouts short.
+    return write(tmp_path_factory.mktemp("expert") / "hopper_berkeley.npz", berkeley_arrays())
+
+
+@pytest.fixture(scope="module")
+def collected(tmp_path_factory, hopper_expert) -> Path:
+    """One root with the datasets the collect tests read: mean, sample, sample with 2 workers."""
+    root = tmp_path_factory.mktemp("minari")
+    kw = dict(seed=3, root=str(root), progress=False)
+    collect(hopper_expert, "hopper", episodes=2, actions="mean", dataset_id="test/mean-v0", **kw)
+    for workers in (1, 2):
+        collect(
+            hopper_expert,
+            "hopper",
+            episodes=3,
+            actions="sample",
+            dataset_id=f"test/sample-w{workers}-v0",
+            workers=workers,
+            **kw,
+        )
+    return root
+
+
+def test_collect_mean_round_trip(collected, hopper_expert, monkeypatch):
+    import minari
+
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(collected))
+    mds = minari.load_dataset("test/mean-v0")
+    meta = mds.storage.metadata
+    hopper = get_task("hopper")
+    assert mds.total_episodes == 2
+    assert (meta["ref_min_score"], meta["ref_max_score"]) == (hopper.ref_min, hopper.ref_max)
+    expert = load_expert(hopper_expert)
+    assert expert.sha256 in meta["description"] and "poil collect" in meta["description"]
+    assert meta["poil"]["expert_sha256"] == expert.sha256
+    assert meta["poil"]["versions"]["mujoco"] == meta["requirements"][-1].split("==")[1]
+    assert [m["seed"] for m in mds.storage.get_episode_metadata([0, 1])] == [3, 4]
+    episodes = list(mds.iterate_episodes())
+    for ep in episodes:
+        want = expert.mean_action(ep.observations[:-1]).astype(np.float32)
+        np.testing.assert_array_equal(ep.actions, want)
+        assert ep.terminations[-1] or ep.truncations[-1]
+
+    ds = load_dataset("test/mean-v0")  # by id, from $MINARI_DATASETS_PATH
+    obs = [e.observations.astype(np.float32) for e in episodes]
+    np.testing.assert_array_equal(ds.observations, np.concatenate([o[:-1] for o in obs]))
+    np.testing.assert_array_equal(ds.next_observations, np.concatenate([o[1:] for o in obs]))
+    np.testing.assert_array_equal(ds.actions, np.concatenate([e.actions for e in episodes]))
+    np.testing.assert_array_equal(ds.episode_lengths, [len(e.rewards) for e in episodes])
+    assert "action_mean" not in ds.infos
+    ds.validate_for(hopper)
+
+
+def test_collect_sample_infos(collected, hopper_expert):
+    ds = load_dataset("test/sample-w1-v0", root=str(collected))
+    expert = load_expert(hopper_expert)
+    assert {"action_mean", "action_log_std"} <= set(ds.infos)
+    # the info of transition t is the Gaussian the action was drawn from, at observation t
+    _, mean, log_std = expert.sample_action(ds.observations, np.random.default_rng(0))
+    np.testing.assert_allclose(ds.infos["action_mean"], mean, rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(ds.infos["action_log_std"], log_std, atol=1e-6)
+    assert np.abs(ds.actions).max() <= 1.0
+    assert not np.allclose(ds.actions, np.clip(mean, -1, 1))  # sampled, not the mean
+    ds.validate_for(get_task("hopper"))
+
+
+def test_collect_workers_do_not_change_the_data(collected):
+    import minari
+
+    one = minari.MinariDataset(collected / "test" / "sample-w1-v0" / "data")
+    two = minari.MinariDataset(collected / "test" / "sample-w2-v0" / "data")
+    assert one.total_episodes == two.total_episodes == 3
+    for a, b in zip(one.iterate_episodes(), two.iterate_episodes(), strict=True):
+        for name in ("observations", "actions", "rewards", "terminations", "truncations"):
+            np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+        assert a.infos.keys() == b.infos.keys()
+        for key in a.infos:
+            np.testing.assert_array_equal(a.infos[key], b.infos[key])
+    ids = range(3)
+    assert list(one.storage.get_episode_metadata(ids)) == list(
+        two.storage.get_episode_metadata(ids)
+    )
+    poil1, poil2 = one.storage.metadata["poil"], two.storage.metadata["poil"]
+    assert poil1.pop("command").replace("-w1-", "-w2-") == poil2.pop("command")  # ids differ
+    assert poil1 == poil2
+    assert not [p for p in collected.iterdir() if p.name.startswith(".")]  # parts cleaned up
+
+
+def test_collect_refuses_overwrite_and_bad_inputs(collected, hopper_expert, tmp_path):
+    kw = dict(episodes=1, actions="mean", seed=0, root=str(collected), progress=False)
+    with pytest.raises(DataError, match="already exists"):
+        collect(hopper_expert, "hopper", dataset_id="test/mean-v0", **kw)
+    before = load_dataset("test/mean-v0", root=str(collected)).num_episodes
+    out = collect(hopper_expert, "hopper", dataset_id="test/mean-v0", overwrite=True, **kw)
+    assert out == str(collected / "test" / "mean-v0")
+    assert (before, load_dataset(out).num_episodes) == (2, 1)
+
+    small = write(tmp_path / "small.npz", berkeley_arrays(obs_dim=5))
+    with pytest.raises(DataError) as err:
+        collect(small, "hopper", dataset_id="test/x-v0", **kw)
+    assert small in str(err.value) and "obs_dim 11" in str(err.value)
+    with pytest.raises(DataError, match="dataset id"):
+        collect(hopper_expert, "hopper", dataset_id="no-version", **kw)
+    assert not (collected / "test" / "x-v0").exists()
+
+
+def test_collect_pen_dapg(tmp_path):
+    """Adroit pen with a DAPG-format expert: 100-step episodes ending on a pen drop."""
+    path = write(tmp_path / "pen.npz", dapg_arrays(obs_dim=45, act_dim=24, log_std=-1.0))
+    root = tmp_path / "root"
+    out = collect(
+        path,
+        "pen",
+        episodes=1,
+        actions="sample",
+        seed=0,
+        dataset_id="test/pen-v0",
+        root=str(root),
+        progress=False,
+    )
+    ds = load_dataset(out)
+    pen = get_task("pen")
+    assert 1 <= ds.num_transitions <= pen.max_episode_steps
+    assert ds.terminations[-1] or (ds.truncations[-1] and ds.num_transitions == 100)
+    assert ds.infos["action_mean"].shape == (ds.num_transitions, 24)
+    ds.validate_for(pen)
+    import minari
+
+    meta = minari.MinariDataset(Path(out) / "data").storage.metadata
+    assert meta["ref_max_score"] == pen.ref_max and "pen drops" in meta["description"]

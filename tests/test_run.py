@@ -1,0 +1,118 @@
+"""Training runs end to end: resume equals uninterrupted, summaries, bad configs, learning."""
+
+import csv
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from poil.algos import UnknownAlgorithmError, get_algorithm
+from poil.data.loaders import save_npz
+from poil.demo import DEMO_TASK, controller_demonstrations
+from poil.tasks import UnknownTaskError
+from poil.train.run import RunExistsError, TrainConfig, expand_members, train
+
+
+@pytest.fixture(scope="module")
+def demo_path(tmp_path_factory):
+    path = tmp_path_factory.mktemp("data") / "pendulum.npz"
+    save_npz(controller_demonstrations(episodes=2), path)
+    return str(path)
+
+
+def tiny(demo_path, **kw) -> TrainConfig:
+    base = dict(
+        algo="poil",
+        task=DEMO_TASK,
+        dataset=demo_path,
+        traj=1,
+        steps=60,
+        seeds=2,
+        hidden=(16,),
+        batch_size=16,
+        chunk=20,
+        eval_every=20,
+        eval_dense_every=0,
+        eval_episodes=2,
+    )
+    return TrainConfig(**{**base, **kw})
+
+
+def test_interrupted_then_resumed_equals_uninterrupted(demo_path, tmp_path):
+    cfg = tiny(demo_path)
+    full = train(cfg, tmp_path / "full", progress=False)
+    assert train(cfg, tmp_path / "cut", progress=False, stop_after=20) is None
+    with pytest.raises(RunExistsError, match="--resume"):
+        train(cfg, tmp_path / "cut", progress=False)
+    resumed = train(cfg, tmp_path / "cut", progress=False, resume=True)
+    assert resumed == full
+    for name in ("eval.csv", "metrics.jsonl"):
+        assert (tmp_path / "full" / name).read_text() == (tmp_path / "cut" / name).read_text()
+    a = np.load(tmp_path / "full" / "checkpoint.npz")
+    b = np.load(tmp_path / "cut" / "checkpoint.npz")
+    assert a.files == b.files
+    for k in a.files:
+        np.testing.assert_array_equal(a[k], b[k])
+
+
+def test_run_directory_contents_and_summary(demo_path, tmp_path):
+    cfg = tiny(demo_path, beta=(0.2, 1.0))
+    summary = train(cfg, tmp_path / "run", progress=False)
+    record = json.loads((tmp_path / "run" / "config.json").read_text())
+    assert record["env_id"] == DEMO_TASK and record["versions"]["mujoco"]
+    assert len(summary["members"]) == 4 and len(summary["groups"]) == 2
+    rows = list(csv.DictReader((tmp_path / "run" / "eval.csv").open()))
+    assert {int(r["step"]) for r in rows} == {20, 40, 60}
+    assert len(rows) == 3 * 4 * 2
+    m = summary["members"][0]
+    returns = [float(r["return"]) for r in rows if r["member"] == "0"]
+    per_step = np.array(returns).reshape(3, 2).mean(1)
+    assert m["last10_return"] == pytest.approx(per_step.mean())
+    assert m["final_return"] == pytest.approx(per_step[-1])
+    assert m["best_return"] == pytest.approx(per_step.max())
+    g = summary["groups"][0]
+    values = [x["last10_return"] for x in summary["members"] if x["hparams"] == g["hparams"]]
+    assert g["last10_return"]["mean"] == pytest.approx(np.mean(values))
+    assert g["last10_return"]["std"] == pytest.approx(np.std(values))
+    # a finished run returns its summary; a different config in the same directory is refused
+    assert train(cfg, tmp_path / "run", progress=False) == summary
+    with pytest.raises(RunExistsError, match="different config"):
+        train(replace(cfg, steps=80), tmp_path / "run", progress=False)
+
+
+def test_members_grid_and_bad_names(demo_path):
+    poil = get_algorithm("poil")
+    members = expand_members(poil, tiny(demo_path, seeds=3, beta=(0.1, 0.2), lam=(0.0, 1.0)))
+    assert len(members) == 12
+    assert {(m.hparams["beta"], m.hparams["lam"]) for m in members} == {
+        (b, lam) for b in (0.1, 0.2) for lam in (0.0, 1.0)
+    }
+    with pytest.raises(ValueError, match="no hyper-parameter 'beta'"):
+        expand_members(get_algorithm("bc"), tiny(demo_path, algo="bc", beta=(0.2,)))
+    with pytest.raises(UnknownAlgorithmError, match="unknown algorithm 'nope'"):
+        train(tiny(demo_path, algo="nope"), progress=False)
+    with pytest.raises(UnknownTaskError, match="unknown task 'nope'"):
+        train(tiny(demo_path, task="nope"), progress=False)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("algo", ["poil", "bc"])
+def test_short_run_beats_random_policy(demo_path, tmp_path, algo):
+    """A random policy balances the pendulum for about 5 steps; imitation must do far better."""
+    kw = {"beta": (0.2,), "lam": (0.0,)} if algo == "poil" else {}
+    cfg = tiny(
+        demo_path,
+        algo=algo,
+        steps=1500,
+        hidden=(64, 64),
+        batch_size=128,
+        chunk=500,
+        eval_every=500,
+        eval_episodes=3,
+        seeds=2,
+        **kw,
+    )
+    summary = train(cfg, tmp_path / algo, progress=False)
+    finals = [m["final_return"] for m in summary["members"]]
+    assert min(finals) > 100, finals
