@@ -2,10 +2,10 @@
 
 A run directory holds ``config.json``, ``metrics.jsonl`` (chunk means per member),
 ``eval.csv`` (one row per step x member x episode), ``checkpoint.npz`` (the whole training state
-and every record so far, written atomically at each evaluation) and, when finished,
-``summary.json``. ``metrics.jsonl`` and ``eval.csv`` are rewritten from the checkpoint's records,
-so an interrupted run resumed with ``resume=True`` ends with the same files and numbers as an
-uninterrupted one.
+and every record so far, written atomically at each evaluation), ``timing.jsonl`` (wall time of
+each chunk and evaluation) and, when finished, ``summary.json``. ``metrics.jsonl`` and
+``eval.csv`` are rewritten from the checkpoint's records, so an interrupted run resumed with
+``resume=True`` ends with the same files and numbers as an uninterrupted one.
 """
 
 from __future__ import annotations
@@ -374,8 +374,11 @@ def train(
             bar.set_postfix_str(f"{(end - step) / dt:,.0f} steps/s/member", refresh=False)
             bar.update(end - step)
             step = end
+            timing = {"step": step, "train_s": round(dt, 4)}
             if step in evals:
+                t0 = time.perf_counter()
                 result = evaluator(trainer.policy_params(state))
+                timing["eval_s"] = round(time.perf_counter() - t0, 4)
                 eval_rows.extend(_eval_rows(task, members, step, result))
                 bar.set_description(f"return {result.returns.mean():.0f}")
                 save_checkpoint(
@@ -385,6 +388,9 @@ def train(
                     run_dir / "metrics.jsonl", "".join(json.dumps(r) + "\n" for r in metrics_rows)
                 )
                 atomic_write_text(run_dir / "eval.csv", _csv(eval_rows))
+            # Wall times vary between runs, so they live apart from the reproducible records.
+            with (run_dir / "timing.jsonl").open("a") as f:
+                f.write(json.dumps(timing) + "\n")
     finally:
         bar.close()
         evaluator.close()
