@@ -30,8 +30,8 @@ def measure(algo_name: str, obs: int, act: int, members: int, batch: int, steps:
     stats = DataStats(jnp.zeros(obs), jnp.ones(obs), -jnp.ones(act), jnp.ones(act))
     trainer = Trainer(
         algo,
-        algo.config_cls(policy=PolicySpec(obs, act)),
-        [algo.hparams_cls()] * members,
+        algo.make_config(PolicySpec(obs, act)),
+        [algo.default_hparams()] * members,
         list(range(members)),
         data,
         stats,

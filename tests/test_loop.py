@@ -23,8 +23,8 @@ def data():
 
 def make(data, algo="poil", hps=None, seeds=(0,)):
     a = get_algorithm(algo)
-    hps = hps or [a.hparams_cls()] * len(seeds)
-    return Trainer(a, a.config_cls(policy=SPEC), hps, list(seeds), data, STATS, batch_size=8)
+    hps = hps or [a.default_hparams()] * len(seeds)
+    return Trainer(a, a.make_config(SPEC), hps, list(seeds), data, STATS, batch_size=8)
 
 
 def leaves(tree):
@@ -36,7 +36,7 @@ def test_scan_equals_python_loop(data):
     state, _ = trainer.run(trainer.init(), 5)
 
     a = get_algorithm("poil")
-    cfg, hp = a.config_cls(policy=SPEC), a.hparams_cls()
+    cfg, hp = a.make_config(SPEC), a.default_hparams()
     k_algo, key = member_keys(0)
     s = a.init(k_algo, cfg, hp, STATS)
     update = jax.jit(lambda s, b: a.update(cfg, s, b, hp))

@@ -2,10 +2,23 @@
 
 from __future__ import annotations
 
-from poil.algos import bc, poil
+from poil.algos import bc, poil, preference
 from poil.algos.base import Algorithm
 
-REGISTRY: dict[str, Algorithm] = {a.name: a for a in (poil.ALGORITHM, bc.BC, bc.BC_MSE)}
+REGISTRY: dict[str, Algorithm] = {
+    a.name: a
+    for a in (
+        bc.BC,
+        bc.BC_MSE,
+        bc.BC_ENT,
+        poil.ALGORITHM,
+        preference.SIMPO,
+        preference.SLIC_HF,
+        preference.RRHF,
+        preference.ORPO,
+        preference.DPO,
+    )
+}
 
 
 class UnknownAlgorithmError(ValueError):

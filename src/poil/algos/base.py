@@ -82,6 +82,16 @@ class Algorithm:
     summary: str
     batch_fields: tuple[str, ...] = ("observations", "actions")
     presets: dict[str, dict[str, Any]] = field(default_factory=dict)
+    hparam_defaults: dict[str, float] = field(default_factory=dict)
+    """Overrides of ``hparams_cls``'s defaults (algorithms that share one Hparams class)."""
+    config_defaults: dict[str, Any] = field(default_factory=dict)
+    """Fixed ``config_cls`` fields of this entry (e.g. which loss of a family)."""
+
+    def default_hparams(self) -> Any:
+        return self.hparams_cls(**self.hparam_defaults)
+
+    def make_config(self, policy: PolicySpec, **options: Any) -> Any:
+        return self.config_cls(policy=policy, **{**self.config_defaults, **options})
 
     @property
     def hparam_names(self) -> tuple[str, ...]:
@@ -89,4 +99,5 @@ class Algorithm:
 
     @property
     def option_names(self) -> tuple[str, ...]:
-        return tuple(f.name for f in fields(self.config_cls) if f.name != "policy")
+        fixed = {"policy", *self.config_defaults}
+        return tuple(f.name for f in fields(self.config_cls) if f.name not in fixed)

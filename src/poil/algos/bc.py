@@ -4,6 +4,11 @@
 * ``bc_mse``: mean squared error between the deterministic action and a_E. For the tanh head the
   deterministic action is tanh(mu(s)); for the gauss head it is mu(s) itself (the environment
   clips), so that the gradient does not vanish where the expert sits at a bound.
+* ``bc_ent``: -log pi(a_E|s) - alpha * H(pi(.|s)), with the entropy estimated by -log pi(a|s) of
+  one reparameterised sample (exact in expectation for both heads). A reviewer argued that POIL
+  amounts to BC plus entropy regularisation: with a reparameterised negative, POIL's gradient
+  through log pi(a|s) is an entropy gradient scaled by the sigmoid weight
+  (``../shared/notes/baselines.md`` section 0), so this is the baseline that tests it.
 """
 
 from __future__ import annotations
@@ -24,7 +29,14 @@ from poil.algos.base import (
     policy_gradient_step,
 )
 from poil.losses import nll_loss
-from poil.nets.policy import PolicySpec, distribution, log_prob, normalize_action
+from poil.nets.policy import (
+    PolicySpec,
+    distribution,
+    latent_log_prob,
+    log_prob,
+    normalize_action,
+    sample_latent,
+)
 
 
 @dataclass(frozen=True)
@@ -34,6 +46,12 @@ class Config:
 
 @struct.dataclass
 class Hparams:
+    lr: float = 3e-4
+
+
+@struct.dataclass
+class EntropyHparams:
+    alpha: float = 0.1
     lr: float = 3e-4
 
 
@@ -64,6 +82,25 @@ def update_mse(
     return policy_gradient_step(state, loss_fn, hp.lr)
 
 
+def update_entropy(
+    cfg: Config, state: PolicyState, batch: Batch, hp: EntropyHparams
+) -> tuple[PolicyState, Metrics]:
+    def loss_fn(params, key):
+        mean, log_std = distribution(cfg.policy, params, batch["observations"])
+        logp = log_prob(cfg.policy, mean, log_std, normalize_action(params, batch["actions"]))
+        entropy = -jnp.mean(
+            latent_log_prob(cfg.policy, mean, log_std, sample_latent(mean, log_std, key))
+        )
+        loss = nll_loss(logp) - hp.alpha * entropy
+        return loss, {
+            "logp_expert": jnp.mean(logp),
+            "entropy": entropy,
+            "log_std": jnp.mean(log_std),
+        }
+
+    return policy_gradient_step(state, loss_fn, hp.lr)
+
+
 BC = Algorithm(
     name="bc",
     config_cls=Config,
@@ -81,4 +118,13 @@ BC_MSE = Algorithm(
     update=update_mse,
     policy_params=lambda state: state.params,
     summary="behaviour cloning, mean squared error of the deterministic action",
+)
+BC_ENT = Algorithm(
+    name="bc_ent",
+    config_cls=Config,
+    hparams_cls=EntropyHparams,
+    init=init,
+    update=update_entropy,
+    policy_params=lambda state: state.params,
+    summary="behaviour cloning with an entropy bonus (tests 'POIL = BC + entropy')",
 )

@@ -63,12 +63,20 @@ class TrainConfig:
     """POIL's lambda, the BC weight; None: the algorithm's default."""
     lr: tuple[float, ...] | None = None
     """Adam learning rate(s); None: the algorithm's default (3e-4)."""
+    margin: tuple[float, ...] | None = None
+    """Preference family (simpo, slic_hf): the target margin; None: the algorithm's default."""
+    alpha: tuple[float, ...] | None = None
+    """bc_ent: weight of the entropy bonus; None: the algorithm's default."""
     sigmoid: bool | None = None
     """POIL: log-sigmoid preference loss (True) or the linear loss of Eq. 6 (False)."""
     negative: Literal["sample", "mean"] | None = None
     """POIL: negative action drawn from the policy ('sample') or its mean ('mean')."""
     negative_grad: Literal["reparam", "detach"] | None = None
     """POIL: let gradients flow through the sampled negative ('reparam') or not ('detach')."""
+    ref_steps: int | None = None
+    """dpo: BC updates before the policy is frozen as the reference."""
+    box_halfwidth: float | None = None
+    """orpo: half-width of the action box whose probability defines the odds."""
     head: Literal["gauss", "tanh"] = "gauss"
     """Policy head: plain Gaussian clipped at the environment, or tanh-squashed Gaussian."""
     hidden: tuple[int, ...] = (256, 256)
@@ -107,6 +115,10 @@ class TrainConfig:
         return Path(root) / f"{self.algo}_{self.task}_{sel}_{self.digest()}"
 
 
+HPARAM_FIELDS = ("beta", "lam", "lr", "margin", "alpha")
+OPTION_FIELDS = ("sigmoid", "negative", "negative_grad", "ref_steps", "box_halfwidth")
+
+
 class RunExistsError(RuntimeError):
     """The run directory already holds a run with a different config, or needs --resume."""
 
@@ -119,8 +131,8 @@ class Member:
 
 def expand_members(algo: Algorithm, cfg: TrainConfig) -> list[Member]:
     """Seeds x the grid of the algorithm's traced hyper-parameters, as a list of members."""
-    given = {"beta": cfg.beta, "lam": cfg.lam, "lr": cfg.lr}
-    defaults = algo.hparams_cls()
+    given = {name: getattr(cfg, name) for name in HPARAM_FIELDS}
+    defaults = algo.default_hparams()
     grid: dict[str, tuple[float, ...]] = {}
     for name, values in given.items():
         if values is not None and name not in algo.hparam_names:
@@ -129,6 +141,8 @@ def expand_members(algo: Algorithm, cfg: TrainConfig) -> list[Member]:
                 f"(it has {', '.join(algo.hparam_names)})"
             )
     for name in algo.hparam_names:
+        if name not in given:
+            raise ValueError(f"algorithm {algo.name!r}: hyper-parameter {name!r} has no CLI field")
         values = given.get(name)
         grid[name] = tuple(values) if values else (float(getattr(defaults, name)),)
     seeds = range(cfg.seed_offset, cfg.seed_offset + cfg.seeds)
@@ -141,12 +155,14 @@ def expand_members(algo: Algorithm, cfg: TrainConfig) -> list[Member]:
 
 
 def make_algo_config(algo: Algorithm, cfg: TrainConfig, spec: PolicySpec) -> Any:
-    options = {"sigmoid": cfg.sigmoid, "negative": cfg.negative, "negative_grad": cfg.negative_grad}
-    chosen = {k: v for k, v in options.items() if v is not None}
+    chosen = {k: getattr(cfg, k) for k in OPTION_FIELDS if getattr(cfg, k) is not None}
     unknown = set(chosen) - set(algo.option_names)
     if unknown:
-        raise ValueError(f"algorithm {algo.name!r} has no option(s) {sorted(unknown)}")
-    return algo.config_cls(policy=spec, **chosen)
+        raise ValueError(
+            f"algorithm {algo.name!r} has no option(s) {sorted(unknown)} "
+            f"(it has {', '.join(algo.option_names) or 'none'})"
+        )
+    return algo.make_config(spec, **chosen)
 
 
 def prepare_data(cfg: TrainConfig, task: Task) -> ExpertDataset:

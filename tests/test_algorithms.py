@@ -1,0 +1,145 @@
+"""One contract over every registered algorithm, and each loss against hand-computed numbers."""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy.stats import norm
+
+from poil import losses
+from poil.algos import REGISTRY
+from poil.algos.base import DataStats
+from poil.algos.preference import _log_box_prob, log_odds
+from poil.nets.policy import PolicySpec, act
+from poil.train.checkpoint import load_checkpoint, save_checkpoint
+from poil.train.loop import Trainer
+
+SPEC = PolicySpec(5, 3, hidden=(16, 16))
+STATS = DataStats(jnp.zeros(5), jnp.ones(5), -jnp.ones(3), jnp.ones(3))
+OPTIONS = {"dpo": {"ref_steps": 2}}  # so that the contract exercises the DPO phase too
+
+
+@pytest.fixture(scope="module")
+def data():
+    rng = np.random.default_rng(0)
+    obs = rng.normal(size=(50, 5)).astype(np.float32)
+    return {"observations": obs, "actions": np.clip(obs[:, :3], -1, 1).astype(np.float32)}
+
+
+def trainer(name, data):
+    algo = REGISTRY[name]
+    cfg = algo.make_config(SPEC, **OPTIONS.get(name, {}))
+    return Trainer(algo, cfg, [algo.default_hparams()] * 2, [0, 1], data, STATS, batch_size=8)
+
+
+def host(tree):
+    return [np.asarray(x) for x in jax.tree.leaves(tree)]
+
+
+@pytest.mark.parametrize("name", sorted(REGISTRY))
+def test_algorithm_contract(name, data, tmp_path):
+    t = trainer(name, data)
+    init = t.init()
+    before = host(t.policy_params(init)["net"])
+    state, metrics = t.run(init, 4)
+    # finite metrics, one per member; parameters moved
+    assert metrics and all(v.shape == (2,) and np.isfinite(v).all() for v in metrics.values())
+    after = host(t.policy_params(state)["net"])
+    assert any(not np.allclose(b, a) for b, a in zip(before, after, strict=True))
+    # act: shapes and bounds, per member
+    params = t.policy_params(state)
+    obs = jnp.asarray(data["observations"][:7])
+    actions = jax.vmap(lambda p: act(SPEC, p, obs))(params)
+    assert actions.shape == (2, 7, 3) and bool(jnp.all(jnp.abs(actions) <= 1.0))
+    # save -> load -> identical actions
+    save_checkpoint(tmp_path / "c.npz", state, {"step": 4})
+    loaded, meta = load_checkpoint(tmp_path / "c.npz", t.init())
+    assert meta == {"step": 4}
+    again = jax.vmap(lambda p: act(SPEC, p, obs))(t.policy_params(loaded))
+    np.testing.assert_array_equal(np.asarray(actions), np.asarray(again))
+    # determinism: a fresh trainer with the same seeds gives the same numbers
+    t2 = trainer(name, data)
+    state2, metrics2 = t2.run(t2.init(), 4)
+    for a, b in zip(host(state), host(state2), strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_dpo_freezes_reference_after_pretraining(data):
+    t = trainer("dpo", data)
+    state, _ = t.run(t.init(), 2)
+    frozen = host(state.algo_state.ref_params["net"])
+    for a, b in zip(frozen, host(state.algo_state.policy.params["net"]), strict=True):
+        np.testing.assert_array_equal(a, b)
+    state, _ = t.run(state, 3)
+    for a, b in zip(frozen, host(state.algo_state.ref_params["net"]), strict=True):
+        np.testing.assert_array_equal(a, b)
+    moved = host(state.algo_state.policy.params["net"])
+    assert any(not np.allclose(a, b) for a, b in zip(frozen, moved, strict=True))
+
+
+def ls(x):
+    return -math.log1p(math.exp(-x))
+
+
+LE, LA = jnp.array([2.0, -1.0]), jnp.array([1.0, 0.5])
+
+
+def test_simpo_loss():
+    got = losses.simpo_loss(LE, LA, beta=2.0, margin=0.5, dims=4)
+    want = -(ls(2.0 * 1.0 / 4 - 0.5) + ls(2.0 * -1.5 / 4 - 0.5)) / 2
+    assert float(got) == pytest.approx(want, rel=1e-6)
+
+
+def test_slic_hf_loss():
+    got = losses.slic_hf_loss(LE, LA, margin=1.0, lam=0.5)
+    want = (max(0, 1 - 2 + 1) + max(0, 1 + 1 + 0.5)) / 2 + 0.5 * -(2.0 - 1.0) / 2
+    assert float(got) == pytest.approx(want, rel=1e-6)
+
+
+def test_rrhf_loss():
+    got = losses.rrhf_loss(LE, LA, lam=1.0, dims=2)
+    want = (0 + (0.5 + 1.0) / 2) / 2 + -(2.0 - 1.0) / 2
+    assert float(got) == pytest.approx(want, rel=1e-6)
+
+
+def test_orpo_loss():
+    got = losses.orpo_loss(LE, jnp.array([0.3, -0.2]), jnp.array([-0.1, 0.4]), lam=0.1)
+    want = -(2.0 - 1.0) / 2 - 0.1 * (ls(0.4) + ls(-0.6)) / 2
+    assert float(got) == pytest.approx(want, rel=1e-6)
+
+
+def test_dpo_loss():
+    got = losses.dpo_loss(LE, LA, jnp.array([1.0, 0.0]), jnp.array([0.0, 0.0]), beta=0.5, lam=0.0)
+    want = -(ls(0.5 * ((2 - 1) - (1 - 0))) + ls(0.5 * ((-1 - 0) - (0.5 - 0)))) / 2
+    assert float(got) == pytest.approx(want, rel=1e-6)
+
+
+def test_bc_ent_is_bc_minus_entropy_for_gauss():
+    """With the gauss head the sample-based entropy averages to the closed form."""
+    from poil.nets.policy import latent_log_prob, sample_latent
+
+    mean, log_std = jnp.zeros((20000, 2)), jnp.log(jnp.array([[0.5, 2.0]])) * jnp.ones((20000, 2))
+    u = sample_latent(mean, log_std, jax.random.PRNGKey(0))
+    estimate = -float(jnp.mean(latent_log_prob(SPEC, mean, log_std, u)))
+    exact = sum(0.5 * math.log(2 * math.pi * math.e * s**2) for s in (0.5, 2.0))
+    assert estimate == pytest.approx(exact, abs=0.03)
+
+
+def test_box_probability_and_odds():
+    mean, log_std = jnp.array([0.0, 3.0, -3.0]), jnp.log(jnp.array([1.0, 0.1, 0.1]))
+    lo, hi = jnp.array([-0.5, 0.9, -0.2]), jnp.array([0.5, 1.0, 0.2])
+
+    def log_diff(hi_z, lo_z):  # log(Phi(hi_z) - Phi(lo_z)) in float64, valid in the far tails
+        return norm.logcdf(hi_z) + np.log1p(-np.exp(norm.logcdf(lo_z) - norm.logcdf(hi_z)))
+
+    want = np.array([log_diff(0.5, -0.5), log_diff(-20, -21), log_diff(-28, -32)])
+    got = np.asarray(_log_box_prob(mean, log_std, lo, hi))
+    np.testing.assert_allclose(got[:1], want[:1], rtol=1e-5)
+    assert np.isfinite(got).all() and (got < 0).all()
+    np.testing.assert_allclose(got[1:], want[1:], rtol=1e-3)
+    spec = PolicySpec(1, 1, head="gauss")
+    odds = log_odds(spec, jnp.zeros((1, 1)), jnp.zeros((1, 1)), jnp.zeros((1, 1)), 0.5)
+    p = norm.cdf(0.5) - norm.cdf(-0.5)
+    assert float(odds[0]) == pytest.approx(math.log(p / (1 - p)), rel=1e-5)
