@@ -47,28 +47,37 @@ def matmul_gflops(n: int = 2048, seconds: float = 2.0) -> float:
     return 2 * n**3 * reps / (time.perf_counter() - t0) / 1e9
 
 
-def _trainer(members: int, steps_data: int = 1000) -> Trainer:
-    algo = get_algorithm("poil")
+def synthetic_trainer(
+    members: int,
+    *,
+    algo: str = "poil",
+    obs: int = OBS,
+    act: int = ACT,
+    batch: int = BATCH,
+    rows: int = 1000,
+) -> Trainer:
+    """A trainer of ``members`` default-hyper-parameter members on random expert data."""
+    entry = get_algorithm(algo)
     rng = np.random.default_rng(0)
     data = {
-        "observations": rng.normal(size=(steps_data, OBS)).astype(np.float32),
-        "actions": rng.uniform(-1, 1, (steps_data, ACT)).astype(np.float32),
+        "observations": rng.normal(size=(rows, obs)).astype(np.float32),
+        "actions": rng.uniform(-1, 1, (rows, act)).astype(np.float32),
     }
-    stats = DataStats(jnp.zeros(OBS), jnp.ones(OBS), -jnp.ones(ACT), jnp.ones(ACT))
+    stats = DataStats(jnp.zeros(obs), jnp.ones(obs), -jnp.ones(act), jnp.ones(act))
     return Trainer(
-        algo,
-        algo.make_config(PolicySpec(OBS, ACT)),
-        [algo.default_hparams()] * members,
+        entry,
+        entry.make_config(PolicySpec(obs, act)),
+        [entry.default_hparams()] * members,
         list(range(members)),
         data,
         stats,
-        BATCH,
+        batch,
     )
 
 
 def step_flops() -> float:
     """FLOPs of one POIL update of one member, from XLA's cost analysis of a 1-step chunk."""
-    trainer = _trainer(1)
+    trainer = synthetic_trainer(1)
     state = trainer.init()
     fn = trainer._chunk_fn(1)
     compiled = fn.lower(state.algo_state, state.data_key, trainer.hp, trainer.device_data).compile()
@@ -77,8 +86,11 @@ def step_flops() -> float:
     return float(cost["flops"])
 
 
-def train_throughput(members: int, chunk: int = 1000, repeats: int = 2) -> dict[str, float]:
-    trainer = _trainer(members)
+def train_throughput(
+    members: int, chunk: int = 1000, repeats: int = 2, **shape: Any
+) -> dict[str, float]:
+    """Steps/s after compilation (mean of ``repeats`` chunks), and the compile time apart."""
+    trainer = synthetic_trainer(members, **shape)
     state = trainer.init()
     t0 = time.perf_counter()
     state, _ = trainer.run(state, chunk)

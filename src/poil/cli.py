@@ -1,4 +1,4 @@
-"""The ``poil`` command: train, eval, collect."""
+"""The ``poil`` command: train, eval, collect, bench."""
 
 from __future__ import annotations
 
@@ -64,6 +64,16 @@ class CollectArgs:
     overwrite: bool = False
 
 
+@dataclass(frozen=True)
+class BenchArgs:
+    """Measure training and evaluation throughput on this machine (see poil.bench)."""
+
+    json: bool = False
+    """Print one JSON object instead of one line per figure."""
+    peer: str | None = None
+    """Path of the eager-PyTorch peer script (default: ../shared/bench/peer_torch_poil.py)."""
+
+
 def format_summary(summary: dict) -> str:
     """A small markdown table: one row per hyper-parameter setting."""
     source = summary["reference_scores"]["source"]
@@ -118,10 +128,17 @@ def run_collect(args: CollectArgs) -> None:
     print(path)
 
 
+def run_bench(args: BenchArgs) -> None:
+    from poil.bench import main as bench_main
+
+    bench_main(as_json=args.json, peer=args.peer)
+
+
 Commands = (
     Annotated[TrainArgs, tyro.conf.subcommand("train")]
     | Annotated[EvalArgs, tyro.conf.subcommand("eval")]
     | Annotated[CollectArgs, tyro.conf.subcommand("collect")]
+    | Annotated[BenchArgs, tyro.conf.subcommand("bench")]
 )
 
 
@@ -133,7 +150,12 @@ def main(argv: list[str] | None = None) -> None:
     from poil.train.run import RunExistsError
 
     args = tyro.cli(Commands, args=argv, description=__doc__)
-    handlers = {TrainArgs: run_train, EvalArgs: run_eval, CollectArgs: run_collect}
+    handlers = {
+        TrainArgs: run_train,
+        EvalArgs: run_eval,
+        CollectArgs: run_collect,
+        BenchArgs: run_bench,
+    }
     try:
         handlers[type(args)](args)
     except (DataError, UnknownTaskError, UnknownAlgorithmError, RunExistsError, ValueError) as e:

@@ -1,0 +1,17 @@
+"""The benchmark's measurements are sane (no timing targets here: those live in `poil bench`)."""
+
+from poil.bench import BATCH, OBS, step_flops, train_throughput
+
+
+def test_step_flops_covers_forward_and_backward_matmuls():
+    forward = 2 * BATCH * (OBS * 256 + 256 * 256 + 256 * 12)
+    flops = step_flops()
+    # backward costs at least as much as forward again; elementwise work adds a little more
+    assert 2 * forward <= flops <= 6 * forward
+
+
+def test_train_throughput_reports_positive_rates():
+    out = train_throughput(2, chunk=5, repeats=1, obs=3, act=2, batch=8)
+    assert out["members"] == 2
+    assert out["member_steps_per_s"] > 0 and out["compile_s"] >= 0
+    assert out["member_steps_per_s"] == out["steps_per_s_per_member"] * 2
