@@ -74,6 +74,29 @@ class BenchArgs:
     """Path of the eager-PyTorch peer script (default: ../shared/bench/peer_torch_poil.py)."""
 
 
+@dataclass(frozen=True)
+class ExpertTrainArgs:
+    """Train an expert with SAC (poil.expert.sac) for any task; resumable."""
+
+    out: str
+    """Run directory (config.json, eval.csv, curve.png, checkpoint.npz)."""
+    task: str = "hopper"
+    steps: int = 1_000_000
+    seed: int = 0
+    resume: bool = False
+    progress: bool = True
+
+
+@dataclass(frozen=True)
+class ExpertExportArgs:
+    """Export an expert run's actor as a poil-actor/1 npz that `poil collect` reads."""
+
+    run: Annotated[str, tyro.conf.Positional]
+    """Expert run directory."""
+    out: str
+    """Output .npz path."""
+
+
 def format_summary(summary: dict) -> str:
     """A small markdown table: one row per hyper-parameter setting."""
     source = summary["reference_scores"]["source"]
@@ -134,6 +157,25 @@ def run_bench(args: BenchArgs) -> None:
     bench_main(as_json=args.json, peer=args.peer)
 
 
+def run_expert_train(args: ExpertTrainArgs) -> None:
+    from poil.expert.train import ExpertConfig, train_expert
+
+    cfg = ExpertConfig(task=args.task, steps=args.steps, seed=args.seed)
+    rows = train_expert(cfg, args.out, resume=args.resume, progress=args.progress)
+    print(json.dumps(rows[-1] if rows else {}))
+
+
+def run_expert_export(args: ExpertExportArgs) -> None:
+    from poil.expert.train import export_run
+
+    print(export_run(args.run, args.out))
+
+
+ExpertCommands = (
+    Annotated[ExpertTrainArgs, tyro.conf.subcommand("train")]
+    | Annotated[ExpertExportArgs, tyro.conf.subcommand("export")]
+)
+
 Commands = (
     Annotated[TrainArgs, tyro.conf.subcommand("train")]
     | Annotated[EvalArgs, tyro.conf.subcommand("eval")]
@@ -149,8 +191,14 @@ def main(argv: list[str] | None = None) -> None:
     from poil.tasks import UnknownTaskError
     from poil.train.run import RunExistsError
 
-    args = tyro.cli(Commands, args=argv, description=__doc__)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["expert"]:
+        args = tyro.cli(ExpertCommands, args=argv[1:], prog="poil expert")
+    else:
+        args = tyro.cli(Commands, args=argv, description=__doc__)
     handlers = {
+        ExpertTrainArgs: run_expert_train,
+        ExpertExportArgs: run_expert_export,
         TrainArgs: run_train,
         EvalArgs: run_eval,
         CollectArgs: run_collect,

@@ -284,6 +284,8 @@ def load_expert(path: str | os.PathLike) -> ExpertPolicy:
         keys = set(z.files)
         if "format" in keys:
             fmt = str(_Reader(path, z, "?").raw("format"))
+            import poil.expert.export  # noqa: F401  (registers poil's own "poil-actor/1")
+
             loader = EXPERT_FORMATS.get(fmt)
             if loader is None:
                 raise DataError(

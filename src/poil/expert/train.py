@@ -1,0 +1,270 @@
+"""``poil expert train``: an online SAC expert for any task, resumable, with an evaluation curve.
+
+The host steps one environment; transitions are staged and, every ``update_every`` steps, one
+jitted call inserts them into the on-device replay buffer and runs ``update_every`` SAC updates
+in a ``lax.scan`` (SpinningUp's schedule: the actor acting in the environment lags by at most
+that many updates). Randomness: warm-up actions step t come from ``default_rng([seed, t])``,
+policy noise from ``fold_in(key, t)``, batches from the state's key; episode k resets with
+``seed * 1_000_003 + k``. A resumed run restarts its current episode (the simulator state is not
+checkpointed); everything else continues exactly.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+
+from poil.algos.base import DataStats
+from poil.evaluate.rollout import Evaluator
+from poil.expert import sac
+from poil.nets.policy import PolicySpec, act
+from poil.provenance import provenance
+from poil.tasks import env_spaces, get_task
+from poil.train.checkpoint import atomic_write_text, load_checkpoint, save_checkpoint
+from poil.train.loop import stack
+from poil.train.run import _csv
+
+
+@dataclass(frozen=True)
+class ExpertConfig:
+    """An online SAC run."""
+
+    task: str = "hopper"
+    """Task name or gymnasium id."""
+    steps: int = 1_000_000
+    """Environment steps (one SAC update per step after warm-up)."""
+    seed: int = 0
+    hidden: tuple[int, ...] = (256, 256)
+    """Actor and critic hidden widths."""
+    batch_size: int = 256
+    buffer_size: int = 1_000_000
+    start_steps: int = 5_000
+    """Uniform random actions before this step."""
+    update_every: int = 50
+    gamma: float = 0.99
+    tau: float = 0.005
+    lr: float = 3e-4
+    eval_every: int = 10_000
+    eval_episodes: int = 10
+    eval_seed: int = 10_000
+    checkpoint_every: int = 50_000
+
+
+@struct.dataclass
+class Buffer:
+    observations: jnp.ndarray
+    actions: jnp.ndarray
+    rewards: jnp.ndarray
+    next_observations: jnp.ndarray
+    terminations: jnp.ndarray
+    size: jnp.ndarray
+
+
+def _empty_buffer(capacity: int, obs_dim: int, act_dim: int) -> Buffer:
+    z = jnp.zeros
+    return Buffer(
+        z((capacity, obs_dim)),
+        z((capacity, act_dim)),
+        z((capacity,)),
+        z((capacity, obs_dim)),
+        z((capacity,)),
+        jnp.zeros((), jnp.int32),
+    )
+
+
+def _make_block(cfg: sac.Config, hp: sac.Hparams, batch_size: int, updates: int):
+    """Insert a block of transitions at the buffer's end, then run ``updates`` SAC updates."""
+
+    def block(state: sac.State, buf: Buffer, staged: dict[str, jnp.ndarray]):
+        k = staged["rewards"].shape[0]
+        start = buf.size % buf.rewards.shape[0]
+        fields = {}
+        for name in ("observations", "actions", "rewards", "next_observations", "terminations"):
+            fields[name] = jax.lax.dynamic_update_slice_in_dim(
+                getattr(buf, name), staged[name], start, axis=0
+            )
+        buf = Buffer(**fields, size=buf.size + k)  # total inserted; the ring wraps by modulo
+        filled = jnp.minimum(buf.size, buf.rewards.shape[0])
+
+        def step(state, _):
+            key, sub = jax.random.split(state.key)
+            idx = jax.random.randint(sub, (batch_size,), 0, filled)
+            batch = {n: getattr(buf, n)[idx] for n in fields}
+            state, metrics = sac.update(cfg, state.replace(key=key), batch, hp)
+            return state, metrics
+
+        if updates == 0:
+            return state, buf, {}
+        state, metrics = jax.lax.scan(step, state, None, length=updates)
+        return state, buf, jax.tree.map(jnp.mean, metrics)
+
+    return jax.jit(block, donate_argnums=(0, 1))
+
+
+def _curve_png(path: Path, rows: list[dict[str, Any]], title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    steps = [r["step"] for r in rows]
+    mean = np.array([r["return_mean"] for r in rows])
+    std = np.array([r["return_std"] for r in rows])
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    ax.plot(steps, mean, marker="o", ms=3)
+    ax.fill_between(steps, mean - std, mean + std, alpha=0.25)
+    ax.set(xlabel="environment steps", ylabel="deterministic return", title=title)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path.with_suffix(".tmp.png"), dpi=110)
+    plt.close(fig)
+    path.with_suffix(".tmp.png").replace(path)
+
+
+def train_expert(
+    cfg: ExpertConfig, out: str | Path, *, resume: bool = False, progress: bool = True
+):
+    """Run SAC; returns the evaluation rows. Writes config.json, eval.csv, metrics.jsonl,
+    curve.png and checkpoint.npz into ``out``."""
+    from tqdm.auto import tqdm
+
+    from poil.train.run import RunExistsError
+
+    if cfg.buffer_size % cfg.update_every:
+        raise ValueError("buffer_size must be a multiple of update_every")
+    out = Path(out)
+    task = get_task(cfg.task)
+    obs_dim, act_dim, low, high = env_spaces(task)
+    spec = PolicySpec(obs_dim, act_dim, tuple(cfg.hidden), head="tanh")
+    scfg = sac.Config(spec, tuple(cfg.hidden), cfg.gamma, cfg.tau)
+    hp = sac.Hparams(cfg.lr, cfg.lr, cfg.lr)
+    stats = DataStats(jnp.zeros(obs_dim), jnp.ones(obs_dim), jnp.asarray(low), jnp.asarray(high))
+    config_path, ckpt_path = out / "config.json", out / "checkpoint.npz"
+    if config_path.exists():
+        saved = json.loads(config_path.read_text())["config"]
+        if saved != json.loads(json.dumps(dataclasses.asdict(cfg))):
+            raise RunExistsError(f"{out} holds an expert run with a different config")
+        if ckpt_path.exists() and not resume:
+            raise RunExistsError(f"{out} holds an unfinished run: pass --resume to continue it")
+    out.mkdir(parents=True, exist_ok=True)
+    if not config_path.exists():
+        record = {"config": dataclasses.asdict(cfg), "env_id": task.env_id, **provenance()}
+        atomic_write_text(config_path, json.dumps(record, indent=2))
+
+    root = jax.random.PRNGKey(cfg.seed)
+    state = sac.init(jax.random.fold_in(root, 0), scfg, hp, stats)
+    buf = _empty_buffer(cfg.buffer_size, obs_dim, act_dim)
+    step, episode, eval_rows, metric_rows = 0, 0, [], []
+    if ckpt_path.exists():
+        (state, buf), meta = load_checkpoint(ckpt_path, (state, buf))
+        state, buf = jax.tree.map(jnp.asarray, (state, buf))
+        step, episode = meta["step"], meta["episode"]
+        eval_rows, metric_rows = meta["eval"], meta["metrics"]
+
+    act_key = jax.random.fold_in(root, 1)
+    explore = jax.jit(lambda p, o, k: act(spec, p, o, k, deterministic=False))
+    insert_only = _make_block(scfg, hp, cfg.batch_size, 0)
+    train_block = _make_block(scfg, hp, cfg.batch_size, cfg.update_every)
+    evaluator = Evaluator(task, spec, 1, cfg.eval_episodes, cfg.eval_seed)
+    env = task.make_env()
+    obs, _ = env.reset(seed=cfg.seed * 1_000_003 + episode)
+    staged: dict[str, list] = {
+        k: [] for k in ("observations", "actions", "rewards", "next_observations", "terminations")
+    }
+    episode_return, recent = 0.0, []
+    bar = tqdm(total=cfg.steps, initial=step, disable=not progress, unit="step", dynamic_ncols=True)
+    t_block = time.perf_counter()
+    try:
+        while step < cfg.steps:
+            if step < cfg.start_steps:
+                action = np.random.default_rng([cfg.seed, step]).uniform(low, high)
+            else:
+                key = jax.random.fold_in(act_key, step)
+                action = np.asarray(explore(state.actor, obs.astype(np.float32), key))
+            nxt, reward, terminated, truncated, _ = env.step(action)
+            normalised = 2.0 * (action - low) / (high - low) - 1.0
+            for name, value in zip(
+                staged, (obs, normalised, reward, nxt, float(terminated)), strict=True
+            ):
+                staged[name].append(value)
+            episode_return += float(reward)
+            obs = nxt
+            step += 1
+            if terminated or truncated:
+                recent = (recent + [episode_return])[-10:]
+                episode_return, episode = 0.0, episode + 1
+                obs, _ = env.reset(seed=cfg.seed * 1_000_003 + episode)
+            if step % cfg.update_every == 0:
+                block = {k: jnp.asarray(np.asarray(v, np.float32)) for k, v in staged.items()}
+                staged = {k: [] for k in staged}
+                fn = train_block if step >= cfg.start_steps else insert_only
+                state, buf, metrics = fn(state, buf, block)
+                if metrics and step % 1000 == 0:
+                    row = {"step": step, **{k: float(v) for k, v in metrics.items()}}
+                    row["train_return_last10"] = float(np.mean(recent)) if recent else None
+                    metric_rows.append(row)
+                bar.update(cfg.update_every)
+            if step % cfg.eval_every == 0 or step == cfg.steps:
+                result = evaluator(stack([state.actor]))
+                eval_rows.append(
+                    {
+                        "step": step,
+                        "return_mean": float(result.returns.mean()),
+                        "return_std": float(result.returns.std()),
+                        "length_mean": float(result.lengths.mean()),
+                        "wall_s": round(time.perf_counter() - t_block, 2),
+                    }
+                )
+                bar.set_description(f"return {result.returns.mean():.0f}")
+                atomic_write_text(out / "eval.csv", _csv(eval_rows))
+                atomic_write_text(
+                    out / "metrics.jsonl", "".join(json.dumps(r) + "\n" for r in metric_rows)
+                )
+                _curve_png(out / "curve.png", eval_rows, f"SAC on {task.env_id}, seed {cfg.seed}")
+            if step % cfg.checkpoint_every == 0 or step == cfg.steps:
+                meta = {
+                    "step": step,
+                    "episode": episode + 1,
+                    "eval": eval_rows,
+                    "metrics": metric_rows,
+                }
+                save_checkpoint(ckpt_path, (state, buf), meta)
+    finally:
+        bar.close()
+        env.close()
+        evaluator.close()
+    return eval_rows
+
+
+def export_run(run_dir: str | Path, out: str | Path) -> Path:
+    """Export the actor of an expert run directory's latest checkpoint as ``poil-actor/1``."""
+    from poil.expert.export import export_actor
+
+    run_dir = Path(run_dir)
+    cfg = ExpertConfig(
+        **{
+            k: tuple(v) if isinstance(v, list) else v
+            for k, v in json.loads((run_dir / "config.json").read_text())["config"].items()
+        }
+    )
+    task = get_task(cfg.task)
+    obs_dim, act_dim, low, high = env_spaces(task)
+    spec = PolicySpec(obs_dim, act_dim, tuple(cfg.hidden), head="tanh")
+    scfg = sac.Config(spec, tuple(cfg.hidden), cfg.gamma, cfg.tau)
+    stats = DataStats(jnp.zeros(obs_dim), jnp.ones(obs_dim), jnp.asarray(low), jnp.asarray(high))
+    template = (
+        sac.init(jax.random.PRNGKey(0), scfg, sac.Hparams(), stats),
+        _empty_buffer(cfg.buffer_size, obs_dim, act_dim),
+    )
+    (state, _), _ = load_checkpoint(run_dir / "checkpoint.npz", template)
+    export_actor(spec, state.actor, out)
+    return Path(out)

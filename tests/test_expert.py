@@ -1,0 +1,98 @@
+"""poil's own experts: the SAC update, the online trainer, export -> collect round trip."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from poil.algos.base import DataStats
+from poil.data.experts import load_expert
+from poil.data.loaders import load_dataset
+from poil.expert import sac
+from poil.expert.export import export_actor
+from poil.expert.train import ExpertConfig, export_run, train_expert
+from poil.nets.policy import PolicySpec, act, init_policy
+
+
+def test_sac_learns_a_one_step_bandit():
+    """Reward -(a - 0.5)^2 on one-step episodes: the deterministic action must move to 0.5."""
+    spec = PolicySpec(2, 1, hidden=(32, 32), head="tanh")
+    cfg = sac.Config(spec, (32, 32))
+    stats = DataStats(jnp.zeros(2), jnp.ones(2), -jnp.ones(1), jnp.ones(1))
+    state = sac.init(jax.random.PRNGKey(0), cfg, sac.Hparams(), stats)
+    hp = sac.Hparams(1e-3, 1e-3, 1e-3)
+
+    def step(carry, key):
+        state = carry
+        k1, k2 = jax.random.split(key)
+        obs = jax.random.normal(k1, (64, 2))
+        a = jax.random.uniform(k2, (64, 1), minval=-1, maxval=1)
+        batch = {
+            "observations": obs,
+            "actions": a,
+            "rewards": -((a[:, 0] - 0.5) ** 2),
+            "next_observations": obs,
+            "terminations": jnp.ones(64),
+        }
+        return sac.update(cfg, state, batch, hp)
+
+    state, metrics = jax.jit(lambda s, k: jax.lax.scan(step, s, k))(
+        state, jax.random.split(jax.random.PRNGKey(1), 1500)
+    )
+    assert all(np.isfinite(np.asarray(v)).all() for v in metrics.values())
+    actions = act(spec, state.actor, jax.random.normal(jax.random.PRNGKey(2), (32, 2)))
+    assert float(jnp.mean(jnp.abs(actions - 0.5))) < 0.15
+
+
+@pytest.mark.parametrize("head", ["tanh", "gauss"])
+def test_exported_actor_reads_back_with_the_same_actions(tmp_path, head):
+    spec = PolicySpec(4, 2, hidden=(8, 8), head=head)
+    params = init_policy(
+        jax.random.PRNGKey(0),
+        spec,
+        obs_mean=np.arange(4.0),
+        obs_std=np.full(4, 2.0),
+    )
+    export_actor(spec, params, tmp_path / "actor.npz")
+    expert = load_expert(tmp_path / "actor.npz")
+    obs = np.random.default_rng(0).normal(size=(16, 4)) * 3
+    np.testing.assert_allclose(
+        expert.mean_action(obs),
+        np.asarray(act(spec, params, jnp.asarray(obs, jnp.float32))),
+        atol=1e-5,
+    )
+
+
+def test_expert_train_export_collect_round_trip(tmp_path, minari_root):
+    cfg = ExpertConfig(
+        task="InvertedPendulum-v5",
+        steps=300,
+        hidden=(16, 16),
+        batch_size=32,
+        buffer_size=300,
+        start_steps=100,
+        update_every=50,
+        eval_every=150,
+        eval_episodes=2,
+        checkpoint_every=150,
+    )
+    rows = train_expert(cfg, tmp_path / "expert", progress=False)
+    assert [r["step"] for r in rows] == [150, 300]
+    assert (tmp_path / "expert" / "curve.png").stat().st_size > 0
+    path = export_run(tmp_path / "expert", tmp_path / "actor.npz")
+    from poil.data.collect import collect
+
+    collect(
+        str(path),
+        "InvertedPendulum-v5",
+        episodes=2,
+        actions="mean",
+        seed=0,
+        dataset_id="test/pendulum-v0",
+        progress=False,
+    )
+    data = load_dataset("test/pendulum-v0")
+    expert = load_expert(path)
+    np.testing.assert_allclose(
+        data.actions, expert.mean_action(data.observations), rtol=1e-5, atol=1e-5
+    )
