@@ -226,7 +226,9 @@ def test_expert_bad_inputs(tmp_path):
         load_expert(write(tmp_path / "unknown.npz", {"weights": np.zeros(3)}))
     assert "unknown expert format" in str(err.value) and "'weights'" in str(err.value)
 
-    with pytest.raises(DataError, match="field 'format': .*got 'poil-actor/1'"):
+    with pytest.raises(DataError, match="field 'format': .*got 'other/9'"):
+        load_expert(write(tmp_path / "other.npz", {"format": np.array("other/9")}))
+    with pytest.raises(DataError, match="missing key 'n_layers' .poil-actor/1"):
         load_expert(write(tmp_path / "actor.npz", {"format": np.array("poil-actor/1")}))
 
     garbage = tmp_path / "garbage.npz"
