@@ -11,6 +11,8 @@ reference scores (its normalised score is ``None``).
 
 from __future__ import annotations
 
+import contextlib
+import io
 import warnings
 from dataclasses import dataclass
 from typing import Any
@@ -109,8 +111,10 @@ TASKS: dict[str, Task] = {
 
 
 def _register_robotics() -> None:
-    with warnings.catch_warnings():
-        # gymnasium-robotics warns at import that v1 dense rewards changed in 1.2.1 (PR #220).
+    # gymnasium-robotics prints a notice at import that the v1 dense rewards of door, hammer and
+    # relocate changed in 1.2.1 (its PR #220). The README documents the difference once; the
+    # notice would otherwise interleave with every command's output.
+    with warnings.catch_warnings(), contextlib.redirect_stderr(io.StringIO()):
         warnings.simplefilter("ignore")
         import gymnasium_robotics
 
