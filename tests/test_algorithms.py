@@ -25,7 +25,12 @@ OPTIONS = {"dpo": {"ref_steps": 2}}  # so that the contract exercises the DPO ph
 def data():
     rng = np.random.default_rng(0)
     obs = rng.normal(size=(50, 5)).astype(np.float32)
-    return {"observations": obs, "actions": np.clip(obs[:, :3], -1, 1).astype(np.float32)}
+    return {
+        "observations": obs,
+        "actions": np.clip(obs[:, :3], -1, 1).astype(np.float32),
+        "next_observations": np.roll(obs, -1, axis=0),
+        "terminations": (np.arange(50) % 10 == 9).astype(np.float32),
+    }
 
 
 def trainer(name, data):
@@ -143,3 +148,26 @@ def test_box_probability_and_odds():
     odds = log_odds(spec, jnp.zeros((1, 1)), jnp.zeros((1, 1)), jnp.zeros((1, 1)), 0.5)
     p = norm.cdf(0.5) - norm.cdf(-0.5)
     assert float(odds[0]) == pytest.approx(math.log(p / (1 - p)), rel=1e-5)
+
+
+def test_pearson_conjugate_hand_values():
+    from poil.algos.odice import pearson_conjugate
+
+    # x = 2: w = 2, f* = 4 - 1 = 3;  x = -4: w = 0, f* = -1;  x = 0: w = 1, f* = 0
+    got = pearson_conjugate(jnp.array([2.0, -4.0, 0.0]))
+    np.testing.assert_allclose(np.asarray(got), [3.0, -1.0, 0.0], atol=1e-6)
+
+
+def test_orthogonal_combination_against_direct_projection():
+    from poil.algos.odice import orthogonal_combination
+
+    rng = np.random.default_rng(0)
+    g_f, g_b = rng.normal(size=50), rng.normal(size=50)
+    got = np.asarray(orthogonal_combination(jnp.asarray(g_f), jnp.asarray(g_b)))
+    normal_part = g_b - (g_f @ g_b) / (g_f @ g_f) * g_f  # component of gB orthogonal to gF
+    np.testing.assert_allclose(got, g_f + normal_part, rtol=1e-5, atol=1e-6)
+    assert abs((got - g_f) @ g_f) < 1e-4  # what is added to gF is orthogonal to it
+    # a zero forward gradient leaves the backward gradient unchanged
+    np.testing.assert_allclose(
+        np.asarray(orthogonal_combination(jnp.zeros(50), jnp.asarray(g_b))), g_b, rtol=1e-6
+    )

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from poil.algos import bc, poil, preference
+from poil.algos import bc, odice, poil, preference
 from poil.algos.base import Algorithm
 
 REGISTRY: dict[str, Algorithm] = {
@@ -12,6 +12,7 @@ REGISTRY: dict[str, Algorithm] = {
         bc.BC_MSE,
         bc.BC_ENT,
         poil.ALGORITHM,
+        odice.ALGORITHM,
         preference.SIMPO,
         preference.SLIC_HF,
         preference.RRHF,

@@ -60,13 +60,18 @@ class TrainConfig:
     beta: tuple[float, ...] | None = None
     """POIL's beta (several values train as members of one program); None: default."""
     lam: tuple[float, ...] | None = None
-    """POIL's lambda, the BC weight; None: the algorithm's default."""
+    """POIL's lambda (the BC weight; also the preference family's BC weight and O-DICE's Lambda);
+    None: the algorithm's default."""
     lr: tuple[float, ...] | None = None
     """Adam learning rate(s); None: the algorithm's default (3e-4)."""
     margin: tuple[float, ...] | None = None
     """Preference family (simpo, slic_hf): the target margin; None: the algorithm's default."""
     alpha: tuple[float, ...] | None = None
     """bc_ent: weight of the entropy bonus; None: the algorithm's default."""
+    eta: tuple[float, ...] | None = None
+    """O-DICE: weight of the backward residual; None: the algorithm's default (1.0)."""
+    weight_decay: tuple[float, ...] | None = None
+    """O-DICE: L2 weight decay of the policy (PyTorch Adam style); None: default (1e-5)."""
     sigmoid: bool | None = None
     """POIL: log-sigmoid preference loss (True) or the linear loss of Eq. 6 (False)."""
     negative: Literal["sample", "mean"] | None = None
@@ -115,7 +120,7 @@ class TrainConfig:
         return Path(root) / f"{self.algo}_{self.task}_{sel}_{self.digest()}"
 
 
-HPARAM_FIELDS = ("beta", "lam", "lr", "margin", "alpha")
+HPARAM_FIELDS = ("beta", "lam", "lr", "margin", "alpha", "eta", "weight_decay")
 OPTION_FIELDS = ("sigmoid", "negative", "negative_grad", "ref_steps", "box_halfwidth")
 
 

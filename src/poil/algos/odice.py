@@ -1,0 +1,169 @@
+"""O-DICE, offline imitation form (Mao et al., ICLR 2024; ``maoliyuan/ODICE-Pytorch``,
+``odice.py::orthogonal_true_g_update`` with ``main_odice_il.py``'s settings).
+
+Rewards are 0 (imitation from expert data alone). With twin value nets V_1, V_2, their EMA
+target Vbar, and Pearson chi^2's conjugate f*(x) = x w - (w - 1)^2, w = max(x / 2 + 1, 0):
+
+    forward residual   dF = r + gamma (1 - done) Vbar(s') - V(s)
+    backward residual  dB = r + gamma (1 - done) V(s') - Vbar(s)
+    gF = grad Lambda mean f*(dF),   gB = grad Lambda eta mean f*(dB)    (over all V parameters)
+    g  = gF + (gB - c gF),  c = <gF, gB> / max(||gF||^2, 1e-10)         (orthogonal gradient)
+    value step: grad[(1 - Lambda) mean V(s)] + g, one Adam step
+    policy: weighted BC, mean(w (-log pi(a|s))), w = min(max(dF, 0), 100) (detached; dF of
+    both heads, averaged), Adam with L2 weight decay (PyTorch's ``weight_decay``).
+
+As coded officially, the policy weight uses max(dF, 0), not (f')^-1(dF) = max(dF / 2 + 1, 0).
+
+Departures, and why: the policy is poil's shared Gaussian policy (state-dependent log-std, the
+head chosen by ``--head``) so that every method has the same network; the official 1024x2
+policy with a tanh on the mean is available as ``--hidden 1024 1024``. ``lam`` is O-DICE's
+Lambda (0.4) and ``eta`` its eta (1.0); learning rate 1e-4 and weight decay 1e-5 (Hopper's
+value in ``run_offline_il.sh``; Walker2d used 1e-3) are the official IL settings.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+from jax.flatten_util import ravel_pytree
+
+from poil.algos.base import ADAM, Algorithm, Batch, DataStats, Metrics
+from poil.nets.mlp import MLP
+from poil.nets.policy import PolicySpec, distribution, init_policy, log_prob, normalize_action
+
+
+@dataclass(frozen=True)
+class Config:
+    policy: PolicySpec
+    value_hidden: tuple[int, ...] = (256, 256)
+    gamma: float = 0.99
+    tau: float = 0.005
+
+    @property
+    def value(self) -> MLP:
+        return MLP((*self.value_hidden, 1))
+
+
+@struct.dataclass
+class Hparams:
+    lam: float = 0.4
+    eta: float = 1.0
+    lr: float = 1e-4
+    weight_decay: float = 1e-5
+
+
+@struct.dataclass
+class State:
+    policy: dict
+    value: dict  # twin value nets stacked on a leading axis of 2
+    target_value: dict
+    policy_opt: object
+    value_opt: object
+    key: jax.Array
+    step: jnp.ndarray
+
+
+def init(key: jax.Array, cfg: Config, hp: Hparams, stats: DataStats) -> State:
+    k_pi, k_v, k_state = jax.random.split(key, 3)
+    policy = init_policy(k_pi, cfg.policy, **stats._asdict())
+    dummy = jnp.zeros((1, cfg.policy.obs_dim))
+    value = jax.vmap(lambda k: cfg.value.init(k, dummy)["params"])(jax.random.split(k_v))
+    target = jax.tree.map(jnp.copy, value)  # a distinct buffer: training calls donate both
+    return State(
+        policy,
+        value,
+        target,
+        ADAM.init(policy["net"]),
+        ADAM.init(value),
+        k_state,
+        jnp.zeros((), jnp.int32),
+    )
+
+
+def pearson_conjugate(x: jnp.ndarray) -> jnp.ndarray:
+    """f*(x) of Pearson chi^2 as coded: x w - (w - 1)^2 with w = max(x / 2 + 1, 0)."""
+    w = jax.nn.relu(x / 2.0 + 1.0)
+    return x * w - (w - 1.0) ** 2
+
+
+def orthogonal_combination(g_forward: jnp.ndarray, g_backward: jnp.ndarray) -> jnp.ndarray:
+    """gF + (gB - c gF), c = <gF, gB> / max(||gF||^2, 1e-10): gB projected normal to gF, added."""
+    c = jnp.dot(g_forward, g_backward) / jnp.maximum(jnp.dot(g_forward, g_forward), 1e-10)
+    return g_forward + (g_backward - c * g_forward)
+
+
+def _values(cfg: Config, params: dict, obs: jnp.ndarray) -> jnp.ndarray:
+    """(2, B) values of both heads for normalised observations."""
+    return jax.vmap(lambda p: cfg.value.apply({"params": p}, obs)[..., 0])(params)
+
+
+def update(cfg: Config, state: State, batch: Batch, hp: Hparams) -> tuple[State, Metrics]:
+    pol = state.policy
+    # The value nets see states normalised like the policy's (dataset mean and std).
+    norm = (batch["observations"] - pol["obs_mean"]) / pol["obs_std"]
+    norm_next = (batch["next_observations"] - pol["obs_mean"]) / pol["obs_std"]
+    discount = cfg.gamma * (1.0 - batch["terminations"])
+    v_bar = _values(cfg, state.target_value, norm)
+    v_bar_next = _values(cfg, state.target_value, norm_next)
+
+    flat, unravel = ravel_pytree(state.value)
+
+    def forward_loss(theta):
+        d_f = discount * v_bar_next - _values(cfg, unravel(theta), norm)  # r = 0
+        return hp.lam * jnp.mean(pearson_conjugate(d_f)), d_f
+
+    def backward_loss(theta):
+        d_b = discount * _values(cfg, unravel(theta), norm_next) - v_bar
+        return hp.lam * hp.eta * jnp.mean(pearson_conjugate(d_b))
+
+    def mean_value(theta):
+        return (1.0 - hp.lam) * jnp.mean(_values(cfg, unravel(theta), norm))
+
+    (loss_f, d_f), g_f = jax.value_and_grad(forward_loss, has_aux=True)(flat)
+    loss_b, g_b = jax.value_and_grad(backward_loss)(flat)
+    loss_v, g_v = jax.value_and_grad(mean_value)(flat)
+    grad = unravel(g_v + orthogonal_combination(g_f, g_b))
+    updates, value_opt = ADAM.update(grad, state.value_opt)
+    value = jax.tree.map(lambda p, u: p - hp.lr * u, state.value, updates)
+
+    weight = jax.lax.stop_gradient(jnp.clip(jnp.mean(d_f, axis=0), 0.0, 100.0))
+
+    def policy_loss(net):
+        params = {**pol, "net": net}
+        mean, log_std = distribution(cfg.policy, params, batch["observations"])
+        logp = log_prob(cfg.policy, mean, log_std, normalize_action(params, batch["actions"]))
+        return jnp.mean(weight * -logp), logp
+
+    (loss_pi, logp), g_pi = jax.value_and_grad(policy_loss, has_aux=True)(pol["net"])
+    g_pi = jax.tree.map(lambda g, p: g + hp.weight_decay * p, g_pi, pol["net"])  # torch L2 decay
+    updates, policy_opt = ADAM.update(g_pi, state.policy_opt)
+    net = jax.tree.map(lambda p, u: p - hp.lr * u, pol["net"], updates)
+
+    target = jax.tree.map(lambda t, v: (1 - cfg.tau) * t + cfg.tau * v, state.target_value, value)
+    new = State(
+        {**pol, "net": net}, value, target, policy_opt, value_opt, state.key, state.step + 1
+    )
+    return new, {
+        "loss": loss_pi,
+        "value_loss": loss_f + loss_b + loss_v,
+        "weight_mean": jnp.mean(weight),
+        "weight_positive": jnp.mean(weight > 0),
+        "logp_expert": jnp.mean(logp),
+        "value_mean": jnp.mean(v_bar),
+    }
+
+
+ALGORITHM = Algorithm(
+    name="odice",
+    config_cls=Config,
+    hparams_cls=Hparams,
+    init=init,
+    update=update,
+    policy_params=lambda state: state.policy,
+    summary="O-DICE (IL form): orthogonal-gradient chi^2 DICE value, weighted BC policy",
+    batch_fields=("observations", "actions", "next_observations", "terminations"),
+    presets={"official-il-hopper": {"lam": 0.4, "eta": 1.0, "lr": 1e-4, "weight_decay": 1e-5}},
+)
