@@ -171,3 +171,10 @@ def test_orthogonal_combination_against_direct_projection():
     np.testing.assert_allclose(
         np.asarray(orthogonal_combination(jnp.zeros(50), jnp.asarray(g_b))), g_b, rtol=1e-6
     )
+
+
+def test_iq_chi2_loss():
+    q, v, y = jnp.array([1.0, 3.0]), jnp.array([0.5, 0.0]), jnp.array([0.0, 1.0])
+    r_hat = np.array([1.0, 2.0])
+    want = -r_hat.mean() + np.mean([0.5 - 0.0, 0.0 - 1.0]) + 0.5 * np.mean(r_hat**2)
+    assert float(losses.iq_chi2_loss(q, v, y)) == pytest.approx(want, rel=1e-6)

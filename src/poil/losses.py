@@ -53,3 +53,10 @@ def dpo_loss(lp_e, lp_a, ref_e, ref_a, *, beta, lam) -> jnp.ndarray:
     """DPO: -log sigma(beta ((lp_E - ref_E) - (lp_A - ref_A))) + lam * (-lp_E)."""
     logits = beta * ((lp_e - ref_e) - (lp_a - ref_a))
     return -jnp.mean(jax.nn.log_sigmoid(logits)) + lam * nll_loss(lp_e)
+
+
+def iq_chi2_loss(q_expert, v_current, target) -> jnp.ndarray:
+    """IQ-Learn offline critic loss on expert rows (``value_expert`` + chi^2, alpha_chi = 0.5):
+    -mean r_hat + mean (V(s) - y) + 1 / (4 * 0.5) * mean r_hat^2, with r_hat = Q(s, a_E) - y."""
+    r_hat = q_expert - target
+    return -jnp.mean(r_hat) + jnp.mean(v_current - target) + 0.5 * jnp.mean(r_hat**2)

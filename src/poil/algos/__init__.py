@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from poil.algos import bc, odice, poil, preference
+from poil.algos import bc, iq_learn, odice, poil, preference
 from poil.algos.base import Algorithm
 
 REGISTRY: dict[str, Algorithm] = {
@@ -13,6 +13,7 @@ REGISTRY: dict[str, Algorithm] = {
         bc.BC_ENT,
         poil.ALGORITHM,
         odice.ALGORITHM,
+        iq_learn.ALGORITHM,
         preference.SIMPO,
         preference.SLIC_HF,
         preference.RRHF,

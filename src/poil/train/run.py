@@ -63,11 +63,13 @@ class TrainConfig:
     """POIL's lambda (the BC weight; also the preference family's BC weight and O-DICE's Lambda);
     None: the algorithm's default."""
     lr: tuple[float, ...] | None = None
-    """Adam learning rate(s); None: the algorithm's default (3e-4)."""
+    """Adam learning rate(s) (the critic's where there is one); None: the default."""
+    actor_lr: tuple[float, ...] | None = None
+    """IQ-Learn: the actor's learning rate; None: the algorithm's default (3e-5)."""
     margin: tuple[float, ...] | None = None
     """Preference family (simpo, slic_hf): the target margin; None: the algorithm's default."""
     alpha: tuple[float, ...] | None = None
-    """bc_ent: weight of the entropy bonus; None: the algorithm's default."""
+    """bc_ent: weight of the entropy bonus; IQ-Learn: the temperature; None: the default."""
     eta: tuple[float, ...] | None = None
     """O-DICE: weight of the backward residual; None: the algorithm's default (1.0)."""
     weight_decay: tuple[float, ...] | None = None
@@ -82,6 +84,8 @@ class TrainConfig:
     """dpo: BC updates before the policy is frozen as the reference."""
     box_halfwidth: float | None = None
     """orpo: half-width of the action box whose probability defines the odds."""
+    q_bound: Literal["tanh", "none"] | None = None
+    """iq_learn: bound Q by tanh(raw) / (1 - gamma) ('tanh', default) or leave it unbounded."""
     head: Literal["gauss", "tanh"] = "gauss"
     """Policy head: plain Gaussian clipped at the environment, or tanh-squashed Gaussian."""
     hidden: tuple[int, ...] = (256, 256)
@@ -120,8 +124,8 @@ class TrainConfig:
         return Path(root) / f"{self.algo}_{self.task}_{sel}_{self.digest()}"
 
 
-HPARAM_FIELDS = ("beta", "lam", "lr", "margin", "alpha", "eta", "weight_decay")
-OPTION_FIELDS = ("sigmoid", "negative", "negative_grad", "ref_steps", "box_halfwidth")
+HPARAM_FIELDS = ("beta", "lam", "lr", "actor_lr", "margin", "alpha", "eta", "weight_decay")
+OPTION_FIELDS = ("sigmoid", "negative", "negative_grad", "ref_steps", "box_halfwidth", "q_bound")
 
 
 class RunExistsError(RuntimeError):

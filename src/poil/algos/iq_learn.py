@@ -1,0 +1,153 @@
+"""IQ-Learn, offline, continuous SAC form (Garg et al., NeurIPS 2021; ``Div99/IQ-Learn``,
+``iq.py::iq_loss`` with ``method.loss=value_expert method.chi=True`` and ``offline=True``).
+
+Only expert rows exist offline. With a soft Q critic (a single Q, as the MuJoCo configs use), its
+EMA target Qbar, a fixed temperature alpha and a~ ~ pi(.|s) (one sample):
+
+    V(s)  = Q(s, a~) - alpha log pi(a~|s);   V'(s') = Qbar(s', a~') - alpha log pi(a~'|s')
+    y = (1 - done) gamma V'(s');   r_hat = Q(s, a_E) - y
+    L_Q  = -mean r_hat + mean (V(s) - y) + 1 / (4 * 0.5) * mean r_hat^2     (chi^2 on expert rows)
+    L_pi = mean (alpha log pi(a~|s) - Q(s, a~))                               (on expert states)
+
+The official code has no offline MuJoCo recipe, and this expert-only chi^2 form is known to
+diverge (IQ-Learn issues 11, 13): the implied rewards blow up. Stabiliser, on by default and
+switchable (``q_bound``): the official ``method.tanh`` option, Q = tanh(raw) / (1 - gamma), which
+bounds Q to the range any reward in [-1, 1] could give. Temperature 1e-2 (``init_temp``), actor lr
+3e-5 and critic lr 3e-4 (the MuJoCo scripts), gamma 0.99, tau 0.005.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from poil.algos.base import ADAM, Algorithm, Batch, DataStats, Metrics
+from poil.losses import iq_chi2_loss
+from poil.nets.mlp import MLP
+from poil.nets.policy import (
+    PolicySpec,
+    distribution,
+    init_policy,
+    latent_log_prob,
+    latent_to_action,
+    normalize_action,
+    sample_latent,
+)
+
+
+@dataclass(frozen=True)
+class Config:
+    policy: PolicySpec
+    critic_hidden: tuple[int, ...] = (256, 256)
+    gamma: float = 0.99
+    tau: float = 0.005
+    q_bound: Literal["tanh", "none"] = "tanh"
+    """'tanh': Q = tanh(raw) / (1 - gamma) (official method.tanh); 'none': unbounded, as coded."""
+
+    @property
+    def critic(self) -> MLP:
+        return MLP((*self.critic_hidden, 1))
+
+
+@struct.dataclass
+class Hparams:
+    alpha: float = 1e-2
+    actor_lr: float = 3e-5
+    lr: float = 3e-4
+
+
+@struct.dataclass
+class State:
+    policy: dict
+    critic: dict
+    target_critic: dict
+    policy_opt: object
+    critic_opt: object
+    key: jax.Array
+    step: jnp.ndarray
+
+
+def init(key: jax.Array, cfg: Config, hp: Hparams, stats: DataStats) -> State:
+    k_pi, k_q, k_state = jax.random.split(key, 3)
+    policy = init_policy(k_pi, cfg.policy, **stats._asdict())
+    dummy = jnp.zeros((1, cfg.policy.obs_dim + cfg.policy.act_dim))
+    critic = cfg.critic.init(k_q, dummy)["params"]
+    target = jax.tree.map(jnp.copy, critic)  # a distinct buffer: training calls donate both
+    return State(
+        policy,
+        critic,
+        target,
+        ADAM.init(policy["net"]),
+        ADAM.init(critic),
+        k_state,
+        jnp.zeros((), jnp.int32),
+    )
+
+
+def q_value(cfg: Config, critic: dict, norm_obs: jnp.ndarray, action: jnp.ndarray) -> jnp.ndarray:
+    raw = cfg.critic.apply({"params": critic}, jnp.concatenate([norm_obs, action], -1))[..., 0]
+    return jnp.tanh(raw) / (1.0 - cfg.gamma) if cfg.q_bound == "tanh" else raw
+
+
+def _policy_sample(cfg: Config, params: dict, obs: jnp.ndarray, key: jax.Array):
+    mean, log_std = distribution(cfg.policy, params, obs)
+    u = sample_latent(mean, log_std, key)
+    return latent_to_action(cfg.policy, u), latent_log_prob(cfg.policy, mean, log_std, u)
+
+
+def update(cfg: Config, state: State, batch: Batch, hp: Hparams) -> tuple[State, Metrics]:
+    key, k_cur, k_next, k_pi = jax.random.split(state.key, 4)
+    pol = state.policy
+    obs, next_obs = batch["observations"], batch["next_observations"]
+    # The critic sees states normalised like the policy's.
+    norm = (obs - pol["obs_mean"]) / pol["obs_std"]
+    norm_next = (next_obs - pol["obs_mean"]) / pol["obs_std"]
+    expert = normalize_action(pol, batch["actions"])
+    a_cur, logp_cur = jax.lax.stop_gradient(_policy_sample(cfg, pol, obs, k_cur))
+    a_next, logp_next = jax.lax.stop_gradient(_policy_sample(cfg, pol, next_obs, k_next))
+    v_next = q_value(cfg, state.target_critic, norm_next, a_next) - hp.alpha * logp_next
+    y = jax.lax.stop_gradient((1.0 - batch["terminations"]) * cfg.gamma * v_next)
+
+    def critic_loss(critic):
+        q_e = q_value(cfg, critic, norm, expert)
+        v = q_value(cfg, critic, norm, a_cur) - hp.alpha * logp_cur
+        return iq_chi2_loss(q_e, v, y), q_e - y
+
+    (q_loss, r_hat), q_grads = jax.value_and_grad(critic_loss, has_aux=True)(state.critic)
+    updates, critic_opt = ADAM.update(q_grads, state.critic_opt)
+    critic = jax.tree.map(lambda p, u: p - hp.lr * u, state.critic, updates)
+
+    def actor_loss(net):
+        action, logp = _policy_sample(cfg, {**pol, "net": net}, obs, k_pi)
+        return jnp.mean(hp.alpha * logp - q_value(cfg, critic, norm, action)), logp
+
+    (pi_loss, logp), pi_grads = jax.value_and_grad(actor_loss, has_aux=True)(pol["net"])
+    updates, policy_opt = ADAM.update(pi_grads, state.policy_opt)
+    net = jax.tree.map(lambda p, u: p - hp.actor_lr * u, pol["net"], updates)
+
+    target = jax.tree.map(lambda t, c: (1 - cfg.tau) * t + cfg.tau * c, state.target_critic, critic)
+    new = State({**pol, "net": net}, critic, target, policy_opt, critic_opt, key, state.step + 1)
+    return new, {
+        "loss": pi_loss,
+        "critic_loss": q_loss,
+        "implied_reward": jnp.mean(r_hat),
+        "q_expert": jnp.mean(r_hat + y),
+        "entropy": -jnp.mean(logp),
+    }
+
+
+ALGORITHM = Algorithm(
+    name="iq_learn",
+    config_cls=Config,
+    hparams_cls=Hparams,
+    init=init,
+    update=update,
+    policy_params=lambda state: state.policy,
+    summary="IQ-Learn offline (value_expert + chi^2 on expert rows, SAC actor, bounded Q)",
+    batch_fields=("observations", "actions", "next_observations", "terminations"),
+    presets={"official-mujoco": {"alpha": 1e-2, "actor_lr": 3e-5, "lr": 3e-4}},
+)
