@@ -178,3 +178,12 @@ def test_iq_chi2_loss():
     r_hat = np.array([1.0, 2.0])
     want = -r_hat.mean() + np.mean([0.5 - 0.0, 0.0 - 1.0]) + 0.5 * np.mean(r_hat**2)
     assert float(losses.iq_chi2_loss(q, v, y)) == pytest.approx(want, rel=1e-6)
+
+
+def test_valuedice_pieces_against_hand_computation():
+    from poil.algos.valuedice import orthogonal_regulariser, weighted_log_mean_exp
+
+    x, w = jnp.array([0.0, 1.0, 5.0]), jnp.array([1.0, 1.0, 0.0])
+    assert float(weighted_log_mean_exp(x, w)) == pytest.approx(math.log((1 + math.e) / 2), rel=1e-6)
+    kernel = jnp.array([[1.0, 2.0], [0.0, 1.0]])  # W^T W = [[1, 2], [2, 5]]
+    assert float(orthogonal_regulariser({"dense_0": {"kernel": kernel}})) == pytest.approx(8.0)
