@@ -26,6 +26,17 @@ Metrics = dict[str, jnp.ndarray]
 ADAM = optax.scale_by_adam()
 
 
+def adam_step(params: Any, grads: Any, opt_state: Any, lr: jnp.ndarray) -> tuple[Any, Any]:
+    """One Adam step with a traced learning rate: returns (new params, new optimiser state)."""
+    updates, opt_state = ADAM.update(grads, opt_state)
+    return jax.tree.map(lambda p, u: p - lr * u, params, updates), opt_state
+
+
+def soft_update(target: Any, online: Any, tau: float) -> Any:
+    """Polyak averaging of a target network: (1 - tau) target + tau online."""
+    return jax.tree.map(lambda t, o: (1.0 - tau) * t + tau * o, target, online)
+
+
 class DataStats(NamedTuple):
     """What ``init`` needs from the data: state normalisation and the action bounds."""
 
@@ -63,8 +74,7 @@ def policy_gradient_step(
         return loss_fn({**state.params, "net": net}, sub)
 
     (loss, metrics), grads = jax.value_and_grad(on_net, has_aux=True)(state.params["net"])
-    updates, opt_state = ADAM.update(grads, state.opt_state)
-    net = jax.tree.map(lambda p, u: p - lr * u, state.params["net"], updates)
+    net, opt_state = adam_step(state.params["net"], grads, state.opt_state, lr)
     params = {**state.params, "net": net}
     return PolicyState(params, opt_state, key, state.step + 1), {"loss": loss, **metrics}
 

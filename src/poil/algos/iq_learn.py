@@ -25,7 +25,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from poil.algos.base import ADAM, Algorithm, Batch, DataStats, Metrics
+from poil.algos.base import ADAM, Algorithm, Batch, DataStats, Metrics, adam_step, soft_update
 from poil.losses import iq_chi2_loss
 from poil.nets.mlp import MLP
 from poil.nets.policy import (
@@ -118,18 +118,15 @@ def update(cfg: Config, state: State, batch: Batch, hp: Hparams) -> tuple[State,
         return iq_chi2_loss(q_e, v, y), q_e - y
 
     (q_loss, r_hat), q_grads = jax.value_and_grad(critic_loss, has_aux=True)(state.critic)
-    updates, critic_opt = ADAM.update(q_grads, state.critic_opt)
-    critic = jax.tree.map(lambda p, u: p - hp.lr * u, state.critic, updates)
+    critic, critic_opt = adam_step(state.critic, q_grads, state.critic_opt, hp.lr)
 
     def actor_loss(net):
         action, logp = _policy_sample(cfg, {**pol, "net": net}, obs, k_pi)
         return jnp.mean(hp.alpha * logp - q_value(cfg, critic, norm, action)), logp
 
     (pi_loss, logp), pi_grads = jax.value_and_grad(actor_loss, has_aux=True)(pol["net"])
-    updates, policy_opt = ADAM.update(pi_grads, state.policy_opt)
-    net = jax.tree.map(lambda p, u: p - hp.actor_lr * u, pol["net"], updates)
-
-    target = jax.tree.map(lambda t, c: (1 - cfg.tau) * t + cfg.tau * c, state.target_critic, critic)
+    net, policy_opt = adam_step(pol["net"], pi_grads, state.policy_opt, hp.actor_lr)
+    target = soft_update(state.target_critic, critic, cfg.tau)
     new = State({**pol, "net": net}, critic, target, policy_opt, critic_opt, key, state.step + 1)
     return new, {
         "loss": pi_loss,

@@ -30,7 +30,7 @@ import jax.numpy as jnp
 from flax import struct
 from jax.flatten_util import ravel_pytree
 
-from poil.algos.base import ADAM, Algorithm, Batch, DataStats, Metrics
+from poil.algos.base import ADAM, Algorithm, Batch, DataStats, Metrics, adam_step, soft_update
 from poil.nets.mlp import MLP
 from poil.nets.policy import PolicySpec, distribution, init_policy, log_prob, normalize_action
 
@@ -126,8 +126,7 @@ def update(cfg: Config, state: State, batch: Batch, hp: Hparams) -> tuple[State,
     loss_b, g_b = jax.value_and_grad(backward_loss)(flat)
     loss_v, g_v = jax.value_and_grad(mean_value)(flat)
     grad = unravel(g_v + orthogonal_combination(g_f, g_b))
-    updates, value_opt = ADAM.update(grad, state.value_opt)
-    value = jax.tree.map(lambda p, u: p - hp.lr * u, state.value, updates)
+    value, value_opt = adam_step(state.value, grad, state.value_opt, hp.lr)
 
     weight = jax.lax.stop_gradient(jnp.clip(jnp.mean(d_f, axis=0), 0.0, 100.0))
 
@@ -139,10 +138,8 @@ def update(cfg: Config, state: State, batch: Batch, hp: Hparams) -> tuple[State,
 
     (loss_pi, logp), g_pi = jax.value_and_grad(policy_loss, has_aux=True)(pol["net"])
     g_pi = jax.tree.map(lambda g, p: g + hp.weight_decay * p, g_pi, pol["net"])  # torch L2 decay
-    updates, policy_opt = ADAM.update(g_pi, state.policy_opt)
-    net = jax.tree.map(lambda p, u: p - hp.lr * u, pol["net"], updates)
-
-    target = jax.tree.map(lambda t, v: (1 - cfg.tau) * t + cfg.tau * v, state.target_value, value)
+    net, policy_opt = adam_step(pol["net"], g_pi, state.policy_opt, hp.lr)
+    target = soft_update(state.target_value, value, cfg.tau)
     new = State(
         {**pol, "net": net}, value, target, policy_opt, value_opt, state.key, state.step + 1
     )

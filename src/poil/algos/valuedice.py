@@ -28,7 +28,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from poil.algos.base import ADAM, Algorithm, Batch, DataStats, Metrics
+from poil.algos.base import ADAM, Algorithm, Batch, DataStats, Metrics, adam_step
 from poil.nets.mlp import MLP
 from poil.nets.policy import (
     PolicySpec,
@@ -153,10 +153,8 @@ def update(cfg: Config, state: State, batch: Batch, hp: Hparams) -> tuple[State,
     g_nu = jax.tree.map(lambda a, b: a + GP_WEIGHT * b, g_nu, g_gp)
     g_net = jax.tree.map(lambda a, b: -a + ORTHOGONAL_WEIGHT * b, g_net, g_orth)
 
-    updates, nu_opt = ADAM.update(g_nu, state.nu_opt)
-    nu = jax.tree.map(lambda p, u: p - hp.lr * u, state.nu, updates)
-    updates, policy_opt = ADAM.update(g_net, state.policy_opt)
-    net = jax.tree.map(lambda p, u: p - hp.actor_lr * u, pol["net"], updates)
+    nu, nu_opt = adam_step(state.nu, g_nu, state.nu_opt, hp.lr)
+    net, policy_opt = adam_step(pol["net"], g_net, state.policy_opt, hp.actor_lr)
     new = State({**pol, "net": net}, nu, policy_opt, nu_opt, key, state.step + 1)
     return new, {"loss": -j, "objective": j, "gradient_penalty": gp, "orthogonal_reg": orth}
 

@@ -24,7 +24,7 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from poil.algos.base import ADAM, Batch, DataStats, Metrics
+from poil.algos.base import ADAM, Batch, DataStats, Metrics, adam_step, soft_update
 from poil.nets.mlp import MLP
 from poil.nets.policy import (
     PolicySpec,
@@ -102,11 +102,6 @@ def _sample(cfg: Config, actor: dict, obs: jnp.ndarray, key: jax.Array):
     return latent_to_action(cfg.policy, u), latent_log_prob(cfg.policy, mean, log_std, u)
 
 
-def _adam(params, grads, opt_state, lr):
-    updates, opt_state = ADAM.update(grads, opt_state)
-    return jax.tree.map(lambda p, u: p - lr * u, params, updates), opt_state
-
-
 def update(cfg: Config, state: State, batch: Batch, hp: Hparams) -> tuple[State, Metrics]:
     key, k_next, k_pi = jax.random.split(state.key, 3)
     obs, next_obs = batch["observations"], batch["next_observations"]
@@ -127,7 +122,7 @@ def update(cfg: Config, state: State, batch: Batch, hp: Hparams) -> tuple[State,
         return jnp.sum(jnp.mean((q - target) ** 2, axis=-1)), jnp.mean(q)
 
     (q_loss, q_mean), q_grads = jax.value_and_grad(critic_loss, has_aux=True)(state.critic)
-    critic, critic_opt = _adam(state.critic, q_grads, state.critic_opt, hp.critic_lr)
+    critic, critic_opt = adam_step(state.critic, q_grads, state.critic_opt, hp.critic_lr)
 
     def actor_loss(net):
         new_action, logp = _sample(cfg, {**state.actor, "net": net}, obs, k_pi)
@@ -135,15 +130,13 @@ def update(cfg: Config, state: State, batch: Batch, hp: Hparams) -> tuple[State,
         return jnp.mean(alpha * logp - q), logp
 
     (pi_loss, logp), pi_grads = jax.value_and_grad(actor_loss, has_aux=True)(state.actor["net"])
-    net, actor_opt = _adam(state.actor["net"], pi_grads, state.actor_opt, hp.actor_lr)
+    net, actor_opt = adam_step(state.actor["net"], pi_grads, state.actor_opt, hp.actor_lr)
 
     entropy_gap = jax.lax.stop_gradient(jnp.mean(logp) + target_entropy)
     alpha_grad = -entropy_gap  # d/d log_alpha of -log_alpha * (logp + target_entropy)
-    log_alpha, alpha_opt = _adam(state.log_alpha, alpha_grad, state.alpha_opt, hp.alpha_lr)
+    log_alpha, alpha_opt = adam_step(state.log_alpha, alpha_grad, state.alpha_opt, hp.alpha_lr)
 
-    target_critic = jax.tree.map(
-        lambda t, c: (1.0 - cfg.tau) * t + cfg.tau * c, state.target_critic, critic
-    )
+    target_critic = soft_update(state.target_critic, critic, cfg.tau)
     new = State(
         {**state.actor, "net": net},
         critic,
