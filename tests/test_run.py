@@ -116,3 +116,9 @@ def test_short_run_beats_random_policy(demo_path, tmp_path, algo):
     summary = train(cfg, tmp_path / algo, progress=False)
     finals = [m["final_return"] for m in summary["members"]]
     assert min(finals) > 100, finals
+
+
+def test_summary_records_versions(demo_path, tmp_path):
+    summary = train(tiny(demo_path, steps=20, seeds=1), tmp_path / "v", progress=False)
+    for name in ("gymnasium", "gymnasium-robotics", "mujoco", "minari", "jax"):
+        assert summary["versions"][name]

@@ -420,7 +420,7 @@ def train(
         bar.close()
         evaluator.close()
 
-    summary = summarize(cfg, task, members, eval_rows)
+    summary = {**summarize(cfg, task, members, eval_rows), **provenance()}
     atomic_write_text(summary_path, json.dumps(summary, indent=2))
     return summary
 
