@@ -89,3 +89,28 @@ def test_help_documents_fields(capsys):
         main(["train", "--help"])
     text = capsys.readouterr().out
     assert "--negative-grad" in text and "1-based" in text
+
+
+def test_expert_train_and_export_commands(tmp_path, capsys):
+    out = tmp_path / "expert"
+    main(
+        [
+            "expert",
+            "train",
+            "--task",
+            DEMO_TASK,
+            "--steps",
+            "100",
+            "--hidden",
+            "8",
+            "--eval-every",
+            "100",
+            "--no-progress",
+            "--out",
+            str(out),
+        ]
+    )
+    last = json.loads(capsys.readouterr().out)
+    assert last["step"] == 100
+    main(["expert", "export", str(out), "--out", str(tmp_path / "actor.npz")])
+    assert (tmp_path / "actor.npz").exists()

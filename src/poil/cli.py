@@ -83,6 +83,9 @@ class ExpertTrainArgs:
     task: str = "hopper"
     steps: int = 1_000_000
     seed: int = 0
+    hidden: tuple[int, ...] = (256, 256)
+    """Actor and critic hidden widths."""
+    eval_every: int = 10_000
     resume: bool = False
     progress: bool = True
 
@@ -160,7 +163,13 @@ def run_bench(args: BenchArgs) -> None:
 def run_expert_train(args: ExpertTrainArgs) -> None:
     from poil.expert.train import ExpertConfig, train_expert
 
-    cfg = ExpertConfig(task=args.task, steps=args.steps, seed=args.seed)
+    cfg = ExpertConfig(
+        task=args.task,
+        steps=args.steps,
+        seed=args.seed,
+        hidden=tuple(args.hidden),
+        eval_every=args.eval_every,
+    )
     rows = train_expert(cfg, args.out, resume=args.resume, progress=args.progress)
     print(json.dumps(rows[-1] if rows else {}))
 
