@@ -53,6 +53,7 @@ class CollectArgs:
     out: str
     """Minari dataset id to write, e.g. poil/hopper/expert-v0."""
     episodes: int = 10
+    """Episodes to roll out."""
     actions: Literal["sample", "mean"] = "mean"
     """'mean': deterministic expert actions; 'sample': from the expert's Gaussian, clipped."""
     seed: int = 0
@@ -62,6 +63,7 @@ class CollectArgs:
     workers: int = 1
     """Parallel rollout processes."""
     overwrite: bool = False
+    """Replace an existing dataset with the same id."""
 
 
 @dataclass(frozen=True)
@@ -81,13 +83,19 @@ class ExpertTrainArgs:
     out: str
     """Run directory (config.json, eval.csv, curve.png, checkpoint.npz)."""
     task: str = "hopper"
+    """Task name or gymnasium id."""
     steps: int = 1_000_000
+    """Environment steps (one SAC update per step after 5000 random ones)."""
     seed: int = 0
+    """Seed of the network initialisation, exploration and episode resets."""
     hidden: tuple[int, ...] = (256, 256)
     """Actor and critic hidden widths."""
     eval_every: int = 10_000
+    """Deterministic evaluation (10 episodes) every this many steps."""
     resume: bool = False
+    """Continue the run in --out from its last checkpoint."""
     progress: bool = True
+    """Show a progress bar."""
 
 
 @dataclass(frozen=True)

@@ -95,15 +95,21 @@ class TrainConfig:
     tanh_eps: float = 1e-6
     """tanh head: expert actions are clipped to +-(1 - eps) before atanh."""
     log_std_min: float = -5.0
+    """Lower clamp of the policy's state-dependent log-std."""
     log_std_max: float = 2.0
+    """Upper clamp of the policy's state-dependent log-std."""
     batch_size: int = 256
+    """Expert transitions per update, drawn with replacement on the device."""
     chunk: int = 1000
     """Updates per jitted call (the host logs, evaluates and checkpoints between chunks)."""
     eval_every: int = 10_000
+    """Evaluate every this many steps (0: only the dense window and the last step)."""
     eval_dense_every: int = 1_000
     """Over the last `eval_dense_window` steps, evaluate this often."""
     eval_dense_window: int = 10_000
+    """Length of the final stretch evaluated every `eval_dense_every` steps."""
     eval_episodes: int = 10
+    """Episodes per member and evaluation (deterministic actions)."""
     eval_seed: int = 10_000
     """Evaluation episode e resets with seed eval_seed + e (apart from training seeds)."""
 
