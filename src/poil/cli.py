@@ -78,18 +78,26 @@ class BenchArgs:
 
 @dataclass(frozen=True)
 class ExpertTrainArgs:
-    """Train an expert with SAC (poil.expert.sac) for any task; resumable."""
+    """Train an expert with TD3 or SAC (poil.expert.td3 / .sac) for any task; resumable."""
 
     out: str
-    """Run directory (config.json, eval.csv, curve.png, checkpoint.npz)."""
+    """Run directory (config.json, eval.csv, curve.png, best_actor.npz, checkpoint.npz)."""
     task: str = "hopper"
     """Task name or gymnasium id."""
+    algo: Literal["td3", "sac"] = "td3"
+    """td3: cheaper updates, the faster route on a CPU; sac: the stochastic-actor alternative."""
     steps: int = 1_000_000
-    """Environment steps (one SAC update per step after 5000 random ones)."""
+    """Environment steps (one update per step after 5000 random ones)."""
     seed: int = 0
     """Seed of the network initialisation, exploration and episode resets."""
     hidden: tuple[int, ...] = (256, 256)
     """Actor and critic hidden widths."""
+    batch_size: int = 100
+    """Replay batch per update (TD3 paper: 100)."""
+    lr: float = 1e-3
+    """Adam learning rate of the actor and the critics (TD3 paper: 1e-3)."""
+    start_steps: int = 5_000
+    """Uniform random actions before this step; updates start after it."""
     eval_every: int = 10_000
     """Deterministic evaluation (10 episodes) every this many steps."""
     resume: bool = False
@@ -106,6 +114,8 @@ class ExpertExportArgs:
     """Expert run directory."""
     out: str
     """Output .npz path."""
+    which: Literal["best", "last"] = "best"
+    """best: the actor of the best evaluation so far; last: the latest checkpoint's."""
 
 
 def format_summary(summary: dict) -> str:
@@ -173,9 +183,13 @@ def run_expert_train(args: ExpertTrainArgs) -> None:
 
     cfg = ExpertConfig(
         task=args.task,
+        algo=args.algo,
         steps=args.steps,
         seed=args.seed,
         hidden=tuple(args.hidden),
+        batch_size=args.batch_size,
+        lr=args.lr,
+        start_steps=args.start_steps,
         eval_every=args.eval_every,
     )
     rows = train_expert(cfg, args.out, resume=args.resume, progress=args.progress)
@@ -185,7 +199,7 @@ def run_expert_train(args: ExpertTrainArgs) -> None:
 def run_expert_export(args: ExpertExportArgs) -> None:
     from poil.expert.train import export_run
 
-    print(export_run(args.run, args.out))
+    print(export_run(args.run, args.out, args.which))
 
 
 ExpertCommands = (

@@ -28,6 +28,7 @@ from poil.algos.base import ADAM, Batch, DataStats, Metrics, adam_step, soft_upd
 from poil.nets.mlp import MLP
 from poil.nets.policy import (
     PolicySpec,
+    act,
     distribution,
     init_policy,
     latent_log_prob,
@@ -94,6 +95,11 @@ def q_values(cfg: Config, critic: dict, obs: jnp.ndarray, action: jnp.ndarray) -
     """(2, B) Q-values of both critics for raw observations and normalised actions."""
     x = jnp.concatenate([obs, action], axis=-1)
     return jax.vmap(lambda p: cfg.critic.apply({"params": p}, x)[..., 0])(critic)
+
+
+def explore(cfg: Config, actor: dict, obs: jnp.ndarray, key: jax.Array) -> jnp.ndarray:
+    """Environment action sampled from the policy."""
+    return act(cfg.policy, actor, obs, key, deterministic=False)
 
 
 def _sample(cfg: Config, actor: dict, obs: jnp.ndarray, key: jax.Array):

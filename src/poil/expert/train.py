@@ -1,12 +1,14 @@
-"""``poil expert train``: an online SAC expert for any task, resumable, with an evaluation curve.
+"""``poil expert train``: an online RL expert (TD3 or SAC) for any task, resumable, with a curve.
 
 The host steps one environment; transitions are staged and, every ``update_every`` steps, one
-jitted call inserts them into the on-device replay buffer and runs ``update_every`` SAC updates
+jitted call inserts them into the on-device replay buffer and runs ``update_every`` updates
 in a ``lax.scan`` (SpinningUp's schedule: the actor acting in the environment lags by at most
 that many updates). Randomness: warm-up actions step t come from ``default_rng([seed, t])``,
 policy noise from ``fold_in(key, t)``, batches from the state's key; episode k resets with
 ``seed * 1_000_003 + k``. A resumed run restarts its current episode (the simulator state is not
-checkpointed); everything else continues exactly.
+checkpointed); everything else continues exactly. The actor of the best evaluation so far is
+kept as ``best_actor.npz`` (``poil-actor/1``), since returns of an RL run fluctuate between
+evaluations; ``poil expert export --which best|last`` picks one.
 """
 
 from __future__ import annotations
@@ -16,7 +18,8 @@ import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from types import ModuleType
+from typing import Any, Literal
 
 import jax
 import jax.numpy as jnp
@@ -25,23 +28,31 @@ from flax import struct
 
 from poil.algos.base import DataStats
 from poil.evaluate.rollout import Evaluator
-from poil.expert import sac
-from poil.nets.policy import PolicySpec, act
+from poil.expert import sac, td3
+from poil.nets.policy import PolicySpec
 from poil.provenance import provenance
 from poil.tasks import env_spaces, get_task
-from poil.train.checkpoint import atomic_write_text, load_checkpoint, save_checkpoint
+from poil.train.checkpoint import (
+    atomic_write_text,
+    csv_text,
+    load_checkpoint,
+    save_checkpoint,
+)
 from poil.train.loop import stack
-from poil.train.run import _csv
+
+ALGOS: dict[str, ModuleType] = {"td3": td3, "sac": sac}
 
 
 @dataclass(frozen=True)
 class ExpertConfig:
-    """An online SAC run."""
+    """An online RL run."""
 
     task: str = "hopper"
     """Task name or gymnasium id."""
+    algo: Literal["td3", "sac"] = "td3"
+    """td3 (poil.expert.td3: cheaper updates) or sac (poil.expert.sac)."""
     steps: int = 1_000_000
-    """Environment steps (one SAC update per step after warm-up)."""
+    """Environment steps (one update per step after warm-up)."""
     seed: int = 0
     hidden: tuple[int, ...] = (256, 256)
     """Actor and critic hidden widths."""
@@ -81,10 +92,10 @@ def _empty_buffer(capacity: int, obs_dim: int, act_dim: int) -> Buffer:
     )
 
 
-def _make_block(cfg: sac.Config, hp: sac.Hparams, batch_size: int, updates: int):
-    """Insert a block of transitions at the buffer's end, then run ``updates`` SAC updates."""
+def _make_block(algo: ModuleType, acfg: Any, hp: Any, batch_size: int, updates: int):
+    """Insert a block of transitions at the buffer's end, then run ``updates`` updates."""
 
-    def block(state: sac.State, buf: Buffer, staged: dict[str, jnp.ndarray]):
+    def block(state: Any, buf: Buffer, staged: dict[str, jnp.ndarray]):
         k = staged["rewards"].shape[0]
         start = buf.size % buf.rewards.shape[0]
         fields = {}
@@ -99,13 +110,13 @@ def _make_block(cfg: sac.Config, hp: sac.Hparams, batch_size: int, updates: int)
             key, sub = jax.random.split(state.key)
             idx = jax.random.randint(sub, (batch_size,), 0, filled)
             batch = {n: getattr(buf, n)[idx] for n in fields}
-            state, metrics = sac.update(cfg, state.replace(key=key), batch, hp)
+            state, metrics = algo.update(acfg, state.replace(key=key), batch, hp)
             return state, metrics
 
         if updates == 0:
             return state, buf, {}
         state, metrics = jax.lax.scan(step, state, None, length=updates)
-        return state, buf, jax.tree.map(jnp.mean, metrics)
+        return state, buf, jax.tree.map(jnp.nanmean, metrics)  # td3 skips some actor steps
 
     return jax.jit(block, donate_argnums=(0, 1))
 
@@ -130,24 +141,36 @@ def _curve_png(path: Path, rows: list[dict[str, Any]], title: str) -> None:
     path.with_suffix(".tmp.png").replace(path)
 
 
+def _setup(cfg: ExpertConfig):
+    """(task, policy spec, algorithm module, its config, its hparams, data stats)."""
+    if cfg.algo not in ALGOS:
+        raise ValueError(f"expert algo: expected one of {sorted(ALGOS)}, got {cfg.algo!r}")
+    task = get_task(cfg.task)
+    obs_dim, act_dim, low, high = env_spaces(task)
+    spec = PolicySpec(obs_dim, act_dim, tuple(cfg.hidden), head="tanh")
+    algo = ALGOS[cfg.algo]
+    acfg = algo.Config(spec, tuple(cfg.hidden), cfg.gamma, cfg.tau)
+    hp = algo.Hparams(*(cfg.lr for _ in dataclasses.fields(algo.Hparams)))
+    stats = DataStats(jnp.zeros(obs_dim), jnp.ones(obs_dim), jnp.asarray(low), jnp.asarray(high))
+    return task, spec, algo, acfg, hp, stats
+
+
 def train_expert(
     cfg: ExpertConfig, out: str | Path, *, resume: bool = False, progress: bool = True
 ):
-    """Run SAC; returns the evaluation rows. Writes config.json, eval.csv, metrics.jsonl,
-    curve.png and checkpoint.npz into ``out``."""
+    """Run TD3 or SAC; returns the evaluation rows. Writes config.json, eval.csv, metrics.jsonl,
+    curve.png, best_actor.npz and checkpoint.npz into ``out``."""
     from tqdm.auto import tqdm
 
+    from poil.expert.export import export_actor
     from poil.train.run import RunExistsError
 
     if cfg.buffer_size % cfg.update_every:
         raise ValueError("buffer_size must be a multiple of update_every")
     out = Path(out)
-    task = get_task(cfg.task)
-    obs_dim, act_dim, low, high = env_spaces(task)
-    spec = PolicySpec(obs_dim, act_dim, tuple(cfg.hidden), head="tanh")
-    scfg = sac.Config(spec, tuple(cfg.hidden), cfg.gamma, cfg.tau)
-    hp = sac.Hparams(cfg.lr, cfg.lr, cfg.lr)
-    stats = DataStats(jnp.zeros(obs_dim), jnp.ones(obs_dim), jnp.asarray(low), jnp.asarray(high))
+    task, spec, algo, acfg, hp, stats = _setup(cfg)
+    obs_dim, act_dim = spec.obs_dim, spec.act_dim
+    low, high = np.asarray(stats.action_low), np.asarray(stats.action_high)
     config_path, ckpt_path = out / "config.json", out / "checkpoint.npz"
     if config_path.exists():
         saved = json.loads(config_path.read_text())["config"]
@@ -161,7 +184,7 @@ def train_expert(
         atomic_write_text(config_path, json.dumps(record, indent=2))
 
     root = jax.random.PRNGKey(cfg.seed)
-    state = sac.init(jax.random.fold_in(root, 0), scfg, hp, stats)
+    state = algo.init(jax.random.fold_in(root, 0), acfg, hp, stats)
     buf = _empty_buffer(cfg.buffer_size, obs_dim, act_dim)
     step, episode, eval_rows, metric_rows = 0, 0, [], []
     if ckpt_path.exists():
@@ -171,9 +194,9 @@ def train_expert(
         eval_rows, metric_rows = meta["eval"], meta["metrics"]
 
     act_key = jax.random.fold_in(root, 1)
-    explore = jax.jit(lambda p, o, k: act(spec, p, o, k, deterministic=False))
-    insert_only = _make_block(scfg, hp, cfg.batch_size, 0)
-    train_block = _make_block(scfg, hp, cfg.batch_size, cfg.update_every)
+    explore = jax.jit(lambda p, o, k: algo.explore(acfg, p, o, k))
+    insert_only = _make_block(algo, acfg, hp, cfg.batch_size, 0)
+    train_block = _make_block(algo, acfg, hp, cfg.batch_size, cfg.update_every)
     evaluator = Evaluator(task, spec, 1, cfg.eval_episodes, cfg.eval_seed)
     env = task.make_env()
     obs, _ = env.reset(seed=cfg.seed * 1_000_003 + episode)
@@ -225,11 +248,15 @@ def train_expert(
                     }
                 )
                 bar.set_description(f"return {result.returns.mean():.0f}")
-                atomic_write_text(out / "eval.csv", _csv(eval_rows))
+                best = max(r["return_mean"] for r in eval_rows)
+                if eval_rows[-1]["return_mean"] == best:
+                    export_actor(spec, state.actor, out / "best_actor.npz")
+                atomic_write_text(out / "eval.csv", csv_text(eval_rows))
                 atomic_write_text(
                     out / "metrics.jsonl", "".join(json.dumps(r) + "\n" for r in metric_rows)
                 )
-                _curve_png(out / "curve.png", eval_rows, f"SAC on {task.env_id}, seed {cfg.seed}")
+                title = f"{cfg.algo.upper()} on {task.env_id}, seed {cfg.seed}"
+                _curve_png(out / "curve.png", eval_rows, title)
             if step % cfg.checkpoint_every == 0 or step == cfg.steps:
                 meta = {
                     "step": step,
@@ -245,25 +272,33 @@ def train_expert(
     return eval_rows
 
 
-def export_run(run_dir: str | Path, out: str | Path) -> Path:
-    """Export the actor of an expert run directory's latest checkpoint as ``poil-actor/1``."""
+def export_run(
+    run_dir: str | Path, out: str | Path, which: Literal["best", "last"] = "best"
+) -> Path:
+    """Export an expert run's actor as ``poil-actor/1``: the best evaluation's or the latest
+    checkpoint's."""
+    import shutil
+
     from poil.expert.export import export_actor
 
     run_dir = Path(run_dir)
+    if which == "best":
+        best = run_dir / "best_actor.npz"
+        if not best.exists():
+            raise FileNotFoundError(f"{best}: no evaluated actor yet (or use --which last)")
+        Path(out).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(best, out)
+        return Path(out)
     cfg = ExpertConfig(
         **{
             k: tuple(v) if isinstance(v, list) else v
             for k, v in json.loads((run_dir / "config.json").read_text())["config"].items()
         }
     )
-    task = get_task(cfg.task)
-    obs_dim, act_dim, low, high = env_spaces(task)
-    spec = PolicySpec(obs_dim, act_dim, tuple(cfg.hidden), head="tanh")
-    scfg = sac.Config(spec, tuple(cfg.hidden), cfg.gamma, cfg.tau)
-    stats = DataStats(jnp.zeros(obs_dim), jnp.ones(obs_dim), jnp.asarray(low), jnp.asarray(high))
+    _, spec, algo, acfg, hp, stats = _setup(cfg)
     template = (
-        sac.init(jax.random.PRNGKey(0), scfg, sac.Hparams(), stats),
-        _empty_buffer(cfg.buffer_size, obs_dim, act_dim),
+        algo.init(jax.random.PRNGKey(0), acfg, hp, stats),
+        _empty_buffer(cfg.buffer_size, spec.obs_dim, spec.act_dim),
     )
     (state, _), _ = load_checkpoint(run_dir / "checkpoint.npz", template)
     export_actor(spec, state.actor, out)

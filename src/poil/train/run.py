@@ -10,10 +10,8 @@ each chunk and evaluation) and, when finished, ``summary.json``. ``metrics.jsonl
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import hashlib
-import io
 import itertools
 import json
 import time
@@ -33,7 +31,12 @@ from poil.evaluate.rollout import Evaluator, evaluation_steps
 from poil.nets.policy import PolicySpec
 from poil.provenance import provenance
 from poil.tasks import Task, env_spaces, get_task
-from poil.train.checkpoint import atomic_write_text, load_checkpoint, save_checkpoint
+from poil.train.checkpoint import (
+    atomic_write_text,
+    csv_text,
+    load_checkpoint,
+    save_checkpoint,
+)
 from poil.train.loop import Trainer
 
 
@@ -230,16 +233,6 @@ def trainer_for(
     return trainer, members, spec
 
 
-def _csv(rows: list[dict[str, Any]]) -> str:
-    if not rows:
-        return ""
-    buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=list(rows[0]))
-    writer.writeheader()
-    writer.writerows(rows)
-    return buf.getvalue()
-
-
 def _eval_rows(task: Task, members: list[Member], step: int, result) -> list[dict[str, Any]]:
     rows = []
     for m, member in enumerate(members):
@@ -418,7 +411,7 @@ def train(
                 atomic_write_text(
                     run_dir / "metrics.jsonl", "".join(json.dumps(r) + "\n" for r in metrics_rows)
                 )
-                atomic_write_text(run_dir / "eval.csv", _csv(eval_rows))
+                atomic_write_text(run_dir / "eval.csv", csv_text(eval_rows))
             # Wall times vary between runs, so they live apart from the reproducible records.
             with (run_dir / "timing.jsonl").open("a") as f:
                 f.write(json.dumps(timing) + "\n")

@@ -1,0 +1,161 @@
+"""TD3: twin delayed deep deterministic policy gradient (Fujimoto, van Hoof, Meger 2018).
+
+Why TD3 beside SAC: on this 2-core machine compute, not samples, bounds an expert's time to
+result. A TD3 update costs about 60% of a SAC update (the actor and the targets update every
+``policy_delay`` critic steps, and the actor's gradient uses one critic), and TD3 is as strong as
+SAC on MuJoCo locomotion (Hopper ~3500 after 1M steps in both papers). The defaults are the
+authors' repository's (256x256, lr 3e-4, batch 256, tau 0.005, target noise 0.2 clipped at 0.5,
+delay 2, exploration noise 0.1).
+
+The actor is poil's tanh policy network: the deterministic action is tanh(mean) (the log-std
+half of its output is left at its initial values, so an exported TD3 actor is meant for
+``--actions mean``). Per critic update, on a batch (s, a, r, s', terminated):
+
+    a' = clip(tanh(mu_targ(s')) + clip(N(0, sigma^2), -c, c), -1, 1)
+    y  = r + gamma (1 - terminated) min_i Qtarg_i(s', a')
+    L_Q = sum_i mean (Q_i(s, a) - y)^2
+and every ``policy_delay``-th update:
+    L_mu = -mean Q_1(s, tanh(mu(s)));  targets <- (1 - tau) targets + tau online.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+import optax
+from flax import struct
+
+from poil.algos.base import ADAM, Batch, DataStats, Metrics, adam_step, soft_update
+from poil.expert.sac import q_values
+from poil.nets.mlp import MLP
+from poil.nets.policy import PolicySpec, distribution, init_policy, to_env_action
+
+
+@dataclass(frozen=True)
+class Config:
+    policy: PolicySpec
+    critic_hidden: tuple[int, ...] = (256, 256)
+    gamma: float = 0.99
+    tau: float = 0.005
+    target_noise: float = 0.2
+    noise_clip: float = 0.5
+    policy_delay: int = 2
+    explore_noise: float = 0.1
+    """Std of the Gaussian exploration noise, in normalised action units."""
+
+    @property
+    def critic(self) -> MLP:
+        return MLP((*self.critic_hidden, 1))
+
+
+@struct.dataclass
+class Hparams:
+    actor_lr: float = 3e-4
+    critic_lr: float = 3e-4
+
+
+@struct.dataclass
+class State:
+    actor: dict
+    target_actor: dict
+    critic: dict  # twin critics stacked on a leading axis of 2
+    target_critic: dict
+    actor_opt: optax.OptState
+    critic_opt: optax.OptState
+    key: jax.Array
+    step: jnp.ndarray
+
+
+def init(key: jax.Array, cfg: Config, hp: Hparams, stats: DataStats) -> State:
+    k_actor, k_critic, k_state = jax.random.split(key, 3)
+    actor = init_policy(k_actor, cfg.policy, **stats._asdict())
+    dummy = jnp.zeros((1, cfg.policy.obs_dim + cfg.policy.act_dim))
+    critic = jax.vmap(lambda k: cfg.critic.init(k, dummy)["params"])(jax.random.split(k_critic))
+    # Distinct buffers for the targets: the training call donates the whole state.
+    copy = lambda tree: jax.tree.map(jnp.copy, tree)  # noqa: E731
+    return State(
+        actor,
+        copy(actor),
+        critic,
+        copy(critic),
+        ADAM.init(actor["net"]),
+        ADAM.init(critic),
+        k_state,
+        jnp.zeros((), jnp.int32),
+    )
+
+
+def deterministic_action(cfg: Config, actor: dict, obs: jnp.ndarray) -> jnp.ndarray:
+    """tanh(mu(s)), the normalised action in [-1, 1]."""
+    return jnp.tanh(distribution(cfg.policy, actor, obs)[0])
+
+
+def explore(cfg: Config, actor: dict, obs: jnp.ndarray, key: jax.Array) -> jnp.ndarray:
+    """Environment action tanh(mu(s)) + N(0, explore_noise^2), clipped to the bounds."""
+    a = deterministic_action(cfg, actor, obs)
+    a = jnp.clip(a + cfg.explore_noise * jax.random.normal(key, a.shape), -1.0, 1.0)
+    return to_env_action(actor, a)
+
+
+def update(cfg: Config, state: State, batch: Batch, hp: Hparams) -> tuple[State, Metrics]:
+    key, k_noise = jax.random.split(state.key)
+    obs, next_obs, action = batch["observations"], batch["next_observations"], batch["actions"]
+
+    noise = cfg.target_noise * jax.random.normal(k_noise, action.shape)
+    noise = jnp.clip(noise, -cfg.noise_clip, cfg.noise_clip)
+    next_action = jnp.clip(
+        deterministic_action(cfg, state.target_actor, next_obs) + noise, -1.0, 1.0
+    )
+    next_q = jnp.min(q_values(cfg, state.target_critic, next_obs, next_action), axis=0)
+    target = batch["rewards"] + cfg.gamma * (1.0 - batch["terminations"]) * next_q
+    target = jax.lax.stop_gradient(target)
+
+    def critic_loss(critic):
+        q = q_values(cfg, critic, obs, action)
+        return jnp.sum(jnp.mean((q - target) ** 2, axis=-1)), jnp.mean(q)
+
+    (q_loss, q_mean), q_grads = jax.value_and_grad(critic_loss, has_aux=True)(state.critic)
+    critic, critic_opt = adam_step(state.critic, q_grads, state.critic_opt, hp.critic_lr)
+
+    def actor_update(args):
+        actor, target_actor, target_critic, actor_opt = args
+        q1 = jax.tree.map(lambda p: p[0], critic)
+        x = lambda a: jnp.concatenate([obs, a], axis=-1)  # noqa: E731
+
+        def actor_loss(net):
+            a = deterministic_action(cfg, {**actor, "net": net}, obs)
+            return -jnp.mean(cfg.critic.apply({"params": q1}, x(a))[..., 0])
+
+        pi_loss, grads = jax.value_and_grad(actor_loss)(actor["net"])
+        net, actor_opt = adam_step(actor["net"], grads, actor_opt, hp.actor_lr)
+        actor = {**actor, "net": net}
+        return (
+            actor,
+            soft_update(target_actor, actor, cfg.tau),
+            soft_update(target_critic, critic, cfg.tau),
+            actor_opt,
+        ), pi_loss
+
+    def skip(args):
+        return args, jnp.full((), jnp.nan, jnp.float32)
+
+    (actor, target_actor, target_critic, actor_opt), pi_loss = jax.lax.cond(
+        state.step % cfg.policy_delay == cfg.policy_delay - 1,
+        actor_update,
+        skip,
+        (state.actor, state.target_actor, state.target_critic, state.actor_opt),
+    )
+    new = State(
+        actor,
+        target_actor,
+        critic,
+        target_critic,
+        actor_opt,
+        critic_opt,
+        key,
+        state.step + 1,
+    )
+    # The actor loss is NaN on the skipped steps: summaries average it with nanmean.
+    return new, {"critic_loss": q_loss, "actor_loss": pi_loss, "q_mean": q_mean}
