@@ -12,7 +12,7 @@ from poil import losses
 from poil.algos import REGISTRY
 from poil.algos.base import DataStats
 from poil.algos.preference import _log_box_prob, log_odds
-from poil.nets.policy import PolicySpec, act
+from poil.nets.policy import PolicySpec
 from poil.train.checkpoint import load_checkpoint, save_checkpoint
 from poil.train.loop import Trainer
 
@@ -56,13 +56,14 @@ def test_algorithm_contract(name, data, tmp_path):
     # act: shapes and bounds, per member
     params = t.policy_params(state)
     obs = jnp.asarray(data["observations"][:7])
-    actions = jax.vmap(lambda p: act(SPEC, p, obs))(params)
+    policy = t.act_fn()
+    actions = jax.vmap(lambda p: policy(p, obs, None))(params)
     assert actions.shape == (2, 7, 3) and bool(jnp.all(jnp.abs(actions) <= 1.0))
     # save -> load -> identical actions
     save_checkpoint(tmp_path / "c.npz", state, {"step": 4})
     loaded, meta = load_checkpoint(tmp_path / "c.npz", t.init())
     assert meta == {"step": 4}
-    again = jax.vmap(lambda p: act(SPEC, p, obs))(t.policy_params(loaded))
+    again = jax.vmap(lambda p: policy(p, obs, None))(t.policy_params(loaded))
     np.testing.assert_array_equal(np.asarray(actions), np.asarray(again))
     # determinism: a fresh trainer with the same seeds gives the same numbers
     t2 = trainer(name, data)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from poil.algos import bc, iq_learn, odice, poil, preference, valuedice
+from poil.algos import bc, iq_learn, mcnn, odice, poil, preference, valuedice
 from poil.algos.base import Algorithm
 
 REGISTRY: dict[str, Algorithm] = {
@@ -14,6 +14,7 @@ REGISTRY: dict[str, Algorithm] = {
         poil.ALGORITHM,
         odice.ALGORITHM,
         iq_learn.ALGORITHM,
+        mcnn.ALGORITHM,
         valuedice.ALGORITHM,
         preference.SIMPO,
         preference.SLIC_HF,

@@ -13,6 +13,7 @@ from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 import optax
 from flax import struct
 
@@ -38,12 +39,23 @@ def soft_update(target: Any, online: Any, tau: float) -> Any:
 
 
 class DataStats(NamedTuple):
-    """What ``init`` needs from the data: state normalisation and the action bounds."""
+    """What ``init`` needs from the data: state normalisation, the action bounds, and whatever an
+    algorithm's ``prepare`` built from the data (``aux``, e.g. MCNN's memories)."""
 
     obs_mean: jnp.ndarray
     obs_std: jnp.ndarray
     action_low: jnp.ndarray
     action_high: jnp.ndarray
+    aux: Any = None
+
+    def policy_kwargs(self) -> dict[str, jnp.ndarray]:
+        """The keyword arguments of ``init_policy``."""
+        return {
+            "obs_mean": self.obs_mean,
+            "obs_std": self.obs_std,
+            "action_low": self.action_low,
+            "action_high": self.action_high,
+        }
 
 
 @struct.dataclass
@@ -58,7 +70,7 @@ class PolicyState:
 
 def init_policy_state(key: jax.Array, spec: PolicySpec, stats: DataStats) -> PolicyState:
     k_params, k_state = jax.random.split(key)
-    params = init_policy(k_params, spec, **stats._asdict())
+    params = init_policy(k_params, spec, **stats.policy_kwargs())
     return PolicyState(params, ADAM.init(params["net"]), k_state, jnp.zeros((), jnp.int32))
 
 
@@ -96,6 +108,12 @@ class Algorithm:
     """Overrides of ``hparams_cls``'s defaults (algorithms that share one Hparams class)."""
     config_defaults: dict[str, Any] = field(default_factory=dict)
     """Fixed ``config_cls`` fields of this entry (e.g. which loss of a family)."""
+    prepare: Callable[[Any, dict[str, np.ndarray]], tuple[dict[str, np.ndarray], Any]] | None = None
+    """Host-side work on the training data before ``init``, once for all members: returns extra
+    per-row fields (sampled like the others) and ``DataStats.aux``."""
+    act: Callable[..., jnp.ndarray] | None = None
+    """``act(config, params, obs, key, deterministic)`` -> environment action, for algorithms
+    whose policy is not ``poil.nets.policy.act`` on ``config.policy``."""
 
     def default_hparams(self) -> Any:
         return self.hparams_cls(**self.hparam_defaults)

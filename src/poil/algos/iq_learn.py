@@ -73,7 +73,7 @@ class State:
 
 def init(key: jax.Array, cfg: Config, hp: Hparams, stats: DataStats) -> State:
     k_pi, k_q, k_state = jax.random.split(key, 3)
-    policy = init_policy(k_pi, cfg.policy, **stats._asdict())
+    policy = init_policy(k_pi, cfg.policy, **stats.policy_kwargs())
     dummy = jnp.zeros((1, cfg.policy.obs_dim + cfg.policy.act_dim))
     critic = cfg.critic.init(k_q, dummy)["params"]
     target = jax.tree.map(jnp.copy, critic)  # a distinct buffer: training calls donate both

@@ -68,7 +68,7 @@ class State:
 
 def init(key: jax.Array, cfg: Config, hp: Hparams, stats: DataStats) -> State:
     k_pi, k_v, k_state = jax.random.split(key, 3)
-    policy = init_policy(k_pi, cfg.policy, **stats._asdict())
+    policy = init_policy(k_pi, cfg.policy, **stats.policy_kwargs())
     dummy = jnp.zeros((1, cfg.policy.obs_dim))
     value = jax.vmap(lambda k: cfg.value.init(k, dummy)["params"])(jax.random.split(k_v))
     target = jax.tree.map(jnp.copy, value)  # a distinct buffer: training calls donate both

@@ -72,7 +72,7 @@ class State:
 
 def init(key: jax.Array, cfg: Config, hp: Hparams, stats: DataStats) -> State:
     k_pi, k_nu, k_state = jax.random.split(key, 3)
-    policy = init_policy(k_pi, cfg.policy, **stats._asdict())
+    policy = init_policy(k_pi, cfg.policy, **stats.policy_kwargs())
     dummy = jnp.zeros((1, cfg.policy.obs_dim + 1 + cfg.policy.act_dim))
     nu = cfg.nu.init(k_nu, dummy)["params"]
     return State(

@@ -8,6 +8,7 @@ autoreset), so two episodes are never mixed.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import partial
 from typing import Any
@@ -36,12 +37,16 @@ class Evaluator:
         episodes: int = 10,
         eval_seed: int = 10_000,
         deterministic: bool = True,
+        policy: Callable[[Any, Any, Any], Any] | None = None,
     ) -> None:
+        """``policy(params, obs, key)``: one member's environment action (default:
+        ``poil.nets.policy.act`` on ``spec``)."""
         self.task, self.spec = task, spec
         self.members, self.episodes, self.eval_seed = members, episodes, eval_seed
         self.deterministic = deterministic
         self.envs = [task.make_env() for _ in range(members * episodes)]
-        policy = partial(act, spec, deterministic=deterministic)
+        if policy is None:
+            policy = partial(act, spec, deterministic=deterministic)
         # params carry a member axis; observations are (members, episodes, obs_dim).
         self._act = jax.jit(jax.vmap(lambda p, o, k: policy(p, o, k)))
 

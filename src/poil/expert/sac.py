@@ -73,7 +73,7 @@ class State:
 
 def init(key: jax.Array, cfg: Config, hp: Hparams, stats: DataStats) -> State:
     k_actor, k_critic, k_state = jax.random.split(key, 3)
-    actor = init_policy(k_actor, cfg.policy, **stats._asdict())
+    actor = init_policy(k_actor, cfg.policy, **stats.policy_kwargs())
     dummy = jnp.zeros((1, cfg.policy.obs_dim + cfg.policy.act_dim))
     critic = jax.vmap(lambda k: cfg.critic.init(k, dummy)["params"])(jax.random.split(k_critic))
     log_alpha = jnp.zeros(())

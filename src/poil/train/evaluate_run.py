@@ -23,7 +23,7 @@ def evaluate_run(run_dir: Path, episodes: int = 10, eval_seed: int | None = None
     trainer, members, spec = trainer_for(cfg, data, task)
     state, meta = load_checkpoint(run_dir / "checkpoint.npz", trainer.init())
     seed = cfg.eval_seed if eval_seed is None else eval_seed
-    evaluator = Evaluator(task, spec, len(members), episodes, seed)
+    evaluator = Evaluator(task, spec, len(members), episodes, seed, policy=trainer.act_fn())
     try:
         result = evaluator(trainer.policy_params(state))
     finally:

@@ -11,8 +11,9 @@ whatever grid it is trained in (common random numbers across hyper-parameters).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from functools import partial
 from typing import Any
 
 import jax
@@ -21,6 +22,7 @@ import numpy as np
 from flax import struct
 
 from poil.algos.base import Algorithm, DataStats
+from poil.nets.policy import act
 
 
 @struct.dataclass
@@ -57,6 +59,10 @@ class Trainer:
         if len(self.hparams) != len(self.seeds):
             raise ValueError("one hyper-parameter setting per member is required")
         self.hp = stack(self.hparams)
+        if self.algo.prepare is not None:
+            extra, aux = self.algo.prepare(self.config, self.data)
+            self.data = {**self.data, **extra}
+            self.stats = self.stats._replace(aux=aux)
         self.device_data = {f: jnp.asarray(self.data[f]) for f in self.algo.batch_fields}
         self.num_rows = int(next(iter(self.device_data.values())).shape[0])
         self._chunks: dict[int, Any] = {}
@@ -105,3 +111,9 @@ class Trainer:
 
     def policy_params(self, state: LoopState) -> Any:
         return self.algo.policy_params(state.algo_state)
+
+    def act_fn(self, deterministic: bool = True) -> Callable[[Any, Any, Any], Any]:
+        """``(params, obs, key) -> environment action`` of one member."""
+        if self.algo.act is not None:
+            return partial(self.algo.act, self.config, deterministic=deterministic)
+        return partial(act, self.config.policy, deterministic=deterministic)

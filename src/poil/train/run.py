@@ -63,8 +63,8 @@ class TrainConfig:
     beta: tuple[float, ...] | None = None
     """POIL's beta (several values train as members of one program); None: default."""
     lam: tuple[float, ...] | None = None
-    """POIL's lambda (the BC weight; also the preference family's BC weight and O-DICE's Lambda);
-    None: the algorithm's default."""
+    """POIL's lambda (the BC weight; also the preference family's BC weight, O-DICE's Lambda and
+    MCNN's distance scale lambda); None: the algorithm's default."""
     lr: tuple[float, ...] | None = None
     """Adam learning rate(s) (the critic's where there is one); None: the default."""
     actor_lr: tuple[float, ...] | None = None
@@ -89,6 +89,12 @@ class TrainConfig:
     """orpo: half-width of the action box whose probability defines the odds."""
     q_bound: Literal["tanh", "none"] | None = None
     """iq_learn: bound Q by tanh(raw) / (1 - gamma) ('tanh', default) or leave it unbounded."""
+    memory_frac: float | None = None
+    """mcnn: memories as a fraction of the training rows (default 0.1)."""
+    lipschitz: float | None = None
+    """mcnn: L, the bound on the network's part of the action (default 1.0)."""
+    memory_seed: int | None = None
+    """mcnn: seed of the neural gas that builds the memories (default 0)."""
     head: Literal["gauss", "tanh"] = "gauss"
     """Policy head: plain Gaussian clipped at the environment, or tanh-squashed Gaussian."""
     hidden: tuple[int, ...] = (256, 256)
@@ -134,7 +140,17 @@ class TrainConfig:
 
 
 HPARAM_FIELDS = ("beta", "lam", "lr", "actor_lr", "margin", "alpha", "eta", "weight_decay")
-OPTION_FIELDS = ("sigmoid", "negative", "negative_grad", "ref_steps", "box_halfwidth", "q_bound")
+OPTION_FIELDS = (
+    "sigmoid",
+    "negative",
+    "negative_grad",
+    "ref_steps",
+    "box_halfwidth",
+    "q_bound",
+    "memory_frac",
+    "lipschitz",
+    "memory_seed",
+)
 
 
 class RunExistsError(RuntimeError):
@@ -377,7 +393,9 @@ def train(
 
     evals = evaluation_steps(cfg.steps, cfg.eval_every, cfg.eval_dense_every, cfg.eval_dense_window)
     boundaries = sorted(set(evals) | set(range(cfg.chunk, cfg.steps + 1, cfg.chunk)) | {cfg.steps})
-    evaluator = Evaluator(task, spec, len(members), cfg.eval_episodes, cfg.eval_seed)
+    evaluator = Evaluator(
+        task, spec, len(members), cfg.eval_episodes, cfg.eval_seed, policy=trainer.act_fn()
+    )
     bar = _progress(cfg.steps, step, progress)
     try:
         for end in boundaries:
