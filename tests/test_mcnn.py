@@ -9,15 +9,15 @@ from poil.data.memories import GasConfig, build_memories, growing_neural_gas, ne
 from poil.nets.policy import PolicySpec, init_policy
 
 
-def reference_gas(obs, num_nodes, seed, cfg=GasConfig()):
+def reference_gas(obs, num_nodes, seed, cfg):
     """neupy 0.6.5 GrowingNeuralGas.train_epoch written directly (dicts and sets, float64)."""
     rng = np.random.default_rng(seed)
     weights = {i: w.astype(np.float64) for i, w in enumerate(obs[rng.choice(len(obs), num_nodes)])}
     error = dict.fromkeys(weights, 0.0)
     edges: dict[frozenset, int] = {}
     nbrs = {i: set() for i in weights}
-    updates, counts = 0, {"deleted": 0, "inserted": 0}
-    for x in obs[rng.permutation(len(obs))].astype(np.float64):
+    counts = {"deleted": 0, "inserted": 0}
+    for updates, x in enumerate(obs[rng.permutation(len(obs))].astype(np.float64), start=1):
         ids = sorted(weights)
         dist = np.array([np.linalg.norm(weights[i] - x) for i in ids])
         order = np.argsort(dist, kind="stable")
@@ -39,7 +39,6 @@ def reference_gas(obs, num_nodes, seed, cfg=GasConfig()):
             else:
                 edges[e] += 1
                 weights[v] = weights[v] + cfg.neighbour_step * (x - weights[v])
-        updates += 1
         if updates % cfg.n_iter_before_neuron_added == 0 and len(weights) < num_nodes:
             q = max(weights, key=lambda i: error[i])
             f = max(nbrs[q], key=lambda i: error[i])
