@@ -4,9 +4,9 @@ import json
 
 import pytest
 
+from pendulum import DEMO_TASK, controller_demonstrations
 from poil.cli import main
 from poil.data.loaders import save_npz
-from poil.demo import DEMO_TASK, controller_demonstrations
 
 
 @pytest.fixture(scope="module")

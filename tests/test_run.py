@@ -7,9 +7,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from pendulum import DEMO_TASK, controller_demonstrations
 from poil.algos import UnknownAlgorithmError, get_algorithm
 from poil.data.loaders import save_npz
-from poil.demo import DEMO_TASK, controller_demonstrations
 from poil.tasks import UnknownTaskError
 from poil.train.run import RunExistsError, TrainConfig, expand_members, train
 

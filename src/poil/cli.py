@@ -51,7 +51,8 @@ class CollectArgs:
     task: str
     """Task name (see `poil train --help`)."""
     out: str
-    """Minari dataset id to write, e.g. poil/hopper/expert-v0."""
+    """Minari dataset id to write, e.g. poil/hopper/expert-v0, or a path ending in .npz for
+    poil's one-file npz format."""
     episodes: int = 10
     """Episodes to roll out."""
     actions: Literal["sample", "mean"] = "mean"
@@ -156,8 +157,22 @@ def run_eval(args: EvalArgs) -> None:
 
 
 def run_collect(args: CollectArgs) -> None:
-    from poil.data.collect import collect
+    from poil.data.collect import collect, collect_npz
 
+    if args.out.endswith(".npz"):
+        print(
+            collect_npz(
+                args.expert,
+                args.task,
+                args.out,
+                episodes=args.episodes,
+                actions=args.actions,
+                seed=args.seed,
+                workers=args.workers,
+                overwrite=args.overwrite,
+            )
+        )
+        return
     path = collect(
         args.expert,
         args.task,

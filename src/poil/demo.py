@@ -1,95 +1,151 @@
-"""``make demo``: POIL and BC from one demonstration, 3 seeds each, evaluated, in a few minutes.
+"""``make demo``: POIL and BC from one embedded Hopper demonstration, 3 seeds each.
 
-Until poil ships an embedded expert of its own, the demonstration is made here, with no data
-step and no network: a hand-tuned linear state-feedback controller balances
-``InvertedPendulum-v5`` (action bounds +-3, so the action rescaling is exercised too) and one
-1000-step episode of it is the expert data. The controller alone holds the pole so still that its
-states span almost nothing; so the episode is driven with Gaussian noise added to the executed
-action (std ``NOISE``) while the recorded label is the controller's own action, the usual way
-to make a narrow expert's demonstrations informative (DART, Laskey et al. 2017).
+The demonstration is trajectory 1 of the set poil ships (``embedded:hopper``: 10 deterministic
+episodes of a TD3 expert that ``poil expert train`` made; see ``poil/assets/hopper/DATA_CARD.md``),
+so the demo needs no data step, no ``../shared`` and no network. POIL (beta 0.2, lambda 0) and BC
+train 3 seeds at once each, on the gauss head, and are evaluated with the shared protocol at a
+short budget (every 2000 steps, every 1000 over the last 5000, 5 episodes per evaluation). Prints
+a table (last-10 return, mean +- std over seeds, D4RL-normalised score; the expert's return) and
+writes ``learning_curves.png`` beside the runs.
 """
 
 from __future__ import annotations
 
+import csv
 import time
+from collections import defaultdict
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from poil.cli import format_summary
-from poil.data.dataset import ExpertDataset
-from poil.data.loaders import save_npz
+from poil import embedded
 from poil.tasks import get_task
 from poil.train.run import TrainConfig, train
 
-DEMO_TASK = "InvertedPendulum-v5"
-GAINS = np.array([1.0, 10.0, 1.0, 1.0])  # force = K . (x, theta, x_dot, theta_dot), clipped
-NOISE = 0.5
+DEMO_SET = "hopper"
+METHODS = (
+    ("POIL (beta 0.2, lambda 0)", "poil", {"beta": (0.2,), "lam": (0.0,)}),
+    ("BC", "bc", {}),
+)
 
 
-def controller_demonstrations(episodes: int = 1, seed: int = 0) -> ExpertDataset:
-    """Episodes of the linear controller; episode i resets with seed + i."""
-    env = get_task(DEMO_TASK).make_env()
-    rng = np.random.default_rng(seed)
-    low, high = env.action_space.low, env.action_space.high
-    cols: dict[str, list] = {k: [] for k in ("obs", "act", "next", "rew", "term", "trunc")}
-    starts = []
-    for i in range(episodes):
-        starts.append(len(cols["obs"]))
-        obs, _ = env.reset(seed=seed + i)
-        while True:
-            action = np.clip(np.array([GAINS @ obs]), low, high).astype(np.float32)
-            executed = np.clip(action + NOISE * rng.normal(size=action.shape), low, high)
-            nxt, reward, terminated, truncated, _ = env.step(executed.astype(np.float32))
-            for k, v in zip(cols, (obs, action, nxt, reward, terminated, truncated), strict=True):
-                cols[k].append(v)
-            obs = nxt
-            if terminated or truncated:
-                break
-    env.close()
-    return ExpertDataset(
-        observations=np.asarray(cols["obs"], np.float32),
-        actions=np.asarray(cols["act"], np.float32),
-        next_observations=np.asarray(cols["next"], np.float32),
-        rewards=np.asarray(cols["rew"], np.float32),
-        terminations=np.asarray(cols["term"], bool),
-        truncations=np.asarray(cols["trunc"], bool),
-        episode_starts=np.asarray(starts, np.int64),
-        source=f"poil.demo linear controller on {DEMO_TASK}",
-    )
+def _curve(run_dir: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(steps, mean, std over members) of the per-member mean evaluation return."""
+    per_member: dict[int, dict[int, list[float]]] = defaultdict(lambda: defaultdict(list))
+    with open(run_dir / "eval.csv") as f:
+        for row in csv.DictReader(f):
+            per_member[int(row["step"])][int(row["member"])].append(float(row["return"]))
+    steps = np.array(sorted(per_member))
+    means = [[np.mean(v) for v in per_member[s].values()] for s in steps]
+    return steps, np.array([np.mean(m) for m in means]), np.array([np.std(m) for m in means])
 
 
-def run_demo(out: Path = Path("runs/demo"), steps: int = 5_000, seeds: int = 3) -> list[dict]:
-    out.mkdir(parents=True, exist_ok=True)
-    data_path = out / "demonstration.npz"
-    if not data_path.exists():
-        save_npz(controller_demonstrations(), data_path)
-    summaries = []
-    for algo, extra in (("poil", {"beta": (0.2,), "lam": (0.0,)}), ("bc", {})):
+def plot_curves(out: Path, runs: dict[str, Path], expert_return: float, title: str) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.5, 4))
+    for label, run_dir in runs.items():
+        steps, mean, std = _curve(run_dir)
+        ax.plot(steps, mean, marker="o", ms=3, label=label)
+        ax.fill_between(steps, mean - std, mean + std, alpha=0.2)
+    ax.axhline(expert_return, color="k", ls="--", lw=1, label="expert (10 episodes)")
+    ax.set(xlabel="gradient steps", ylabel="return (mean over seeds, band: std)", title=title)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    path = out / "learning_curves.png"
+    tmp = path.with_suffix(".tmp.png")
+    fig.savefig(tmp, dpi=120)
+    plt.close(fig)
+    tmp.replace(path)
+    return path
+
+
+def run_demo(
+    out: Path = Path("runs/demo"),
+    steps: int = 20_000,
+    seeds: int = 3,
+    eval_every: int = 2_000,
+    eval_dense_every: int = 1_000,
+    eval_dense_window: int = 5_000,
+    eval_episodes: int = 5,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Train and evaluate both methods (resuming finished or interrupted runs); returns the
+    table rows and the figure's path."""
+    out = Path(out)
+    card = embedded.card(DEMO_SET)
+    task = get_task(card["task"])
+    expert = card["expert_return"]
+    rows, runs = [], {}
+    for label, algo, extra in METHODS:
         cfg = TrainConfig(
             algo=algo,
-            task=DEMO_TASK,
-            dataset=str(data_path),
+            task=card["task"],
+            dataset=f"embedded:{DEMO_SET}",
             traj=1,
             steps=steps,
             seeds=seeds,
-            eval_every=1_000,
-            eval_dense_every=500,
-            eval_dense_window=5_000,
-            eval_episodes=5,
+            eval_every=eval_every,
+            eval_dense_every=eval_dense_every,
+            eval_dense_window=eval_dense_window,
+            eval_episodes=eval_episodes,
             **extra,
         )
         t0 = time.perf_counter()
-        summary = train(cfg, out / algo, resume=True)
-        print(format_summary(summary))
-        print(f"({algo}: {time.perf_counter() - t0:.0f} s)\n")
-        summaries.append(summary)
-    return summaries
+        summary = train(cfg, out / algo, resume=True, progress=progress)
+        group = summary["groups"][0]
+        rows.append(
+            {
+                "method": label,
+                "return": group["last10_return"],
+                "score": group.get("last10_score"),
+                "wall_s": time.perf_counter() - t0,
+            }
+        )
+        runs[label] = out / algo
+    figure = plot_curves(
+        out, runs, expert["mean"], f"{task.env_id}: one demonstration, {seeds} seeds"
+    )
+    return {"rows": rows, "expert": expert, "task": task, "figure": figure, "seeds": seeds}
+
+
+def format_table(result: dict[str, Any]) -> str:
+    task, expert = result["task"], result["expert"]
+    score = task.normalized_score(expert["mean"])
+    lines = [
+        f"{task.env_id}, one demonstration (embedded:{DEMO_SET} traj 1), "
+        f"{result['seeds']} seeds; last-10 evaluations, mean ± std over seeds",
+        "",
+        "| method | return | normalised score | wall time |",
+        "|---|---|---|---|",
+    ]
+    for r in result["rows"]:
+        s = r["score"]
+        lines.append(
+            f"| {r['method']} | {r['return']['mean']:.1f} ± {r['return']['std']:.1f} | "
+            + ("n/a" if s is None else f"{s['mean']:.1f} ± {s['std']:.1f}")
+            + f" | {r['wall_s']:.0f} s |"
+        )
+    lines.append(
+        f"| expert (10 episodes) | {expert['mean']:.1f} ± {expert['std']:.1f} | "
+        + ("n/a" if score is None else f"{score:.1f}")
+        + " | |"
+    )
+    lines += ["", f"learning curves: {result['figure']}"]
+    return "\n".join(lines)
 
 
 def main() -> None:
-    print(f"poil demo: POIL (beta 0.2, lambda 0) and BC from one {DEMO_TASK} demonstration\n")
-    run_demo()
+    print("poil demo: POIL and BC from one embedded Hopper demonstration (no data step)\n")
+    t0 = time.perf_counter()
+    result = run_demo()
+    print(format_table(result))
+    print(f"\ndemo wall time: {time.perf_counter() - t0:.0f} s")
 
 
 if __name__ == "__main__":

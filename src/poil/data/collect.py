@@ -341,6 +341,56 @@ def collect(
     return str(target)
 
 
+def collect_npz(
+    expert_path: str,
+    task_name: str,
+    path: str | os.PathLike,
+    *,
+    episodes: int,
+    actions: ActionMode,
+    seed: int,
+    workers: int = 1,
+    progress: bool = True,
+    overwrite: bool = False,
+) -> str:
+    """Like :func:`collect`, but write poil's npz format to ``path`` (small, one file): the
+    Minari dataset is made in a temporary root and converted; ``source`` keeps its description
+    with this command."""
+    from dataclasses import replace
+
+    from poil.data.loaders import load_minari, save_npz
+
+    path = Path(path)
+    if path.exists() and not overwrite:
+        raise DataError(f"{path}: already exists; pass overwrite=True (--overwrite)")
+    with tempfile.TemporaryDirectory() as tmp:
+        directory = collect(
+            expert_path,
+            task_name,
+            episodes=episodes,
+            actions=actions,
+            seed=seed,
+            dataset_id="poil/collected-v0",
+            root=tmp,
+            workers=workers,
+            progress=progress,
+        )
+        data = load_minari(directory)
+        import minari
+
+        with _minari_datasets_path(Path(tmp)), _quiet_minari():
+            description = minari.load_dataset("poil/collected-v0").storage.metadata["description"]
+    command = " ".join(
+        ["poil", "collect", "--expert", shlex.quote(str(expert_path)), "--task", task_name]
+        + ["--episodes", str(episodes), "--actions", actions, "--seed", str(seed)]
+        + ["--out", shlex.quote(str(path))]
+    )
+    description = description.split(" Command: ")[0] + f" Command: {command}. Versions: "
+    description += ", ".join(f"{k} {v}" for k, v in _versions().items())
+    save_npz(replace(data, source=description), path)
+    return str(path)
+
+
 def _collect_parallel(
     task: Task,
     expert: ExpertPolicy,

@@ -270,8 +270,11 @@ EXPERT_FORMATS: dict[str, Callable[[Path, _Reader], ExpertPolicy]] = {}
 
 
 def load_expert(path: str | os.PathLike) -> ExpertPolicy:
-    """Read an expert npz, detecting its format from the keys (see the module docstring)."""
-    path = Path(path)
+    """Read an expert npz, detecting its format from the keys (see the module docstring).
+    ``embedded:NAME`` reads the expert shipped with poil (:mod:`poil.embedded`)."""
+    from poil.embedded import resolve
+
+    path = Path(resolve(str(path), "expert"))
     if not path.is_file():
         raise DataError(f"{path}: file not found")
     try:

@@ -37,8 +37,12 @@ def load_dataset(spec: str, *, root: str | None = None) -> ExpertDataset:
     * an existing ``*.npz``: poil's own format (:func:`load_npz`);
     * an existing ``*.hdf5`` / ``*.h5``: the D4RL layout (:func:`load_d4rl_hdf5`);
     * an existing directory holding ``data/``: a Minari dataset, read by path;
+    * ``embedded:NAME``: a demonstration set shipped with poil (see :mod:`poil.embedded`);
     * anything else: a Minari dataset id, looked up in the local root (see :func:`minari_root`).
     """
+    from poil.embedded import resolve
+
+    spec = resolve(spec, "demos")
     path = Path(spec).expanduser()
     suffix = path.suffix.lower()
     if path.is_file():
