@@ -97,7 +97,8 @@ def run_demo(
             **extra,
         )
         t0 = time.perf_counter()
-        summary = train(cfg, out / algo, resume=True, progress=progress)
+        run_dir = out / f"{algo}-{cfg.digest()}"  # another budget gets its own run directory
+        summary = train(cfg, run_dir, resume=True, progress=progress)
         group = summary["groups"][0]
         rows.append(
             {
@@ -107,7 +108,7 @@ def run_demo(
                 "wall_s": time.perf_counter() - t0,
             }
         )
-        runs[label] = out / algo
+        runs[label] = run_dir
     figure = plot_curves(
         out, runs, expert["mean"], f"{task.env_id}: one demonstration, {seeds} seeds"
     )

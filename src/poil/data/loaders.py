@@ -7,8 +7,8 @@ to get it.
 
 from __future__ import annotations
 
+import io
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -360,15 +360,11 @@ def save_npz(ds: ExpertDataset, path: str | os.PathLike) -> None:
     arrays["format"] = np.array(NPZ_FORMAT)
     arrays["source"] = np.array(ds.source)
     arrays["selection"] = np.array(ds.selection)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez(f, **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    from poil.train.checkpoint import atomic_write_bytes  # normal file permissions, fsync
+
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    atomic_write_bytes(path, buf.getvalue())
 
 
 def load_npz(path: str | os.PathLike) -> ExpertDataset:
