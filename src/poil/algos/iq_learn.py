@@ -35,6 +35,7 @@ from poil.nets.policy import (
     latent_log_prob,
     latent_to_action,
     normalize_action,
+    normalize_obs,
     sample_latent,
 )
 
@@ -104,8 +105,8 @@ def update(cfg: Config, state: State, batch: Batch, hp: Hparams) -> tuple[State,
     pol = state.policy
     obs, next_obs = batch["observations"], batch["next_observations"]
     # The critic sees states normalised like the policy's.
-    norm = (obs - pol["obs_mean"]) / pol["obs_std"]
-    norm_next = (next_obs - pol["obs_mean"]) / pol["obs_std"]
+    norm = normalize_obs(pol, obs)
+    norm_next = normalize_obs(pol, next_obs)
     expert = normalize_action(pol, batch["actions"])
     a_cur, logp_cur = jax.lax.stop_gradient(_policy_sample(cfg, pol, obs, k_cur))
     a_next, logp_next = jax.lax.stop_gradient(_policy_sample(cfg, pol, next_obs, k_next))

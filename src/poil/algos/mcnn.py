@@ -42,7 +42,13 @@ from poil.algos.base import (
 )
 from poil.data.memories import build_memories
 from poil.nets.mlp import MLP
-from poil.nets.policy import PolicySpec, init_policy, normalize_action, to_env_action
+from poil.nets.policy import (
+    PolicySpec,
+    init_policy,
+    normalize_action,
+    normalize_obs,
+    to_env_action,
+)
 
 
 @dataclass(frozen=True)
@@ -111,8 +117,7 @@ def interpolate(
     beta: jnp.ndarray,
 ) -> jnp.ndarray:
     """The normalised action a(s) for raw observations and their memories (normalised actions)."""
-    z = (obs - params["obs_mean"]) / params["obs_std"]
-    z_mem = (mem_obs - params["obs_mean"]) / params["obs_std"]
+    z, z_mem = normalize_obs(params, obs), normalize_obs(params, mem_obs)
     d = jnp.sqrt(jnp.sum((z - z_mem) ** 2, axis=-1, keepdims=True))
     weight = jnp.exp(-10.0 * params["lam"] * d)
     net = hard_tanh(cfg.network.apply({"params": params["net"]}, z), beta)

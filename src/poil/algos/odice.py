@@ -31,8 +31,15 @@ from flax import struct
 from jax.flatten_util import ravel_pytree
 
 from poil.algos.base import ADAM, Algorithm, Batch, DataStats, Metrics, adam_step, soft_update
-from poil.nets.mlp import MLP
-from poil.nets.policy import PolicySpec, distribution, init_policy, log_prob, normalize_action
+from poil.nets.mlp import MLP, apply_stacked, init_stacked
+from poil.nets.policy import (
+    PolicySpec,
+    distribution,
+    init_policy,
+    log_prob,
+    normalize_action,
+    normalize_obs,
+)
 
 
 @dataclass(frozen=True)
@@ -69,8 +76,7 @@ class State:
 def init(key: jax.Array, cfg: Config, hp: Hparams, stats: DataStats) -> State:
     k_pi, k_v, k_state = jax.random.split(key, 3)
     policy = init_policy(k_pi, cfg.policy, **stats.policy_kwargs())
-    dummy = jnp.zeros((1, cfg.policy.obs_dim))
-    value = jax.vmap(lambda k: cfg.value.init(k, dummy)["params"])(jax.random.split(k_v))
+    value = init_stacked(cfg.value, k_v, cfg.policy.obs_dim)
     target = jax.tree.map(jnp.copy, value)  # a distinct buffer: training calls donate both
     return State(
         policy,
@@ -97,14 +103,14 @@ def orthogonal_combination(g_forward: jnp.ndarray, g_backward: jnp.ndarray) -> j
 
 def _values(cfg: Config, params: dict, obs: jnp.ndarray) -> jnp.ndarray:
     """(2, B) values of both heads for normalised observations."""
-    return jax.vmap(lambda p: cfg.value.apply({"params": p}, obs)[..., 0])(params)
+    return apply_stacked(cfg.value, params, obs)
 
 
 def update(cfg: Config, state: State, batch: Batch, hp: Hparams) -> tuple[State, Metrics]:
     pol = state.policy
     # The value nets see states normalised like the policy's (dataset mean and std).
-    norm = (batch["observations"] - pol["obs_mean"]) / pol["obs_std"]
-    norm_next = (batch["next_observations"] - pol["obs_mean"]) / pol["obs_std"]
+    norm = normalize_obs(pol, batch["observations"])
+    norm_next = normalize_obs(pol, batch["next_observations"])
     discount = cfg.gamma * (1.0 - batch["terminations"])
     v_bar = _values(cfg, state.target_value, norm)
     v_bar_next = _values(cfg, state.target_value, norm_next)

@@ -36,6 +36,7 @@ from poil.nets.policy import (
     init_policy,
     latent_to_action,
     normalize_action,
+    normalize_obs,
     sample_latent,
 )
 
@@ -103,7 +104,7 @@ def update(cfg: Config, state: State, batch: Batch, hp: Hparams) -> tuple[State,
     n = obs.shape[0]
 
     def norm(o):
-        return (o - pol["obs_mean"]) / pol["obs_std"]
+        return normalize_obs(pol, o)
 
     zeros = jnp.zeros_like(obs)
     absorbing_ind = jnp.ones((n, 1))

@@ -25,7 +25,7 @@ import optax
 from flax import struct
 
 from poil.algos.base import ADAM, Batch, DataStats, Metrics, adam_step, soft_update
-from poil.nets.mlp import MLP
+from poil.nets.mlp import MLP, apply_stacked, init_stacked
 from poil.nets.policy import (
     PolicySpec,
     act,
@@ -74,8 +74,7 @@ class State:
 def init(key: jax.Array, cfg: Config, hp: Hparams, stats: DataStats) -> State:
     k_actor, k_critic, k_state = jax.random.split(key, 3)
     actor = init_policy(k_actor, cfg.policy, **stats.policy_kwargs())
-    dummy = jnp.zeros((1, cfg.policy.obs_dim + cfg.policy.act_dim))
-    critic = jax.vmap(lambda k: cfg.critic.init(k, dummy)["params"])(jax.random.split(k_critic))
+    critic = init_stacked(cfg.critic, k_critic, cfg.policy.obs_dim + cfg.policy.act_dim)
     log_alpha = jnp.zeros(())
     target = jax.tree.map(jnp.copy, critic)  # a distinct buffer: the training call donates both
     return State(
@@ -94,7 +93,7 @@ def init(key: jax.Array, cfg: Config, hp: Hparams, stats: DataStats) -> State:
 def q_values(cfg: Config, critic: dict, obs: jnp.ndarray, action: jnp.ndarray) -> jnp.ndarray:
     """(2, B) Q-values of both critics for raw observations and normalised actions."""
     x = jnp.concatenate([obs, action], axis=-1)
-    return jax.vmap(lambda p: cfg.critic.apply({"params": p}, x)[..., 0])(critic)
+    return apply_stacked(cfg.critic, critic, x)
 
 
 def explore(cfg: Config, actor: dict, obs: jnp.ndarray, key: jax.Array) -> jnp.ndarray:

@@ -29,7 +29,7 @@ from flax import struct
 
 from poil.algos.base import ADAM, Batch, DataStats, Metrics, adam_step, soft_update
 from poil.expert.sac import q_values
-from poil.nets.mlp import MLP
+from poil.nets.mlp import MLP, init_stacked
 from poil.nets.policy import PolicySpec, distribution, init_policy, to_env_action
 
 
@@ -71,8 +71,7 @@ class State:
 def init(key: jax.Array, cfg: Config, hp: Hparams, stats: DataStats) -> State:
     k_actor, k_critic, k_state = jax.random.split(key, 3)
     actor = init_policy(k_actor, cfg.policy, **stats.policy_kwargs())
-    dummy = jnp.zeros((1, cfg.policy.obs_dim + cfg.policy.act_dim))
-    critic = jax.vmap(lambda k: cfg.critic.init(k, dummy)["params"])(jax.random.split(k_critic))
+    critic = init_stacked(cfg.critic, k_critic, cfg.policy.obs_dim + cfg.policy.act_dim)
     # Distinct buffers for the targets: the training call donates the whole state.
     copy = lambda tree: jax.tree.map(jnp.copy, tree)  # noqa: E731
     return State(

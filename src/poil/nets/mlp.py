@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import flax.linen as nn
+import jax
 import jax.numpy as jnp
 
 
@@ -21,3 +23,15 @@ class MLP(nn.Module):
             if i < len(self.features) - 1 or self.activate_final:
                 x = nn.relu(x)
         return x
+
+
+def init_stacked(module: MLP, key: jax.Array, in_dim: int, n: int = 2) -> Any:
+    """Parameters of ``n`` independent copies of ``module`` (twin critics, twin values), stacked
+    on a leading axis."""
+    dummy = jnp.zeros((1, in_dim))
+    return jax.vmap(lambda k: module.init(k, dummy)["params"])(jax.random.split(key, n))
+
+
+def apply_stacked(module: MLP, params: Any, x: jnp.ndarray) -> jnp.ndarray:
+    """(n, ...) scalar outputs of every stacked copy on the same input."""
+    return jax.vmap(lambda p: module.apply({"params": p}, x)[..., 0])(params)

@@ -85,11 +85,17 @@ def init_policy(
     }
 
 
+def normalize_obs(params: PolicyParams, obs: jnp.ndarray) -> jnp.ndarray:
+    """Raw observations -> normalised with the statistics stored in the policy (critics, values
+    and memory distances use the same)."""
+    return (obs - params["obs_mean"]) / params["obs_std"]
+
+
 def distribution(
     spec: PolicySpec, params: PolicyParams, obs: jnp.ndarray
 ) -> tuple[jnp.ndarray, jnp.ndarray]:
     """(mean, log_std) of the latent Gaussian for raw environment observations."""
-    x = (obs - params["obs_mean"]) / params["obs_std"]
+    x = normalize_obs(params, obs)
     out = spec.network.apply({"params": params["net"]}, x)
     mean, raw_log_std = jnp.split(out, 2, axis=-1)
     return mean, jnp.clip(raw_log_std, spec.log_std_min, spec.log_std_max)
