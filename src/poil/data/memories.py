@@ -16,11 +16,14 @@ with replacement, and neupy's defaults otherwise. Per sample x, with Euclidean d
 5. every error *= error_decay_rate.
 
 neupy does this in a Python loop over samples with a full distance computation each time (hours
-for 1M Adroit transitions); here it is one ``lax.scan`` with fixed-size arrays: node weights, a
-live mask, and a bounded adjacency list of ``max_degree`` neighbour slots per node with edge ages
-and reverse slot indices. The one departure: a node whose slots are all taken when a new edge
-arrives drops its oldest edge (counted in ``GasResult.evictions``; 0 in the runs we checked,
-since ageing keeps degrees far below the bound).
+for 1M Adroit transitions); here the same loop is compiled with numba over fixed-size arrays:
+node weights, a live mask, and a bounded adjacency list of ``max_degree`` neighbour slots per
+node with edge ages and reverse slot indices. (A ``lax.scan`` version was 10-100x slower: XLA on
+the CPU copies the adjacency arrays on every sample.) The one departure: a node whose slots are
+all taken when a new edge arrives drops its oldest edge (counted in ``GasResult.evictions``).
+Cost: one pass over the live nodes per sample; measured here (2 cores shared with two training
+runs, D = 39) 56 us per sample with 2000 nodes and 267 us with 10000, so 1M Adroit transitions
+take about 12 min with M = 0.025 N and about 45 min with M = 0.1 N (extrapolated).
 
 Memories are then the dataset points nearest to the live nodes (``mems_obs/update_data.py``;
 duplicates possible), and every training row gets its nearest memory, both by L2 distance on raw
@@ -34,8 +37,8 @@ from functools import partial
 
 import jax
 import jax.numpy as jnp
+import numba
 import numpy as np
-from flax import struct
 
 
 @dataclass(frozen=True)
@@ -52,18 +55,6 @@ class GasConfig:
     """Neighbour slots per node (poil's bound; see the module docstring)."""
 
 
-@struct.dataclass
-class Gas:
-    weights: jnp.ndarray  # (M, D)
-    alive: jnp.ndarray  # (M,) bool
-    error: jnp.ndarray  # (M,)
-    nbr: jnp.ndarray  # (M, K) neighbour index, -1 for an empty slot
-    rev: jnp.ndarray  # (M, K) the slot of this edge in the neighbour's list
-    age: jnp.ndarray  # (M, K) edge age
-    updates: jnp.ndarray
-    evictions: jnp.ndarray
-
-
 @dataclass
 class GasResult:
     weights: np.ndarray
@@ -73,140 +64,121 @@ class GasResult:
     evictions: int
 
 
-# The arrays carry one scratch row after the M nodes: a write that must not happen goes there.
-# All writes to one array in one phase go through a single scatter: chains of single-element
-# updates, a lax.cond, or a bounds-checked scatter would each make XLA rewrite or copy the whole
-# (M, D) and (M, K) arrays on every sample (measured: 10 ms instead of 0.1 ms per sample).
-_IN_BOUNDS = "promise_in_bounds"
+@numba.njit(cache=False)
+def _connect(nbr, rev, age, a, b):
+    """Edge a-b with age 0 (reset if it exists); returns how many old edges were evicted."""
+    K = nbr.shape[1]
+    for j in range(K):
+        if nbr[a, j] == b:
+            age[a, j] = 0
+            age[b, rev[a, j]] = 0
+            return 0
+    evicted = 0
+    slots = np.empty(2, np.int64)
+    for side in range(2):
+        node = a if side == 0 else b
+        slot, oldest, oldest_age = -1, 0, -1
+        for j in range(K):
+            if nbr[node, j] < 0:
+                slot = j
+                break
+            if age[node, j] > oldest_age:
+                oldest, oldest_age = j, age[node, j]
+        if slot < 0:  # all slots taken: drop the oldest edge at both ends
+            slot = oldest
+            nbr[nbr[node, slot], rev[node, slot]] = -1
+            evicted += 1
+        slots[side] = slot
+    sa, sb = slots[0], slots[1]
+    nbr[a, sa], rev[a, sa], age[a, sa] = b, sb, 0
+    nbr[b, sb], rev[b, sb], age[b, sb] = a, sa, 0
+    return evicted
 
 
-def _scratch(g: Gas) -> int:
-    return g.alive.shape[0] - 1
-
-
-def _put(array: jnp.ndarray, rows, cols, values) -> jnp.ndarray:
-    """One scatter writing ``values`` at (rows, cols) (rows alone for a 1-D array)."""
-    rows, values = jnp.stack(rows), jnp.stack(values)
-    if cols is None:
-        return array.at[rows].set(values, mode=_IN_BOUNDS)
-    return array.at[rows, jnp.stack(cols)].set(values, mode=_IN_BOUNDS)
-
-
-def _connect(g: Gas, a, b, when=True) -> Gas:
-    """If ``when``: add edge a-b with age 0, or reset its age if it exists. A full slot list
-    gives up its oldest edge (both ends)."""
-    S = _scratch(g)
-    row_a, row_b = g.nbr[a], g.nbr[b]
-    hit = row_a == b
-    exists = hit.any()
-    s_hit = jnp.argmax(hit)
-
-    def new_slot(node, row):
-        free = row < 0
-        oldest = jnp.argmax(jnp.where(free, -1, g.age[node]))
-        slot = jnp.where(free.any(), jnp.argmax(free), oldest)
-        evict = when & ~exists & ~free.any()
-        # the far end of an evicted edge: (its row, its slot), or the scratch row
-        return slot, evict, jnp.where(evict, row[slot], S), g.rev[node, slot]
-
-    sa, evict_a, far_a, back_a = new_slot(a, row_a)
-    sb, evict_b, far_b, back_b = new_slot(b, row_b)
-    slot_a = jnp.where(exists, s_hit, sa)
-    slot_b = jnp.where(exists, g.rev[a, s_hit], sb)
-    at_a, at_b = jnp.where(when, a, S), jnp.where(when, b, S)
-    rows, cols = (far_a, far_b, at_a, at_b), (back_a, back_b, slot_a, slot_b)
-    nbr = _put(g.nbr, rows, cols, (-1, -1, b, a))
-    rev = _put(g.rev, (at_a, at_b), (slot_a, slot_b), (slot_b, slot_a))
-    age = _put(g.age, (at_a, at_b), (slot_a, slot_b), (0, 0))
-    return g.replace(nbr=nbr, rev=rev, age=age, evictions=g.evictions + evict_a + evict_b)
-
-
-def _insert_node(cfg: GasConfig, g: Gas, due) -> Gas:
-    """If ``due``: split the edge between the node of largest error and its worst neighbour."""
-    S = _scratch(g)
-    q = jnp.argmax(jnp.where(g.alive, g.error, -jnp.inf))
-    row = g.nbr[q]
-    valid = row >= 0
-    sf = jnp.argmax(jnp.where(valid, g.error[jnp.where(valid, row, S)], -jnp.inf))
-    f, f_slot = row[sf], g.rev[q, sf]
-    r = jnp.argmax(~g.alive[:S])
-    do = due & valid.any()  # a node of largest error with no edge cannot split (neupy raises)
-    at = lambda i: jnp.where(do, i, S)  # noqa: E731
-    decay = cfg.after_split_error_decay_rate
-    g = g.replace(
-        weights=g.weights.at[at(r)].set(0.5 * (g.weights[q] + g.weights[f]), mode=_IN_BOUNDS),
-        alive=g.alive.at[at(r)].set(True, mode=_IN_BOUNDS),
-        error=_put(
-            g.error, (at(q), at(f), at(r)), None, (g.error[q] * decay, g.error[f] * decay, 0.0)
-        ),
-        nbr=_put(g.nbr, (at(q), at(f)), (sf, f_slot), (-1, -1)),
-    )
-    return _connect(_connect(g, q, r, do), f, r, do)
-
-
-def _first_min(values: jnp.ndarray) -> jnp.ndarray:
-    """argmin as two plain reductions (XLA's CPU argmin and top_k are far slower)."""
-    index = jnp.arange(values.shape[0], dtype=jnp.int32)
-    return jnp.min(jnp.where(values == jnp.min(values), index, values.shape[0]))
-
-
-def _sample_step(cfg: GasConfig, g: Gas, x: jnp.ndarray) -> tuple[Gas, None]:
-    S = _scratch(g)
-    K = g.nbr.shape[1]
-    # ||W - x||^2 up to ||x||^2 (the same for every node): one matrix-vector product.
-    score = jnp.where(g.alive, jnp.sum(g.weights**2, axis=-1) - 2.0 * (g.weights @ x), jnp.inf)
-    w = _first_min(score)
-    s = _first_min(score.at[w].set(jnp.inf, mode=_IN_BOUNDS))
-    winner = g.weights[w]
-    g = g.replace(error=g.error.at[w].add(jnp.linalg.norm(x - winner), mode=_IN_BOUNDS))
-    g = _connect(g, w, s)
-
-    # The winner's edges (the new one included): prune the old ones, age and pull the others.
-    row, ages, rev = g.nbr[w], g.age[w], g.rev[w]
-    valid = row >= 0
-    remove = valid & (ages >= cfg.max_edge_age)
-    keep = valid & ~remove
-    safe = jnp.where(valid, row, S)
-    own = jnp.full(K, w)
-    slots = jnp.arange(K)
-    both_rows = jnp.concatenate([own, jnp.where(keep, safe, S)])
-    age = g.age.at[both_rows, jnp.concatenate([slots, rev])].set(
-        jnp.concatenate([jnp.where(keep, ages + 1, ages), ages + 1]), mode=_IN_BOUNDS
-    )
-    both_rows = jnp.concatenate([own, jnp.where(remove, safe, S)])
-    nbr = g.nbr.at[both_rows, jnp.concatenate([slots, rev])].set(
-        jnp.concatenate([jnp.where(remove, -1, row), jnp.full(K, -1)]), mode=_IN_BOUNDS
-    )
-    pull = jnp.where(keep[:, None], cfg.neighbour_step * (x - g.weights[safe]), 0.0)
-    weights = g.weights.at[jnp.concatenate([w[None], safe])].add(
-        jnp.concatenate([(cfg.step * (x - winner))[None], pull]), mode=_IN_BOUNDS
-    )
-    orphaned = remove & ~jnp.any(nbr[safe] >= 0, axis=-1)
-    alive = g.alive.at[jnp.where(orphaned, safe, S)].set(False, mode=_IN_BOUNDS)
-    g = g.replace(weights=weights, age=age, nbr=nbr, alive=alive, updates=g.updates + 1)
-
-    due = (g.updates % cfg.n_iter_before_neuron_added == 0) & (g.alive[:S].sum() < S)
-    g = _insert_node(cfg, g, due)
-    alive = g.alive.at[S].set(False, mode=_IN_BOUNDS)  # the scratch row is never a node
-    return g.replace(error=g.error * cfg.error_decay_rate, alive=alive), None
-
-
-@partial(jax.jit, static_argnums=0)
-def _run_gas(cfg: GasConfig, start: jnp.ndarray, samples: jnp.ndarray) -> Gas:
-    M, K = start.shape[0], cfg.max_degree
-    rows = M + 1  # the nodes and the scratch row
-    g = Gas(
-        jnp.concatenate([start, jnp.zeros((1, start.shape[1]), start.dtype)]),
-        jnp.ones(rows, bool).at[M].set(False),
-        jnp.zeros(rows),
-        jnp.full((rows, K), -1, jnp.int32),
-        jnp.zeros((rows, K), jnp.int32),
-        jnp.zeros((rows, K), jnp.int32),
-        jnp.zeros((), jnp.int32),
-        jnp.zeros((), jnp.int32),
-    )
-    g, _ = jax.lax.scan(partial(_sample_step, cfg), g, samples)
-    return g
+@numba.njit(cache=False, fastmath=True)  # fastmath: lets the distance reduction vectorise
+def _gas_epoch(
+    weights, alive, error, nbr, rev, age, samples, step, neighbour_step, max_edge_age,
+    n_iter_before_neuron_added, split_decay, error_decay,
+):  # fmt: skip
+    M, D = weights.shape
+    K = nbr.shape[1]
+    evicted, live = 0, M
+    for t in range(samples.shape[0]):
+        x = samples[t]
+        # 1. winner and runner-up (ties: the lower index, like a stable argsort)
+        w, s, d1, d2 = -1, -1, np.inf, np.inf
+        for i in range(M):
+            if not alive[i]:
+                continue
+            d = np.float32(0.0)
+            for k in range(D):
+                diff = weights[i, k] - x[k]
+                d += diff * diff
+            if d < d1:
+                s, d2, w, d1 = w, d1, i, d
+            elif d < d2:
+                s, d2 = i, d
+        error[w] += np.sqrt(d1)
+        for k in range(D):
+            weights[w, k] += step * (x[k] - weights[w, k])
+        # 2. connect winner and runner-up
+        evicted += _connect(nbr, rev, age, w, s)
+        # 3. the winner's edges: prune the old ones (and nodes left without edges), age and
+        # pull the others
+        for j in range(K):
+            v = nbr[w, j]
+            if v < 0:
+                continue
+            back = rev[w, j]
+            if age[w, j] >= max_edge_age:
+                nbr[w, j] = -1
+                nbr[v, back] = -1
+                isolated = True
+                for jj in range(K):
+                    if nbr[v, jj] >= 0:
+                        isolated = False
+                        break
+                if isolated:
+                    alive[v] = False
+                    live -= 1
+            else:
+                age[w, j] += 1
+                age[v, back] += 1
+                for k in range(D):
+                    weights[v, k] += neighbour_step * (x[k] - weights[v, k])
+        # 4. insert a node between the node of largest error and its worst neighbour
+        if (t + 1) % n_iter_before_neuron_added == 0 and live < M:
+            q, eq = -1, -np.inf
+            for i in range(M):
+                if alive[i] and error[i] > eq:
+                    q, eq = i, error[i]
+            sf, ef = -1, -np.inf
+            for j in range(K):
+                v = nbr[q, j]
+                if v >= 0 and error[v] > ef:
+                    sf, ef = j, error[v]
+            if sf >= 0:  # a node of largest error with no edge cannot split (neupy raises)
+                f = nbr[q, sf]
+                r = 0
+                while alive[r]:
+                    r += 1
+                error[q] *= split_decay
+                error[f] *= split_decay
+                for k in range(D):
+                    weights[r, k] = 0.5 * (weights[q, k] + weights[f, k])
+                alive[r] = True
+                live += 1
+                error[r] = 0.0
+                for j in range(K):
+                    nbr[r, j] = -1
+                nbr[f, rev[q, sf]] = -1
+                nbr[q, sf] = -1
+                evicted += _connect(nbr, rev, age, q, r)
+                evicted += _connect(nbr, rev, age, f, r)
+        # 5. decay every error
+        for i in range(M):
+            error[i] *= error_decay
+    return evicted
 
 
 def growing_neural_gas(
@@ -221,15 +193,35 @@ def growing_neural_gas(
     rng = np.random.default_rng(seed)
     start = obs[rng.choice(len(obs), num_nodes)]  # neupy samples start nodes with replacement
     samples = obs[rng.permutation(len(obs))]
-    g = jax.device_get(_run_gas(cfg, jnp.asarray(start), jnp.asarray(samples)))
-    live = np.flatnonzero(g.alive[:num_nodes])
+    weights = np.ascontiguousarray(start, np.float32)  # float32 halves the bytes per pass
+    alive = np.ones(num_nodes, np.bool_)
+    error = np.zeros(num_nodes)
+    nbr = np.full((num_nodes, cfg.max_degree), -1, np.int64)
+    rev = np.zeros_like(nbr)
+    age = np.zeros_like(nbr)
+    evictions = _gas_epoch(
+        weights,
+        alive,
+        error,
+        nbr,
+        rev,
+        age,
+        np.ascontiguousarray(samples, np.float32),
+        cfg.step,
+        cfg.neighbour_step,
+        cfg.max_edge_age,
+        cfg.n_iter_before_neuron_added,
+        cfg.after_split_error_decay_rate,
+        cfg.error_decay_rate,
+    )
+    live = np.flatnonzero(alive)
     renumber = np.full(num_nodes, -1)
     renumber[live] = np.arange(len(live))
-    i, k = np.nonzero(g.nbr[live] >= 0)
-    a, b = live[i], g.nbr[live][i, k]
+    i, k = np.nonzero(nbr[live] >= 0)
+    a, b = live[i], nbr[live][i, k]
     pairs = np.stack([renumber[a], renumber[b]], axis=1)
     pairs = np.unique(pairs[pairs[:, 0] < pairs[:, 1]], axis=0)
-    return GasResult(g.weights[live], pairs.reshape(-1, 2), int(g.evictions))
+    return GasResult(weights[live].astype(np.float32), pairs.reshape(-1, 2), int(evictions))
 
 
 @partial(jax.jit, static_argnums=2)
