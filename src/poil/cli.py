@@ -119,6 +119,40 @@ class ExpertExportArgs:
     """best: the actor of the best evaluation so far; last: the latest checkpoint's."""
 
 
+@dataclass(frozen=True)
+class ReproduceArgs:
+    """Run one of the paper's experiments as a matrix of cells, resumably (poil.reproduce)."""
+
+    experiment: Annotated[str, tyro.conf.Positional]
+    """table1, table2, table3, table4 or fig2."""
+    scale: Literal["smoke", "reduced", "full"] = "smoke"
+    """smoke: 200 steps, 1 seed, 3 demos (a check); reduced: 20k steps, 3 seeds, at most 1000
+    demos; full: the paper's 100k steps, 3 seeds, all demos."""
+    experts: str = "../shared/experts"
+    """Folder of the expert policies the data is collected from."""
+    work: str = "runs/reproduce"
+    """Where the run directories (checkpoints) go."""
+    results: str = "results"
+    """Where results.csv, provenance.json and the tables go."""
+    data_root: str | None = None
+    """Minari root for the collected data (default: MINARI_DATASETS_PATH or ~/.minari/datasets)."""
+    tasks: tuple[str, ...] = ()
+    """Only these tasks (default: all of the experiment's)."""
+    progress: bool = True
+    """Show progress bars."""
+
+
+@dataclass(frozen=True)
+class TableArgs:
+    """Render an experiment's results store as markdown (paper layout, paper's numbers) + CSV."""
+
+    experiment: Annotated[str, tyro.conf.Positional]
+    """table1, table2, table3, table4 or fig2."""
+    scale: Literal["smoke", "reduced", "full"] = "smoke"
+    results: str = "results"
+    """The results directory `poil reproduce` wrote."""
+
+
 def format_summary(summary: dict) -> str:
     """A small markdown table: one row per hyper-parameter setting."""
     source = summary["reference_scores"]["source"]
@@ -217,6 +251,30 @@ def run_expert_export(args: ExpertExportArgs) -> None:
     print(export_run(args.run, args.out, args.which))
 
 
+def run_reproduce(args: ReproduceArgs) -> None:
+    from poil.reproduce.render import write_table
+    from poil.reproduce.runner import reproduce
+
+    store = reproduce(
+        args.experiment,
+        args.scale,
+        experts=args.experts,
+        work=args.work,
+        results=args.results,
+        data_root=args.data_root,
+        only_tasks=tuple(args.tasks),
+        progress=args.progress,
+    )
+    print(store)
+    print(write_table(args.experiment, args.scale, args.results).read_text())
+
+
+def run_table(args: TableArgs) -> None:
+    from poil.reproduce.render import write_table
+
+    print(write_table(args.experiment, args.scale, args.results).read_text())
+
+
 ExpertCommands = (
     Annotated[ExpertTrainArgs, tyro.conf.subcommand("train")]
     | Annotated[ExpertExportArgs, tyro.conf.subcommand("export")]
@@ -227,6 +285,8 @@ Commands = (
     | Annotated[EvalArgs, tyro.conf.subcommand("eval")]
     | Annotated[CollectArgs, tyro.conf.subcommand("collect")]
     | Annotated[BenchArgs, tyro.conf.subcommand("bench")]
+    | Annotated[ReproduceArgs, tyro.conf.subcommand("reproduce")]
+    | Annotated[TableArgs, tyro.conf.subcommand("table")]
 )
 
 
@@ -234,6 +294,7 @@ def main(argv: list[str] | None = None) -> None:
     """Entry point of the ``poil`` console script."""
     from poil.algos import UnknownAlgorithmError
     from poil.data.dataset import DataError
+    from poil.reproduce.experiments import UnknownExperimentError
     from poil.tasks import UnknownTaskError
     from poil.train.run import RunExistsError
 
@@ -249,10 +310,20 @@ def main(argv: list[str] | None = None) -> None:
         EvalArgs: run_eval,
         CollectArgs: run_collect,
         BenchArgs: run_bench,
+        ReproduceArgs: run_reproduce,
+        TableArgs: run_table,
     }
     try:
         handlers[type(args)](args)
-    except (DataError, UnknownTaskError, UnknownAlgorithmError, RunExistsError, ValueError) as e:
+    except (
+        DataError,
+        UnknownTaskError,
+        UnknownAlgorithmError,
+        UnknownExperimentError,
+        RunExistsError,
+        FileNotFoundError,
+        ValueError,
+    ) as e:
         print(f"poil: error: {e}", file=sys.stderr)
         raise SystemExit(2) from e
 

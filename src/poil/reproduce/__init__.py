@@ -1,0 +1,1 @@
+"""Reproducing the paper: experiment matrices, runner, results store, tables."""

@@ -1,0 +1,260 @@
+"""The paper's experiments as data: cells (method x task x data), scales, and the data they need.
+
+A cell is one row-column entry of a table: a method (an algorithm with fixed hyper-parameters
+and options) on one task and one slice of data, trained for the scale's steps with the scale's
+seeds. Cells that share an algorithm, a dataset slice and the static options train together as
+members of one program (see :func:`groups`). Sections cited are the paper's
+(``../shared/paper/poil-paper.md``).
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+from dataclasses import dataclass, field
+from typing import Any
+
+from poil.algos import REGISTRY
+
+
+@dataclass(frozen=True)
+class DataSpec:
+    """Demonstrations that ``poil collect`` makes from one of ``../shared/experts``."""
+
+    expert: str
+    """Path relative to the experts directory."""
+    task: str
+    episodes: int
+    actions: str  # "mean" | "sample"
+    seed: int = 0
+
+    @property
+    def dataset_id(self) -> str:
+        stem = self.expert.rsplit("/", 1)[-1].removesuffix(".npz")
+        return f"poil-reproduce/{self.task}/{stem}-{self.actions}-{self.episodes}ep-s{self.seed}-v0"
+
+
+@dataclass(frozen=True)
+class Cell:
+    experiment: str
+    method: str
+    """The label in the table (e.g. 'POIL λ=0')."""
+    algo: str
+    task: str
+    data: DataSpec
+    traj: int | None = None
+    demos: int | None = None
+    hparams: tuple[tuple[str, float], ...] = ()
+    options: tuple[tuple[str, Any], ...] = ()
+    head: str = "gauss"
+
+    @property
+    def selection(self) -> str:
+        return f"traj{self.traj}" if self.traj else (f"demos{self.demos}" if self.demos else "all")
+
+    @property
+    def missing(self) -> bool:
+        """The algorithm is not implemented (reported as missing, never skipped silently)."""
+        return self.algo not in REGISTRY
+
+
+@dataclass(frozen=True)
+class Scale:
+    name: str
+    steps: int
+    seeds: int
+    eval_every: int
+    eval_dense_every: int
+    eval_dense_window: int
+    eval_episodes: int
+    max_demos: int | None = None
+    """Cap on demonstrations (and collected episodes) at this scale."""
+
+
+SCALES = {
+    "smoke": Scale("smoke", 200, 1, 100, 100, 100, 1, max_demos=3),
+    "reduced": Scale("reduced", 20_000, 3, 5_000, 1_000, 5_000, 10, max_demos=1000),
+    "full": Scale("full", 100_000, 3, 10_000, 1_000, 10_000, 10),
+}
+
+
+@dataclass(frozen=True)
+class Experiment:
+    name: str
+    section: str
+    title: str
+    cells: tuple[Cell, ...]
+    layout: str = "task_traj"
+    """How ``poil table`` lays it out: 'task_traj' (rows task x traj), 'task' (rows task),
+    'task_demos' (rows task x demos), 'beta_lambda' (Figure 2)."""
+    notes: tuple[str, ...] = field(default_factory=tuple)
+
+
+def _hp(**kw: float) -> tuple[tuple[str, float], ...]:
+    return tuple(sorted(kw.items()))
+
+
+def _opt(**kw: Any) -> tuple[tuple[str, Any], ...]:
+    return tuple(sorted(kw.items()))
+
+
+# Table 1 data: the GAIL-era (Berkeley) experts, the lineage of ValueDICE's demonstrations.
+MUJOCO = {
+    "halfcheetah": DataSpec("mujoco/alternates/halfcheetah_berkeley.npz", "halfcheetah", 3, "mean"),
+    "hopper": DataSpec("mujoco/hopper.npz", "hopper", 3, "mean"),
+    "walker2d": DataSpec("mujoco/alternates/walker2d_berkeley.npz", "walker2d", 3, "mean"),
+}
+# D4RL's Adroit expert data: DAPG experts, sampled actions clipped, 5000 episodes.
+ADROIT = {
+    t: DataSpec(f"adroit/{t}.npz", t, 5000, "sample") for t in ("pen", "hammer", "door", "relocate")
+}
+
+TABLE1_METHODS = (
+    ("BC", "bc", _hp(), _opt()),
+    ("IQ-Learn", "iq_learn", _hp(), _opt()),
+    ("MCNN", "mcnn", _hp(), _opt()),
+    ("O-DICE", "odice", _hp(), _opt()),
+    ("POIL λ=1", "poil", _hp(beta=0.2, lam=1.0), _opt()),
+    ("POIL λ=0", "poil", _hp(beta=0.2, lam=0.0), _opt()),
+)
+
+
+def _table1() -> Experiment:
+    cells = tuple(
+        Cell("table1", m, algo, task, MUJOCO[task], traj=traj, hparams=hp, options=opt)
+        for task in MUJOCO
+        for traj in (1, 2, 3)
+        for m, algo, hp, opt in TABLE1_METHODS
+    )
+    return Experiment("table1", "4.1", "Single demonstration, MuJoCo (beta 0.2, 100k steps)", cells)
+
+
+def _table2() -> Experiment:
+    methods = [(m, a, hp, o) for m, a, hp, o in TABLE1_METHODS if a != "poil"]
+    methods += [
+        ("POIL λ=1", "poil", _hp(beta=1.0, lam=1.0), _opt()),
+        ("POIL λ=0", "poil", _hp(beta=1.0, lam=0.0), _opt()),
+    ]
+    cells = tuple(
+        Cell("table2", m, a, task, ADROIT[task], demos=5000, hparams=hp, options=o)
+        for task in ADROIT
+        for m, a, hp, o in methods
+    )
+    return Experiment("table2", "4.2", "Adroit, 5000 demonstrations (beta 1)", cells, "task")
+
+
+def _table3() -> Experiment:
+    variants = (
+        ("BC", "bc", _hp(), _opt()),
+        ("POIL", "poil", _hp(beta=1.0, lam=0.0), _opt()),
+        ("POIL w/o sigmoid", "poil", _hp(beta=1.0, lam=0.0), _opt(sigmoid=False)),
+        ("POIL w/o stochastic", "poil", _hp(beta=1.0, lam=0.0), _opt(negative="mean")),
+        ("POIL w/o both", "poil", _hp(beta=1.0, lam=0.0), _opt(negative="mean", sigmoid=False)),
+        ("POIL detach", "poil", _hp(beta=1.0, lam=0.0), _opt(negative_grad="detach")),
+    )
+    cells = tuple(
+        Cell("table3", m, a, task, ADROIT[task], demos=5000, hparams=hp, options=o, head=head)
+        for task in ADROIT
+        for m, a, hp, o in variants
+        for head in ("gauss", "tanh")
+    )
+    return Experiment(
+        "table3",
+        "4.3.1",
+        "Component analysis on Adroit (POIL λ=0, beta 1), both policy heads",
+        cells,
+        "task",
+        ("'POIL detach' (negative_grad=detach) and the tanh head are beyond the paper.",),
+    )
+
+
+def _table4() -> Experiment:
+    cells = tuple(
+        Cell("table4", m, a, task, ADROIT[task], demos=n, hparams=hp)
+        for task in ("door", "pen")
+        for n in (100, 500, 1000, 2000, 4000, 5000)
+        for m, a, hp in (("MCNN+MLP", "mcnn", _hp()), ("POIL", "poil", _hp(beta=1.0, lam=0.0)))
+    )
+    return Experiment(
+        "table4", "4.3.3", "Number of demonstrations (door, pen)", cells, "task_demos"
+    )
+
+
+def _figure2() -> Experiment:
+    cells = tuple(
+        Cell(
+            "fig2",
+            f"β={b} λ={lam}",
+            "poil",
+            task,
+            MUJOCO[task],
+            traj=1,
+            hparams=_hp(beta=b, lam=lam),
+        )
+        for task in MUJOCO
+        for b in (0.1, 0.2, 0.5, 0.8, 1.0)
+        for lam in (0.0, 0.2, 0.4, 0.6, 0.8, 1.0, 3.0)
+    )
+    return Experiment("fig2", "4.3.2", "POIL over beta x lambda (traj 1)", cells, "beta_lambda")
+
+
+EXPERIMENTS: dict[str, Experiment] = {
+    e.name: e for e in (_table1(), _table2(), _table3(), _table4(), _figure2())
+}
+
+
+class UnknownExperimentError(ValueError):
+    pass
+
+
+def get_experiment(name: str) -> Experiment:
+    if name not in EXPERIMENTS:
+        raise UnknownExperimentError(
+            f"unknown experiment {name!r}: expected one of {sorted(EXPERIMENTS)}"
+        )
+    return EXPERIMENTS[name]
+
+
+@dataclass(frozen=True)
+class Group:
+    """Cells that train as members of one program: one algorithm, dataset slice and options."""
+
+    key: str
+    cells: tuple[Cell, ...]
+    grid: dict[str, tuple[float, ...]]
+
+
+def _group_key(cell: Cell) -> tuple:
+    return (cell.algo, cell.task, cell.data, cell.traj, cell.demos, cell.options, cell.head)
+
+
+def groups(cells: tuple[Cell, ...] | list[Cell]) -> list[Group]:
+    """Group cells by everything but their traced hyper-parameters. A group's members are the
+    product of its cells' hyper-parameter values; where that product would add settings no cell
+    asked for, the cells train separately."""
+    by_key: dict[tuple, list[Cell]] = {}
+    for cell in cells:
+        if not cell.missing:
+            by_key.setdefault(_group_key(cell), []).append(cell)
+    out = []
+    for key, members in by_key.items():
+        names = sorted({k for c in members for k, _ in c.hparams})
+        values = {
+            n: tuple(sorted({dict(c.hparams).get(n) for c in members} - {None})) for n in names
+        }
+        settings = {tuple(dict(c.hparams).get(n) for n in names) for c in members}
+        product = set(itertools.product(*values.values())) if names else {()}
+        if settings == product and all(len(c.hparams) == len(names) for c in members):
+            out.append(Group(_key_text(key), tuple(members), values))
+        else:
+            for c in members:
+                out.append(Group(_key_text(key, c.hparams), (c,), {k: (v,) for k, v in c.hparams}))
+    return out
+
+
+def _key_text(key: tuple, hparams: tuple = ()) -> str:
+    algo, task, data, traj, demos, options, head = key
+    sel = f"traj{traj}" if traj else (f"demos{demos}" if demos else "all")
+    parts = [algo, task, data.dataset_id.split("/")[-1], sel, head]
+    parts += [f"{k}={v}" for k, v in options] + [f"{k}={v}" for k, v in hparams]
+    return json.dumps(parts, ensure_ascii=True)

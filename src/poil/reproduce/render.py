@@ -1,0 +1,142 @@
+"""``poil table``: an experiment's store as a markdown table in the paper's layout, with the
+paper's numbers beside ours, and the same as CSV.
+
+Each entry is the last-10 return, mean ± population std over seeds; in each row the best of ours
+is bold and the second underlined (as the paper marks its tables).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import statistics
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+from poil.reproduce.experiments import SCALES, get_experiment
+from poil.reproduce.paper import paper_lookup
+from poil.reproduce.store import read_store
+from poil.train.checkpoint import atomic_write_text
+
+
+def _row_col(layout: str, row: dict[str, Any]) -> tuple[tuple, str]:
+    if layout == "beta_lambda":
+        hp = json.loads(row["hparams"])
+        return (row["task"], f"β={hp['beta']:g}"), f"λ={hp['lam']:g}"
+    if layout == "task":
+        return (row["task"],), row["method"]
+    return (row["task"], row["selection"]), row["method"]
+
+
+def aggregate(experiment: str, rows: list[dict[str, Any]]) -> dict[tuple, dict[str, Any]]:
+    """(row key, column) -> mean, std, seeds of the last-10 return."""
+    layout = get_experiment(experiment).layout
+    values: dict[tuple, list[float]] = defaultdict(list)
+    for r in rows:
+        if r["metric"] == "last10_return":
+            key, col = _row_col(layout, r)
+            values[(key, col)].append(r["value"])
+    return {
+        k: {"mean": statistics.fmean(v), "std": statistics.pstdev(v), "seeds": len(v)}
+        for k, v in values.items()
+    }
+
+
+def _row_header(layout: str) -> list[str]:
+    return ["task", "β"] if layout == "beta_lambda" else ["task", "data"]
+
+
+def _fmt(mean: float, std: float | None) -> str:
+    return f"{mean:.1f}" if std is None else f"{mean:.1f} ± {std:.1f}"
+
+
+def render(experiment: str, scale: str, results: str | Path = "results") -> tuple[str, str]:
+    """(markdown, csv) of the experiment at ``scale`` from ``results/<exp>/<scale>``."""
+    exp = get_experiment(experiment)
+    out = Path(results) / experiment / scale
+    rows = read_store(out / "results.csv") if (out / "results.csv").exists() else []
+    prov_path = out / "provenance.json"
+    prov = json.loads(prov_path.read_text()) if prov_path.exists() else {}
+    agg = aggregate(experiment, rows)
+    paper = paper_lookup(experiment)
+
+    row_keys: list[tuple] = []
+    cols: list[str] = []
+    methods: dict[str, bool] = {}
+    for cell in exp.cells:
+        key, col = _row_col(
+            exp.layout,
+            {
+                "task": cell.task,
+                "selection": cell.selection,
+                "method": cell.method,
+                "hparams": json.dumps(dict(cell.hparams)),
+            },
+        )
+        if key not in row_keys:
+            row_keys.append(key)
+        if col not in cols:
+            cols.append(col)
+        methods[col] = methods.get(col, False) or cell.missing
+
+    sc = SCALES[scale]
+    wall = sum(g.get("wall_s", 0.0) for g in prov.get("groups", {}).values())
+    lines = [
+        f"## {exp.title} (paper §{exp.section})",
+        "",
+        f"Scale **{scale}**: {sc.steps} steps, {sc.seeds} seed(s), {sc.eval_episodes} episodes "
+        f"per evaluation; last-10 return, mean ± std over seeds; paper's number below ours. "
+        f"Made with `poil reproduce {experiment} --scale {scale}`; wall time {wall / 60:.1f} min.",
+        *(f"Note: {n}" for n in exp.notes),
+        "",
+        "| " + " | ".join([*_row_header(exp.layout)[: len(row_keys[0])], *cols]) + " |",
+        "|" + "---|" * (len(row_keys[0]) + len(cols)),
+    ]  # fmt: skip
+    table_rows = []
+    for key in row_keys:
+        ours = {c: agg.get((key, c)) for c in cols}
+        ranked = sorted((v["mean"], c) for c, v in ours.items() if v is not None)[::-1]
+        best = ranked[0][1] if ranked else None
+        second = ranked[1][1] if len(ranked) > 1 else None
+        cells = []
+        for c in cols:
+            v = ours[c]
+            if methods[c]:
+                text = "missing"
+            elif v is None:
+                text = "not run"
+            else:
+                text = _fmt(v["mean"], v["std"])
+                text = f"**{text}**" if c == best else (f"<u>{text}</u>" if c == second else text)
+            p = paper.get((key[0], key[1] if len(key) > 1 else "demos5000", c))
+            if p is not None:
+                text += f"<br>paper {_fmt(*p)}"
+            cells.append(text)
+            table_rows.append(
+                {
+                    "task": key[0],
+                    "row": "/".join(str(k) for k in key[1:]),
+                    "column": c,
+                    "mean": None if v is None else v["mean"],
+                    "std": None if v is None else v["std"],
+                    "seeds": None if v is None else v["seeds"],
+                    "paper_mean": None if p is None else p[0],
+                    "paper_std": None if p is None else p[1],
+                }
+            )
+        lines.append("| " + " | ".join([*map(str, key), *cells]) + " |")
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=list(table_rows[0]) if table_rows else ["task"])
+    writer.writeheader()
+    writer.writerows(table_rows)
+    return "\n".join(lines) + "\n", buf.getvalue()
+
+
+def write_table(experiment: str, scale: str, results: str | Path = "results") -> Path:
+    markdown, text = render(experiment, scale, results)
+    out = Path(results) / experiment / scale
+    atomic_write_text(out / "table.md", markdown)
+    atomic_write_text(out / "table.csv", text)
+    return out / "table.md"

@@ -1,0 +1,146 @@
+"""``poil reproduce``: run an experiment's groups, resumably, and keep a tidy results store.
+
+Layout: the work directory (default ``runs/reproduce``) holds one ``poil train`` run directory
+per group, ``<work>/<experiment>/<scale>/<group hash>``; the results directory (default
+``results``) holds ``<experiment>/<scale>/results.csv`` (tidy rows, rebuilt from the finished run
+directories after every group, so a kill at any moment loses only the unfinished group's last
+chunk and never duplicates a row) and ``provenance.json``. Data is collected once with
+``poil collect`` into the Minari root and reused.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+from poil.data.collect import collect
+from poil.data.loaders import minari_root
+from poil.provenance import provenance
+from poil.reproduce.experiments import SCALES, Cell, Group, Scale, get_experiment, groups
+from poil.reproduce.store import group_rows, write_store
+from poil.tasks import get_task
+from poil.train.checkpoint import atomic_write_text
+from poil.train.run import TrainConfig, train
+
+
+def group_dir(work: Path, experiment: str, scale: str, group: Group) -> Path:
+    digest = hashlib.sha256(group.key.encode()).hexdigest()[:12]
+    return Path(work) / experiment / scale / digest
+
+
+def _episodes(cell: Cell, scale: Scale) -> int:
+    if scale.max_demos is None:
+        return cell.data.episodes
+    return min(cell.data.episodes, scale.max_demos)
+
+
+def ensure_data(cell: Cell, scale: Scale, experts: Path, data_root: Path | None) -> str:
+    """The cell's dataset directory, collected from ``experts`` the first time."""
+    episodes = _episodes(cell, scale)
+    spec = cell.data
+    dataset_id = spec.dataset_id.replace(f"-{spec.episodes}ep-", f"-{episodes}ep-")
+    root = minari_root(None if data_root is None else str(data_root))
+    target = root / dataset_id
+    if not (target / "data").is_dir():
+        expert = Path(experts) / spec.expert
+        if not expert.is_file():
+            raise FileNotFoundError(
+                f"{expert}: expert file for {cell.task} not found (pass --experts DIR, the "
+                "folder of ../shared/experts)"
+            )
+        collect(
+            str(expert),
+            spec.task,
+            episodes=episodes,
+            actions=spec.actions,
+            seed=spec.seed,
+            dataset_id=dataset_id,
+            root=str(root),
+            workers=1,
+            progress=False,
+        )
+    return str(target)
+
+
+def train_config(group: Group, scale: Scale, dataset: str) -> TrainConfig:
+    cell = group.cells[0]
+    demos = cell.demos
+    if demos is not None and scale.max_demos is not None:
+        demos = min(demos, scale.max_demos)
+    return TrainConfig(
+        algo=cell.algo,
+        task=cell.task,
+        dataset=dataset,
+        traj=cell.traj,
+        demos=demos,
+        steps=scale.steps,
+        seeds=scale.seeds,
+        eval_every=scale.eval_every,
+        eval_dense_every=scale.eval_dense_every,
+        eval_dense_window=scale.eval_dense_window,
+        eval_episodes=scale.eval_episodes,
+        head=cell.head,
+        **{k: tuple(v) for k, v in group.grid.items()},
+        **dict(cell.options),
+    )
+
+
+def reproduce(
+    experiment: str,
+    scale: str = "smoke",
+    *,
+    experts: str | Path = "../shared/experts",
+    work: str | Path = "runs/reproduce",
+    results: str | Path = "results",
+    data_root: str | Path | None = None,
+    only_tasks: tuple[str, ...] = (),
+    progress: bool = True,
+) -> Path:
+    """Run every group of ``experiment`` at ``scale`` (finished groups are skipped, interrupted
+    ones resume); returns the results store's path."""
+    exp = get_experiment(experiment)
+    if scale not in SCALES:
+        raise ValueError(f"scale: expected one of {sorted(SCALES)}, got {scale!r}")
+    sc = SCALES[scale]
+    out = Path(results) / experiment / scale
+    store = out / "results.csv"
+    prov_path = out / "provenance.json"
+    prov: dict[str, Any] = (
+        json.loads(prov_path.read_text())
+        if prov_path.exists()
+        else {"experiment": experiment, "scale": scale, "groups": {}}
+    )
+    prov.update(provenance(), section=exp.section, title=exp.title, scale_settings=vars(sc))
+    missing = sorted({f"{c.method} ({c.algo})" for c in exp.cells if c.missing})
+    prov["missing_methods"] = missing
+    todo = [g for g in groups(exp.cells) if not only_tasks or g.cells[0].task in only_tasks]
+    rows: list[dict[str, Any]] = []
+    for i, group in enumerate(todo):
+        cell = group.cells[0]
+        run_dir = group_dir(Path(work), experiment, scale, group)
+        dataset = ensure_data(
+            cell, sc, Path(experts), None if data_root is None else Path(data_root)
+        )
+        cfg = train_config(group, sc, dataset)
+        if progress:
+            print(f"[{i + 1}/{len(todo)}] {group.key}", flush=True)
+        t0 = time.perf_counter()
+        train(cfg, run_dir, resume=True, progress=progress)
+        entry = prov["groups"].setdefault(group.key, {"run_dir": str(run_dir)})
+        entry.setdefault("wall_s", 0.0)
+        entry["wall_s"] += round(time.perf_counter() - t0, 1)
+        task = get_task(cell.task)
+        entry.update(env_id=task.env_id, reference_scores=task.ref_source, dataset=dataset)
+        rows = [
+            r for g in todo[: i + 1] for r in group_rows(exp, scale, g, _dir(work, exp, scale, g))
+        ]
+        write_store(store, rows)
+        atomic_write_text(prov_path, json.dumps(prov, indent=2))
+    return store
+
+
+def _dir(work, exp, scale, group):
+    return group_dir(Path(work), exp.name, scale, group)

@@ -1,0 +1,104 @@
+"""The results store: tidy rows, one per (cell, seed, step, metric), as CSV (pandas/polars read it).
+
+Columns: experiment, scale, method, task, dataset, selection, seed, hparams (JSON), step, metric,
+value. Metrics: ``return`` and ``score`` (mean over the evaluation's episodes) at every evaluated
+step, and ``last10_return`` / ``last10_score`` (the headline, step = the final step) per seed.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+from poil.reproduce.experiments import Cell, Experiment, Group
+from poil.train.checkpoint import atomic_write_text
+
+COLUMNS = (
+    "experiment",
+    "scale",
+    "method",
+    "task",
+    "dataset",
+    "selection",
+    "seed",
+    "hparams",
+    "step",
+    "metric",
+    "value",
+)
+
+
+def _cell_for(group: Group, hparams: dict[str, float]) -> Cell | None:
+    for cell in group.cells:
+        if all(abs(hparams.get(k, float("nan")) - v) < 1e-9 for k, v in cell.hparams):
+            return cell
+    return None
+
+
+def group_rows(exp: Experiment, scale: str, group: Group, run_dir: Path) -> list[dict[str, Any]]:
+    """Rows of one finished group's run directory (none if it has not finished)."""
+    summary_path = Path(run_dir) / "summary.json"
+    if not summary_path.exists():
+        return []
+    record = json.loads((Path(run_dir) / "config.json").read_text())
+    members = record["members"]
+    cells = [_cell_for(group, m["hparams"]) for m in members]
+    per_step: dict[tuple[int, int], dict[str, list[float]]] = defaultdict(lambda: defaultdict(list))
+    with open(Path(run_dir) / "eval.csv") as f:
+        for row in csv.DictReader(f):
+            key = (int(row["member"]), int(row["step"]))
+            per_step[key]["return"].append(float(row["return"]))
+            if row.get("score") not in (None, ""):
+                per_step[key]["score"].append(float(row["score"]))
+    rows: list[dict[str, Any]] = []
+
+    def add(member: int, step: int, metric: str, value: float) -> None:
+        cell = cells[member]
+        if cell is None:
+            return
+        rows.append(
+            {
+                "experiment": exp.name,
+                "scale": scale,
+                "method": cell.method,
+                "task": cell.task,
+                "dataset": cell.data.dataset_id,
+                "selection": cell.selection,
+                "seed": members[member]["seed"],
+                "hparams": json.dumps(members[member]["hparams"], sort_keys=True),
+                "step": step,
+                "metric": metric,
+                "value": value,
+            }
+        )
+
+    for (member, step), metrics in sorted(per_step.items()):
+        for metric, values in metrics.items():
+            add(member, step, metric, sum(values) / len(values))
+    summary = json.loads(summary_path.read_text())
+    final = max(step for _, step in per_step) if per_step else 0
+    for m in summary["members"]:
+        add(m["member"], final, "last10_return", m["last10_return"])
+        if m.get("last10_score") is not None:
+            add(m["member"], final, "last10_score", m["last10_score"])
+    return rows
+
+
+def write_store(path: Path, rows: list[dict[str, Any]]) -> None:
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=COLUMNS)
+    writer.writeheader()
+    writer.writerows(rows)
+    atomic_write_text(Path(path), buf.getvalue())
+
+
+def read_store(path: Path) -> list[dict[str, Any]]:
+    with open(path) as f:
+        rows = list(csv.DictReader(f))
+    for r in rows:
+        r["seed"], r["step"], r["value"] = int(r["seed"]), int(r["step"]), float(r["value"])
+    return rows

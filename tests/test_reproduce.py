@@ -1,0 +1,148 @@
+"""poil reproduce: matrix expansion, grouping into members, resume without lost or duplicated
+rows, table rendering against a hand-made store."""
+
+import csv
+import shutil
+
+import pytest
+
+from poil import embedded
+from poil.reproduce import experiments as ex
+from poil.reproduce.render import render
+from poil.reproduce.runner import group_dir, reproduce, train_config
+from poil.reproduce.store import COLUMNS, read_store, write_store
+from poil.train.run import train
+
+
+def test_the_paper_matrices():
+    t1 = ex.get_experiment("table1")
+    assert len(t1.cells) == 3 * 3 * 6  # tasks x trajectories x methods
+    assert {c.method for c in t1.cells} == {
+        "BC", "IQ-Learn", "MCNN", "O-DICE", "POIL λ=1", "POIL λ=0"
+    }  # fmt: skip
+    assert all(dict(c.hparams).get("beta") == 0.2 for c in t1.cells if c.algo == "poil")
+    t2 = ex.get_experiment("table2")
+    assert all(c.demos == 5000 and c.data.actions == "sample" for c in t2.cells)
+    assert all(dict(c.hparams)["beta"] == 1.0 for c in t2.cells if c.algo == "poil")
+    fig2 = ex.get_experiment("fig2")
+    assert len(fig2.cells) == 3 * 5 * 7
+    with pytest.raises(ex.UnknownExperimentError, match="table1"):
+        ex.get_experiment("table9")
+
+
+def test_cells_group_into_members():
+    # Figure 2: the whole beta x lambda grid of a task is one program.
+    g = ex.groups(ex.get_experiment("fig2").cells)
+    assert len(g) == 3 and all(len(x.cells) == 35 for x in g)
+    assert g[0].grid == {
+        "beta": (0.1, 0.2, 0.5, 0.8, 1.0),
+        "lam": (0.0, 0.2, 0.4, 0.6, 0.8, 1.0, 3.0),
+    }
+    # Table 1: POIL lambda 0 and 1 share a program; different options or heads never do.
+    t1 = ex.groups(ex.get_experiment("table1").cells)
+    assert len(t1) == 3 * 3 * 5
+    t3 = ex.groups(ex.get_experiment("table3").cells)
+    assert all(len(x.cells) == 1 for x in t3)
+    # Settings that are not a product train separately (no member nobody asked for).
+    data = ex.MUJOCO["hopper"]
+    cells = [
+        ex.Cell("x", "a", "poil", "hopper", data, traj=1, hparams=ex._hp(beta=0.1, lam=0.0)),
+        ex.Cell("x", "b", "poil", "hopper", data, traj=1, hparams=ex._hp(beta=0.2, lam=1.0)),
+    ]
+    assert [len(x.cells) for x in ex.groups(cells)] == [1, 1]
+
+
+def test_missing_algorithms_are_reported_not_skipped():
+    data = ex.MUJOCO["hopper"]
+    cells = (ex.Cell("x", "DMIL", "dmil", "hopper", data, traj=1),)
+    assert cells[0].missing and ex.groups(cells) == []
+
+
+@pytest.fixture
+def tiny(monkeypatch, tmp_path):
+    """A two-group experiment on the embedded Hopper expert standing in for ../shared."""
+    experts = tmp_path / "experts" / "mujoco"
+    experts.mkdir(parents=True)
+    shutil.copy(embedded.expert_path("hopper"), experts / "hopper.npz")
+    data = ex.DataSpec("mujoco/hopper.npz", "hopper", 1, "mean")
+    lam1, lam0 = ex._hp(beta=0.2, lam=1.0), ex._hp(beta=0.2, lam=0.0)
+    cells = (
+        ex.Cell("tiny", "BC", "bc", "hopper", data, traj=1),
+        ex.Cell("tiny", "POIL λ=1", "poil", "hopper", data, traj=1, hparams=lam1),
+        ex.Cell("tiny", "POIL λ=0", "poil", "hopper", data, traj=1, hparams=lam0),
+        ex.Cell("tiny", "DMIL", "dmil", "hopper", data, traj=1),
+    )
+    monkeypatch.setitem(ex.EXPERIMENTS, "tiny", ex.Experiment("tiny", "-", "tiny", cells))
+    monkeypatch.setitem(ex.SCALES, "smoke", ex.Scale("smoke", 40, 2, 20, 20, 20, 1, max_demos=1))
+    return {
+        "experts": tmp_path / "experts",
+        "work": tmp_path / "work",
+        "results": tmp_path / "results",
+        "data_root": tmp_path / "minari",
+    }
+
+
+def _key(r):
+    return (r["method"], r["seed"], r["step"], r["metric"])
+
+
+def test_reproduce_resumes_without_lost_or_duplicated_rows(tiny):
+    exp = ex.get_experiment("tiny")
+    first = ex.groups(exp.cells)[0]
+    # Interrupt the first group half-way, as a kill would.
+    dataset_root = tiny["data_root"]
+    from poil.reproduce.runner import ensure_data
+
+    sc = ex.SCALES["smoke"]
+    dataset = ensure_data(first.cells[0], sc, tiny["experts"], dataset_root)
+    train(
+        train_config(first, sc, dataset),
+        group_dir(tiny["work"], "tiny", "smoke", first),
+        progress=False,
+        stop_after=20,
+    )
+    store = reproduce("tiny", "smoke", progress=False, **{k: str(v) for k, v in tiny.items()})
+    rows = read_store(store)
+    keys = [_key(r) for r in rows]
+    assert len(keys) == len(set(keys))  # no duplicates
+    last10 = [r for r in rows if r["metric"] == "last10_return"]
+    assert sorted((r["method"], r["seed"]) for r in last10) == sorted(
+        (m, s) for m in ("BC", "POIL λ=0", "POIL λ=1") for s in (0, 1)
+    )
+    # A second call finds everything finished and rewrites the same rows.
+    again = read_store(
+        reproduce("tiny", "smoke", progress=False, **{k: str(v) for k, v in tiny.items()})
+    )
+    assert [_key(r) for r in again] == keys and [r["value"] for r in again] == [
+        r["value"] for r in rows
+    ]
+    markdown, _ = render("tiny", "smoke", tiny["results"])
+    assert "missing" in markdown and "Scale **smoke**" in markdown
+
+
+def test_table_rendering_against_a_hand_made_store(tmp_path):
+    rows = []
+    for method, values in (
+        ("BC", (1000.0, 1200.0)),
+        ("POIL λ=0", (3000.0, 3400.0)),
+        ("MCNN", (2000.0, 2000.0)),
+    ):
+        for seed, v in enumerate(values):
+            rows.append({
+                "experiment": "table1", "scale": "full", "method": method, "task": "hopper",
+                "dataset": "d", "selection": "traj1", "seed": seed, "hparams": "{}",
+                "step": 100000, "metric": "last10_return", "value": v,
+            })  # fmt: skip
+    write_store(tmp_path / "table1" / "full" / "results.csv", rows)
+    markdown, text = render("table1", "full", tmp_path)
+    line = next(x for x in markdown.splitlines() if x.startswith("| hopper | traj1 |"))
+    assert "**3200.0 ± 200.0**<br>paper 3501.7 ± 469.4" in line  # best, bold, paper beside
+    assert "<u>2000.0 ± 0.0</u>" in line  # second, underlined
+    assert "1100.0 ± 100.0<br>paper 1548.3 ± 108.7" in line
+    assert "not run" in line  # IQ-Learn, O-DICE, POIL λ=1 have no rows
+    table = list(csv.DictReader(text.splitlines()))
+    bc = next(
+        r for r in table if r["task"] == "hopper" and r["row"] == "traj1" and r["column"] == "BC"
+    )
+    assert float(bc["mean"]) == 1100.0 and float(bc["paper_mean"]) == 1548.32
+    assert list(rows[0]) == list(COLUMNS)
