@@ -82,8 +82,9 @@ def test_td3_delays_the_actor_and_the_targets():
         "terminations": jnp.zeros(16),
     }
     leaves = lambda t: np.concatenate([np.ravel(x) for x in jax.tree.leaves(t)])  # noqa: E731
-    first, _ = td3.update(cfg, state, batch, td3.Hparams())
-    second, _ = td3.update(cfg, first, batch, td3.Hparams())
+    update = jax.jit(td3.update, static_argnums=0)
+    first, _ = update(cfg, state, batch, td3.Hparams())
+    second, _ = update(cfg, first, batch, td3.Hparams())
     assert not np.allclose(leaves(first.critic), leaves(state.critic))
     np.testing.assert_array_equal(leaves(first.actor["net"]), leaves(state.actor["net"]))
     np.testing.assert_array_equal(leaves(first.target_critic), leaves(state.target_critic))
