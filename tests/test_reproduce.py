@@ -4,6 +4,7 @@ rows, table rendering against a hand-made store."""
 import csv
 import shutil
 
+import numpy as np
 import pytest
 
 from poil import embedded
@@ -146,3 +147,42 @@ def test_table_rendering_against_a_hand_made_store(tmp_path):
     )
     assert float(bc["mean"]) == 1100.0 and float(bc["paper_mean"]) == 1548.32
     assert list(rows[0]) == list(COLUMNS)
+
+
+def test_iqm_bootstrap_and_probability_of_improvement():
+    from poil.reproduce.aggregate import iqm, probability_of_improvement, stratified_bootstrap_ci
+
+    # 8 scores: the middle 50% are 3, 4, 5, 6 -> 4.5 (the outliers do not move it)
+    assert iqm(np.array([-1000.0, 2, 3, 4, 5, 6, 7, 1000.0])) == 4.5
+    point, lo, hi = stratified_bootstrap_ci([np.array([1.0, 2, 3]), np.array([10.0, 11, 12])])
+    assert lo <= point <= hi and lo < hi
+    assert stratified_bootstrap_ci([np.array([5.0, 5.0])])[1:] == (5.0, 5.0)
+    x, y = (
+        [np.array([3.0, 4.0]), np.array([1.0, 1.0])],
+        [np.array([1.0, 2.0]), np.array([1.0, 2.0])],
+    )
+    # task 1: X always better (1.0); task 2: ties with 1, worse than 2 -> (0.5 + 0) / 2 = 0.25
+    assert probability_of_improvement(x, y) == pytest.approx((1.0 + 0.25) / 2)
+
+
+def test_plots_are_written(tmp_path):
+    from poil.reproduce.plot import write_plots
+
+    rows = []
+    for method, base in (("BC", 1000.0), ("POIL λ=0", 3000.0)):
+        for seed in range(2):
+            for step in (100, 200):
+                for metric, v in (("return", base + step), ("score", (base + step) / 35)):
+                    rows.append({
+                        "experiment": "table1", "scale": "smoke", "method": method,
+                        "task": "hopper", "dataset": "d", "selection": "traj1", "seed": seed,
+                        "hparams": "{}", "step": step, "metric": metric, "value": v + seed,
+                    })  # fmt: skip
+            rows.append({**rows[-1], "metric": "last10_score", "step": 200})
+    write_store(tmp_path / "table1" / "smoke" / "results.csv", rows)
+    paths = write_plots("table1", "smoke", tmp_path)
+    names = sorted(p.name for p in paths)
+    assert names == sorted(
+        f"{n}.{s}" for n in ("learning_curves", "aggregates") for s in ("png", "svg")
+    )
+    assert all(p.stat().st_size > 1000 for p in paths)

@@ -153,6 +153,17 @@ class TableArgs:
     """The results directory `poil reproduce` wrote."""
 
 
+@dataclass(frozen=True)
+class PlotArgs:
+    """Plot an experiment's results store: learning curves, Figure 2, aggregate intervals."""
+
+    experiment: Annotated[str, tyro.conf.Positional]
+    """table1, table2, table3, table4 or fig2."""
+    scale: Literal["smoke", "reduced", "full"] = "smoke"
+    results: str = "results"
+    """The results directory `poil reproduce` wrote."""
+
+
 def format_summary(summary: dict) -> str:
     """A small markdown table: one row per hyper-parameter setting."""
     source = summary["reference_scores"]["source"]
@@ -267,6 +278,17 @@ def run_reproduce(args: ReproduceArgs) -> None:
     )
     print(store)
     print(write_table(args.experiment, args.scale, args.results).read_text())
+    from poil.reproduce.plot import write_plots
+
+    for path in write_plots(args.experiment, args.scale, args.results):
+        print(path)
+
+
+def run_plot(args: PlotArgs) -> None:
+    from poil.reproduce.plot import write_plots
+
+    for path in write_plots(args.experiment, args.scale, args.results):
+        print(path)
 
 
 def run_table(args: TableArgs) -> None:
@@ -287,6 +309,7 @@ Commands = (
     | Annotated[BenchArgs, tyro.conf.subcommand("bench")]
     | Annotated[ReproduceArgs, tyro.conf.subcommand("reproduce")]
     | Annotated[TableArgs, tyro.conf.subcommand("table")]
+    | Annotated[PlotArgs, tyro.conf.subcommand("plot")]
 )
 
 
@@ -312,6 +335,7 @@ def main(argv: list[str] | None = None) -> None:
         BenchArgs: run_bench,
         ReproduceArgs: run_reproduce,
         TableArgs: run_table,
+        PlotArgs: run_plot,
     }
     try:
         handlers[type(args)](args)

@@ -88,6 +88,8 @@ class Experiment:
     """How ``poil table`` lays it out: 'task_traj' (rows task x traj), 'task' (rows task),
     'task_demos' (rows task x demos), 'beta_lambda' (Figure 2)."""
     notes: tuple[str, ...] = field(default_factory=tuple)
+    reference: str | None = None
+    """The method the aggregates compare every other against (P(reference > method))."""
 
 
 def _hp(**kw: float) -> tuple[tuple[str, float], ...]:
@@ -126,7 +128,8 @@ def _table1() -> Experiment:
         for traj in (1, 2, 3)
         for m, algo, hp, opt in TABLE1_METHODS
     )
-    return Experiment("table1", "4.1", "Single demonstration, MuJoCo (beta 0.2, 100k steps)", cells)
+    title = "Single demonstration, MuJoCo (beta 0.2, 100k steps)"
+    return Experiment("table1", "4.1", title, cells, reference="POIL λ=0")
 
 
 def _table2() -> Experiment:
@@ -140,7 +143,8 @@ def _table2() -> Experiment:
         for task in ADROIT
         for m, a, hp, o in methods
     )
-    return Experiment("table2", "4.2", "Adroit, 5000 demonstrations (beta 1)", cells, "task")
+    title = "Adroit, 5000 demonstrations (beta 1)"
+    return Experiment("table2", "4.2", title, cells, "task", reference="POIL λ=0")
 
 
 def _table3() -> Experiment:
@@ -165,6 +169,7 @@ def _table3() -> Experiment:
         cells,
         "task",
         ("'POIL detach' (negative_grad=detach) and the tanh head are beyond the paper.",),
+        reference="POIL",
     )
 
 

@@ -15,6 +15,7 @@ from collections import defaultdict
 from pathlib import Path
 from typing import Any
 
+from poil.reproduce.aggregate import aggregates
 from poil.reproduce.experiments import SCALES, get_experiment
 from poil.reproduce.paper import paper_lookup
 from poil.reproduce.store import read_store
@@ -127,11 +128,32 @@ def render(experiment: str, scale: str, results: str | Path = "results") -> tupl
                 }
             )
         lines.append("| " + " | ".join([*map(str, key), *cells]) + " |")
+    if exp.reference and any(r["metric"] == "last10_score" for r in rows):
+        lines += ["", *aggregate_lines(exp.reference, rows)]
     buf = io.StringIO()
     writer = csv.DictWriter(buf, fieldnames=list(table_rows[0]) if table_rows else ["task"])
     writer.writeheader()
     writer.writerows(table_rows)
     return "\n".join(lines) + "\n", buf.getvalue()
+
+
+def aggregate_lines(reference: str, rows: list[dict[str, Any]]) -> list[str]:
+    agg = aggregates(rows, reference)
+    lines = [
+        f"Across tasks (normalised score, {agg['metric']}): IQM with a 95% stratified-bootstrap "
+        f"interval over seeds, and the probability that {reference} beats each method.",
+        "",
+        f"| method | IQM [95% CI] | P({reference} > method) |",
+        "|---|---|---|",
+    ]
+    for method, e in agg["methods"].items():
+        p = e.get("p_reference_better")
+        lines.append(
+            f"| {method} | {e['iqm']:.1f} [{e['ci95'][0]:.1f}, {e['ci95'][1]:.1f}] | "
+            + ("—" if p is None else f"{p:.2f}")
+            + " |"
+        )
+    return lines
 
 
 def write_table(experiment: str, scale: str, results: str | Path = "results") -> Path:

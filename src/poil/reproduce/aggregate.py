@@ -1,0 +1,69 @@
+"""Robust aggregates across tasks (Agarwal et al., NeurIPS 2021): IQM with stratified-bootstrap
+95% intervals, and the probability of improvement of one method over another.
+
+Written here rather than taken from ``rliable`` (which pulls in arch, pandas and seaborn): both
+statistics are a few lines. Inputs are normalised scores (D4RL references) so tasks are
+comparable; one score per (task slice, seed), the last-10 headline.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from typing import Any
+
+import numpy as np
+
+
+def iqm(scores: np.ndarray) -> float:
+    """Interquartile mean: the mean of the middle 50% of all scores (trimmed 25% each side)."""
+    x = np.sort(np.asarray(scores, np.float64).ravel())
+    n = len(x)
+    lo, hi = int(np.floor(0.25 * n)), int(np.ceil(0.75 * n))
+    return float(x[lo:hi].mean()) if hi > lo else float(x.mean())
+
+
+def stratified_bootstrap_ci(
+    per_task: list[np.ndarray], stat=iqm, reps: int = 2000, seed: int = 0, level: float = 0.95
+) -> tuple[float, float, float]:
+    """(statistic, low, high): seeds are resampled with replacement within each task."""
+    rng = np.random.default_rng(seed)
+    point = stat(np.concatenate(per_task))
+    draws = np.empty(reps)
+    for i in range(reps):
+        draws[i] = stat(np.concatenate([t[rng.integers(0, len(t), len(t))] for t in per_task]))
+    a = (1.0 - level) / 2.0
+    return point, float(np.quantile(draws, a)), float(np.quantile(draws, 1.0 - a))
+
+
+def probability_of_improvement(x: list[np.ndarray], y: list[np.ndarray]) -> float:
+    """P(X > Y), averaged over tasks: per task the Mann-Whitney probability over seed pairs
+    (ties count one half)."""
+    probs = []
+    for a, b in zip(x, y, strict=True):
+        a, b = np.asarray(a)[:, None], np.asarray(b)[None, :]
+        probs.append(float(np.mean((a > b) + 0.5 * (a == b))))
+    return float(np.mean(probs))
+
+
+def aggregates(
+    rows: list[dict[str, Any]], reference: str, metric: str = "last10_score"
+) -> dict[str, Any]:
+    """Per method: IQM [95% CI] over all (task slice, seed) scores, and P(reference > method),
+    using only the task slices every compared method has."""
+    by: dict[str, dict[tuple, list[float]]] = defaultdict(lambda: defaultdict(list))
+    for r in rows:
+        if r["metric"] == metric:
+            by[r["method"]][(r["task"], r["selection"])].append(r["value"])
+    out: dict[str, Any] = {"metric": metric, "reference": reference, "methods": {}}
+    for method, slices in by.items():
+        common = sorted(set(slices) & set(by.get(reference, {})))
+        per_task = [np.asarray(slices[k]) for k in sorted(slices)]
+        point, lo, hi = stratified_bootstrap_ci(per_task)
+        entry = {"iqm": point, "ci95": [lo, hi], "slices": len(slices)}
+        if method != reference and common:
+            entry["p_reference_better"] = probability_of_improvement(
+                [np.asarray(by[reference][k]) for k in common],
+                [np.asarray(slices[k]) for k in common],
+            )
+        out["methods"][method] = entry
+    return out

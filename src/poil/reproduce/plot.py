@@ -1,0 +1,122 @@
+"""``poil plot``: learning curves per task slice, Figure 2 (return against lambda, one line per
+beta, one panel per task) and the aggregate intervals, as PNG and SVG, from the results store."""
+
+from __future__ import annotations
+
+import json
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from poil.reproduce.aggregate import aggregates
+from poil.reproduce.experiments import get_experiment
+from poil.reproduce.store import read_store
+
+
+def _save(fig, path: Path) -> list[Path]:
+    out = []
+    for suffix in (".png", ".svg"):
+        target = path.with_suffix(suffix)
+        tmp = target.with_name(f".{target.name}.tmp{suffix}")
+        fig.savefig(tmp, dpi=120)
+        tmp.replace(target)  # atomic: a reader never sees half a figure
+        out.append(target)
+    return out
+
+
+def _learning_curves(plt, exp_name: str, rows: list[dict[str, Any]], out: Path) -> list[Path]:
+    curves: dict[tuple, dict[str, dict[int, list[float]]]] = defaultdict(
+        lambda: defaultdict(lambda: defaultdict(list))
+    )
+    for r in rows:
+        if r["metric"] == "return":
+            curves[(r["task"], r["selection"])][r["method"]][r["step"]].append(r["value"])
+    if not curves:
+        return []
+    panels = sorted(curves)
+    cols = min(3, len(panels))
+    nrows = int(np.ceil(len(panels) / cols))
+    fig, axes = plt.subplots(nrows, cols, figsize=(4.2 * cols, 3.2 * nrows), squeeze=False)
+    for ax, key in zip(axes.ravel(), panels, strict=False):
+        for method, by_step in curves[key].items():
+            steps = np.array(sorted(by_step))
+            values = [np.asarray(by_step[s]) for s in steps]
+            mean = np.array([v.mean() for v in values])
+            std = np.array([v.std() for v in values])
+            ax.plot(steps, mean, marker="o", ms=2.5, lw=1.2, label=method)
+            ax.fill_between(steps, mean - std, mean + std, alpha=0.15)
+        ax.set(title=" ".join(key), xlabel="gradient steps", ylabel="return")
+        ax.grid(alpha=0.3)
+    for ax in axes.ravel()[len(panels) :]:
+        ax.set_visible(False)
+    axes.ravel()[0].legend(fontsize=7)
+    fig.suptitle(f"{exp_name}: mean over seeds, band = std, markers = evaluations", fontsize=9)
+    fig.tight_layout()
+    paths = _save(fig, out / "learning_curves")
+    plt.close(fig)
+    return paths
+
+
+def _figure2(plt, rows: list[dict[str, Any]], out: Path) -> list[Path]:
+    table: dict[str, dict[float, dict[float, list[float]]]] = defaultdict(
+        lambda: defaultdict(lambda: defaultdict(list))
+    )
+    for r in rows:
+        if r["metric"] == "last10_return":
+            hp = json.loads(r["hparams"])
+            table[r["task"]][hp["beta"]][hp["lam"]].append(r["value"])
+    if not table:
+        return []
+    tasks = sorted(table)
+    fig, axes = plt.subplots(1, len(tasks), figsize=(4.2 * len(tasks), 3.3), squeeze=False)
+    for ax, task in zip(axes[0], tasks, strict=True):
+        for beta in sorted(table[task]):
+            lams = sorted(table[task][beta])
+            ax.plot(
+                lams, [np.mean(table[task][beta][x]) for x in lams], marker="o", label=f"β={beta:g}"
+            )
+        ax.set(title=task, xlabel="λ", ylabel="last-10 return")
+        ax.grid(alpha=0.3)
+    axes[0][0].legend(fontsize=7)
+    fig.tight_layout()
+    paths = _save(fig, out / "figure2")
+    plt.close(fig)
+    return paths
+
+
+def _intervals(plt, reference: str, rows: list[dict[str, Any]], out: Path) -> list[Path]:
+    if not any(r["metric"] == "last10_score" for r in rows):
+        return []
+    agg = aggregates(rows, reference)["methods"]
+    methods = list(agg)
+    fig, ax = plt.subplots(figsize=(5.5, 0.45 * len(methods) + 1.2))
+    for i, m in enumerate(methods):
+        lo, hi = agg[m]["ci95"]
+        ax.plot([lo, hi], [i, i], lw=6, alpha=0.4)
+        ax.plot([agg[m]["iqm"]], [i], "k|", ms=12)
+    ax.set_yticks(range(len(methods)), methods)
+    ax.set(xlabel="IQM of normalised score (95% stratified-bootstrap CI)")
+    ax.grid(alpha=0.3, axis="x")
+    fig.tight_layout()
+    paths = _save(fig, out / "aggregates")
+    plt.close(fig)
+    return paths
+
+
+def write_plots(experiment: str, scale: str, results: str | Path = "results") -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    exp = get_experiment(experiment)
+    out = Path(results) / experiment / scale
+    rows = read_store(out / "results.csv")
+    paths = _learning_curves(plt, experiment, rows, out)
+    if exp.layout == "beta_lambda":
+        paths += _figure2(plt, rows, out)
+    if exp.reference:
+        paths += _intervals(plt, exp.reference, rows, out)
+    return paths
