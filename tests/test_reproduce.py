@@ -186,3 +186,28 @@ def test_plots_are_written(tmp_path):
         f"{n}.{s}" for n in ("learning_curves", "aggregates") for s in ("png", "svg")
     )
     assert all(p.stat().st_size > 1000 for p in paths)
+
+
+def test_ray_executor_gives_the_local_rows(tiny, tmp_path, monkeypatch):
+    ray = pytest.importorskip("ray")
+    # Ray starts its workers at nice 15, which starves them on a busy 2-core machine.
+    monkeypatch.setenv("RAY_worker_niceness", "0")
+    local = read_store(
+        reproduce("tiny", "smoke", progress=False, **{k: str(v) for k, v in tiny.items()})
+    )
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        remote = {**tiny, "work": tmp_path / "ray-work", "results": tmp_path / "ray-results"}
+        store = reproduce(
+            "tiny",
+            "smoke",
+            executor="ray",
+            progress=False,
+            **{k: str(v) for k, v in remote.items()},
+        )
+    finally:
+        ray.shutdown()
+    rows = read_store(store)
+    assert sorted(_key(r) for r in rows) == sorted(_key(r) for r in local)
+    by_key = {_key(r): r["value"] for r in local}
+    assert all(by_key[_key(r)] == r["value"] for r in rows)  # same seeds, same numbers

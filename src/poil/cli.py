@@ -138,6 +138,10 @@ class ReproduceArgs:
     """Minari root for the collected data (default: MINARI_DATASETS_PATH or ~/.minari/datasets)."""
     tasks: tuple[str, ...] = ()
     """Only these tasks (default: all of the experiment's)."""
+    executor: Literal["local", "ray"] = "local"
+    """local: groups one after another here; ray: each group a Ray task (pip install poil[ray])."""
+    address: str | None = None
+    """Ray cluster address (default: start a local instance)."""
     progress: bool = True
     """Show progress bars."""
 
@@ -274,6 +278,8 @@ def run_reproduce(args: ReproduceArgs) -> None:
         results=args.results,
         data_root=args.data_root,
         only_tasks=tuple(args.tasks),
+        executor=args.executor,
+        address=args.address,
         progress=args.progress,
     )
     print(store)

@@ -88,6 +88,14 @@ def train_config(group: Group, scale: Scale, dataset: str) -> TrainConfig:
     )
 
 
+def run_group(group: Group, scale: Scale, dataset: str, run_dir: str) -> float:
+    """Train one group to the end (resuming it if it was interrupted); returns the wall time.
+    The unit of work of both executors."""
+    t0 = time.perf_counter()
+    train(train_config(group, scale, dataset), run_dir, resume=True, progress=False)
+    return time.perf_counter() - t0
+
+
 def reproduce(
     experiment: str,
     scale: str = "smoke",
@@ -97,13 +105,23 @@ def reproduce(
     results: str | Path = "results",
     data_root: str | Path | None = None,
     only_tasks: tuple[str, ...] = (),
+    executor: str = "local",
+    address: str | None = None,
     progress: bool = True,
 ) -> Path:
     """Run every group of ``experiment`` at ``scale`` (finished groups are skipped, interrupted
-    ones resume); returns the results store's path."""
+    ones resume); returns the results store's path.
+
+    ``executor="ray"``: each group is a Ray task (``num_cpus=1``) on the cluster at ``address``
+    (None: a local instance, or the one already initialised); the work and results directories
+    must be on a filesystem the workers share. Data is collected by this process first, once per
+    dataset, so that no two tasks write the same dataset.
+    """
     exp = get_experiment(experiment)
     if scale not in SCALES:
         raise ValueError(f"scale: expected one of {sorted(SCALES)}, got {scale!r}")
+    if executor not in ("local", "ray"):
+        raise ValueError(f"executor: expected 'local' or 'ray', got {executor!r}")
     sc = SCALES[scale]
     out = Path(results) / experiment / scale
     store = out / "results.csv"
@@ -114,33 +132,41 @@ def reproduce(
         else {"experiment": experiment, "scale": scale, "groups": {}}
     )
     prov.update(provenance(), section=exp.section, title=exp.title, scale_settings=vars(sc))
-    missing = sorted({f"{c.method} ({c.algo})" for c in exp.cells if c.missing})
-    prov["missing_methods"] = missing
+    prov["missing_methods"] = sorted({f"{c.method} ({c.algo})" for c in exp.cells if c.missing})
     todo = [g for g in groups(exp.cells) if not only_tasks or g.cells[0].task in only_tasks]
-    rows: list[dict[str, Any]] = []
-    for i, group in enumerate(todo):
-        cell = group.cells[0]
-        run_dir = group_dir(Path(work), experiment, scale, group)
-        dataset = ensure_data(
-            cell, sc, Path(experts), None if data_root is None else Path(data_root)
-        )
-        cfg = train_config(group, sc, dataset)
-        if progress:
-            print(f"[{i + 1}/{len(todo)}] {group.key}", flush=True)
-        t0 = time.perf_counter()
-        train(cfg, run_dir, resume=True, progress=progress)
-        entry = prov["groups"].setdefault(group.key, {"run_dir": str(run_dir)})
-        entry.setdefault("wall_s", 0.0)
-        entry["wall_s"] += round(time.perf_counter() - t0, 1)
+    root = None if data_root is None else Path(data_root)
+    datasets = [ensure_data(g.cells[0], sc, Path(experts), root) for g in todo]
+    dirs = [str(group_dir(Path(work), experiment, scale, g)) for g in todo]
+
+    def finished(i: int, wall: float) -> None:
+        group, cell = todo[i], todo[i].cells[0]
+        entry = prov["groups"].setdefault(group.key, {"run_dir": dirs[i]})
+        entry["wall_s"] = round(entry.get("wall_s", 0.0) + wall, 1)
         task = get_task(cell.task)
-        entry.update(env_id=task.env_id, reference_scores=task.ref_source, dataset=dataset)
-        rows = [
-            r for g in todo[: i + 1] for r in group_rows(exp, scale, g, _dir(work, exp, scale, g))
-        ]
+        entry.update(env_id=task.env_id, reference_scores=task.ref_source, dataset=datasets[i])
+        rows = [r for j, g in enumerate(todo) for r in group_rows(exp, scale, g, Path(dirs[j]))]
         write_store(store, rows)
         atomic_write_text(prov_path, json.dumps(prov, indent=2))
+        if progress:
+            print(f"done {group.key} ({wall:.0f} s)", flush=True)
+
+    if executor == "local":
+        for i, group in enumerate(todo):
+            if progress:
+                print(f"[{i + 1}/{len(todo)}] {group.key}", flush=True)
+            finished(i, run_group(group, sc, datasets[i], dirs[i]))
+    else:
+        import ray
+
+        if not ray.is_initialized():
+            ray.init(address=address, include_dashboard=False, log_to_driver=False)
+        task = ray.remote(num_cpus=1)(run_group)
+        pending = {task.remote(g, sc, datasets[i], dirs[i]): i for i, g in enumerate(todo)}
+        while pending:
+            done, _ = ray.wait(list(pending), num_returns=1)
+            for ref in done:
+                finished(pending.pop(ref), ray.get(ref))
+    if not todo:
+        write_store(store, [])
+        atomic_write_text(prov_path, json.dumps(prov, indent=2))
     return store
-
-
-def _dir(work, exp, scale, group):
-    return group_dir(Path(work), exp.name, scale, group)
