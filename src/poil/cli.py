@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import shlex
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -281,6 +282,7 @@ def run_reproduce(args: ReproduceArgs) -> None:
         executor=args.executor,
         address=args.address,
         progress=args.progress,
+        command=" ".join(["poil", *map(shlex.quote, sys.argv[1:])]),
     )
     print(store)
     print(write_table(args.experiment, args.scale, args.results).read_text())

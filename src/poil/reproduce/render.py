@@ -89,7 +89,10 @@ def render(experiment: str, scale: str, results: str | Path = "results") -> tupl
         "",
         f"Scale **{scale}**: {sc.steps} steps, {sc.seeds} seed(s), {sc.eval_episodes} episodes "
         f"per evaluation; last-10 return, mean ± std over seeds; paper's number below ours. "
-        f"Made with `poil reproduce {experiment} --scale {scale}`; wall time {wall / 60:.1f} min.",
+        "Made with "
+        + (", ".join(f"`{c}`" for c in prov.get("commands", []))
+           or f"`poil reproduce {experiment} --scale {scale}`")
+        + f"; wall time {wall / 60:.1f} min.",
         *(f"Note: {n}" for n in exp.notes),
         "",
         "| " + " | ".join([*_row_header(exp.layout)[: len(row_keys[0])], *cols]) + " |",

@@ -108,6 +108,7 @@ def reproduce(
     executor: str = "local",
     address: str | None = None,
     progress: bool = True,
+    command: str | None = None,
 ) -> Path:
     """Run every group of ``experiment`` at ``scale`` (finished groups are skipped, interrupted
     ones resume); returns the results store's path.
@@ -133,6 +134,10 @@ def reproduce(
     )
     prov.update(provenance(), section=exp.section, title=exp.title, scale_settings=vars(sc))
     prov["missing_methods"] = sorted({f"{c.method} ({c.algo})" for c in exp.cells if c.missing})
+    if command:
+        prov.setdefault("commands", [])
+        if command not in prov["commands"]:
+            prov["commands"].append(command)
     todo = [g for g in groups(exp.cells) if not only_tasks or g.cells[0].task in only_tasks]
     root = None if data_root is None else Path(data_root)
     datasets = [ensure_data(g.cells[0], sc, Path(experts), root) for g in todo]
