@@ -121,20 +121,26 @@ class ExpertExportArgs:
 
 
 @dataclass(frozen=True)
-class ReproduceArgs:
-    """Run one of the paper's experiments as a matrix of cells, resumably (poil.reproduce)."""
+class ExperimentArgs:
+    """What names one experiment's results: the experiment, its scale, the results directory."""
 
     experiment: Annotated[str, tyro.conf.Positional]
     """table1, table2, table3, table4 or fig2."""
     scale: Literal["smoke", "reduced", "full"] = "smoke"
     """smoke: 200 steps, 1 seed, 3 demos (a check); reduced: 20k steps, 3 seeds, at most 1000
     demos; full: the paper's 100k steps, 3 seeds, all demos."""
+    results: str = "results"
+    """Where results.csv, provenance.json, the tables and the plots go."""
+
+
+@dataclass(frozen=True)
+class ReproduceArgs(ExperimentArgs):
+    """Run one of the paper's experiments as a matrix of cells, resumably (poil.reproduce)."""
+
     experts: str = "../shared/experts"
     """Folder of the expert policies the data is collected from."""
     work: str = "runs/reproduce"
     """Where the run directories (checkpoints) go."""
-    results: str = "results"
-    """Where results.csv, provenance.json and the tables go."""
     data_root: str | None = None
     """Minari root for the collected data (default: MINARI_DATASETS_PATH or ~/.minari/datasets)."""
     tasks: tuple[str, ...] = ()
@@ -148,25 +154,13 @@ class ReproduceArgs:
 
 
 @dataclass(frozen=True)
-class TableArgs:
+class TableArgs(ExperimentArgs):
     """Render an experiment's results store as markdown (paper layout, paper's numbers) + CSV."""
-
-    experiment: Annotated[str, tyro.conf.Positional]
-    """table1, table2, table3, table4 or fig2."""
-    scale: Literal["smoke", "reduced", "full"] = "smoke"
-    results: str = "results"
-    """The results directory `poil reproduce` wrote."""
 
 
 @dataclass(frozen=True)
-class PlotArgs:
+class PlotArgs(ExperimentArgs):
     """Plot an experiment's results store: learning curves, Figure 2, aggregate intervals."""
-
-    experiment: Annotated[str, tyro.conf.Positional]
-    """table1, table2, table3, table4 or fig2."""
-    scale: Literal["smoke", "reduced", "full"] = "smoke"
-    results: str = "results"
-    """The results directory `poil reproduce` wrote."""
 
 
 def format_summary(summary: dict) -> str:

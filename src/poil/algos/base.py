@@ -38,6 +38,12 @@ def soft_update(target: Any, online: Any, tau: float) -> Any:
     return jax.tree.map(lambda t, o: (1.0 - tau) * t + tau * o, target, online)
 
 
+def target_copy(online: Any) -> Any:
+    """A target network's starting parameters: a copy in distinct buffers, since the training
+    call donates the whole state (online and target may not share memory)."""
+    return jax.tree.map(jnp.copy, online)
+
+
 class DataStats(NamedTuple):
     """What ``init`` needs from the data: state normalisation, the action bounds, and whatever an
     algorithm's ``prepare`` built from the data (``aux``, e.g. MCNN's memories)."""

@@ -25,7 +25,16 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from poil.algos.base import ADAM, Algorithm, Batch, DataStats, Metrics, adam_step, soft_update
+from poil.algos.base import (
+    ADAM,
+    Algorithm,
+    Batch,
+    DataStats,
+    Metrics,
+    adam_step,
+    soft_update,
+    target_copy,
+)
 from poil.losses import iq_chi2_loss
 from poil.nets.mlp import MLP
 from poil.nets.policy import (
@@ -77,7 +86,7 @@ def init(key: jax.Array, cfg: Config, hp: Hparams, stats: DataStats) -> State:
     policy = init_policy(k_pi, cfg.policy, **stats.policy_kwargs())
     dummy = jnp.zeros((1, cfg.policy.obs_dim + cfg.policy.act_dim))
     critic = cfg.critic.init(k_q, dummy)["params"]
-    target = jax.tree.map(jnp.copy, critic)  # a distinct buffer: training calls donate both
+    target = target_copy(critic)
     return State(
         policy,
         critic,

@@ -30,7 +30,16 @@ import jax.numpy as jnp
 from flax import struct
 from jax.flatten_util import ravel_pytree
 
-from poil.algos.base import ADAM, Algorithm, Batch, DataStats, Metrics, adam_step, soft_update
+from poil.algos.base import (
+    ADAM,
+    Algorithm,
+    Batch,
+    DataStats,
+    Metrics,
+    adam_step,
+    soft_update,
+    target_copy,
+)
 from poil.nets.mlp import MLP, apply_stacked, init_stacked
 from poil.nets.policy import (
     PolicySpec,
@@ -77,7 +86,7 @@ def init(key: jax.Array, cfg: Config, hp: Hparams, stats: DataStats) -> State:
     k_pi, k_v, k_state = jax.random.split(key, 3)
     policy = init_policy(k_pi, cfg.policy, **stats.policy_kwargs())
     value = init_stacked(cfg.value, k_v, cfg.policy.obs_dim)
-    target = jax.tree.map(jnp.copy, value)  # a distinct buffer: training calls donate both
+    target = target_copy(value)
     return State(
         policy,
         value,

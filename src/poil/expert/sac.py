@@ -24,7 +24,7 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from poil.algos.base import ADAM, Batch, DataStats, Metrics, adam_step, soft_update
+from poil.algos.base import ADAM, Batch, DataStats, Metrics, adam_step, soft_update, target_copy
 from poil.nets.mlp import MLP, apply_stacked, init_stacked
 from poil.nets.policy import (
     PolicySpec,
@@ -76,7 +76,7 @@ def init(key: jax.Array, cfg: Config, hp: Hparams, stats: DataStats) -> State:
     actor = init_policy(k_actor, cfg.policy, **stats.policy_kwargs())
     critic = init_stacked(cfg.critic, k_critic, cfg.policy.obs_dim + cfg.policy.act_dim)
     log_alpha = jnp.zeros(())
-    target = jax.tree.map(jnp.copy, critic)  # a distinct buffer: the training call donates both
+    target = target_copy(critic)
     return State(
         actor,
         critic,

@@ -27,7 +27,7 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from poil.algos.base import ADAM, Batch, DataStats, Metrics, adam_step, soft_update
+from poil.algos.base import ADAM, Batch, DataStats, Metrics, adam_step, soft_update, target_copy
 from poil.expert.sac import q_values
 from poil.nets.mlp import MLP, init_stacked
 from poil.nets.policy import PolicySpec, distribution, init_policy, to_env_action
@@ -72,13 +72,11 @@ def init(key: jax.Array, cfg: Config, hp: Hparams, stats: DataStats) -> State:
     k_actor, k_critic, k_state = jax.random.split(key, 3)
     actor = init_policy(k_actor, cfg.policy, **stats.policy_kwargs())
     critic = init_stacked(cfg.critic, k_critic, cfg.policy.obs_dim + cfg.policy.act_dim)
-    # Distinct buffers for the targets: the training call donates the whole state.
-    copy = lambda tree: jax.tree.map(jnp.copy, tree)  # noqa: E731
     return State(
         actor,
-        copy(actor),
+        target_copy(actor),
         critic,
-        copy(critic),
+        target_copy(critic),
         ADAM.init(actor["net"]),
         ADAM.init(critic),
         k_state,

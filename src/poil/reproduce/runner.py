@@ -143,14 +143,19 @@ def reproduce(
     datasets = [ensure_data(g.cells[0], sc, Path(experts), root) for g in todo]
     dirs = [str(group_dir(Path(work), experiment, scale, g)) for g in todo]
 
+    # Rows of finished groups (read once each); the store is rewritten whole after every group.
+    rows_of = {
+        i: rows for i, g in enumerate(todo) if (rows := group_rows(exp, scale, g, Path(dirs[i])))
+    }
+
     def finished(i: int, wall: float) -> None:
         group, cell = todo[i], todo[i].cells[0]
         entry = prov["groups"].setdefault(group.key, {"run_dir": dirs[i]})
         entry["wall_s"] = round(entry.get("wall_s", 0.0) + wall, 1)
         task = get_task(cell.task)
         entry.update(env_id=task.env_id, reference_scores=task.ref_source, dataset=datasets[i])
-        rows = [r for j, g in enumerate(todo) for r in group_rows(exp, scale, g, Path(dirs[j]))]
-        write_store(store, rows)
+        rows_of[i] = group_rows(exp, scale, group, Path(dirs[i]))
+        write_store(store, [r for j in sorted(rows_of) for r in rows_of[j]])
         atomic_write_text(prov_path, json.dumps(prov, indent=2))
         if progress:
             print(f"done {group.key} ({wall:.0f} s)", flush=True)
