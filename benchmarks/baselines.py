@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 
 from poil.algos import REGISTRY
+from poil.devices import configure_cpu
 from poil.train.checkpoint import atomic_write_text
 from poil.train.run import TrainConfig, train
 
@@ -78,6 +79,7 @@ def table(runs: Path, tasks: list[str]) -> str:
 
 
 def main() -> None:
+    configure_cpu()
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     p.add_argument("--hopper", help="dataset for hopper (e.g. a collected Minari directory)")
     p.add_argument("--door", help="dataset for door (at least 100 demonstrations)")

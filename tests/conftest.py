@@ -6,6 +6,11 @@ from pathlib import Path
 
 import pytest
 
+from poil.devices import configure_cpu
+
+# Two CPU devices whatever the machine, so every training test also runs the member split.
+configure_cpu(2)
+
 
 @pytest.fixture
 def minari_root(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:

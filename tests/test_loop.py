@@ -80,3 +80,27 @@ def test_update_changes_params_and_metrics_are_finite(data, algo):
     assert any(not np.allclose(b, c) for b, c in zip(before, after, strict=True))
     assert all(np.isfinite(v).all() for v in metrics.values())
     assert int(state.algo_state.step[0]) == 3
+
+
+@pytest.mark.parametrize("members", [2, 3])
+def test_members_split_across_devices_equal_one_device(data, members):
+    """Two CPU devices (conftest): an even and an odd (padded) member count give one device's
+    numbers, and the state keeps exactly ``members`` rows."""
+    assert jax.local_device_count() >= 2
+    a = get_algorithm("poil")
+    seeds = list(range(members))
+    hps = [a.default_hparams()] * members
+    split = Trainer(a, a.make_config(SPEC), hps, seeds, data, STATS, batch_size=8)
+    one = Trainer(
+        a, a.make_config(SPEC), hps, seeds, data, STATS, batch_size=8, devices=jax.devices()[:1]
+    )
+    assert split._split is not None and one._split is None
+    s_split, m_split = split.run(split.init(), 30)
+    s_split, m_split = split.run(s_split, 30)  # a second chunk starts from the unpadded state
+    s_one, m_one = one.run(one.run(one.init(), 30)[0], 30)
+    for x, y in zip(leaves(s_split), leaves(s_one), strict=True):
+        assert x.shape == y.shape and x.shape[0] == members
+        np.testing.assert_allclose(x, y, rtol=1e-4, atol=1e-5)
+    for k in m_one:
+        assert m_split[k].shape == (members,)
+        np.testing.assert_allclose(m_split[k], m_one[k], rtol=1e-4, atol=1e-5)

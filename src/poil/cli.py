@@ -317,6 +317,9 @@ Commands = (
 
 def main(argv: list[str] | None = None) -> None:
     """Entry point of the ``poil`` console script."""
+    from poil.devices import configure_cpu
+
+    configure_cpu()  # before any JAX array exists
     from poil.algos import UnknownAlgorithmError
     from poil.data.dataset import DataError
     from poil.reproduce.experiments import UnknownExperimentError

@@ -43,4 +43,11 @@ def git_commit() -> str | None:
 
 
 def provenance() -> dict:
-    return {"versions": package_versions(), "poil_commit": git_commit()}
+    import jax
+
+    # Members split across several CPU devices round differently (~1e-7) from one device.
+    return {
+        "versions": package_versions(),
+        "poil_commit": git_commit(),
+        "devices": [str(d) for d in jax.local_devices()],
+    }

@@ -7,6 +7,10 @@ leading axis with ``vmap``; the whole chunk is one ``jit`` call. The host only s
 Randomness: member keys come from the seed alone (``PRNGKey(seed)``; ``fold_in`` 0 for the
 algorithm's state, 1 for batch sampling), so a member with seed s starts and samples identically
 whatever grid it is trained in (common random numbers across hyper-parameters).
+
+Several CPU devices (``poil.devices``): the member axis is split across them, padded to a
+multiple of the device count with copies of member 0 that are dropped again after each chunk,
+so the state the caller sees (and checkpoints) never depends on the device count.
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from flax import struct
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from poil.algos.base import Algorithm, DataStats
 from poil.nets.policy import act
@@ -43,6 +48,13 @@ def member_keys(seed: int) -> tuple[jax.Array, jax.Array]:
     return jax.random.fold_in(root, 0), jax.random.fold_in(root, 1)
 
 
+def member_devices(members: int) -> list[jax.Device]:
+    """The devices to split ``members`` across: every local device of the default backend,
+    but no more devices than members."""
+    devices = jax.local_devices()
+    return devices[: max(1, min(len(devices), members))]
+
+
 @dataclass
 class Trainer:
     """Trains ``len(seeds)`` members of ``algo`` at once on one dataset."""
@@ -54,6 +66,8 @@ class Trainer:
     data: dict[str, np.ndarray]
     stats: DataStats
     batch_size: int = 256
+    devices: Sequence[Any] | None = None
+    """Devices to split the members across (default: ``member_devices``)."""
 
     def __post_init__(self) -> None:
         if len(self.hparams) != len(self.seeds):
@@ -63,8 +77,19 @@ class Trainer:
             extra, aux = self.algo.prepare(self.config, self.data)
             self.data = {**self.data, **extra}
             self.stats = self.stats._replace(aux=aux)
-        self.device_data = {f: jnp.asarray(self.data[f]) for f in self.algo.batch_fields}
+        devices = list(self.devices or member_devices(len(self.seeds)))
+        self._pad = -len(self.seeds) % len(devices)
+        if len(devices) > 1:
+            mesh = Mesh(np.array(devices), ("member",))
+            self._split = NamedSharding(mesh, PartitionSpec("member"))
+            replicated = NamedSharding(mesh, PartitionSpec())
+        else:
+            self._split = replicated = None
+        self.device_data = {
+            f: jax.device_put(jnp.asarray(self.data[f]), replicated) for f in self.algo.batch_fields
+        }
         self.num_rows = int(next(iter(self.device_data.values())).shape[0])
+        self._device_hp = self._to_devices(self.hp)
         self._chunks: dict[int, Any] = {}
 
     @property
@@ -101,11 +126,32 @@ class Trainer:
             self._chunks[length] = jax.jit(vmapped, donate_argnums=(0, 1))
         return self._chunks[length]
 
+    def _to_devices(self, tree: Any) -> Any:
+        """Pad the member axis to the device count and split it across the devices."""
+        if self._split is None:
+            return tree
+        pad = self._pad
+
+        def put(x):
+            x = jnp.asarray(x)
+            if pad:
+                x = jnp.concatenate([x, jnp.repeat(x[:1], pad, axis=0)])
+            return jax.device_put(x, self._split)
+
+        return jax.tree.map(put, tree)
+
+    def _from_devices(self, tree: Any) -> Any:
+        if self._split is None or not self._pad:
+            return tree
+        n = self.num_members
+        return jax.tree.map(lambda x: x[:n], tree)
+
     def run(self, state: LoopState, length: int) -> tuple[LoopState, dict[str, np.ndarray]]:
         """``length`` updates of every member; returns the new state and per-member chunk means."""
         fn = self._chunk_fn(length)
-        algo_state, data_key, metrics = fn(
-            state.algo_state, state.data_key, self.hp, self.device_data
+        algo_state, data_key = self._to_devices((state.algo_state, state.data_key))
+        algo_state, data_key, metrics = self._from_devices(
+            fn(algo_state, data_key, self._device_hp, self.device_data)
         )
         return LoopState(algo_state, data_key), {k: np.asarray(v) for k, v in metrics.items()}
 
