@@ -3,11 +3,13 @@
 Everything is measured in one process tree, at the same time, so ratios are meaningful:
 
 * training: POIL (obs 17, act 6, batch 256, 2x256 policy) for 1, 3 and 27 members, steps/s per
-  member and aggregate member-steps/s after compilation (compile time apart);
+  member and aggregate member-steps/s after compilation (compile time apart), members split
+  across the CPU devices as in training (``poil.devices``);
 * the float32 matmul roofline: GFLOP/s of a large matmul, and the FLOPs of one POIL step from
   XLA's cost analysis, so throughput is also a fraction of that roofline;
 * evaluation: HalfCheetah-v5 environment steps/s with 27 members x 10 episodes through poil's
-  evaluator, against a plain loop (one env, one policy call per step) and bare stepping;
+  evaluator (batched stepping, ``poil.evaluate.mujoco_batch``), against a plain loop (one env,
+  one policy call per step) and bare stepping;
 * peak resident memory;
 * the eager-PyTorch peer (``../shared/bench/peer_torch_poil.py``) when torch is importable.
 """
@@ -30,7 +32,7 @@ import numpy as np
 from poil.algos import get_algorithm
 from poil.algos.base import DataStats
 from poil.nets.policy import PolicySpec, act, init_policy
-from poil.train.loop import Trainer
+from poil.train.loop import Trainer, member_devices
 
 OBS, ACT, BATCH = 17, 6, 256
 
@@ -101,6 +103,7 @@ def train_throughput(
     per_chunk = (time.perf_counter() - t0) / repeats
     return {
         "members": members,
+        "devices": len(member_devices(members)),
         "steps_per_s_per_member": chunk / per_chunk,
         "member_steps_per_s": chunk * members / per_chunk,
         "compile_s": max(first - per_chunk, 0.0),
@@ -180,6 +183,7 @@ def run_bench(peer: Path | None = None, members: tuple[int, ...] = (1, 3, 27)) -
     result: dict[str, Any] = {
         "device": jax.devices()[0].device_kind,
         "cpu_count": os.cpu_count(),
+        "cpu_devices": jax.local_device_count(),
         "matmul_gflops": gflops,
         "poil_step_mflops": flops / 1e6,
         "train": list(train.values()),

@@ -4,6 +4,10 @@ Episode e of every evaluation resets its environment with ``seed = eval_seed + e
 start states for every member and every evaluation, and apart from the training seeds. Actions
 are deterministic by default. An environment whose episode has ended is not stepped again (no
 autoreset), so two episodes are never mixed.
+
+Locomotion environments (HalfCheetah, Hopper, Walker2d v5) are stepped as one batch on every
+core (``poil.evaluate.mujoco_batch``), with the numbers ``env.step`` gives; ``batched=False``
+forces the one-``env.step``-at-a-time path.
 """
 
 from __future__ import annotations
@@ -16,6 +20,7 @@ from typing import Any
 import jax
 import numpy as np
 
+from poil.evaluate.mujoco_batch import MujocoBatch, batch_kind
 from poil.nets.policy import PolicySpec, act
 from poil.tasks import Task
 
@@ -38,6 +43,7 @@ class Evaluator:
         eval_seed: int = 10_000,
         deterministic: bool = True,
         policy: Callable[[Any, Any, Any], Any] | None = None,
+        batched: bool = True,
     ) -> None:
         """``policy(params, obs, key)``: one member's environment action (default:
         ``poil.nets.policy.act`` on ``spec``)."""
@@ -45,6 +51,7 @@ class Evaluator:
         self.members, self.episodes, self.eval_seed = members, episodes, eval_seed
         self.deterministic = deterministic
         self.envs = [task.make_env() for _ in range(members * episodes)]
+        self._batch = MujocoBatch(self.envs) if batched and batch_kind(self.envs[0]) else None
         if policy is None:
             policy = partial(act, spec, deterministic=deterministic)
         # params carry a member axis; observations are (members, episodes, obs_dim).
@@ -53,8 +60,13 @@ class Evaluator:
     def __call__(self, params: Any, key: jax.Array | None = None) -> EvalResult:
         M, E = self.members, self.episodes
         n = M * E
-        first = [env.reset(seed=self.eval_seed + (j % E))[0] for j, env in enumerate(self.envs)]
-        obs = np.stack(first).astype(np.float32).reshape(n, -1)
+        seeds = [self.eval_seed + (j % E) for j in range(n)]
+        if self._batch is not None:
+            first = self._batch.reset(seeds)
+        else:
+            pairs = zip(self.envs, seeds, strict=True)
+            first = np.stack([env.reset(seed=s)[0] for env, s in pairs])
+        obs = first.astype(np.float32).reshape(n, -1)
         returns, lengths = np.zeros(n), np.zeros(n, np.int64)
         active = np.ones(n, bool)
         keys = jax.random.split(jax.random.PRNGKey(0) if key is None else key, M)
@@ -62,7 +74,14 @@ class Evaluator:
             if not self.deterministic:
                 keys = jax.vmap(lambda k: jax.random.split(k)[0])(keys)
             actions = np.asarray(self._act(params, obs.reshape(M, E, -1), keys)).reshape(n, -1)
-            for j in np.flatnonzero(active):
+            idx = np.flatnonzero(active)
+            if self._batch is not None:
+                o, r, terminated, truncated = self._batch.step(actions, active)
+                obs[idx], returns[idx] = o, returns[idx] + r
+                lengths[idx] += 1
+                active[idx[terminated | truncated]] = False
+                continue
+            for j in idx:
                 o, r, terminated, truncated, _ = self.envs[j].step(actions[j])
                 returns[j] += r
                 lengths[j] += 1
@@ -72,6 +91,8 @@ class Evaluator:
         return EvalResult(returns.reshape(M, E), lengths.reshape(M, E))
 
     def close(self) -> None:
+        if self._batch is not None:
+            self._batch.close()
         for env in self.envs:
             env.close()
 
