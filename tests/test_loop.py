@@ -8,7 +8,7 @@ import pytest
 from poil.algos import get_algorithm
 from poil.algos.base import DataStats
 from poil.nets.policy import PolicySpec
-from poil.train.loop import Trainer, member_keys
+from poil.train.loop import Trainer, member_devices, member_keys
 
 SPEC = PolicySpec(4, 2, hidden=(16, 16))
 STATS = DataStats(jnp.zeros(4), jnp.ones(4), -jnp.ones(2), jnp.ones(2))
@@ -82,7 +82,7 @@ def test_update_changes_params_and_metrics_are_finite(data, algo):
     assert int(state.algo_state.step[0]) == 3
 
 
-@pytest.mark.parametrize("members", [2, 3])
+@pytest.mark.parametrize("members", [2, 5])
 def test_members_split_across_devices_equal_one_device(data, members):
     """Two CPU devices (conftest): an even and an odd (padded) member count give one device's
     numbers, and the state keeps exactly ``members`` rows."""
@@ -104,3 +104,8 @@ def test_members_split_across_devices_equal_one_device(data, members):
     for k in m_one:
         assert m_split[k].shape == (members,)
         np.testing.assert_allclose(m_split[k], m_one[k], rtol=1e-4, atol=1e-5)
+
+
+def test_member_devices_avoids_wasteful_padding():
+    assert jax.local_device_count() == 2
+    assert [len(member_devices(m)) for m in (1, 2, 3, 4, 5, 27)] == [1, 2, 1, 2, 2, 2]

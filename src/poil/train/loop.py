@@ -48,11 +48,21 @@ def member_keys(seed: int) -> tuple[jax.Array, jax.Array]:
     return jax.random.fold_in(root, 0), jax.random.fold_in(root, 1)
 
 
+MAX_PAD_FRACTION = 0.2
+"""Split members across devices only if padding wastes at most this fraction of the slots: two
+devices run ~1.4x one device's member-steps/s (``poil bench``), so 3 members padded to 4 (25%
+waste) measured no faster than 3 on one device."""
+
+
 def member_devices(members: int) -> list[jax.Device]:
-    """The devices to split ``members`` across: every local device of the default backend,
-    but no more devices than members."""
+    """The devices to split ``members`` across: every local device of the default backend, or
+    only the first when there are fewer members than devices or padding would waste too much."""
     devices = jax.local_devices()
-    return devices[: max(1, min(len(devices), members))]
+    n = len(devices)
+    padded = -(-members // n) * n
+    if members < n or (padded - members) / padded > MAX_PAD_FRACTION:
+        return devices[:1]
+    return devices
 
 
 @dataclass
