@@ -4,6 +4,7 @@ rows, table rendering against a hand-made store."""
 import csv
 import shutil
 
+import jax
 import numpy as np
 import pytest
 
@@ -202,6 +203,7 @@ def test_ray_executor_gives_the_local_rows(tiny, tmp_path, monkeypatch):
             "tiny",
             "smoke",
             executor="ray",
+            task_cpus=jax.local_device_count(),  # the local run's member split
             progress=False,
             **{k: str(v) for k, v in remote.items()},
         )

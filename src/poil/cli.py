@@ -149,6 +149,9 @@ class ReproduceArgs(ExperimentArgs):
     """local: groups one after another here; ray: each group a Ray task (pip install poil[ray])."""
     address: str | None = None
     """Ray cluster address (default: start a local instance)."""
+    task_cpus: int = 1
+    """Ray: CPUs (and JAX CPU devices) per group; one group per CPU uses a machine's cores best
+    for groups of few members."""
     progress: bool = True
     """Show progress bars."""
 
@@ -275,6 +278,7 @@ def run_reproduce(args: ReproduceArgs) -> None:
         only_tasks=tuple(args.tasks),
         executor=args.executor,
         address=args.address,
+        task_cpus=args.task_cpus,
         progress=args.progress,
         command=" ".join(["poil", *map(shlex.quote, sys.argv[1:])]),
     )

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from poil import embedded
+from poil import embedded, plotting
 from poil.tasks import get_task
 from poil.train.run import TrainConfig, train
 
@@ -42,27 +42,15 @@ def _curve(run_dir: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def plot_curves(out: Path, runs: dict[str, Path], expert_return: float, title: str) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6.5, 4))
+    fig, ax = plotting.pyplot().subplots(figsize=(6.5, 4))
     for label, run_dir in runs.items():
-        steps, mean, std = _curve(run_dir)
-        ax.plot(steps, mean, marker="o", ms=3, label=label)
-        ax.fill_between(steps, mean - std, mean + std, alpha=0.2)
+        plotting.band(ax, *_curve(run_dir), label=label)
     ax.axhline(expert_return, color="k", ls="--", lw=1, label="expert (10 episodes)")
     ax.set(xlabel="gradient steps", ylabel="return (mean over seeds, band: std)", title=title)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    path = out / "learning_curves.png"
-    tmp = path.with_suffix(".tmp.png")
-    fig.savefig(tmp, dpi=120)
-    plt.close(fig)
-    tmp.replace(path)
-    return path
+    return plotting.save(fig, out / "learning_curves.png")[0]
 
 
 def run_demo(

@@ -39,5 +39,6 @@ def configure_cpu(count: int | None = None) -> int:
     try:
         jax.config.update("jax_num_cpu_devices", count)
     except RuntimeError as e:  # the backend is initialised already
-        warnings.warn(f"poil: cannot set the CPU device count to {count} ({e})", stacklevel=2)
+        if jax.default_backend() == "cpu" and jax.local_device_count() != count:
+            warnings.warn(f"poil: cannot set the CPU device count to {count} ({e})", stacklevel=2)
     return count

@@ -26,6 +26,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
+from poil import plotting
 from poil.algos.base import DataStats
 from poil.evaluate.rollout import Evaluator
 from poil.expert import sac, td3
@@ -124,23 +125,13 @@ def _make_block(algo: ModuleType, acfg: Any, hp: Any, batch_size: int, updates: 
 
 
 def _curve_png(path: Path, rows: list[dict[str, Any]], title: str) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    fig, ax = plotting.pyplot().subplots(figsize=(6, 3.5))
     steps = [r["step"] for r in rows]
-    mean = np.array([r["return_mean"] for r in rows])
-    std = np.array([r["return_std"] for r in rows])
-    fig, ax = plt.subplots(figsize=(6, 3.5))
-    ax.plot(steps, mean, marker="o", ms=3)
-    ax.fill_between(steps, mean - std, mean + std, alpha=0.25)
+    plotting.band(ax, steps, [r["return_mean"] for r in rows], [r["return_std"] for r in rows])
     ax.set(xlabel="environment steps", ylabel="deterministic return", title=title)
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path.with_suffix(".tmp.png"), dpi=110)
-    plt.close(fig)
-    path.with_suffix(".tmp.png").replace(path)
+    plotting.save(fig, path, dpi=110)
 
 
 def _setup(cfg: ExpertConfig):

@@ -10,20 +10,12 @@ from typing import Any
 
 import numpy as np
 
+from poil import plotting
 from poil.reproduce.aggregate import aggregates
 from poil.reproduce.experiments import get_experiment
 from poil.reproduce.store import read_store
 
-
-def _save(fig, path: Path) -> list[Path]:
-    out = []
-    for suffix in (".png", ".svg"):
-        target = path.with_suffix(suffix)
-        tmp = target.with_name(f".{target.name}.tmp{suffix}")
-        fig.savefig(tmp, dpi=120)
-        tmp.replace(target)  # atomic: a reader never sees half a figure
-        out.append(target)
-    return out
+SUFFIXES = (".png", ".svg")
 
 
 def _learning_curves(plt, exp_name: str, rows: list[dict[str, Any]], out: Path) -> list[Path]:
@@ -43,10 +35,9 @@ def _learning_curves(plt, exp_name: str, rows: list[dict[str, Any]], out: Path) 
         for method, by_step in curves[key].items():
             steps = np.array(sorted(by_step))
             values = [np.asarray(by_step[s]) for s in steps]
-            mean = np.array([v.mean() for v in values])
-            std = np.array([v.std() for v in values])
-            ax.plot(steps, mean, marker="o", ms=2.5, lw=1.2, label=method)
-            ax.fill_between(steps, mean - std, mean + std, alpha=0.15)
+            mean = [v.mean() for v in values]
+            std = [v.std() for v in values]
+            plotting.band(ax, steps, mean, std, label=method, alpha=0.15, marker_size=2.5)
         ax.set(title=" ".join(key), xlabel="gradient steps", ylabel="return")
         ax.grid(alpha=0.3)
     for ax in axes.ravel()[len(panels) :]:
@@ -54,9 +45,7 @@ def _learning_curves(plt, exp_name: str, rows: list[dict[str, Any]], out: Path) 
     axes.ravel()[0].legend(fontsize=7)
     fig.suptitle(f"{exp_name}: mean over seeds, band = std, markers = evaluations", fontsize=9)
     fig.tight_layout()
-    paths = _save(fig, out / "learning_curves")
-    plt.close(fig)
-    return paths
+    return plotting.save(fig, out / "learning_curves", SUFFIXES)
 
 
 def _figure2(plt, rows: list[dict[str, Any]], out: Path) -> list[Path]:
@@ -81,9 +70,7 @@ def _figure2(plt, rows: list[dict[str, Any]], out: Path) -> list[Path]:
         ax.grid(alpha=0.3)
     axes[0][0].legend(fontsize=7)
     fig.tight_layout()
-    paths = _save(fig, out / "figure2")
-    plt.close(fig)
-    return paths
+    return plotting.save(fig, out / "figure2", SUFFIXES)
 
 
 def _intervals(plt, reference: str, rows: list[dict[str, Any]], out: Path) -> list[Path]:
@@ -100,17 +87,11 @@ def _intervals(plt, reference: str, rows: list[dict[str, Any]], out: Path) -> li
     ax.set(xlabel="IQM of normalised score (95% stratified-bootstrap CI)")
     ax.grid(alpha=0.3, axis="x")
     fig.tight_layout()
-    paths = _save(fig, out / "aggregates")
-    plt.close(fig)
-    return paths
+    return plotting.save(fig, out / "aggregates", SUFFIXES)
 
 
 def write_plots(experiment: str, scale: str, results: str | Path = "results") -> list[Path]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = plotting.pyplot()
     exp = get_experiment(experiment)
     out = Path(results) / experiment / scale
     rows = read_store(out / "results.csv")

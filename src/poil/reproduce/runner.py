@@ -18,6 +18,7 @@ from typing import Any
 
 from poil.data.collect import collect
 from poil.data.loaders import minari_root
+from poil.devices import configure_cpu
 from poil.provenance import provenance
 from poil.reproduce.experiments import SCALES, Cell, Group, Scale, get_experiment, groups
 from poil.reproduce.store import group_rows, write_store
@@ -88,9 +89,14 @@ def train_config(group: Group, scale: Scale, dataset: str) -> TrainConfig:
     )
 
 
-def run_group(group: Group, scale: Scale, dataset: str, run_dir: str) -> float:
+def run_group(
+    group: Group, scale: Scale, dataset: str, run_dir: str, cpu_devices: int | None = None
+) -> float:
     """Train one group to the end (resuming it if it was interrupted); returns the wall time.
-    The unit of work of both executors."""
+    The unit of work of both executors. ``cpu_devices``: set JAX's CPU device count first (a
+    fresh Ray worker), so that members split as they would in the driver."""
+    if cpu_devices is not None:
+        configure_cpu(cpu_devices)
     t0 = time.perf_counter()
     train(train_config(group, scale, dataset), run_dir, resume=True, progress=False)
     return time.perf_counter() - t0
@@ -107,6 +113,7 @@ def reproduce(
     only_tasks: tuple[str, ...] = (),
     executor: str = "local",
     address: str | None = None,
+    task_cpus: int = 1,
     progress: bool = True,
     command: str | None = None,
 ) -> Path:
@@ -114,7 +121,10 @@ def reproduce(
     ones resume); returns the results store's path.
 
     ``executor="ray"``: each group is a Ray task (``num_cpus=1``) on the cluster at ``address``
-    (None: a local instance, or the one already initialised); the work and results directories
+    (None: a local instance, or the one already initialised), with ``task_cpus`` CPUs and as
+    many JAX CPU devices per task (the device count changes rounding in the last float bits, so
+    the local executor's numbers are matched by ``task_cpus`` equal to its device count); the
+    work and results directories
     must be on a filesystem the workers share. Data is collected by this process first, once per
     dataset, so that no two tasks write the same dataset.
     """
@@ -170,8 +180,10 @@ def reproduce(
 
         if not ray.is_initialized():
             ray.init(address=address, include_dashboard=False, log_to_driver=False)
-        task = ray.remote(num_cpus=1)(run_group)
-        pending = {task.remote(g, sc, datasets[i], dirs[i]): i for i, g in enumerate(todo)}
+        task = ray.remote(num_cpus=task_cpus)(run_group)
+        pending = {
+            task.remote(g, sc, datasets[i], dirs[i], task_cpus): i for i, g in enumerate(todo)
+        }
         while pending:
             done, _ = ray.wait(list(pending), num_returns=1)
             for ref in done:
