@@ -161,3 +161,39 @@ def test_act_uses_the_nearest_memory_on_raw_observations():
     np.testing.assert_array_equal(np.asarray(idx), [0, 1, 0, 1])
     actions = mcnn.act(cfg, params, obs[:2])
     np.testing.assert_allclose(actions[:, 0], [-0.5, 0.5], atol=1e-6)
+
+
+def test_prepared_memories_are_cached_and_rebuilt_when_the_data_changes(tmp_path):
+    import dataclasses
+
+    from poil.algos import get_algorithm
+    from poil.algos.base import DataStats
+    from poil.train.loop import Trainer
+
+    algo = get_algorithm("mcnn")
+    rng = np.random.default_rng(0)
+    data = {
+        "observations": rng.normal(size=(200, 3)).astype(np.float32),
+        "actions": rng.uniform(-1, 1, (200, 2)).astype(np.float32),
+    }
+    stats = DataStats(jnp.zeros(3), jnp.ones(3), -jnp.ones(2), jnp.ones(2))
+    cfg = algo.make_config(PolicySpec(3, 2, hidden=(8,)))
+    cache = tmp_path / "prepared.npz"
+
+    def trainer(a, d):
+        return Trainer(a, cfg, [a.default_hparams()], [0], d, stats, 8, prepare_cache=cache)
+
+    built = trainer(algo, data)
+    assert cache.exists()
+
+    def refuse(*_):
+        raise AssertionError("prepare ran although its output was cached")
+
+    cached = trainer(dataclasses.replace(algo, prepare=refuse), data)
+    for k in ("memory_observations", "memory_actions"):
+        np.testing.assert_array_equal(cached.stats.aux[k], built.stats.aux[k])
+    np.testing.assert_array_equal(cached.data["mem_actions"], built.data["mem_actions"])
+
+    changed = {**data, "actions": -data["actions"]}
+    with pytest.raises(AssertionError, match="prepare ran"):
+        trainer(dataclasses.replace(algo, prepare=refuse), changed)

@@ -20,7 +20,7 @@ def evaluate_run(run_dir: Path, episodes: int = 10, eval_seed: int | None = None
     cfg = TrainConfig.from_json(record["config"])
     task = get_task(cfg.task)
     data = prepare_data(cfg, task)
-    trainer, members, spec = trainer_for(cfg, data, task)
+    trainer, members, spec = trainer_for(cfg, data, task, run_dir)
     state, meta = load_checkpoint(run_dir / "checkpoint.npz", trainer.init())
     seed = cfg.eval_seed if eval_seed is None else eval_seed
     evaluator = Evaluator(task, spec, len(members), episodes, seed, policy=trainer.act_fn())

@@ -15,9 +15,12 @@ so the state the caller sees (and checkpoints) never depends on the device count
 
 from __future__ import annotations
 
+import hashlib
+import io
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import partial
+from pathlib import Path
 from typing import Any
 
 import jax
@@ -28,6 +31,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from poil.algos.base import Algorithm, DataStats
 from poil.nets.policy import act
+from poil.train.checkpoint import atomic_write_bytes
 
 
 @struct.dataclass
@@ -54,6 +58,15 @@ devices run ~1.4x one device's member-steps/s (``poil bench``), so 3 members pad
 waste) measured no faster than 3 on one device."""
 
 
+def _data_digest(data: dict[str, np.ndarray], config: str) -> str:
+    """What a cached ``prepare`` output depends on: the data and the algorithm's config."""
+    h = hashlib.sha256(config.encode())
+    for name in sorted(data):
+        h.update(name.encode())
+        h.update(np.ascontiguousarray(data[name]).tobytes())
+    return h.hexdigest()
+
+
 def member_devices(members: int) -> list[jax.Device]:
     """The devices to split ``members`` across: every local device of the default backend, or
     only the first when there are fewer members than devices or padding would waste too much."""
@@ -78,13 +91,16 @@ class Trainer:
     batch_size: int = 256
     devices: Sequence[Any] | None = None
     """Devices to split the members across (default: ``member_devices``)."""
+    prepare_cache: Path | None = None
+    """Where the algorithm's ``prepare`` output is kept (e.g. MCNN's memories, minutes to build
+    for 1M rows), so that a resumed or re-evaluated run does not build it again."""
 
     def __post_init__(self) -> None:
         if len(self.hparams) != len(self.seeds):
             raise ValueError("one hyper-parameter setting per member is required")
         self.hp = stack(self.hparams)
         if self.algo.prepare is not None:
-            extra, aux = self.algo.prepare(self.config, self.data)
+            extra, aux = self._prepared()
             self.data = {**self.data, **extra}
             self.stats = self.stats._replace(aux=aux)
         devices = list(self.devices or member_devices(len(self.seeds)))
@@ -101,6 +117,24 @@ class Trainer:
         self.num_rows = int(next(iter(self.device_data.values())).shape[0])
         self._device_hp = self._to_devices(self.hp)
         self._chunks: dict[int, Any] = {}
+
+    def _prepared(self) -> tuple[dict[str, np.ndarray], Any]:
+        digest = _data_digest(self.data, repr(self.config))
+        path = self.prepare_cache
+        if path is not None and path.exists():
+            with np.load(path) as f:
+                if str(f["digest"]) == digest:
+                    extra = {k[6:]: f[k] for k in f.files if k.startswith("extra/")}
+                    aux = {k[4:]: f[k] for k in f.files if k.startswith("aux/")}
+                    return extra, aux
+        extra, aux = self.algo.prepare(self.config, self.data)
+        if path is not None and isinstance(aux, dict):
+            arrays = {f"extra/{k}": v for k, v in extra.items()}
+            arrays.update({f"aux/{k}": np.asarray(v) for k, v in aux.items()})
+            buffer = io.BytesIO()
+            np.savez(buffer, digest=np.array(digest), **arrays)
+            atomic_write_bytes(path, buffer.getvalue())
+        return extra, aux
 
     @property
     def num_members(self) -> int:

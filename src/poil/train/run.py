@@ -3,7 +3,8 @@
 A run directory holds ``config.json``, ``metrics.jsonl`` (chunk means per member),
 ``eval.csv`` (one row per step x member x episode), ``checkpoint.npz`` (the whole training state
 and every record so far, written atomically at each evaluation), ``timing.jsonl`` (wall time of
-each chunk and evaluation) and, when finished, ``summary.json``. ``metrics.jsonl`` and
+each chunk and evaluation), ``prepared.npz`` for algorithms that build something from the data
+first (MCNN's memories) and, when finished, ``summary.json``. ``metrics.jsonl`` and
 ``eval.csv`` are rewritten from the checkpoint's records, so an interrupted run resumed with
 ``resume=True`` ends with the same files and numbers as an uninterrupted one.
 """
@@ -215,9 +216,10 @@ def data_stats(cfg: TrainConfig, data: ExpertDataset, task: Task) -> DataStats:
 
 
 def trainer_for(
-    cfg: TrainConfig, data: ExpertDataset, task: Task
+    cfg: TrainConfig, data: ExpertDataset, task: Task, run_dir: Path | None = None
 ) -> tuple[Trainer, list[Member], PolicySpec]:
-    """The trainer, its members and the policy spec that ``cfg`` describes for ``data``."""
+    """The trainer, its members and the policy spec that ``cfg`` describes for ``data``
+    (with ``run_dir``, the algorithm's prepared data is cached there as ``prepared.npz``)."""
     algo = get_algorithm(cfg.algo)
     spec = PolicySpec(
         data.obs_dim,
@@ -245,6 +247,7 @@ def trainer_for(
         arrays,
         data_stats(cfg, data, task),
         cfg.batch_size,
+        prepare_cache=None if run_dir is None else Path(run_dir) / "prepared.npz",
     )
     return trainer, members, spec
 
@@ -357,10 +360,10 @@ def train(
             raise RunExistsError(f"{run_dir} holds an unfinished run: pass --resume to continue it")
 
     data = prepare_data(cfg, task)
-    trainer, members, spec = trainer_for(cfg, data, task)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    trainer, members, spec = trainer_for(cfg, data, task, run_dir)
     algo_cfg = trainer.config
 
-    run_dir.mkdir(parents=True, exist_ok=True)
     if not config_path.exists():
         record = {
             "config": cfg.to_json(),
