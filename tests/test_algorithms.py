@@ -188,3 +188,49 @@ def test_valuedice_pieces_against_hand_computation():
     assert float(weighted_log_mean_exp(x, w)) == pytest.approx(math.log((1 + math.e) / 2), rel=1e-6)
     kernel = jnp.array([[1.0, 2.0], [0.0, 1.0]])  # W^T W = [[1, 2], [2, 5]]
     assert float(orthogonal_regulariser({"dense_0": {"kernel": kernel}})) == pytest.approx(8.0)
+
+
+def test_odice_value_step_equals_three_separate_gradients():
+    """The shared-forward VJP in odice.update gives the gradients of the three losses as the
+    official code takes them (three separate backward passes), combined orthogonally."""
+    from jax.flatten_util import ravel_pytree
+
+    from poil.algos import odice
+    from poil.algos.base import ADAM, DataStats, adam_step
+    from poil.nets.policy import normalize_obs
+
+    spec = PolicySpec(3, 2, hidden=(8,))
+    cfg = odice.Config(spec, value_hidden=(8,))
+    hp = odice.Hparams()
+    stats = DataStats(jnp.zeros(3), jnp.ones(3), -jnp.ones(2), jnp.ones(2))
+    state = odice.init(jax.random.PRNGKey(0), cfg, hp, stats)
+    rng = np.random.default_rng(1)
+    batch = {
+        "observations": jnp.asarray(rng.normal(size=(16, 3)), jnp.float32),
+        "next_observations": jnp.asarray(rng.normal(size=(16, 3)), jnp.float32),
+        "actions": jnp.asarray(rng.uniform(-1, 1, (16, 2)), jnp.float32),
+        "terminations": jnp.asarray(rng.uniform(size=16) < 0.2, jnp.float32),
+    }
+    new, _ = odice.update(cfg, state, batch, hp)
+
+    norm = normalize_obs(state.policy, batch["observations"])
+    norm_next = normalize_obs(state.policy, batch["next_observations"])
+    disc = cfg.gamma * (1.0 - batch["terminations"])
+    v_bar = odice._values(cfg, state.target_value, norm)
+    v_bar_next = odice._values(cfg, state.target_value, norm_next)
+    flat, unravel = ravel_pytree(state.value)
+    f_star = odice.pearson_conjugate
+
+    def values(theta, obs):
+        return odice._values(cfg, unravel(theta), obs)
+
+    g_f = jax.grad(lambda t: hp.lam * jnp.mean(f_star(disc * v_bar_next - values(t, norm))))(flat)
+    g_b = jax.grad(
+        lambda t: hp.lam * hp.eta * jnp.mean(f_star(disc * values(t, norm_next) - v_bar))
+    )(flat)
+    g_v = jax.grad(lambda t: (1.0 - hp.lam) * jnp.mean(values(t, norm)))(flat)
+    c = (g_f @ g_b) / (g_f @ g_f)
+    grad = unravel(g_v + g_f + (g_b - c * g_f))
+    want, _ = adam_step(state.value, grad, ADAM.init(state.value), hp.lr)
+    for x, y in zip(jax.tree.leaves(new.value), jax.tree.leaves(want), strict=True):
+        np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-5, atol=1e-7)

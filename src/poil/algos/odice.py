@@ -126,20 +126,24 @@ def update(cfg: Config, state: State, batch: Batch, hp: Hparams) -> tuple[State,
 
     flat, unravel = ravel_pytree(state.value)
 
-    def forward_loss(theta):
-        d_f = discount * v_bar_next - _values(cfg, unravel(theta), norm)  # r = 0
+    def forward_loss(v_s):
+        d_f = discount * v_bar_next - v_s  # r = 0
         return hp.lam * jnp.mean(pearson_conjugate(d_f)), d_f
 
     def backward_loss(theta):
         d_b = discount * _values(cfg, unravel(theta), norm_next) - v_bar
         return hp.lam * hp.eta * jnp.mean(pearson_conjugate(d_b))
 
-    def mean_value(theta):
-        return (1.0 - hp.lam) * jnp.mean(_values(cfg, unravel(theta), norm))
+    def mean_value(v_s):
+        return (1.0 - hp.lam) * jnp.mean(v_s)
 
-    (loss_f, d_f), g_f = jax.value_and_grad(forward_loss, has_aux=True)(flat)
+    # V(s) feeds both the forward residual and the mean value: one forward pass, two backward
+    # passes from its VJP (the forward gradient must stay apart for the orthogonal step).
+    v_s, v_s_vjp = jax.vjp(lambda theta: _values(cfg, unravel(theta), norm), flat)
+    (loss_f, d_f), ct_f = jax.value_and_grad(forward_loss, has_aux=True)(v_s)
+    loss_v, ct_v = jax.value_and_grad(mean_value)(v_s)
+    (g_f,), (g_v,) = v_s_vjp(ct_f), v_s_vjp(ct_v)
     loss_b, g_b = jax.value_and_grad(backward_loss)(flat)
-    loss_v, g_v = jax.value_and_grad(mean_value)(flat)
     grad = unravel(g_v + orthogonal_combination(g_f, g_b))
     value, value_opt = adam_step(state.value, grad, state.value_opt, hp.lr)
 
