@@ -21,10 +21,20 @@ def data():
     return {"observations": obs, "actions": np.tanh(obs[:, :2]).astype(np.float32)}
 
 
-def make(data, algo="poil", hps=None, seeds=(0,)):
+def make(data, algo="poil", hps=None, seeds=(0,), members="auto"):
     a = get_algorithm(algo)
     hps = hps or [a.default_hparams()] * len(seeds)
-    return Trainer(a, a.make_config(SPEC), hps, list(seeds), data, STATS, batch_size=8)
+    cfg = a.make_config(SPEC)
+    return Trainer(a, cfg, hps, list(seeds), data, STATS, batch_size=8, members=members)
+
+
+def assert_same(x, y, exact):
+    """``map`` compiles every member as the same one-member program: bit-identical numbers;
+    ``vmap`` batches members, which may round differently in the last bits."""
+    if exact:
+        np.testing.assert_array_equal(x, y)
+    else:
+        np.testing.assert_allclose(x, y, rtol=1e-4, atol=1e-5)
 
 
 def leaves(tree):
@@ -48,17 +58,18 @@ def test_scan_equals_python_loop(data):
         np.testing.assert_allclose(x[0], y, rtol=2e-5, atol=1e-6)
 
 
-def test_vmapped_member_equals_solo_run(data):
+@pytest.mark.parametrize("members", ["map", "vmap"])
+def test_grid_member_equals_solo_run(data, members):
     a = get_algorithm("poil")
     hps = [a.hparams_cls(beta=jnp.float32(b)) for b in (0.2, 0.2, 1.0)]
-    grid = make(data, hps=hps, seeds=(0, 1, 2))
+    grid = make(data, hps=hps, seeds=(0, 1, 2), members=members)
     gstate, gmetrics = grid.run(grid.init(), 20)
     for i, (seed, hp) in enumerate(zip((0, 1, 2), hps, strict=True)):
-        solo = make(data, hps=[hp], seeds=(seed,))
+        solo = make(data, hps=[hp], seeds=(seed,), members=members)
         sstate, smetrics = solo.run(solo.init(), 20)
         for x, y in zip(leaves(gstate.algo_state), leaves(sstate.algo_state), strict=True):
-            np.testing.assert_allclose(x[i], y[0], rtol=1e-4, atol=1e-5)
-        np.testing.assert_allclose(gmetrics["loss"][i], smetrics["loss"][0], rtol=1e-4)
+            assert_same(x[i], y[0], exact=members == "map")
+        assert_same(gmetrics["loss"][i], smetrics["loss"][0], exact=members == "map")
 
 
 def test_same_seed_same_numbers_and_seeds_differ(data):
@@ -82,17 +93,19 @@ def test_update_changes_params_and_metrics_are_finite(data, algo):
     assert int(state.algo_state.step[0]) == 3
 
 
+@pytest.mark.parametrize("mode", ["map", "vmap"])
 @pytest.mark.parametrize("members", [2, 5])
-def test_members_split_across_devices_equal_one_device(data, members):
+def test_members_split_across_devices_equal_one_device(data, members, mode):
     """Two CPU devices (conftest): an even and an odd (padded) member count give one device's
     numbers, and the state keeps exactly ``members`` rows."""
     assert jax.local_device_count() >= 2
     a = get_algorithm("poil")
     seeds = list(range(members))
     hps = [a.default_hparams()] * members
-    split = Trainer(a, a.make_config(SPEC), hps, seeds, data, STATS, batch_size=8)
+    cfg = a.make_config(SPEC)
+    split = Trainer(a, cfg, hps, seeds, data, STATS, batch_size=8, members=mode)
     one = Trainer(
-        a, a.make_config(SPEC), hps, seeds, data, STATS, batch_size=8, devices=jax.devices()[:1]
+        a, cfg, hps, seeds, data, STATS, batch_size=8, devices=jax.devices()[:1], members=mode
     )
     assert split._split is not None and one._split is None
     s_split, m_split = split.run(split.init(), 30)
@@ -100,12 +113,20 @@ def test_members_split_across_devices_equal_one_device(data, members):
     s_one, m_one = one.run(one.run(one.init(), 30)[0], 30)
     for x, y in zip(leaves(s_split), leaves(s_one), strict=True):
         assert x.shape == y.shape and x.shape[0] == members
-        np.testing.assert_allclose(x, y, rtol=1e-4, atol=1e-5)
+        assert_same(x, y, exact=mode == "map")
     for k in m_one:
         assert m_split[k].shape == (members,)
-        np.testing.assert_allclose(m_split[k], m_one[k], rtol=1e-4, atol=1e-5)
+        assert_same(m_split[k], m_one[k], exact=mode == "map")
 
 
 def test_member_devices_avoids_wasteful_padding():
     assert jax.local_device_count() == 2
-    assert [len(member_devices(m)) for m in (1, 2, 3, 4, 5, 27)] == [1, 2, 1, 2, 2, 2]
+    assert [len(member_devices(m)) for m in (1, 2, 3, 4, 5, 27)] == [1, 2, 2, 2, 2, 2]
+    # 5 members padded to 8 on four devices would waste 3 of 8 slots
+    assert len(jax.local_devices()) < 4 or len(member_devices(5)) == 1
+
+
+def test_auto_member_mode_is_map_on_cpu(data):
+    assert jax.default_backend() == "cpu"
+    assert make(data).member_mode == "map"
+    assert make(data, members="vmap").member_mode == "vmap"

@@ -2,15 +2,22 @@
 
 The dataset lives on the device. For each member (a seed x hyper-parameter setting), batches are
 drawn with ``jax.random`` inside ``lax.scan`` over a chunk of updates; members are stacked on a
-leading axis with ``vmap``; the whole chunk is one ``jit`` call. The host only sees chunk means.
+leading axis; the whole chunk is one ``jit`` call. The host only sees chunk means.
+
+How the member axis runs (``members``): ``vmap`` batches the members' matmuls together, which is
+what an accelerator wants; on a CPU, ``map`` (``lax.map``: one member's whole chunk after
+another) keeps one member's working set (~2 MB for a 2x256 policy with Adam) in cache, which
+measured ~9% more member-steps/s at 28 members (``benchmarks/RESULTS.md``), and compiles each
+member as the same one-member program, so a member's numbers do not depend on how many members
+train beside it or on how many devices they are split across.
 
 Randomness: member keys come from the seed alone (``PRNGKey(seed)``; ``fold_in`` 0 for the
 algorithm's state, 1 for batch sampling), so a member with seed s starts and samples identically
 whatever grid it is trained in (common random numbers across hyper-parameters).
 
-Several CPU devices (``poil.devices``): the member axis is split across them, padded to a
-multiple of the device count with copies of member 0 that are dropped again after each chunk,
-so the state the caller sees (and checkpoints) never depends on the device count.
+Several CPU devices (``poil.devices``): the member axis is split across them (``shard_map``),
+padded to a multiple of the device count with copies of member 0 that are dropped again after
+each chunk, so the state the caller sees (and checkpoints) never depends on the device count.
 """
 
 from __future__ import annotations
@@ -21,7 +28,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import jax
 import jax.numpy as jnp
@@ -52,10 +59,10 @@ def member_keys(seed: int) -> tuple[jax.Array, jax.Array]:
     return jax.random.fold_in(root, 0), jax.random.fold_in(root, 1)
 
 
-MAX_PAD_FRACTION = 0.2
-"""Split members across devices only if padding wastes at most this fraction of the slots: two
-devices run ~1.4x one device's member-steps/s (``poil bench``), so 3 members padded to 4 (25%
-waste) measured no faster than 3 on one device."""
+MAX_PAD_FRACTION = 0.25
+"""Split members across devices only if padding wastes at most this fraction of the slots.
+Measured on 2 cores (one member after another, ``map``): 3 members padded to 4 on two devices
+run 435 member-steps/s against 404 on one device; more waste than that loses."""
 
 
 def _data_digest(data: dict[str, np.ndarray], config: str) -> str:
@@ -91,6 +98,8 @@ class Trainer:
     batch_size: int = 256
     devices: Sequence[Any] | None = None
     """Devices to split the members across (default: ``member_devices``)."""
+    members: Literal["auto", "vmap", "map"] = "auto"
+    """How the member axis runs (module docstring); auto: map on a CPU, vmap elsewhere."""
     prepare_cache: Path | None = None
     """Where the algorithm's ``prepare`` output is kept (e.g. MCNN's memories, minutes to build
     for 1M rows), so that a resumed or re-evaluated run does not build it again."""
@@ -166,9 +175,28 @@ class Trainer:
                 )
                 return algo_state, data_key, jax.tree.map(jnp.mean, metrics)
 
-            vmapped = jax.vmap(one_member, in_axes=(0, 0, 0, None))
-            self._chunks[length] = jax.jit(vmapped, donate_argnums=(0, 1))
+            if self.member_mode == "map":
+
+                def all_members(algo_state, data_key, hp, data):
+                    return jax.lax.map(lambda xs: one_member(*xs, data), (algo_state, data_key, hp))
+            else:
+                all_members = jax.vmap(one_member, in_axes=(0, 0, 0, None))
+            if self._split is not None:
+                split, whole = PartitionSpec("member"), PartitionSpec()
+                all_members = jax.shard_map(
+                    all_members,
+                    mesh=self._split.mesh,
+                    in_specs=(split, split, split, whole),
+                    out_specs=split,
+                )
+            self._chunks[length] = jax.jit(all_members, donate_argnums=(0, 1))
         return self._chunks[length]
+
+    @property
+    def member_mode(self) -> str:
+        if self.members != "auto":
+            return self.members
+        return "map" if jax.default_backend() == "cpu" else "vmap"
 
     def _to_devices(self, tree: Any) -> Any:
         """Pad the member axis to the device count and split it across the devices."""
