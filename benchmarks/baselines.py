@@ -9,7 +9,7 @@ finishes what is missing. Hopper: traj 1, 100k steps, beta 0.2 for POIL and DPO;
 100 demonstrations, 20k steps, beta 1 (the paper's Adroit setting). POIL appears twice
 (lambda 0 and 1, the paper's two rows). The table is rewritten after every run from the run
 directories: last-10 return and normalised score (mean +- std over seeds) and the wall time
-(training + evaluation, summed from timing.jsonl).
+(training + evaluation, summed from timing.jsonl; see ``wall_seconds``).
 """
 
 from __future__ import annotations
@@ -18,6 +18,8 @@ import argparse
 import json
 import time
 from pathlib import Path
+
+import numpy as np
 
 from poil.algos import REGISTRY
 from poil.devices import configure_cpu
@@ -42,14 +44,27 @@ def methods() -> list[tuple[str, str, dict]]:
 
 
 def wall_seconds(run_dir: Path) -> float | None:
+    """Training + evaluation seconds summed from timing.jsonl. A chunk that took more than 3x
+    the run's median chunk (the process was paused with SIGSTOP for a measurement; the first
+    chunk's compilation) counts as the median, so that pauses do not inflate the figure."""
     path = run_dir / "timing.jsonl"
     if not path.exists():
         return None
-    last: dict[int, float] = {}
+    train: dict[int, float] = {}
+    evals: dict[int, float] = {}
     for line in path.read_text().splitlines():
         t = json.loads(line)
-        last[t["step"]] = t["train_s"] + t.get("eval_s", 0.0)  # a resumed chunk counts once
-    return sum(last.values())
+        train[t["step"]] = t["train_s"]  # a resumed chunk counts once
+        if "eval_s" in t:
+            evals[t["step"]] = t["eval_s"]
+
+    def robust_sum(values: list[float]) -> float:
+        if not values:
+            return 0.0
+        median = float(np.median(values))
+        return sum(v if v <= 3 * median else median for v in values)
+
+    return robust_sum(list(train.values())) + robust_sum(list(evals.values()))
 
 
 def table(runs: Path, tasks: list[str]) -> str:
@@ -63,7 +78,7 @@ def table(runs: Path, tasks: list[str]) -> str:
             run_dir = runs / task / label
             summary = run_dir / "summary.json"
             if not summary.exists():
-                cells.append("not run" if not run_dir.exists() else "running")
+                cells.append("not run" if not run_dir.exists() else "unfinished")
                 continue
             g = json.loads(summary.read_text())["groups"][0]
             r, s = g["last10_return"], g.get("last10_score")
