@@ -33,23 +33,26 @@ KINDS = {
 PASSIVE_WRAPPERS = ("TimeLimit", "OrderEnforcing", "PassiveEnvChecker")
 
 
+def _wrappers(env: gym.Env) -> tuple[list[gym.Wrapper], gym.Env]:
+    """The wrappers around ``env``, outermost first, and the environment inside them."""
+    wrappers = []
+    while isinstance(env, gym.Wrapper):
+        wrappers.append(env)
+        env = env.env
+    return wrappers, env
+
+
 def batch_kind(env: gym.Env) -> str | None:
     """The locomotion kind of ``env`` if it can be stepped by :class:`MujocoBatch`, else None."""
-    wrapper = env
-    while isinstance(wrapper, gym.Wrapper):
-        if type(wrapper).__name__ not in PASSIVE_WRAPPERS:
-            return None
-        wrapper = wrapper.env
-    return KINDS.get(type(wrapper).__module__)
+    wrappers, base = _wrappers(env)
+    if any(type(w).__name__ not in PASSIVE_WRAPPERS for w in wrappers):
+        return None
+    return KINDS.get(type(base).__module__)
 
 
 def _time_limit(env: gym.Env) -> int | None:
-    wrapper = env
-    while isinstance(wrapper, gym.Wrapper):
-        if isinstance(wrapper, gym.wrappers.TimeLimit):
-            return int(wrapper._max_episode_steps)
-        wrapper = wrapper.env
-    return None
+    limits = [w for w in _wrappers(env)[0] if isinstance(w, gym.wrappers.TimeLimit)]
+    return int(limits[0]._max_episode_steps) if limits else None
 
 
 class MujocoBatch:

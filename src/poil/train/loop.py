@@ -128,16 +128,18 @@ class Trainer:
         self._chunks: dict[int, Any] = {}
 
     def _prepared(self) -> tuple[dict[str, np.ndarray], Any]:
-        digest = _data_digest(self.data, repr(self.config))
         path = self.prepare_cache
-        if path is not None and path.exists():
+        if path is None:  # nothing to cache: do not hash the data either
+            return self.algo.prepare(self.config, self.data)
+        digest = _data_digest(self.data, repr(self.config))
+        if path.exists():
             with np.load(path) as f:
                 if str(f["digest"]) == digest:
                     extra = {k[6:]: f[k] for k in f.files if k.startswith("extra/")}
                     aux = {k[4:]: f[k] for k in f.files if k.startswith("aux/")}
                     return extra, aux
         extra, aux = self.algo.prepare(self.config, self.data)
-        if path is not None and isinstance(aux, dict):
+        if isinstance(aux, dict):
             arrays = {f"extra/{k}": v for k, v in extra.items()}
             arrays.update({f"aux/{k}": np.asarray(v) for k, v in aux.items()})
             buffer = io.BytesIO()
