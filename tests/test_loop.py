@@ -8,7 +8,7 @@ import pytest
 from poil.algos import get_algorithm
 from poil.algos.base import DataStats
 from poil.nets.policy import PolicySpec
-from poil.train.loop import Trainer, member_devices, member_keys
+from poil.train.loop import Trainer, member_devices, member_groups, member_keys
 
 SPEC = PolicySpec(4, 2, hidden=(16, 16))
 STATS = DataStats(jnp.zeros(4), jnp.ones(4), -jnp.ones(2), jnp.ones(2))
@@ -96,8 +96,8 @@ def test_update_changes_params_and_metrics_are_finite(data, algo):
 @pytest.mark.parametrize("mode", ["map", "vmap"])
 @pytest.mark.parametrize("members", [2, 5])
 def test_members_split_across_devices_equal_one_device(data, members, mode):
-    """Two CPU devices (conftest): an even and an odd (padded) member count give one device's
-    numbers, and the state keeps exactly ``members`` rows."""
+    """Two CPU devices (conftest): an even and an odd member count (groups of 3 and 2) give one
+    device's numbers, and the state keeps exactly ``members`` rows in member order."""
     assert jax.local_device_count() >= 2
     a = get_algorithm("poil")
     seeds = list(range(members))
@@ -107,9 +107,9 @@ def test_members_split_across_devices_equal_one_device(data, members, mode):
     one = Trainer(
         a, cfg, hps, seeds, data, STATS, batch_size=8, devices=jax.devices()[:1], members=mode
     )
-    assert split._split is not None and one._split is None
+    assert len(split._groups) == 2 and len(one._groups) == 1
     s_split, m_split = split.run(split.init(), 30)
-    s_split, m_split = split.run(s_split, 30)  # a second chunk starts from the unpadded state
+    s_split, m_split = split.run(s_split, 30)  # a second chunk starts from the joined state
     s_one, m_one = one.run(one.run(one.init(), 30)[0], 30)
     for x, y in zip(leaves(s_split), leaves(s_one), strict=True):
         assert x.shape == y.shape and x.shape[0] == members
@@ -119,11 +119,16 @@ def test_members_split_across_devices_equal_one_device(data, members, mode):
         assert_same(m_split[k], m_one[k], exact=mode == "map")
 
 
-def test_member_devices_avoids_wasteful_padding():
+def test_member_groups_cover_the_members_in_order_without_padding():
     assert jax.local_device_count() == 2
-    assert [len(member_devices(m)) for m in (1, 2, 3, 4, 5, 27)] == [1, 2, 2, 2, 2, 2]
-    # 5 members padded to 8 on four devices would waste 3 of 8 slots
-    assert len(jax.local_devices()) < 4 or len(member_devices(5)) == 1
+    assert [len(member_devices(m)) for m in (1, 2, 3, 27)] == [1, 2, 2, 2]
+    for members in (1, 2, 3, 7, 27):
+        groups = member_groups(members, ["a", "b", "c", "d"])
+        covered = [i for _, s in groups for i in range(members)[s]]
+        sizes = [s.stop - s.start for _, s in groups]
+        assert covered == list(range(members))
+        assert len(groups) == min(members, 4) and max(sizes) - min(sizes) <= 1
+    assert [s for _, s in member_groups(27, ["a", "b"])] == [slice(0, 14), slice(14, 27)]
 
 
 def test_auto_member_mode_is_map_on_cpu(data):

@@ -82,7 +82,8 @@ def step_flops() -> float:
     trainer = synthetic_trainer(1)
     state = trainer.init()
     fn = trainer._chunk_fn(1)
-    compiled = fn.lower(state.algo_state, state.data_key, trainer.hp, trainer.device_data).compile()
+    args = (state.algo_state, state.data_key, trainer.hp, trainer.device_data[0])
+    compiled = fn.lower(*args).compile()
     cost = compiled.cost_analysis()
     cost = cost[0] if isinstance(cost, list) else cost
     return float(cost["flops"])

@@ -15,9 +15,11 @@ Randomness: member keys come from the seed alone (``PRNGKey(seed)``; ``fold_in``
 algorithm's state, 1 for batch sampling), so a member with seed s starts and samples identically
 whatever grid it is trained in (common random numbers across hyper-parameters).
 
-Several CPU devices (``poil.devices``): the member axis is split across them (``shard_map``),
-padded to a multiple of the device count with copies of member 0 that are dropped again after
-each chunk, so the state the caller sees (and checkpoints) never depends on the device count.
+Several devices (``poil.devices`` makes one CPU device per core): the member axis is cut into
+contiguous near-equal groups, one per device, and each group's chunk is dispatched to its device
+asynchronously, so the groups run at the same time. Groups may differ in size by one: nothing is
+padded (27 members on two cores run as 14 + 13, not 28 slots). The state the caller sees (and
+checkpoints) is the concatenation in member order and never depends on the device count.
 """
 
 from __future__ import annotations
@@ -34,7 +36,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from flax import struct
-from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from poil.algos.base import Algorithm, DataStats
 from poil.nets.policy import act
@@ -59,12 +60,6 @@ def member_keys(seed: int) -> tuple[jax.Array, jax.Array]:
     return jax.random.fold_in(root, 0), jax.random.fold_in(root, 1)
 
 
-MAX_PAD_FRACTION = 0.25
-"""Split members across devices only if padding wastes at most this fraction of the slots.
-Measured on 2 cores (one member after another, ``map``): 3 members padded to 4 on two devices
-run 435 member-steps/s against 404 on one device; more waste than that loses."""
-
-
 def _data_digest(data: dict[str, np.ndarray], config: str) -> str:
     """What a cached ``prepare`` output depends on: the data and the algorithm's config."""
     h = hashlib.sha256(config.encode())
@@ -74,15 +69,23 @@ def _data_digest(data: dict[str, np.ndarray], config: str) -> str:
     return h.hexdigest()
 
 
-def member_devices(members: int) -> list[jax.Device]:
-    """The devices to split ``members`` across: every local device of the default backend, or
-    only the first when there are fewer members than devices or padding would waste too much."""
-    devices = jax.local_devices()
-    n = len(devices)
-    padded = -(-members // n) * n
-    if members < n or (padded - members) / padded > MAX_PAD_FRACTION:
-        return devices[:1]
-    return devices
+def member_groups(members: int, devices: Sequence[Any] | None = None) -> list[tuple[Any, slice]]:
+    """Contiguous slices of the member axis, one per device, sizes differing by at most one
+    (``devices`` defaults to every local device of the default backend; never more groups than
+    members)."""
+    devices = list(devices or jax.local_devices())[: max(members, 1)]
+    base, extra = divmod(members, len(devices))
+    groups, start = [], 0
+    for i, device in enumerate(devices):
+        size = base + (i < extra)
+        groups.append((device, slice(start, start + size)))
+        start += size
+    return groups
+
+
+def member_devices(members: int) -> list[Any]:
+    """The devices ``members`` members are split across by default."""
+    return [device for device, _ in member_groups(members)]
 
 
 @dataclass
@@ -112,19 +115,14 @@ class Trainer:
             extra, aux = self._prepared()
             self.data = {**self.data, **extra}
             self.stats = self.stats._replace(aux=aux)
-        devices = list(self.devices or member_devices(len(self.seeds)))
-        self._pad = -len(self.seeds) % len(devices)
-        if len(devices) > 1:
-            mesh = Mesh(np.array(devices), ("member",))
-            self._split = NamedSharding(mesh, PartitionSpec("member"))
-            replicated = NamedSharding(mesh, PartitionSpec())
-        else:
-            self._split = replicated = None
-        self.device_data = {
-            f: jax.device_put(jnp.asarray(self.data[f]), replicated) for f in self.algo.batch_fields
-        }
-        self.num_rows = int(next(iter(self.device_data.values())).shape[0])
-        self._device_hp = self._to_devices(self.hp)
+        self._groups = member_groups(len(self.seeds), self.devices)
+        self.device_data = [
+            {f: jax.device_put(jnp.asarray(self.data[f]), d) for f in self.algo.batch_fields}
+            for d, _ in self._groups
+        ]
+        """The batch fields, one copy on each group's device."""
+        self.num_rows = int(next(iter(self.device_data[0].values())).shape[0])
+        self._device_hp = [self._put(self.hp, group) for group in self._groups]
         self._chunks: dict[int, Any] = {}
 
     def _prepared(self) -> tuple[dict[str, np.ndarray], Any]:
@@ -183,14 +181,6 @@ class Trainer:
                     return jax.lax.map(lambda xs: one_member(*xs, data), (algo_state, data_key, hp))
             else:
                 all_members = jax.vmap(one_member, in_axes=(0, 0, 0, None))
-            if self._split is not None:
-                split, whole = PartitionSpec("member"), PartitionSpec()
-                all_members = jax.shard_map(
-                    all_members,
-                    mesh=self._split.mesh,
-                    in_specs=(split, split, split, whole),
-                    out_specs=split,
-                )
             self._chunks[length] = jax.jit(all_members, donate_argnums=(0, 1))
         return self._chunks[length]
 
@@ -200,32 +190,30 @@ class Trainer:
             return self.members
         return "map" if jax.default_backend() == "cpu" else "vmap"
 
-    def _to_devices(self, tree: Any) -> Any:
-        """Pad the member axis to the device count and split it across the devices."""
-        if self._split is None:
-            return tree
-        pad = self._pad
-
-        def put(x):
-            x = jnp.asarray(x)
-            if pad:
-                x = jnp.concatenate([x, jnp.repeat(x[:1], pad, axis=0)])
-            return jax.device_put(x, self._split)
-
-        return jax.tree.map(put, tree)
-
-    def _from_devices(self, tree: Any) -> Any:
-        if self._split is None or not self._pad:
-            return tree
-        n = self.num_members
-        return jax.tree.map(lambda x: x[:n], tree)
+    @staticmethod
+    def _put(tree: Any, group: tuple[Any, slice]) -> Any:
+        device, members = group
+        return jax.device_put(jax.tree.map(lambda x: x[members], tree), device)
 
     def run(self, state: LoopState, length: int) -> tuple[LoopState, dict[str, np.ndarray]]:
         """``length`` updates of every member; returns the new state and per-member chunk means."""
         fn = self._chunk_fn(length)
-        algo_state, data_key = self._to_devices((state.algo_state, state.data_key))
-        algo_state, data_key, metrics = self._from_devices(
-            fn(algo_state, data_key, self._device_hp, self.device_data)
+        tree = (state.algo_state, state.data_key)
+        if len(self._groups) == 1:  # the whole state already is the group: no copies
+            tree = jax.device_put(tree, self._groups[0][0])
+            outs = [fn(*tree, self._device_hp[0], self.device_data[0])]
+        else:
+            # Cut every group out before dispatching any chunk: a slice taken after group 0's
+            # chunk was dispatched would queue behind it on device 0 and serialise the groups.
+            parts = [self._put(tree, group) for group in self._groups]
+            outs = [
+                fn(*part, hp, data)
+                for part, hp, data in zip(parts, self._device_hp, self.device_data, strict=True)
+            ]
+        home = self._groups[0][0]
+        algo_state, data_key, metrics = jax.tree.map(
+            lambda *xs: xs[0] if len(xs) == 1 else jnp.concatenate(jax.device_put(xs, home)),
+            *outs,
         )
         return LoopState(algo_state, data_key), {k: np.asarray(v) for k, v in metrics.items()}
 
