@@ -4,7 +4,6 @@ rows, table rendering against a hand-made store."""
 import csv
 import shutil
 
-import jax
 import numpy as np
 import pytest
 
@@ -203,7 +202,8 @@ def test_ray_executor_gives_the_local_rows(tiny, tmp_path, monkeypatch):
             "tiny",
             "smoke",
             executor="ray",
-            task_cpus=jax.local_device_count(),  # the local run's member split
+            task_cpus=1,  # members' numbers do not depend on their device split
+            pin=False,  # a pinned worker has one XLA thread, whose matmuls round differently
             progress=False,
             **{k: str(v) for k, v in remote.items()},
         )

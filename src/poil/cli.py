@@ -152,6 +152,9 @@ class ReproduceArgs(ExperimentArgs):
     task_cpus: int = 1
     """Ray: CPUs (and JAX CPU devices) per group; one group per CPU uses a machine's cores best
     for groups of few members."""
+    pin: bool = True
+    """Ray: pin each group's worker process to --task-cpus cores no other group holds (with
+    one XLA thread when that is 1 core)."""
     progress: bool = True
     """Show progress bars."""
 
@@ -279,6 +282,7 @@ def run_reproduce(args: ReproduceArgs) -> None:
         executor=args.executor,
         address=args.address,
         task_cpus=args.task_cpus,
+        pin=args.pin,
         progress=args.progress,
         command=" ".join(["poil", *map(shlex.quote, sys.argv[1:])]),
     )

@@ -11,8 +11,11 @@ the split off.
 
 from __future__ import annotations
 
+import fcntl
 import os
+import tempfile
 import warnings
+from pathlib import Path
 
 ENV_VAR = "POIL_CPU_DEVICES"
 
@@ -42,3 +45,50 @@ def configure_cpu(count: int | None = None) -> int:
         if jax.default_backend() == "cpu" and jax.local_device_count() != count:
             warnings.warn(f"poil: cannot set the CPU device count to {count} ({e})", stacklevel=2)
     return count
+
+
+SINGLE_THREAD_FLAG = "--xla_cpu_multi_thread_eigen=false"
+
+_claimed: list[int] = []  # the locks' files stay open (and locked) until the process exits
+_lock_files: list = []
+
+
+def claim_cores(count: int, lock_dir: str | Path | None = None) -> list[int] | None:
+    """Pin this process to ``count`` cores no other poil process on the machine holds.
+
+    For processes that share a machine, one group each (Ray workers): unpinned, two processes
+    of XLA's multi-threaded CPU backend ran a Hopper chunk of 3 members in 15.6 s per 1000
+    updates against 8.7 s for two processes pinned one per core (benchmarks/RESULTS.md).
+    Cores are claimed with advisory locks ``poil-core-<i>.lock`` in ``lock_dir`` (default: the
+    temporary directory), held until the process exits. Pinned to one core, XLA's intra-op
+    thread pool is turned off as well (it only contends there); both must happen before JAX
+    creates its backend. Returns the cores, or None (and leaves the process as it was) when
+    fewer than ``count`` of the allowed cores are free.
+    """
+    if _claimed:
+        return list(_claimed)
+    directory = Path(lock_dir or tempfile.gettempdir())
+    cores, files = [], []
+    for core in sorted(os.sched_getaffinity(0)):
+        f = open(directory / f"poil-core-{core}.lock", "a")  # noqa: SIM115 (held until exit)
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            f.close()
+            continue
+        cores.append(core)
+        files.append(f)
+        if len(cores) == count:
+            break
+    if len(cores) < count:
+        for f in files:
+            f.close()  # closing releases the lock
+        return None
+    os.sched_setaffinity(0, cores)
+    if count == 1:
+        flags = os.environ.get("XLA_FLAGS", "")
+        if SINGLE_THREAD_FLAG not in flags:
+            os.environ["XLA_FLAGS"] = f"{flags} {SINGLE_THREAD_FLAG}".strip()
+    _claimed.extend(cores)
+    _lock_files.extend(files)
+    return cores

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import platform
 import subprocess
 from importlib import metadata
@@ -45,9 +46,14 @@ def git_commit() -> str | None:
 def provenance() -> dict:
     import jax
 
-    # Members split across several CPU devices round differently (~1e-7) from one device.
+    from poil.devices import available_cores
+
+    # XLA's CPU matmuls round differently with another intra-op thread count (the cores this
+    # process may use) or XLA_FLAGS: same seed, same numbers holds for the same layout.
     return {
         "versions": package_versions(),
         "poil_commit": git_commit(),
         "devices": [str(d) for d in jax.local_devices()],
+        "cpu_cores": available_cores(),
+        "xla_flags": os.environ.get("XLA_FLAGS", ""),
     }

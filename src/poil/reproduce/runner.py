@@ -18,7 +18,7 @@ from typing import Any
 
 from poil.data.collect import collect
 from poil.data.loaders import minari_root
-from poil.devices import configure_cpu
+from poil.devices import claim_cores, configure_cpu
 from poil.provenance import provenance
 from poil.reproduce.experiments import SCALES, Cell, Group, Scale, get_experiment, groups
 from poil.reproduce.store import group_rows, write_store
@@ -90,11 +90,19 @@ def train_config(group: Group, scale: Scale, dataset: str) -> TrainConfig:
 
 
 def run_group(
-    group: Group, scale: Scale, dataset: str, run_dir: str, cpu_devices: int | None = None
+    group: Group,
+    scale: Scale,
+    dataset: str,
+    run_dir: str,
+    cpu_devices: int | None = None,
+    pin: bool = False,
 ) -> float:
     """Train one group to the end (resuming it if it was interrupted); returns the wall time.
     The unit of work of both executors. ``cpu_devices``: set JAX's CPU device count first (a
-    fresh Ray worker), so that members split as they would in the driver."""
+    fresh Ray worker), so that members split as they would in the driver; ``pin``: first pin
+    the process to that many free cores (``poil.devices.claim_cores``)."""
+    if pin and cpu_devices is not None:
+        claim_cores(cpu_devices)
     if cpu_devices is not None:
         configure_cpu(cpu_devices)
     t0 = time.perf_counter()
@@ -114,6 +122,7 @@ def reproduce(
     executor: str = "local",
     address: str | None = None,
     task_cpus: int = 1,
+    pin: bool = True,
     progress: bool = True,
     command: str | None = None,
 ) -> Path:
@@ -180,9 +189,11 @@ def reproduce(
 
         if not ray.is_initialized():
             ray.init(address=address, include_dashboard=False, log_to_driver=False)
-        task = ray.remote(num_cpus=task_cpus)(run_group)
+        # A fresh worker process per group (max_calls=1): JAX's device count, XLA's threads and
+        # the core pinning are all fixed when a process first starts JAX.
+        task = ray.remote(num_cpus=task_cpus, max_calls=1)(run_group)
         pending = {
-            task.remote(g, sc, datasets[i], dirs[i], task_cpus): i for i, g in enumerate(todo)
+            task.remote(g, sc, datasets[i], dirs[i], task_cpus, pin): i for i, g in enumerate(todo)
         }
         while pending:
             done, _ = ray.wait(list(pending), num_returns=1)
