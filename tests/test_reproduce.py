@@ -53,6 +53,25 @@ def test_cells_group_into_members():
     assert [len(x.cells) for x in ex.groups(cells)] == [1, 1]
 
 
+def test_groups_are_selected_by_task_and_method():
+    from poil.reproduce.runner import select
+
+    t1 = ex.groups(ex.get_experiment("table1").cells)
+    bc = select(t1, "table1", ("hopper",), ("BC",))
+    assert [(g.cells[0].task, g.cells[0].algo, g.cells[0].traj) for g in bc] == [
+        ("hopper", "bc", t) for t in (1, 2, 3)
+    ]
+    poil = select(t1, "table1", (), ("POIL λ=1",))  # the whole program, λ=0 members too
+    assert len(poil) == 9 and all(
+        {c.method for c in g.cells} == {"POIL λ=1", "POIL λ=0"} for g in poil
+    )
+    assert select(t1, "table1", (), ()) == t1
+    with pytest.raises(ValueError, match=r"table1: unknown task \['door'\]"):
+        select(t1, "table1", ("door",), ())
+    with pytest.raises(ValueError, match="unknown method \\['POIL'\\]: expected some of"):
+        select(t1, "table1", (), ("POIL",))
+
+
 def test_missing_algorithms_are_reported_not_skipped():
     data = ex.MUJOCO["hopper"]
     cells = (ex.Cell("x", "DMIL", "dmil", "hopper", data, traj=1),)

@@ -145,6 +145,9 @@ class ReproduceArgs(ExperimentArgs):
     """Minari root for the collected data (default: MINARI_DATASETS_PATH or ~/.minari/datasets)."""
     tasks: tuple[str, ...] = ()
     """Only these tasks (default: all of the experiment's)."""
+    methods: tuple[str, ...] = ()
+    """Only the groups with these methods, as the table names them (e.g. BC 'POIL λ=1'); a
+    group trains whole, so POIL λ=1 brings the λ=0 members of its program along."""
     executor: Literal["local", "ray"] = "local"
     """local: groups one after another here; ray: each group a Ray task (pip install poil[ray])."""
     address: str | None = None
@@ -279,6 +282,7 @@ def run_reproduce(args: ReproduceArgs) -> None:
         results=args.results,
         data_root=args.data_root,
         only_tasks=tuple(args.tasks),
+        only_methods=tuple(args.methods),
         executor=args.executor,
         address=args.address,
         task_cpus=args.task_cpus,

@@ -110,6 +110,27 @@ def run_group(
     return time.perf_counter() - t0
 
 
+def select(
+    todo: list[Group], experiment: str, tasks: tuple[str, ...], methods: tuple[str, ...]
+) -> list[Group]:
+    """The groups with one of ``tasks`` and a cell of one of ``methods`` (empty: all). A group
+    trains whole (its cells share one program), so asking for one of its methods runs them all."""
+    for asked, known, what in (
+        (tasks, {c.task for g in todo for c in g.cells}, "task"),
+        (methods, {c.method for g in todo for c in g.cells}, "method"),
+    ):
+        if unknown := sorted(set(asked) - known):
+            raise ValueError(
+                f"{experiment}: unknown {what} {unknown}: expected some of {sorted(known)}"
+            )
+    return [
+        g
+        for g in todo
+        if (not tasks or g.cells[0].task in tasks)
+        and (not methods or any(c.method in methods for c in g.cells))
+    ]
+
+
 def reproduce(
     experiment: str,
     scale: str = "smoke",
@@ -119,6 +140,7 @@ def reproduce(
     results: str | Path = "results",
     data_root: str | Path | None = None,
     only_tasks: tuple[str, ...] = (),
+    only_methods: tuple[str, ...] = (),
     executor: str = "local",
     address: str | None = None,
     task_cpus: int = 1,
@@ -157,7 +179,7 @@ def reproduce(
         prov.setdefault("commands", [])
         if command not in prov["commands"]:
             prov["commands"].append(command)
-    todo = [g for g in groups(exp.cells) if not only_tasks or g.cells[0].task in only_tasks]
+    todo = select(groups(exp.cells), exp.name, only_tasks, only_methods)
     root = None if data_root is None else Path(data_root)
     datasets = [ensure_data(g.cells[0], sc, Path(experts), root) for g in todo]
     dirs = [str(group_dir(Path(work), experiment, scale, g)) for g in todo]
