@@ -83,7 +83,7 @@ def render(experiment: str, scale: str, results: str | Path = "results") -> tupl
         methods[col] = methods.get(col, False) or cell.missing
 
     sc = SCALES[scale]
-    wall = sum(g.get("wall_s", 0.0) for g in prov.get("groups", {}).values())
+    walls = [g["wall_s"] for g in prov.get("groups", {}).values() if "wall_s" in g]
     lines = [
         f"## {exp.title} (paper §{exp.section})",
         "",
@@ -92,7 +92,8 @@ def render(experiment: str, scale: str, results: str | Path = "results") -> tupl
         "Made with "
         + (", ".join(f"`{c}`" for c in prov.get("commands", []))
            or f"`poil reproduce {experiment} --scale {scale}`")
-        + f"; wall time {wall / 60:.1f} min.",
+        + f"; wall time {sum(walls) / 60:.1f} min summed over {len(walls)} finished group(s) "
+        "(groups on separate cores run at the same time).",
         *(f"Note: {n}" for n in exp.notes),
         "",
         "| " + " | ".join([*_row_header(exp.layout)[: len(row_keys[0])], *cols]) + " |",
