@@ -3,7 +3,9 @@ rows, table rendering against a hand-made store."""
 
 import csv
 import shutil
+from pathlib import Path
 
+import jax
 import numpy as np
 import pytest
 
@@ -29,6 +31,32 @@ def test_the_paper_matrices():
     assert len(fig2.cells) == 3 * 5 * 7
     with pytest.raises(ex.UnknownExperimentError, match="table1"):
         ex.get_experiment("table9")
+
+
+def test_beyond_the_paper_matrices_share_the_papers_runs():
+    from poil.reproduce.paper import paper_lookup
+
+    t3 = ex.get_experiment("table3")
+    columns = {c.method for c in t3.cells}
+    assert {"BC · gauss", "BC · tanh", "POIL detach · tanh"} <= columns and len(columns) == 12
+    assert {ex.paper_method(c) for c in columns} >= {"BC", "POIL", "POIL w/o both"}
+    assert ("door", "demos5000", ex.paper_method("POIL · tanh")) in paper_lookup("table3")
+    dirs = {
+        name: {str(group_dir(Path("w"), "full", g)) for g in ex.groups(e.cells)}
+        for name, e in ex.EXPERIMENTS.items()
+    }
+    t1 = ex.groups(ex.get_experiment("table1").cells)
+    bc_poil = {
+        str(group_dir(Path("w"), "full", g)) for g in t1 if g.cells[0].algo in ("bc", "poil")
+    }
+    assert len(bc_poil) == 18
+    assert bc_poil <= dirs["table1_heads"] and bc_poil <= dirs["table1_prefs"]
+    assert len(dirs["table1_heads"] - dirs["table1"]) == 18  # the tanh groups are new
+    # Figure 2's traj-1 POIL group has another grid than Table 1's: never the same directory.
+    assert not dirs["fig2"] & dirs["table1"]
+    tqc = ex.get_experiment("table1_tqc")
+    assert {c.data.expert for c in tqc.cells} == {"mujoco/halfcheetah.npz", "mujoco/walker2d.npz"}
+    assert tqc.paper_numbers is None
 
 
 def test_cells_group_into_members():
@@ -117,7 +145,7 @@ def test_reproduce_resumes_without_lost_or_duplicated_rows(tiny):
     dataset = ensure_data(first.cells[0], sc, tiny["experts"], dataset_root)
     train(
         train_config(first, sc, dataset),
-        group_dir(tiny["work"], "tiny", "smoke", first),
+        group_dir(tiny["work"], "smoke", first),
         progress=False,
         stop_after=20,
     )
@@ -221,8 +249,10 @@ def test_ray_executor_gives_the_local_rows(tiny, tmp_path, monkeypatch):
             "tiny",
             "smoke",
             executor="ray",
-            task_cpus=1,  # members' numbers do not depend on their device split
-            pin=False,  # a pinned worker has one XLA thread, whose matmuls round differently
+            # The local run's layout: its device count, and unpinned (a pinned one-core worker
+            # runs one XLA thread, whose matmuls round differently).
+            task_cpus=jax.local_device_count(),
+            pin=False,
             progress=False,
             **{k: str(v) for k, v in remote.items()},
         )

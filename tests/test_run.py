@@ -122,3 +122,16 @@ def test_summary_records_versions(demo_path, tmp_path):
     summary = train(tiny(demo_path, steps=20, seeds=1), tmp_path / "v", progress=False)
     for name in ("gymnasium", "gymnasium-robotics", "mujoco", "minari", "jax"):
         assert summary["versions"][name]
+
+
+def test_a_run_directory_trains_in_one_process_at_a_time(demo_path, tmp_path):
+    import fcntl
+
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    with open(run_dir / ".lock", "a") as held:  # as another process training it would
+        fcntl.flock(held, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        with pytest.raises(RunExistsError, match="being trained by another process"):
+            train(tiny(demo_path), run_dir, progress=False)
+    assert not (run_dir / "config.json").exists()
+    assert train(tiny(demo_path), run_dir, progress=False) is not None  # released: it trains

@@ -90,6 +90,9 @@ class Experiment:
     notes: tuple[str, ...] = field(default_factory=tuple)
     reference: str | None = None
     """The method the aggregates compare every other against (P(reference > method))."""
+    paper_numbers: str | None = ""
+    """Whose paper numbers stand beside ours: "" this experiment's, another experiment's name
+    (the same setting), or None (the paper has no such setting)."""
 
 
 def _hp(**kw: float) -> tuple[tuple[str, float], ...]:
@@ -106,6 +109,13 @@ MUJOCO = {
     "hopper": DataSpec("mujoco/hopper.npz", "hopper", 3, "mean"),
     "walker2d": DataSpec("mujoco/alternates/walker2d_berkeley.npz", "walker2d", 3, "mean"),
 }
+# Beyond the paper: the stronger TQC experts (rl-baselines3-zoo) where they finish every v5
+# episode; Hopper's TQC expert falls in about a third of its episodes, so Hopper keeps Berkeley's.
+MUJOCO_TQC = {
+    "halfcheetah": DataSpec("mujoco/halfcheetah.npz", "halfcheetah", 3, "mean"),
+    "hopper": MUJOCO["hopper"],
+    "walker2d": DataSpec("mujoco/walker2d.npz", "walker2d", 3, "mean"),
+}
 # D4RL's Adroit expert data: DAPG experts, sampled actions clipped, 5000 episodes.
 ADROIT = {
     t: DataSpec(f"adroit/{t}.npz", t, 5000, "sample") for t in ("pen", "hammer", "door", "relocate")
@@ -119,6 +129,19 @@ TABLE1_METHODS = (
     ("POIL λ=1", "poil", _hp(beta=0.2, lam=1.0), _opt()),
     ("POIL λ=0", "poil", _hp(beta=0.2, lam=0.0), _opt()),
 )
+
+
+HEAD_SEP = " · "
+"""Between a method and its policy head in a column name ('BC · tanh'); the paper's numbers are
+looked up by the part before it."""
+
+
+def with_head(method: str, head: str) -> str:
+    return f"{method}{HEAD_SEP}{head}"
+
+
+def paper_method(column: str) -> str:
+    return column.split(HEAD_SEP)[0]
 
 
 def _table1() -> Experiment:
@@ -157,7 +180,17 @@ def _table3() -> Experiment:
         ("POIL detach", "poil", _hp(beta=1.0, lam=0.0), _opt(negative_grad="detach")),
     )
     cells = tuple(
-        Cell("table3", m, a, task, ADROIT[task], demos=5000, hparams=hp, options=o, head=head)
+        Cell(
+            "table3",
+            with_head(m, head),
+            a,
+            task,
+            ADROIT[task],
+            demos=5000,
+            hparams=hp,
+            options=o,
+            head=head,
+        )
         for task in ADROIT
         for m, a, hp, o in variants
         for head in ("gauss", "tanh")
@@ -169,7 +202,7 @@ def _table3() -> Experiment:
         cells,
         "task",
         ("'POIL detach' (negative_grad=detach) and the tanh head are beyond the paper.",),
-        reference="POIL",
+        reference=with_head("POIL", "gauss"),
     )
 
 
@@ -203,8 +236,91 @@ def _figure2() -> Experiment:
     return Experiment("fig2", "4.3.2", "POIL over beta x lambda (traj 1)", cells, "beta_lambda")
 
 
+def _table1_heads() -> Experiment:
+    """Beyond the paper: Table 1's BC and POIL with both policy heads (the Gaussian runs are
+    Table 1's own: same groups, same run directories)."""
+    methods = [m for m in TABLE1_METHODS if m[1] in ("bc", "poil")]
+    cells = tuple(
+        Cell("table1_heads", with_head(m, head), algo, task, MUJOCO[task], traj=traj,
+             hparams=hp, options=opt, head=head)
+        for task in MUJOCO
+        for traj in (1, 2, 3)
+        for m, algo, hp, opt in methods
+        for head in ("gauss", "tanh")
+    )  # fmt: skip
+    title = "Table 1 with both policy heads: BC and POIL (beta 0.2, 100k steps)"
+    notes = ("Beyond the paper: the head decides the BC-versus-POIL gap (shared/notes).",)
+    return Experiment(
+        "table1_heads",
+        "4.1",
+        title,
+        cells,
+        notes=notes,
+        reference=with_head("POIL λ=0", "gauss"),
+        paper_numbers="table1",
+    )
+
+
+def _table1_preferences() -> Experiment:
+    """Beyond the paper: the reference-free preference losses of the paper's first version, DPO
+    with a frozen BC reference, and BC with an entropy bonus, on Table 1's setting. POIL and DPO
+    take the paper's beta (0.2); the others keep their own defaults (their beta scales another
+    quantity: poil.algos.preference)."""
+    methods = [m for m in TABLE1_METHODS if m[1] in ("bc", "poil")] + [
+        ("SimPO", "simpo", _hp(), _opt()),
+        ("SLiC-HF", "slic_hf", _hp(), _opt()),
+        ("RRHF", "rrhf", _hp(), _opt()),
+        ("ORPO", "orpo", _hp(), _opt()),
+        ("DPO (BC reference)", "dpo", _hp(beta=0.2), _opt()),
+        ("BC + entropy", "bc_ent", _hp(), _opt()),
+    ]
+    cells = tuple(
+        Cell("table1_prefs", m, algo, task, MUJOCO[task], traj=traj, hparams=hp, options=opt)
+        for task in MUJOCO
+        for traj in (1, 2, 3)
+        for m, algo, hp, opt in methods
+    )
+    title = "Preference losses and BC + entropy on Table 1's setting (100k steps)"
+    notes = ("Beyond the paper; BC and POIL are Table 1's runs.",)
+    return Experiment(
+        "table1_prefs",
+        "4.1",
+        title,
+        cells,
+        notes=notes,
+        reference="POIL λ=0",
+        paper_numbers="table1",
+    )
+
+
+def _table1_tqc() -> Experiment:
+    """Beyond the paper: Table 1 with demonstrations of the stronger TQC experts (Hopper keeps
+    Berkeley's expert, whose runs are Table 1's own)."""
+    cells = tuple(
+        Cell("table1_tqc", m, algo, task, MUJOCO_TQC[task], traj=traj, hparams=hp, options=opt)
+        for task in ("halfcheetah", "walker2d")
+        for traj in (1, 2, 3)
+        for m, algo, hp, opt in TABLE1_METHODS
+    )
+    title = "Table 1 with the TQC experts' demonstrations (HalfCheetah, Walker2d)"
+    notes = ("Beyond the paper: experts of rl-baselines3-zoo, about 12.0k and 4.5k return.",)
+    return Experiment(
+        "table1_tqc", "4.1", title, cells, notes=notes, reference="POIL λ=0", paper_numbers=None
+    )
+
+
 EXPERIMENTS: dict[str, Experiment] = {
-    e.name: e for e in (_table1(), _table2(), _table3(), _table4(), _figure2())
+    e.name: e
+    for e in (
+        _table1(),
+        _table2(),
+        _table3(),
+        _table4(),
+        _figure2(),
+        _table1_heads(),
+        _table1_preferences(),
+        _table1_tqc(),
+    )
 }
 
 

@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from poil.reproduce.aggregate import aggregates
-from poil.reproduce.experiments import SCALES, get_experiment
+from poil.reproduce.experiments import SCALES, get_experiment, paper_method
 from poil.reproduce.paper import paper_lookup
 from poil.reproduce.store import read_store
 from poil.train.checkpoint import atomic_write_text
@@ -61,7 +61,7 @@ def render(experiment: str, scale: str, results: str | Path = "results") -> tupl
     prov_path = out / "provenance.json"
     prov = json.loads(prov_path.read_text()) if prov_path.exists() else {}
     agg = aggregate(experiment, rows)
-    paper = paper_lookup(experiment)
+    paper = {} if exp.paper_numbers is None else paper_lookup(exp.paper_numbers or experiment)
 
     row_keys: list[tuple] = []
     cols: list[str] = []
@@ -115,7 +115,7 @@ def render(experiment: str, scale: str, results: str | Path = "results") -> tupl
             else:
                 text = _fmt(v["mean"], v["std"])
                 text = f"**{text}**" if c == best else (f"<u>{text}</u>" if c == second else text)
-            p = paper.get((key[0], key[1] if len(key) > 1 else "demos5000", c))
+            p = paper.get((key[0], key[1] if len(key) > 1 else "demos5000", paper_method(c)))
             if p is not None:
                 text += f"<br>paper {_fmt(*p)}"
             cells.append(text)

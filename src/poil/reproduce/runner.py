@@ -1,11 +1,12 @@
 """``poil reproduce``: run an experiment's groups, resumably, and keep a tidy results store.
 
 Layout: the work directory (default ``runs/reproduce``) holds one ``poil train`` run directory
-per group, ``<work>/<experiment>/<scale>/<group hash>``; the results directory (default
-``results``) holds ``<experiment>/<scale>/results.csv`` (tidy rows, rebuilt from the finished run
-directories after every group, so a kill at any moment loses only the unfinished group's last
-chunk and never duplicates a row) and ``provenance.json``. Data is collected once with
-``poil collect`` into the Minari root and reused.
+per group, ``<work>/<scale>/<hash of the group's key and grid>``: a group two experiments share
+(Table 1's BC runs are also the Gaussian-head BC of ``table1_heads``) trains once. The results
+directory (default ``results``) holds ``<experiment>/<scale>/results.csv`` (tidy rows, rebuilt
+from the finished run directories after every group, so a kill at any moment loses only the
+unfinished group's last chunk and never duplicates a row) and ``provenance.json``. Data is
+collected once with ``poil collect`` into the Minari root and reused.
 """
 
 from __future__ import annotations
@@ -27,9 +28,10 @@ from poil.train.checkpoint import atomic_write_text
 from poil.train.run import TrainConfig, train
 
 
-def group_dir(work: Path, experiment: str, scale: str, group: Group) -> Path:
-    digest = hashlib.sha256(group.key.encode()).hexdigest()[:12]
-    return Path(work) / experiment / scale / digest
+def group_dir(work: Path, scale: str, group: Group) -> Path:
+    """The group's run directory: the same for every experiment with this group."""
+    identity = json.dumps([group.key, sorted(group.grid.items())], ensure_ascii=True)
+    return Path(work) / scale / hashlib.sha256(identity.encode()).hexdigest()[:12]
 
 
 def _episodes(cell: Cell, scale: Scale) -> int:
@@ -182,7 +184,7 @@ def reproduce(
     todo = select(groups(exp.cells), exp.name, only_tasks, only_methods)
     root = None if data_root is None else Path(data_root)
     datasets = [ensure_data(g.cells[0], sc, Path(experts), root) for g in todo]
-    dirs = [str(group_dir(Path(work), experiment, scale, g)) for g in todo]
+    dirs = [str(group_dir(Path(work), scale, g)) for g in todo]
 
     # Rows of finished groups (read once each); the store is rewritten whole after every group.
     rows_of = {

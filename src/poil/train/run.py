@@ -12,6 +12,7 @@ first (MCNN's memories) and, when finished, ``summary.json``. ``metrics.jsonl`` 
 from __future__ import annotations
 
 import dataclasses
+import fcntl
 import hashlib
 import itertools
 import json
@@ -359,8 +360,26 @@ def train(
         if ckpt_path.exists() and not resume:
             raise RunExistsError(f"{run_dir} holds an unfinished run: pass --resume to continue it")
 
-    data = prepare_data(cfg, task)
     run_dir.mkdir(parents=True, exist_ok=True)
+    lock = open(run_dir / ".lock", "a")  # noqa: SIM115 (released when closed, below)
+    try:
+        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        lock.close()
+        raise RunExistsError(f"{run_dir} is being trained by another process") from None
+    try:
+        return _train(cfg, task, run_dir, progress, stop_after)
+    finally:
+        lock.close()
+
+
+def _train(
+    cfg: TrainConfig, task: Task, run_dir: Path, progress: bool, stop_after: int | None
+) -> dict[str, Any] | None:
+    """``train`` once the run directory is this process's (locked)."""
+    config_path, ckpt_path = run_dir / "config.json", run_dir / "checkpoint.npz"
+    summary_path = run_dir / "summary.json"
+    data = prepare_data(cfg, task)
     trainer, members, spec = trainer_for(cfg, data, task, run_dir)
     algo_cfg = trainer.config
 
