@@ -19,7 +19,7 @@ from typing import Any
 
 from poil.data.collect import collect
 from poil.data.loaders import minari_root
-from poil.devices import claim_cores, configure_cpu
+from poil.devices import available_cores, claim_cores, configure_cpu
 from poil.provenance import provenance
 from poil.reproduce.experiments import SCALES, Cell, Group, Scale, get_experiment, groups
 from poil.reproduce.store import group_rows, write_store
@@ -62,7 +62,7 @@ def ensure_data(cell: Cell, scale: Scale, experts: Path, data_root: Path | None)
             seed=spec.seed,
             dataset_id=dataset_id,
             root=str(root),
-            workers=1,
+            workers=available_cores(),  # episode i's seeds do not depend on the split
             progress=False,
         )
     return str(target)
