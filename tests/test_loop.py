@@ -8,7 +8,7 @@ import pytest
 from poil.algos import get_algorithm
 from poil.algos.base import DataStats
 from poil.nets.policy import PolicySpec
-from poil.train.loop import Trainer, member_devices, member_groups, member_keys
+from poil.train.loop import Trainer, member_devices, member_keys, wrap_schedule
 
 SPEC = PolicySpec(4, 2, hidden=(16, 16))
 STATS = DataStats(jnp.zeros(4), jnp.ones(4), -jnp.ones(2), jnp.ones(2))
@@ -69,7 +69,8 @@ def test_grid_member_equals_solo_run(data, members):
         sstate, smetrics = solo.run(solo.init(), 20)
         for x, y in zip(leaves(gstate.algo_state), leaves(sstate.algo_state), strict=True):
             assert_same(x[i], y[0], exact=members == "map")
-        assert_same(gmetrics["loss"][i], smetrics["loss"][0], exact=members == "map")
+        # A member whose chunk was cut across the two devices averages its parts' means.
+        np.testing.assert_allclose(gmetrics["loss"][i], smetrics["loss"][0], rtol=1e-5)
 
 
 def test_same_seed_same_numbers_and_seeds_differ(data):
@@ -96,8 +97,10 @@ def test_update_changes_params_and_metrics_are_finite(data, algo):
 @pytest.mark.parametrize("mode", ["map", "vmap"])
 @pytest.mark.parametrize("members", [2, 5])
 def test_members_split_across_devices_equal_one_device(data, members, mode):
-    """Two CPU devices (conftest): an even and an odd member count (groups of 3 and 2) give one
-    device's numbers, and the state keeps exactly ``members`` rows in member order."""
+    """Two CPU devices (conftest): an even and an odd member count (5: member 2's chunk runs
+    half on each device) give one device's numbers, and the state keeps exactly ``members``
+    rows in member order. A cut member's chunk mean is the weighted mean of its two parts,
+    which rounds differently in the last bits."""
     assert jax.local_device_count() >= 2
     a = get_algorithm("poil")
     seeds = list(range(members))
@@ -107,28 +110,43 @@ def test_members_split_across_devices_equal_one_device(data, members, mode):
     one = Trainer(
         a, cfg, hps, seeds, data, STATS, batch_size=8, devices=jax.devices()[:1], members=mode
     )
-    assert len(split._groups) == 2 and len(one._groups) == 1
+    assert len(split._devices) == 2 and len(one._devices) == 1
     s_split, m_split = split.run(split.init(), 30)
-    s_split, m_split = split.run(s_split, 30)  # a second chunk starts from the joined state
-    s_one, m_one = one.run(one.run(one.init(), 30)[0], 30)
+    s_split, m_split = split.run(s_split, 31)  # from the joined state; 31 cuts 5 x 31 unevenly
+    s_one, m_one = one.run(one.run(one.init(), 30)[0], 31)
     for x, y in zip(leaves(s_split), leaves(s_one), strict=True):
         assert x.shape == y.shape and x.shape[0] == members
         assert_same(x, y, exact=mode == "map")
     for k in m_one:
         assert m_split[k].shape == (members,)
-        assert_same(m_split[k], m_one[k], exact=mode == "map")
+        np.testing.assert_allclose(m_split[k], m_one[k], rtol=1e-5, atol=1e-6)
 
 
-def test_member_groups_cover_the_members_in_order_without_padding():
-    assert jax.local_device_count() == 2
+@pytest.mark.parametrize("members,devices,length", [(3, 2, 1000), (27, 2, 1000), (5, 3, 7),
+                                                     (2, 2, 10), (4, 4, 3), (7, 1, 5)])  # fmt: skip
+def test_wrap_schedule_balances_the_devices_and_runs_every_update_once(members, devices, length):
+    plans = wrap_schedule(members, devices, length)
+    assert len(plans) == devices
+    done = {m: [] for m in range(members)}  # (device, position, updates) of each member's parts
+    loads = []
+    for d, p in enumerate(plans):
+        parts = (
+            ([(p.head[0], p.head[1], 0)] if p.head else [])
+            + [(m, length, 1) for m in range(members)[p.whole]]
+            + ([(p.tail[0], p.tail[1], 2)] if p.tail else [])
+        )
+        loads.append(sum(u for _, u, _ in parts))
+        for m, u, position in parts:
+            done[m].append((d, position, u))
+    assert max(loads) - min(loads) <= 1 and sum(loads) == members * length
+    for parts in done.values():
+        assert sum(u for *_, u in parts) == length
+        if len(parts) == 2:  # a head at the start of device d + 1, its tail at the end of d
+            (d_tail, pos_tail, _), (d_head, pos_head, _) = sorted(parts)
+            assert d_head == d_tail + 1 and pos_head == 0 and pos_tail == 2
     assert [len(member_devices(m)) for m in (1, 2, 3, 27)] == [1, 2, 2, 2]
-    for members in (1, 2, 3, 7, 27):
-        groups = member_groups(members, ["a", "b", "c", "d"])
-        covered = [i for _, s in groups for i in range(members)[s]]
-        sizes = [s.stop - s.start for _, s in groups]
-        assert covered == list(range(members))
-        assert len(groups) == min(members, 4) and max(sizes) - min(sizes) <= 1
-    assert [s for _, s in member_groups(27, ["a", "b"])] == [slice(0, 14), slice(14, 27)]
+    with pytest.raises(ValueError, match="devices <= members"):
+        wrap_schedule(2, 3, 10)
 
 
 def test_auto_member_mode_is_map_on_cpu(data):

@@ -15,22 +15,26 @@ Randomness: member keys come from the seed alone (``PRNGKey(seed)``; ``fold_in``
 algorithm's state, 1 for batch sampling), so a member with seed s starts and samples identically
 whatever grid it is trained in (common random numbers across hyper-parameters).
 
-Several devices (``poil.devices`` makes one CPU device per core): the member axis is cut into
-contiguous near-equal groups, one per device, and each group's chunk is dispatched to its device
-asynchronously, so the groups run at the same time. Groups may differ in size by one: nothing is
-padded (27 members on two cores run as 14 + 13, not 28 slots). The state the caller sees (and
-checkpoints) is the concatenation in member order and never depends on the device count.
+Several devices (``poil.devices`` makes one CPU device per core): the members' work is split
+evenly across them by McNaughton's wrap-around rule (``wrap_schedule``): the members' chunks
+laid end to end are cut into equal segments, one per device, so a member may run its first
+steps at the start of one device's queue and its last steps at the end of the previous one's
+(27 members on two devices run 13.5 each, where whole members would keep one device idle for a
+14th of the time; 3 members run 1.5 each instead of 2 and 1). Each device's calls are
+dispatched asynchronously, so the devices run at the same time. The state the caller sees (and
+checkpoints) is in member order and never depends on the device count.
 """
 
 from __future__ import annotations
 
 import hashlib
 import io
+import itertools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -69,23 +73,40 @@ def _data_digest(data: dict[str, np.ndarray], config: str) -> str:
     return h.hexdigest()
 
 
-def member_groups(members: int, devices: Sequence[Any] | None = None) -> list[tuple[Any, slice]]:
-    """Contiguous slices of the member axis, one per device, sizes differing by at most one
-    (``devices`` defaults to every local device of the default backend; never more groups than
-    members)."""
-    devices = list(devices or jax.local_devices())[: max(members, 1)]
-    base, extra = divmod(members, len(devices))
-    groups, start = [], 0
-    for i, device in enumerate(devices):
-        size = base + (i < extra)
-        groups.append((device, slice(start, start + size)))
-        start += size
-    return groups
+def member_devices(members: int, devices: Sequence[Any] | None = None) -> list[Any]:
+    """The devices ``members`` members train on: ``devices`` (default: every local device of
+    the default backend), at most one per member."""
+    return list(devices or jax.local_devices())[: max(members, 1)]
 
 
-def member_devices(members: int) -> list[Any]:
-    """The devices ``members`` members are split across by default."""
-    return [device for device, _ in member_groups(members)]
+class DevicePlan(NamedTuple):
+    """One device's work in a chunk of ``length`` updates: the first ``head[1]`` updates of
+    member ``head[0]``, then every member of ``whole``, then the last ``tail[1]`` updates of
+    member ``tail[0]`` (whose first updates are the next device's head)."""
+
+    head: tuple[int, int] | None
+    whole: slice
+    tail: tuple[int, int] | None
+
+
+def wrap_schedule(members: int, devices: int, length: int) -> list[DevicePlan]:
+    """McNaughton's wrap-around rule for ``members`` chunks of ``length`` updates on
+    ``devices`` (at most ``members``) devices: every device gets the same number of updates, to
+    within one. A member cut in two runs its head at the start of device k + 1's segment and
+    its tail at the end of device k's; since a segment is at least one chunk long, the head
+    has finished before the tail starts."""
+    if not 1 <= devices <= max(members, 1):
+        raise ValueError(f"wrap_schedule: need 1 <= devices <= members, got {devices}, {members}")
+    total = members * length
+    bounds = [k * total // devices for k in range(devices + 1)]
+    plans = []
+    for lo, hi in itertools.pairwise(bounds):
+        first, first_offset = divmod(lo, length)
+        last, last_offset = divmod(hi, length)
+        head = (first, length - first_offset) if first_offset else None
+        tail = (last, last_offset) if last_offset else None
+        plans.append(DevicePlan(head, slice(first + bool(first_offset), last), tail))
+    return plans
 
 
 @dataclass
@@ -115,14 +136,14 @@ class Trainer:
             extra, aux = self._prepared()
             self.data = {**self.data, **extra}
             self.stats = self.stats._replace(aux=aux)
-        self._groups = member_groups(len(self.seeds), self.devices)
+        self._devices = member_devices(len(self.seeds), self.devices)
         self.device_data = [
             {f: jax.device_put(jnp.asarray(self.data[f]), d) for f in self.algo.batch_fields}
-            for d, _ in self._groups
+            for d in self._devices
         ]
-        """The batch fields, one copy on each group's device."""
+        """The batch fields, one copy on each device."""
         self.num_rows = int(next(iter(self.device_data[0].values())).shape[0])
-        self._device_hp = [self._put(self.hp, group) for group in self._groups]
+        self._device_hp: dict[tuple[int, int, int], Any] = {}
         self._chunks: dict[int, Any] = {}
 
     def _prepared(self) -> tuple[dict[str, np.ndarray], Any]:
@@ -190,32 +211,67 @@ class Trainer:
             return self.members
         return "map" if jax.default_backend() == "cpu" else "vmap"
 
-    @staticmethod
-    def _put(tree: Any, group: tuple[Any, slice]) -> Any:
-        device, members = group
-        return jax.device_put(jax.tree.map(lambda x: x[members], tree), device)
+    def _hp_on(self, device: int, members: slice) -> Any:
+        key = (device, members.start, members.stop)
+        if key not in self._device_hp:
+            hp = jax.tree.map(lambda x: x[members], self.hp)
+            self._device_hp[key] = jax.device_put(hp, self._devices[device])
+        return self._device_hp[key]
+
+    def _call(self, device: int, members: slice, length: int, tree: Any) -> Any:
+        fn = self._chunk_fn(length)
+        tree = jax.device_put(tree, self._devices[device])
+        return fn(*tree, self._hp_on(device, members), self.device_data[device])
 
     def run(self, state: LoopState, length: int) -> tuple[LoopState, dict[str, np.ndarray]]:
         """``length`` updates of every member; returns the new state and per-member chunk means."""
-        fn = self._chunk_fn(length)
         tree = (state.algo_state, state.data_key)
-        if len(self._groups) == 1:  # the whole state already is the group: no copies
-            tree = jax.device_put(tree, self._groups[0][0])
-            outs = [fn(*tree, self._device_hp[0], self.device_data[0])]
-        else:
-            # Cut every group out before dispatching any chunk: a slice taken after group 0's
-            # chunk was dispatched would queue behind it on device 0 and serialise the groups.
-            parts = [self._put(tree, group) for group in self._groups]
-            outs = [
-                fn(*part, hp, data)
-                for part, hp, data in zip(parts, self._device_hp, self.device_data, strict=True)
-            ]
-        home = self._groups[0][0]
-        algo_state, data_key, metrics = jax.tree.map(
-            lambda *xs: xs[0] if len(xs) == 1 else jnp.concatenate(jax.device_put(xs, home)),
-            *outs,
+        n = self.num_members
+        if len(self._devices) == 1:  # the whole state already is the device's: no copies
+            algo_state, data_key, metrics = self._call(0, slice(0, n), length, tree)
+            return LoopState(algo_state, data_key), {k: np.asarray(v) for k, v in metrics.items()}
+
+        def cut(members: slice) -> Any:
+            return jax.tree.map(lambda x: x[members], tree)
+
+        plans = wrap_schedule(n, len(self._devices), length)
+        # Every input is cut out before any chunk is dispatched: a slice taken after device 0's
+        # chunk was queued would wait behind it and serialise the devices. Heads go first, the
+        # tails (which continue the next device's heads) last.
+        heads, wholes = {}, {}
+        inputs = {d: (cut(slice(p.head[0], p.head[0] + 1)) if p.head else None, cut(p.whole))
+                  for d, p in enumerate(plans)}  # fmt: skip
+        for d, p in enumerate(plans):
+            if p.head:
+                m = slice(p.head[0], p.head[0] + 1)
+                heads[p.head[0]] = self._call(d, m, p.head[1], inputs[d][0])
+        for d, p in enumerate(plans):
+            if p.whole.stop > p.whole.start:
+                wholes[p.whole.start] = self._call(d, p.whole, length, inputs[d][1])
+        for d, p in enumerate(plans):
+            if p.tail:
+                member, steps = p.tail
+                head_state, head_key, head_metrics = heads[member]
+                out_state, out_key, tail_metrics = self._call(
+                    d, slice(member, member + 1), steps, (head_state, head_key)
+                )
+                h = length - steps  # a chunk mean is the step-weighted mean of its two parts
+                mean = jax.tree.map(
+                    lambda a, b, h=h, t=steps: (np.asarray(a) * h + np.asarray(b) * t) / (h + t),
+                    head_metrics,
+                    tail_metrics,
+                )
+                wholes[member] = (out_state, out_key, mean)
+        home = self._devices[0]
+        ordered = [wholes[k] for k in sorted(wholes)]
+        algo_state, data_key = jax.tree.map(
+            lambda *xs: jnp.concatenate(jax.device_put(xs, home)), *[o[:2] for o in ordered]
         )
-        return LoopState(algo_state, data_key), {k: np.asarray(v) for k, v in metrics.items()}
+        metrics = {
+            k: np.concatenate([np.asarray(o[2][k], dtype=np.float32) for o in ordered])
+            for k in ordered[0][2]
+        }
+        return LoopState(algo_state, data_key), metrics
 
     def policy_params(self, state: LoopState) -> Any:
         return self.algo.policy_params(state.algo_state)
