@@ -5,9 +5,11 @@
 #   scripts/reproduce_paper.sh            # EXPERTS, WORK and DATA_ROOT may be set
 #
 # One Ray task per group, each a fresh process pinned to one free core with one XLA thread (the
-# fastest arrangement for groups of a few members on a small machine: README, "Reproduce").
-# Estimated compute on the project's 2-core machine, from measured per-update times: Table 1 about 41
-# core-hours, Table 3 about 24, Table 2 (reduced) 5, Table 4 (reduced) 2, Figure 2 (reduced) 8.
+# fastest arrangement for groups of a few members on a small machine: README, "Reproduce");
+# Figure 2's three groups of 105 members each use the whole machine in turn instead (the local
+# executor splits a group's members across the cores). Estimated compute on the project's
+# 2-core machine, from measured per-update times: Table 1 about 41 core-hours, Table 3 about
+# 24, Table 2 (reduced) 5, Table 4 (reduced) 2, Figure 2 (reduced) 7.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 EXPERTS=${EXPERTS:-../shared/experts}
@@ -23,4 +25,6 @@ if [ -x .venv/bin/poil ]; then poil=(.venv/bin/poil); fi
 "${poil[@]}" reproduce table3 --scale full "${common[@]}"
 "${poil[@]}" reproduce table2 --scale reduced "${common[@]}"
 "${poil[@]}" reproduce table4 --scale reduced "${common[@]}"
-"${poil[@]}" reproduce fig2 --scale reduced "${common[@]}"
+local=(--experts "$EXPERTS" --work "$WORK" --results results --no-progress)
+if [ -n "${DATA_ROOT:-}" ]; then local+=(--data-root "$DATA_ROOT"); fi
+"${poil[@]}" reproduce fig2 --scale reduced "${local[@]}"
