@@ -11,7 +11,6 @@ the split off.
 
 from __future__ import annotations
 
-import fcntl
 import os
 import tempfile
 import warnings
@@ -65,16 +64,15 @@ def claim_cores(count: int, lock_dir: str | Path | None = None) -> list[int] | N
     creates its backend. Returns the cores, or None (and leaves the process as it was) when
     fewer than ``count`` of the allowed cores are free.
     """
+    from poil.train.checkpoint import try_lock
+
     if _claimed:
         return list(_claimed)
     directory = Path(lock_dir or tempfile.gettempdir())
     cores, files = [], []
     for core in sorted(os.sched_getaffinity(0)):
-        f = open(directory / f"poil-core-{core}.lock", "a")  # noqa: SIM115 (held until exit)
-        try:
-            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            f.close()
+        f = try_lock(directory / f"poil-core-{core}.lock")
+        if f is None:
             continue
         cores.append(core)
         files.append(f)

@@ -110,10 +110,9 @@ MUJOCO = {
     "walker2d": DataSpec("mujoco/alternates/walker2d_berkeley.npz", "walker2d", 3, "mean"),
 }
 # Beyond the paper: the stronger TQC experts (rl-baselines3-zoo) where they finish every v5
-# episode; Hopper's TQC expert falls in about a third of its episodes, so Hopper keeps Berkeley's.
+# episode; Hopper's TQC expert falls in about a third of its episodes, so Hopper has none here.
 MUJOCO_TQC = {
     "halfcheetah": DataSpec("mujoco/halfcheetah.npz", "halfcheetah", 3, "mean"),
-    "hopper": MUJOCO["hopper"],
     "walker2d": DataSpec("mujoco/walker2d.npz", "walker2d", 3, "mean"),
 }
 # D4RL's Adroit expert data: DAPG experts, sampled actions clipped, 5000 episodes.
@@ -144,13 +143,26 @@ def paper_method(column: str) -> str:
     return column.split(HEAD_SEP)[0]
 
 
-def _table1() -> Experiment:
-    cells = tuple(
-        Cell("table1", m, algo, task, MUJOCO[task], traj=traj, hparams=hp, options=opt)
-        for task in MUJOCO
+def _single_demo_cells(
+    experiment: str,
+    methods: Any,
+    data: dict[str, DataSpec] = MUJOCO,
+    heads: tuple[str, ...] | None = None,
+) -> tuple[Cell, ...]:
+    """Table 1's matrix: every task of ``data`` x traj 1-3 x method, and x head when ``heads``
+    is given (the column then names the head)."""
+    return tuple(
+        Cell(experiment, m if heads is None else with_head(m, head), algo, task, spec,
+             traj=traj, hparams=hp, options=opt, head=head)
+        for task, spec in data.items()
         for traj in (1, 2, 3)
-        for m, algo, hp, opt in TABLE1_METHODS
-    )
+        for m, algo, hp, opt in methods
+        for head in heads or ("gauss",)
+    )  # fmt: skip
+
+
+def _table1() -> Experiment:
+    cells = _single_demo_cells("table1", TABLE1_METHODS)
     title = "Single demonstration, MuJoCo (beta 0.2, 100k steps)"
     return Experiment("table1", "4.1", title, cells, reference="POIL λ=0")
 
@@ -240,14 +252,7 @@ def _table1_heads() -> Experiment:
     """Beyond the paper: Table 1's BC and POIL with both policy heads (the Gaussian runs are
     Table 1's own: same groups, same run directories)."""
     methods = [m for m in TABLE1_METHODS if m[1] in ("bc", "poil")]
-    cells = tuple(
-        Cell("table1_heads", with_head(m, head), algo, task, MUJOCO[task], traj=traj,
-             hparams=hp, options=opt, head=head)
-        for task in MUJOCO
-        for traj in (1, 2, 3)
-        for m, algo, hp, opt in methods
-        for head in ("gauss", "tanh")
-    )  # fmt: skip
+    cells = _single_demo_cells("table1_heads", methods, heads=("gauss", "tanh"))
     title = "Table 1 with both policy heads: BC and POIL (beta 0.2, 100k steps)"
     notes = ("Beyond the paper: the head decides the BC-versus-POIL gap (shared/notes).",)
     return Experiment(
@@ -274,12 +279,7 @@ def _table1_preferences() -> Experiment:
         ("DPO (BC reference)", "dpo", _hp(beta=0.2), _opt()),
         ("BC + entropy", "bc_ent", _hp(), _opt()),
     ]
-    cells = tuple(
-        Cell("table1_prefs", m, algo, task, MUJOCO[task], traj=traj, hparams=hp, options=opt)
-        for task in MUJOCO
-        for traj in (1, 2, 3)
-        for m, algo, hp, opt in methods
-    )
+    cells = _single_demo_cells("table1_prefs", methods)
     title = "Preference losses and BC + entropy on Table 1's setting (100k steps)"
     notes = ("Beyond the paper; BC and POIL are Table 1's runs.",)
     return Experiment(
@@ -294,14 +294,9 @@ def _table1_preferences() -> Experiment:
 
 
 def _table1_tqc() -> Experiment:
-    """Beyond the paper: Table 1 with demonstrations of the stronger TQC experts (Hopper keeps
-    Berkeley's expert, whose runs are Table 1's own)."""
-    cells = tuple(
-        Cell("table1_tqc", m, algo, task, MUJOCO_TQC[task], traj=traj, hparams=hp, options=opt)
-        for task in ("halfcheetah", "walker2d")
-        for traj in (1, 2, 3)
-        for m, algo, hp, opt in TABLE1_METHODS
-    )
+    """Beyond the paper: Table 1 with demonstrations of the stronger TQC experts (HalfCheetah
+    and Walker2d: see ``MUJOCO_TQC``)."""
+    cells = _single_demo_cells("table1_tqc", TABLE1_METHODS, MUJOCO_TQC)
     title = "Table 1 with the TQC experts' demonstrations (HalfCheetah, Walker2d)"
     notes = ("Beyond the paper: experts of rl-baselines3-zoo, about 12.0k and 4.5k return.",)
     return Experiment(

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import fcntl
 import io
 import json
 import os
@@ -16,6 +17,18 @@ import numpy as np
 _META = "__meta__"
 _UMASK = os.umask(0)
 os.umask(_UMASK)
+
+
+def try_lock(path: Path) -> Any | None:
+    """An exclusive advisory lock on ``path`` (created if missing), or None when another open
+    file holds it. The lock lasts until the returned file is closed (or the process exits)."""
+    f = open(path, "a")  # noqa: SIM115 (the caller closes it to release the lock)
+    try:
+        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        f.close()
+        return None
+    return f
 
 
 def csv_text(rows: list[dict[str, Any]]) -> str:

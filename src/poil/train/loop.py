@@ -235,35 +235,39 @@ class Trainer:
             return jax.tree.map(lambda x: x[members], tree)
 
         plans = wrap_schedule(n, len(self._devices), length)
-        # Every input is cut out before any chunk is dispatched: a slice taken after device 0's
-        # chunk was queued would wait behind it and serialise the devices. Heads go first, the
-        # tails (which continue the next device's heads) last.
-        heads, wholes = {}, {}
-        inputs = {d: (cut(slice(p.head[0], p.head[0] + 1)) if p.head else None, cut(p.whole))
-                  for d, p in enumerate(plans)}  # fmt: skip
-        for d, p in enumerate(plans):
-            if p.head:
-                m = slice(p.head[0], p.head[0] + 1)
-                heads[p.head[0]] = self._call(d, m, p.head[1], inputs[d][0])
-        for d, p in enumerate(plans):
-            if p.whole.stop > p.whole.start:
-                wholes[p.whole.start] = self._call(d, p.whole, length, inputs[d][1])
+        one = [slice(p.head[0], p.head[0] + 1) if p.head else None for p in plans]
+        # Every input is cut out before any chunk is dispatched (a slice taken after device 0's
+        # chunk was queued would wait behind it and serialise the devices), and no result is
+        # awaited before the last call is dispatched. Heads go first, the tails (which continue
+        # the next device's heads) last.
+        head_in = [None if m is None else cut(m) for m in one]
+        whole_in = [cut(p.whole) for p in plans]
+        heads = {
+            p.head[0]: self._call(d, one[d], p.head[1], head_in[d])
+            for d, p in enumerate(plans)
+            if p.head
+        }
+        outs = {
+            p.whole.start: self._call(d, p.whole, length, whole_in[d])
+            for d, p in enumerate(plans)
+            if p.whole.stop > p.whole.start
+        }
+        tails = {}
         for d, p in enumerate(plans):
             if p.tail:
                 member, steps = p.tail
-                head_state, head_key, head_metrics = heads[member]
-                out_state, out_key, tail_metrics = self._call(
-                    d, slice(member, member + 1), steps, (head_state, head_key)
-                )
-                h = length - steps  # a chunk mean is the step-weighted mean of its two parts
-                mean = jax.tree.map(
-                    lambda a, b, h=h, t=steps: (np.asarray(a) * h + np.asarray(b) * t) / (h + t),
-                    head_metrics,
-                    tail_metrics,
-                )
-                wholes[member] = (out_state, out_key, mean)
+                tail = self._call(d, slice(member, member + 1), steps, heads[member][:2])
+                tails[member] = (steps, tail)
+        for member, (steps, (out_state, out_key, tail_metrics)) in tails.items():
+            h = length - steps  # a chunk mean is the step-weighted mean of its two parts
+            mean = jax.tree.map(
+                lambda a, b, h=h, t=steps: (np.asarray(a) * h + np.asarray(b) * t) / (h + t),
+                heads[member][2],
+                tail_metrics,
+            )
+            outs[member] = (out_state, out_key, mean)
         home = self._devices[0]
-        ordered = [wholes[k] for k in sorted(wholes)]
+        ordered = [outs[k] for k in sorted(outs)]
         algo_state, data_key = jax.tree.map(
             lambda *xs: jnp.concatenate(jax.device_put(xs, home)), *[o[:2] for o in ordered]
         )

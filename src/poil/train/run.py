@@ -12,7 +12,6 @@ first (MCNN's memories) and, when finished, ``summary.json``. ``metrics.jsonl`` 
 from __future__ import annotations
 
 import dataclasses
-import fcntl
 import hashlib
 import itertools
 import json
@@ -38,6 +37,7 @@ from poil.train.checkpoint import (
     csv_text,
     load_checkpoint,
     save_checkpoint,
+    try_lock,
 )
 from poil.train.loop import Trainer
 
@@ -361,12 +361,9 @@ def train(
             raise RunExistsError(f"{run_dir} holds an unfinished run: pass --resume to continue it")
 
     run_dir.mkdir(parents=True, exist_ok=True)
-    lock = open(run_dir / ".lock", "a")  # noqa: SIM115 (released when closed, below)
-    try:
-        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except OSError:
-        lock.close()
-        raise RunExistsError(f"{run_dir} is being trained by another process") from None
+    lock = try_lock(run_dir / ".lock")
+    if lock is None:
+        raise RunExistsError(f"{run_dir} is being trained by another process")
     try:
         return _train(cfg, task, run_dir, progress, stop_after)
     finally:
