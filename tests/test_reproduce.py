@@ -2,6 +2,7 @@
 rows, table rendering against a hand-made store."""
 
 import csv
+import json
 import shutil
 from pathlib import Path
 
@@ -262,3 +263,14 @@ def test_ray_executor_gives_the_local_rows(tiny, tmp_path, monkeypatch):
     assert sorted(_key(r) for r in rows) == sorted(_key(r) for r in local)
     by_key = {_key(r): r["value"] for r in local}
     assert all(by_key[_key(r)] == r["value"] for r in rows)  # same seeds, same numbers
+
+
+def test_running_some_methods_keeps_the_others_rows(tiny):
+    args = {k: str(v) for k, v in tiny.items()}
+    reproduce("tiny", "smoke", only_methods=("BC",), progress=False, **args)
+    store = reproduce("tiny", "smoke", only_methods=("POIL λ=0",), progress=False, **args)
+    methods = {r["method"] for r in read_store(store)}
+    assert methods == {"BC", "POIL λ=0", "POIL λ=1"}
+    prov = json.loads((store.parent / "provenance.json").read_text())
+    assert len(prov["groups"]) == 2
+    assert all(g["wall_s"] > 0 and g["cpu_cores"] >= 1 for g in prov["groups"].values())

@@ -83,7 +83,11 @@ def render(experiment: str, scale: str, results: str | Path = "results") -> tupl
         methods[col] = methods.get(col, False) or cell.missing
 
     sc = SCALES[scale]
-    walls = [g["wall_s"] for g in prov.get("groups", {}).values() if "wall_s" in g]
+    core_seconds = [
+        g["wall_s"] * g.get("cpu_cores", 1)
+        for g in prov.get("groups", {}).values()
+        if "wall_s" in g
+    ]
     lines = [
         f"## {exp.title} (paper §{exp.section})",
         "",
@@ -92,8 +96,8 @@ def render(experiment: str, scale: str, results: str | Path = "results") -> tupl
         "Made with "
         + (", ".join(f"`{c}`" for c in prov.get("commands", []))
            or f"`poil reproduce {experiment} --scale {scale}`")
-        + f"; wall time {sum(walls) / 60:.1f} min summed over {len(walls)} finished group(s) "
-        "(groups on separate cores run at the same time).",
+        + f"; compute {sum(core_seconds) / 3600:.2f} core-hours (wall time of training and "
+        f"evaluation × cores, summed over {len(core_seconds)} finished group(s)).",
         *(f"Note: {n}" for n in exp.notes),
         "",
         "| " + " | ".join([*_row_header(exp.layout)[: len(row_keys[0])], *cols]) + " |",

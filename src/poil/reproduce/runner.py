@@ -21,10 +21,18 @@ from poil.data.collect import collect
 from poil.data.loaders import minari_root
 from poil.devices import available_cores, claim_cores, configure_cpu
 from poil.provenance import provenance
-from poil.reproduce.experiments import SCALES, Cell, Group, Scale, get_experiment, groups
+from poil.reproduce.experiments import (
+    SCALES,
+    Cell,
+    Experiment,
+    Group,
+    Scale,
+    get_experiment,
+    groups,
+)
 from poil.reproduce.store import group_rows, write_store
 from poil.tasks import get_task
-from poil.train.checkpoint import atomic_write_text
+from poil.train.checkpoint import atomic_write_text, try_lock
 from poil.train.run import TrainConfig, train
 
 
@@ -168,40 +176,29 @@ def reproduce(
         raise ValueError(f"executor: expected 'local' or 'ray', got {executor!r}")
     sc = SCALES[scale]
     out = Path(results) / experiment / scale
-    store = out / "results.csv"
-    prov_path = out / "provenance.json"
-    prov: dict[str, Any] = (
-        json.loads(prov_path.read_text())
-        if prov_path.exists()
-        else {"experiment": experiment, "scale": scale, "groups": {}}
-    )
-    prov.update(provenance(), section=exp.section, title=exp.title, scale_settings=vars(sc))
-    prov["missing_methods"] = sorted({f"{c.method} ({c.algo})" for c in exp.cells if c.missing})
-    if command:
-        prov.setdefault("commands", [])
-        if command not in prov["commands"]:
-            prov["commands"].append(command)
-    todo = select(groups(exp.cells), exp.name, only_tasks, only_methods)
+    every = groups(exp.cells)
+    todo = select(every, exp.name, only_tasks, only_methods)
     root = None if data_root is None else Path(data_root)
     datasets = [ensure_data(g.cells[0], sc, Path(experts), root) for g in todo]
     dirs = [str(group_dir(Path(work), scale, g)) for g in todo]
 
-    # Rows of finished groups (read once each); the store is rewritten whole after every group.
-    rows_of = {
-        i: rows for i, g in enumerate(todo) if (rows := group_rows(exp, scale, g, Path(dirs[i])))
-    }
+    def refresh() -> None:
+        """Rebuild the store and provenance from every finished group of the experiment, so
+        that a run of some methods keeps the others' rows, and two processes working on one
+        experiment (a lock orders them) each write everything either has finished."""
+        out.mkdir(parents=True, exist_ok=True)
+        lock = try_lock(out / ".lock", wait=True)
+        try:
+            refresh_results(exp, scale, Path(work), out, command)
+        finally:
+            lock.close()
+
+    refresh()
 
     def finished(i: int, wall: float) -> None:
-        group, cell = todo[i], todo[i].cells[0]
-        entry = prov["groups"].setdefault(group.key, {"run_dir": dirs[i]})
-        entry["wall_s"] = round(entry.get("wall_s", 0.0) + wall, 1)
-        task = get_task(cell.task)
-        entry.update(env_id=task.env_id, reference_scores=task.ref_source, dataset=datasets[i])
-        rows_of[i] = group_rows(exp, scale, group, Path(dirs[i]))
-        write_store(store, [r for j in sorted(rows_of) for r in rows_of[j]])
-        atomic_write_text(prov_path, json.dumps(prov, indent=2))
+        refresh()
         if progress:
-            print(f"done {group.key} ({wall:.0f} s)", flush=True)
+            print(f"done {todo[i].key} ({wall:.0f} s)", flush=True)
 
     if executor == "local":
         for i, group in enumerate(todo):
@@ -223,7 +220,52 @@ def reproduce(
             done, _ = ray.wait(list(pending), num_returns=1)
             for ref in done:
                 finished(pending.pop(ref), ray.get(ref))
-    if not todo:
-        write_store(store, [])
-        atomic_write_text(prov_path, json.dumps(prov, indent=2))
-    return store
+    return out / "results.csv"
+
+
+def _compute_seconds(run_dir: Path) -> float:
+    """Training and evaluation time a run directory has cost, over all its processes (chunks
+    redone after a kill count twice: that time was spent); excludes start-up and data loading."""
+    path = run_dir / "timing.jsonl"
+    if not path.exists():
+        return 0.0
+    records = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    return sum(r.get("train_s", 0.0) + r.get("eval_s", 0.0) for r in records)
+
+
+def refresh_results(
+    exp: Experiment, scale: str, work: Path, out: Path, command: str | None = None
+) -> None:
+    """Write ``out/results.csv`` and ``out/provenance.json`` from the run directories of
+    ``exp``'s finished groups (the caller serialises concurrent writers)."""
+    prov_path = out / "provenance.json"
+    prov: dict[str, Any] = json.loads(prov_path.read_text()) if prov_path.exists() else {}
+    prov.update(experiment=exp.name, scale=scale)
+    prov.update(
+        provenance(), section=exp.section, title=exp.title, scale_settings=vars(SCALES[scale])
+    )
+    prov["missing_methods"] = sorted({f"{c.method} ({c.algo})" for c in exp.cells if c.missing})
+    prov.setdefault("commands", [])
+    if command and command not in prov["commands"]:
+        prov["commands"].append(command)
+    rows: list[dict[str, Any]] = []
+    entries: dict[str, Any] = {}
+    for group in groups(exp.cells):
+        run_dir = group_dir(work, scale, group)
+        group_rows_ = group_rows(exp, scale, group, run_dir)
+        if not group_rows_:
+            continue
+        rows.extend(group_rows_)
+        record = json.loads((run_dir / "config.json").read_text())
+        task = get_task(group.cells[0].task)
+        entries[group.key] = {
+            "run_dir": str(run_dir),
+            "wall_s": round(_compute_seconds(run_dir), 1),
+            "cpu_cores": json.loads((run_dir / "summary.json").read_text()).get("cpu_cores", 1),
+            "env_id": task.env_id,
+            "reference_scores": task.ref_source,
+            "dataset": record["config"]["dataset"],
+        }
+    prov["groups"] = entries
+    write_store(out / "results.csv", rows)
+    atomic_write_text(prov_path, json.dumps(prov, indent=2))

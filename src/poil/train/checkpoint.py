@@ -19,12 +19,13 @@ _UMASK = os.umask(0)
 os.umask(_UMASK)
 
 
-def try_lock(path: Path) -> Any | None:
+def try_lock(path: Path, wait: bool = False) -> Any | None:
     """An exclusive advisory lock on ``path`` (created if missing), or None when another open
-    file holds it. The lock lasts until the returned file is closed (or the process exits)."""
+    file holds it (``wait``: block until it is free instead). The lock lasts until the returned
+    file is closed (or the process exits)."""
     f = open(path, "a")  # noqa: SIM115 (the caller closes it to release the lock)
     try:
-        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        fcntl.flock(f, fcntl.LOCK_EX if wait else fcntl.LOCK_EX | fcntl.LOCK_NB)
     except OSError:
         f.close()
         return None
