@@ -9,7 +9,7 @@ finishes what is missing. Hopper: traj 1, 100k steps, beta 0.2 for POIL and DPO;
 100 demonstrations, 20k steps, beta 1 (the paper's Adroit setting). POIL appears twice
 (lambda 0 and 1, the paper's two rows). The table is rewritten after every run from the run
 directories: last-10 return and normalised score (mean +- std over seeds) and the wall time
-(training + evaluation, summed from timing.jsonl; see ``wall_seconds``).
+(training + evaluation, summed from timing.jsonl; see ``poil.train.run.wall_seconds``).
 """
 
 from __future__ import annotations
@@ -19,12 +19,10 @@ import json
 import time
 from pathlib import Path
 
-import numpy as np
-
 from poil.algos import REGISTRY
 from poil.devices import configure_cpu
 from poil.train.checkpoint import atomic_write_text
-from poil.train.run import TrainConfig, train
+from poil.train.run import TrainConfig, train, wall_seconds
 
 TASKS = {
     "hopper": {"selection": {"traj": 1}, "steps": 100_000, "beta": 0.2, "label": "Hopper, traj 1"},
@@ -41,30 +39,6 @@ def methods() -> list[tuple[str, str, dict]]:
     out = [("poil_lam0", "poil", {"lam": (0.0,)}), ("poil_lam1", "poil", {"lam": (1.0,)})]
     out += [(name, name, {}) for name in sorted(REGISTRY) if name != "poil"]
     return out
-
-
-def wall_seconds(run_dir: Path) -> float | None:
-    """Training + evaluation seconds summed from timing.jsonl. A chunk that took more than 3x
-    the run's median chunk (the process was paused with SIGSTOP for a measurement; the first
-    chunk's compilation) counts as the median, so that pauses do not inflate the figure."""
-    path = run_dir / "timing.jsonl"
-    if not path.exists():
-        return None
-    train: dict[int, float] = {}
-    evals: dict[int, float] = {}
-    for line in path.read_text().splitlines():
-        t = json.loads(line)
-        train[t["step"]] = t["train_s"]  # a resumed chunk counts once
-        if "eval_s" in t:
-            evals[t["step"]] = t["eval_s"]
-
-    def robust_sum(values: list[float]) -> float:
-        if not values:
-            return 0.0
-        median = float(np.median(values))
-        return sum(v if v <= 3 * median else median for v in values)
-
-    return robust_sum(list(train.values())) + robust_sum(list(evals.values()))
 
 
 def table(runs: Path, tasks: list[str]) -> str:

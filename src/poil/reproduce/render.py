@@ -83,11 +83,9 @@ def render(experiment: str, scale: str, results: str | Path = "results") -> tupl
         methods[col] = methods.get(col, False) or cell.missing
 
     sc = SCALES[scale]
-    core_seconds = [
-        g["wall_s"] * g.get("cpu_cores", 1)
-        for g in prov.get("groups", {}).values()
-        if "wall_s" in g
-    ]
+    entries = prov.get("groups", {}).values()
+    core_seconds = [g["wall_s"] * g.get("cpu_cores", 1) for g in entries if g.get("wall_s")]
+    untimed = len(entries) - len(core_seconds)
     lines = [
         f"## {exp.title} (paper §{exp.section})",
         "",
@@ -96,8 +94,10 @@ def render(experiment: str, scale: str, results: str | Path = "results") -> tupl
         "Made with "
         + (", ".join(f"`{c}`" for c in prov.get("commands", []))
            or f"`poil reproduce {experiment} --scale {scale}`")
-        + f"; compute {sum(core_seconds) / 3600:.2f} core-hours (wall time of training and "
-        f"evaluation × cores, summed over {len(core_seconds)} finished group(s)).",
+        + f"; compute {sum(core_seconds) / 3600:.2f} core-hours (training and evaluation time "
+        f"× cores, compilation and pauses left out, summed over {len(core_seconds)} finished group(s)"
+        + (f"; {untimed} more without timing records" if untimed else "")
+        + ").",
         *(f"Note: {n}" for n in exp.notes),
         "",
         "| " + " | ".join([*_row_header(exp.layout)[: len(row_keys[0])], *cols]) + " |",

@@ -33,7 +33,7 @@ from poil.reproduce.experiments import (
 from poil.reproduce.store import group_rows, write_store
 from poil.tasks import get_task
 from poil.train.checkpoint import atomic_write_text, try_lock
-from poil.train.run import TrainConfig, train
+from poil.train.run import TrainConfig, train, wall_seconds
 
 
 def group_dir(work: Path, scale: str, group: Group) -> Path:
@@ -223,16 +223,6 @@ def reproduce(
     return out / "results.csv"
 
 
-def _compute_seconds(run_dir: Path) -> float:
-    """Training and evaluation time a run directory has cost, over all its processes (chunks
-    redone after a kill count twice: that time was spent); excludes start-up and data loading."""
-    path = run_dir / "timing.jsonl"
-    if not path.exists():
-        return 0.0
-    records = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
-    return sum(r.get("train_s", 0.0) + r.get("eval_s", 0.0) for r in records)
-
-
 def refresh_results(
     exp: Experiment, scale: str, work: Path, out: Path, command: str | None = None
 ) -> None:
@@ -257,10 +247,11 @@ def refresh_results(
             continue
         rows.extend(group_rows_)
         record = json.loads((run_dir / "config.json").read_text())
+        wall = wall_seconds(run_dir)
         task = get_task(group.cells[0].task)
         entries[group.key] = {
             "run_dir": str(run_dir),
-            "wall_s": round(_compute_seconds(run_dir), 1),
+            "wall_s": None if wall is None else round(wall, 1),
             "cpu_cores": json.loads((run_dir / "summary.json").read_text()).get("cpu_cores", 1),
             "env_id": task.env_id,
             "reference_scores": task.ref_source,

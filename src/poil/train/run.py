@@ -461,6 +461,30 @@ def _train(
     return summary
 
 
+def wall_seconds(run_dir: str | Path) -> float | None:
+    """Training + evaluation seconds summed from timing.jsonl. A chunk that took more than 3x
+    the run's median chunk (the process was paused with SIGSTOP for a measurement; the first
+    chunk's compilation) counts as the median, so that pauses do not inflate the figure."""
+    path = Path(run_dir) / "timing.jsonl"
+    if not path.exists():
+        return None
+    train: dict[int, float] = {}
+    evals: dict[int, float] = {}
+    for line in path.read_text().splitlines():
+        t = json.loads(line)
+        train[t["step"]] = t["train_s"]  # a resumed chunk counts once
+        if "eval_s" in t:
+            evals[t["step"]] = t["eval_s"]
+
+    def robust_sum(values: list[float]) -> float:
+        if not values:
+            return 0.0
+        median = float(np.median(values))
+        return sum(v if v <= 3 * median else median for v in values)
+
+    return robust_sum(list(train.values())) + robust_sum(list(evals.values()))
+
+
 def _progress(total: int, initial: int, enabled: bool):
     from tqdm.auto import tqdm
 
