@@ -135,3 +135,19 @@ def test_a_run_directory_trains_in_one_process_at_a_time(demo_path, tmp_path):
             train(tiny(demo_path), run_dir, progress=False)
     assert not (run_dir / "config.json").exists()
     assert train(tiny(demo_path), run_dir, progress=False) is not None  # released: it trains
+
+
+def test_wall_seconds_counts_a_redone_chunk_once_and_caps_pauses(tmp_path):
+    from poil.train.run import wall_seconds
+
+    assert wall_seconds(tmp_path) is None
+    records = [
+        {"step": 1000, "train_s": 50.0},  # compilation
+        {"step": 2000, "train_s": 2.0, "eval_s": 1.0},
+        {"step": 3000, "train_s": 2.0},  # then killed, redone after the resume:
+        {"step": 3000, "train_s": 3.0},
+        {"step": 4000, "train_s": 2.0, "eval_s": 1.0},
+    ]
+    (tmp_path / "timing.jsonl").write_text("".join(json.dumps(r) + "\n" for r in records))
+    # train: 50 counts as the median 2.5, + 3 + 2 + 2 (the redone chunk once); eval: 1 + 1
+    assert wall_seconds(tmp_path) == 11.5
