@@ -274,3 +274,22 @@ def test_running_some_methods_keeps_the_others_rows(tiny):
     prov = json.loads((store.parent / "provenance.json").read_text())
     assert len(prov["groups"]) == 2
     assert all(g["wall_s"] > 0 and g["cpu_cores"] >= 1 for g in prov["groups"].values())
+
+
+def test_a_group_another_process_trains_is_left_to_it(tiny):
+    from poil.train.checkpoint import try_lock
+
+    args = {k: str(v) for k, v in tiny.items()}
+    bc = ex.groups(ex.get_experiment("tiny").cells)[0]
+    assert [c.method for c in bc.cells] == ["BC"]
+    run_dir = group_dir(tiny["work"], "smoke", bc)
+    run_dir.mkdir(parents=True)
+    held = try_lock(run_dir / ".lock")  # as the other process's train() holds it
+    try:
+        store = reproduce("tiny", "smoke", progress=False, **args)
+    finally:
+        held.close()
+    assert {r["method"] for r in read_store(store)} == {"POIL λ=0", "POIL λ=1"}
+    assert not (run_dir / "summary.json").exists()
+    store = reproduce("tiny", "smoke", progress=False, **args)
+    assert {r["method"] for r in read_store(store)} == {"BC", "POIL λ=0", "POIL λ=1"}

@@ -95,7 +95,8 @@ def render(experiment: str, scale: str, results: str | Path = "results") -> tupl
         + (", ".join(f"`{c}`" for c in prov.get("commands", []))
            or f"`poil reproduce {experiment} --scale {scale}`")
         + f"; compute {sum(core_seconds) / 3600:.2f} core-hours (training and evaluation time "
-        f"× cores, compilation and pauses left out, summed over {len(core_seconds)} finished group(s)"
+        f"× cores, compilation and pauses left out, summed over {len(core_seconds)} finished "
+        "group(s)"
         + (f"; {untimed} more without timing records" if untimed else "")
         + ").",
         *(f"Note: {n}" for n in exp.notes),

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -33,7 +34,7 @@ from poil.reproduce.experiments import (
 from poil.reproduce.store import group_rows, write_store
 from poil.tasks import get_task
 from poil.train.checkpoint import atomic_write_text, try_lock
-from poil.train.run import TrainConfig, train, wall_seconds
+from poil.train.run import RunLockedError, TrainConfig, train, wall_seconds
 
 
 def group_dir(work: Path, scale: str, group: Group) -> Path:
@@ -55,25 +56,37 @@ def ensure_data(cell: Cell, scale: Scale, experts: Path, data_root: Path | None)
     dataset_id = spec.dataset_id.replace(f"-{spec.episodes}ep-", f"-{episodes}ep-")
     root = minari_root(None if data_root is None else str(data_root))
     target = root / dataset_id
-    if not (target / "data").is_dir():
-        expert = Path(experts) / spec.expert
-        if not expert.is_file():
-            raise FileNotFoundError(
-                f"{expert}: expert file for {cell.task} not found (pass --experts DIR, the "
-                "folder of ../shared/experts)"
-            )
-        collect(
-            str(expert),
-            spec.task,
-            episodes=episodes,
-            actions=spec.actions,
-            seed=spec.seed,
-            dataset_id=dataset_id,
-            root=str(root),
-            workers=available_cores(),  # episode i's seeds do not depend on the split
-            progress=False,
-        )
+    # Two processes of one queue (one per core) must not collect the same dataset at once.
+    name = hashlib.sha256(str(target.resolve()).encode()).hexdigest()[:16]
+    lock = try_lock(Path(tempfile.gettempdir()) / f"poil-data-{name}.lock", wait=True)
+    try:
+        if not (target / "data").is_dir():
+            _collect(cell, episodes, experts, root, dataset_id)
+    finally:
+        lock.close()
     return str(target)
+
+
+def _collect(cell: Cell, episodes: int, experts: Path, root: Path, dataset_id: str) -> None:
+    """Roll the cell's expert out into ``root / dataset_id``."""
+    spec = cell.data
+    expert = Path(experts) / spec.expert
+    if not expert.is_file():
+        raise FileNotFoundError(
+            f"{expert}: expert file for {cell.task} not found (pass --experts DIR, the "
+            "folder of ../shared/experts)"
+        )
+    collect(
+        str(expert),
+        spec.task,
+        episodes=episodes,
+        actions=spec.actions,
+        seed=spec.seed,
+        dataset_id=dataset_id,
+        root=str(root),
+        workers=available_cores(),  # episode i's seeds do not depend on the split
+        progress=False,
+    )
 
 
 def train_config(group: Group, scale: Scale, dataset: str) -> TrainConfig:
@@ -201,10 +214,18 @@ def reproduce(
             print(f"done {todo[i].key} ({wall:.0f} s)", flush=True)
 
     if executor == "local":
+        # Several processes may work through one queue (one per core): a group another
+        # process is training is left to it.
+        elsewhere = []
         for i, group in enumerate(todo):
             if progress:
                 print(f"[{i + 1}/{len(todo)}] {group.key}", flush=True)
-            finished(i, run_group(group, sc, datasets[i], dirs[i]))
+            try:
+                finished(i, run_group(group, sc, datasets[i], dirs[i]))
+            except RunLockedError:
+                elsewhere.append(group.key)
+        if elsewhere and progress:
+            print(f"left to the processes training them: {elsewhere}", flush=True)
     else:
         import ray
 

@@ -159,6 +159,10 @@ class RunExistsError(RuntimeError):
     """The run directory already holds a run with a different config, or needs --resume."""
 
 
+class RunLockedError(RunExistsError):
+    """Another process is training in the run directory now."""
+
+
 @dataclass
 class Member:
     seed: int
@@ -363,7 +367,7 @@ def train(
     run_dir.mkdir(parents=True, exist_ok=True)
     lock = try_lock(run_dir / ".lock")
     if lock is None:
-        raise RunExistsError(f"{run_dir} is being trained by another process")
+        raise RunLockedError(f"{run_dir} is being trained by another process")
     try:
         return _train(cfg, task, run_dir, progress, stop_after)
     finally:
