@@ -213,6 +213,24 @@ def test_iqm_bootstrap_and_probability_of_improvement():
     assert probability_of_improvement(x, y) == pytest.approx((1.0 + 0.25) / 2)
 
 
+def test_aggregates_compare_methods_on_the_slices_all_of_them_have():
+    from poil.reproduce.aggregate import aggregates
+
+    def rows(method, task, values):
+        return [
+            {"metric": "last10_score", "method": method, "task": task, "selection": "traj=1",
+             "value": v}
+            for v in values
+        ]  # fmt: skip
+
+    partial = rows("POIL", "a", [10, 10]) + rows("POIL", "b", [90, 90]) + rows("BC", "a", [5, 5])
+    agg = aggregates(partial, "POIL")
+    assert agg["slices"] == [("a", "traj=1")] and agg["all_slices"] == 2
+    assert agg["methods"]["POIL"]["iqm"] == 10.0  # not 50: task b has no BC to compare with
+    assert agg["methods"]["BC"]["p_reference_better"] == 1.0
+    assert aggregates(partial + rows("MCNN", "b", [1]), "POIL")["methods"] == {}
+
+
 def test_plots_are_written(tmp_path):
     from poil.reproduce.plot import write_plots
 

@@ -48,19 +48,27 @@ def probability_of_improvement(x: list[np.ndarray], y: list[np.ndarray]) -> floa
 def aggregates(
     rows: list[dict[str, Any]], reference: str, metric: str = "last10_score"
 ) -> dict[str, Any]:
-    """Per method: IQM [95% CI] over all (task slice, seed) scores, and P(reference > method),
-    using only the task slices every compared method has."""
+    """Per method: IQM [95% CI] over the (task slice, seed) scores, and P(reference > method),
+    over only the task slices every method has (a partial table compares like with like;
+    ``slices`` lists them, empty when no slice has every method yet)."""
     by: dict[str, dict[tuple, list[float]]] = defaultdict(lambda: defaultdict(list))
     for r in rows:
         if r["metric"] == metric:
             by[r["method"]][(r["task"], r["selection"])].append(r["value"])
-    out: dict[str, Any] = {"metric": metric, "reference": reference, "methods": {}}
+    common = sorted(set.intersection(*(set(s) for s in by.values()))) if by else []
+    out: dict[str, Any] = {
+        "metric": metric,
+        "reference": reference,
+        "slices": common,
+        "all_slices": len(set().union(*(set(s) for s in by.values()))) if by else 0,
+        "methods": {},
+    }
+    if not common:
+        return out
     for method, slices in by.items():
-        common = sorted(set(slices) & set(by.get(reference, {})))
-        per_task = [np.asarray(slices[k]) for k in sorted(slices)]
-        point, lo, hi = stratified_bootstrap_ci(per_task)
-        entry = {"iqm": point, "ci95": [lo, hi], "slices": len(slices)}
-        if method != reference and common:
+        point, lo, hi = stratified_bootstrap_ci([np.asarray(slices[k]) for k in common])
+        entry = {"iqm": point, "ci95": [lo, hi]}
+        if method != reference and reference in by:
             entry["p_reference_better"] = probability_of_improvement(
                 [np.asarray(by[reference][k]) for k in common],
                 [np.asarray(slices[k]) for k in common],

@@ -77,6 +77,8 @@ def _intervals(plt, reference: str, rows: list[dict[str, Any]], out: Path) -> li
     if not any(r["metric"] == "last10_score" for r in rows):
         return []
     agg = aggregates(rows, reference)["methods"]
+    if not agg:  # no task slice has every method yet
+        return []
     methods = list(agg)
     fig, ax = plt.subplots(figsize=(5.5, 0.45 * len(methods) + 1.2))
     for i, m in enumerate(methods):

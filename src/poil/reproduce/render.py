@@ -148,9 +148,15 @@ def render(experiment: str, scale: str, results: str | Path = "results") -> tupl
 
 def aggregate_lines(reference: str, rows: list[dict[str, Any]]) -> list[str]:
     agg = aggregates(rows, reference)
+    if not agg["slices"]:
+        return [
+            "Across tasks: no task slice has every method's results yet, so no aggregate "
+            "(they compare methods on the same slices only)."
+        ]
     lines = [
         f"Across tasks (normalised score, {agg['metric']}): IQM with a 95% stratified-bootstrap "
-        f"interval over seeds, and the probability that {reference} beats each method.",
+        f"interval over seeds, and the probability that {reference} beats each method, over "
+        f"the {len(agg['slices'])} of {agg['all_slices']} task slices that every method has.",
         "",
         f"| method | IQM [95% CI] | P({reference} > method) |",
         "|---|---|---|",
