@@ -28,10 +28,11 @@ def band(
     label: str | None = None,
     alpha: float = 0.2,
     marker_size: float = 3.0,
+    color: Any = None,
 ) -> None:
     """The mean as a line with a marker at each evaluation, and mean +- std as a band."""
     steps, mean, std = (np.asarray(x, dtype=float) for x in (steps, mean, std))
-    (line,) = ax.plot(steps, mean, marker="o", ms=marker_size, lw=1.2, label=label)
+    (line,) = ax.plot(steps, mean, marker="o", ms=marker_size, lw=1.2, label=label, color=color)
     ax.fill_between(steps, mean - std, mean + std, alpha=alpha, color=line.get_color())
 
 

@@ -28,6 +28,10 @@ def _learning_curves(plt, exp_name: str, rows: list[dict[str, Any]], out: Path) 
     if not curves:
         return []
     panels = sorted(curves)
+    # One colour per method across every panel, and one legend of them all.
+    methods = list(dict.fromkeys(m for key in panels for m in curves[key]))
+    palette = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    colors = {m: palette[i % len(palette)] for i, m in enumerate(methods)}
     cols = min(3, len(panels))
     nrows = int(np.ceil(len(panels) / cols))
     fig, axes = plt.subplots(nrows, cols, figsize=(4.2 * cols, 3.2 * nrows), squeeze=False)
@@ -37,14 +41,18 @@ def _learning_curves(plt, exp_name: str, rows: list[dict[str, Any]], out: Path) 
             values = [np.asarray(by_step[s]) for s in steps]
             mean = [v.mean() for v in values]
             std = [v.std() for v in values]
-            plotting.band(ax, steps, mean, std, label=method, alpha=0.15, marker_size=2.5)
+            plotting.band(
+                ax, steps, mean, std, label=method, alpha=0.15, marker_size=2.5,
+                color=colors[method],
+            )  # fmt: skip
         ax.set(title=" ".join(key), xlabel="gradient steps", ylabel="return")
         ax.grid(alpha=0.3)
     for ax in axes.ravel()[len(panels) :]:
         ax.set_visible(False)
-    axes.ravel()[0].legend(fontsize=7)
+    handles = [plt.Line2D([], [], color=colors[m], marker="o", ms=3, label=m) for m in methods]
+    fig.legend(handles=handles, loc="lower center", ncol=min(len(methods), 6), fontsize=7)
     fig.suptitle(f"{exp_name}: mean over seeds, band = std, markers = evaluations", fontsize=9)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.06 + 0.03 * ((len(methods) - 1) // 6), 1, 1))
     return plotting.save(fig, out / "learning_curves", SUFFIXES)
 
 
