@@ -23,7 +23,8 @@ def package_versions() -> dict[str, str | None]:
 
 
 def git_commit() -> str | None:
-    """The commit of the poil checkout this code runs from, if it is one (with '+dirty')."""
+    """The commit of the poil checkout this code runs from, if it is one (with '+dirty' when
+    its code or pyproject.toml has uncommitted changes)."""
     here = Path(__file__).resolve().parent
     try:
         commit = subprocess.run(
@@ -32,7 +33,16 @@ def git_commit() -> str | None:
         if commit.returncode != 0:
             return None
         dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"],
+            # The code only: results/ and docs change while runs go on.
+            [
+                "git",
+                "status",
+                "--porcelain",
+                "--untracked-files=no",
+                "--",
+                ":/src",
+                ":/pyproject.toml",
+            ],
             cwd=here,
             capture_output=True,
             text=True,
