@@ -189,8 +189,7 @@ def reproduce(
         raise ValueError(f"executor: expected 'local' or 'ray', got {executor!r}")
     sc = SCALES[scale]
     out = Path(results) / experiment / scale
-    every = groups(exp.cells)
-    todo = select(every, exp.name, only_tasks, only_methods)
+    todo = select(groups(exp.cells), exp.name, only_tasks, only_methods)
     root = None if data_root is None else Path(data_root)
     datasets = [ensure_data(g.cells[0], sc, Path(experts), root) for g in todo]
     dirs = [str(group_dir(Path(work), scale, g)) for g in todo]
@@ -263,10 +262,10 @@ def refresh_results(
     entries: dict[str, Any] = {}
     for group in groups(exp.cells):
         run_dir = group_dir(work, scale, group)
-        group_rows_ = group_rows(exp, scale, group, run_dir)
-        if not group_rows_:
+        finished_rows = group_rows(exp, scale, group, run_dir)
+        if not finished_rows:
             continue
-        rows.extend(group_rows_)
+        rows.extend(finished_rows)
         record = json.loads((run_dir / "config.json").read_text())
         wall = wall_seconds(run_dir)
         task = get_task(group.cells[0].task)
