@@ -15,3 +15,11 @@ def test_train_throughput_reports_positive_rates():
     assert out["members"] == 2
     assert out["member_steps_per_s"] > 0 and out["compile_s"] >= 0
     assert out["member_steps_per_s"] == out["steps_per_s_per_member"] * 2
+
+
+def test_step_flops_of_a_value_based_algorithm_counts_its_critics():
+    # O-DICE trains twin value nets besides the policy: several times BC's matmul work
+    shape = {"obs": 3, "act": 2, "batch": 8}
+    assert step_flops(algo="odice", **shape) > 3 * step_flops(algo="bc", **shape)
+    out = train_throughput(1, chunk=3, repeats=1, algo="iq_learn", **shape)
+    assert out["member_steps_per_s"] > 0

@@ -58,12 +58,15 @@ def synthetic_trainer(
     batch: int = BATCH,
     rows: int = 1000,
 ) -> Trainer:
-    """A trainer of ``members`` default-hyper-parameter members on random expert data."""
+    """A trainer of ``members`` default-hyper-parameter members on random expert data (every
+    field an algorithm may train on: transitions for the value-based ones)."""
     entry = get_algorithm(algo)
     rng = np.random.default_rng(0)
     data = {
         "observations": rng.normal(size=(rows, obs)).astype(np.float32),
         "actions": rng.uniform(-1, 1, (rows, act)).astype(np.float32),
+        "next_observations": rng.normal(size=(rows, obs)).astype(np.float32),
+        "terminations": np.zeros(rows, np.float32),
     }
     stats = DataStats(jnp.zeros(obs), jnp.ones(obs), -jnp.ones(act), jnp.ones(act))
     return Trainer(
@@ -77,9 +80,10 @@ def synthetic_trainer(
     )
 
 
-def step_flops() -> float:
-    """FLOPs of one POIL update of one member, from XLA's cost analysis of a 1-step chunk."""
-    trainer = synthetic_trainer(1)
+def step_flops(**shape: Any) -> float:
+    """FLOPs of one update of one member (POIL at the bench's shapes unless ``shape`` says
+    otherwise: ``synthetic_trainer``'s keywords), from XLA's cost analysis of a 1-step chunk."""
+    trainer = synthetic_trainer(1, **shape)
     state = trainer.init()
     fn = trainer._chunk_fn(1)
     args = (state.algo_state, state.data_key, trainer.hp, trainer.device_data[0])
