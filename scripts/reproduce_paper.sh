@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# Every experiment of the paper at the scale results/ holds, in the order that answers the main
-# question (POIL against BC) first. Resumable: rerun it after any stop and it continues.
+# Every experiment of the paper at the scale results/ holds: Table 1's BC, POIL and MCNN first
+# (the main question), then the reduced experiments (cheap, every table filled), then the
+# expensive rest. Resumable: rerun it after any stop and it continues.
 #
 #   scripts/reproduce_paper.sh            # EXPERTS, WORK, DATA_ROOT and LANES may be set
 #
@@ -10,8 +11,9 @@
 # poil's lock on that core, so Ray-pinned tasks keep off it) with one XLA thread, all working
 # through the same queue: a group one lane trains, the others skip (`poil reproduce` leaves a
 # locked run directory to its owner). Both give the same numbers (same thread layout).
-# Estimated compute on the project's 2-core machine, from measured per-update times: Table 1
-# about 41 core-hours (its tanh-head twin 10 more), Table 3 about 24, Table 2 (reduced) 5,
+# Compute on the project's 2-core machine, from measured group times (one core, 3 seeds,
+# 100k steps: BC and MCNN 16-17 min, POIL's 6 members 37, IQ-Learn 103, O-DICE 125): Table 1
+# about 45 core-hours (its tanh-head twin 8 more), Table 3 about 24, Table 2 (reduced) 5,
 # Table 4 (reduced) 2, Figure 2 (reduced) 7.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -25,12 +27,12 @@ queue() {  # the experiments in order; "$@": the executor's options
   local common=(--experts "$EXPERTS" --work "$WORK" --results results --no-progress "$@")
   if [ -n "${DATA_ROOT:-}" ]; then common+=(--data-root "$DATA_ROOT"); fi
   "${poil[@]}" reproduce table1 --scale full --methods BC "POIL λ=1" MCNN "${common[@]}"
-  "${poil[@]}" reproduce table1_heads --scale full "${common[@]}"  # adds the tanh-head groups
-  "${poil[@]}" reproduce table1 --scale full "${common[@]}"
-  "${poil[@]}" reproduce table3 --scale full "${common[@]}"
   "${poil[@]}" reproduce table2 --scale reduced "${common[@]}"
   "${poil[@]}" reproduce table4 --scale reduced "${common[@]}"
   "${poil[@]}" reproduce fig2 --scale reduced "${common[@]}"
+  "${poil[@]}" reproduce table1 --scale full "${common[@]}"  # IQ-Learn and O-DICE: 3/4 of it
+  "${poil[@]}" reproduce table3 --scale full "${common[@]}"
+  "${poil[@]}" reproduce table1_heads --scale full "${common[@]}"  # adds the tanh-head groups
 }
 
 if [ "${1:-}" = "--lane" ]; then  # internal: one lane, already pinned by its parent

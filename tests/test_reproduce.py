@@ -82,6 +82,15 @@ def test_cells_group_into_members():
     assert [len(x.cells) for x in ex.groups(cells)] == [1, 1]
 
 
+def test_reduced_scale_shortens_training_but_keeps_the_demonstrations():
+    # Table 4 varies the number of demonstrations: every row must train on its own count.
+    t4 = ex.groups(ex.get_experiment("table4").cells)
+    reduced = [train_config(g, ex.SCALES["reduced"], "d") for g in t4]
+    assert {c.steps for c in reduced} == {20_000}
+    assert sorted({c.demos for c in reduced}) == [100, 500, 1000, 2000, 4000, 5000]
+    assert {train_config(g, ex.SCALES["smoke"], "d").demos for g in t4} == {3}
+
+
 def test_groups_are_selected_by_task_and_method():
     from poil.reproduce.runner import select
 

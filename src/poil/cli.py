@@ -127,8 +127,8 @@ class ExperimentArgs:
     experiment: Annotated[str, tyro.conf.Positional]
     """table1, table2, table3, table4 or fig2."""
     scale: Literal["smoke", "reduced", "full"] = "smoke"
-    """smoke: 200 steps, 1 seed, 3 demos (a check); reduced: 20k steps, 3 seeds, at most 1000
-    demos; full: the paper's 100k steps, 3 seeds, all demos."""
+    """smoke: 200 steps, 1 seed, 3 demos (a check); reduced: 20k steps, 3 seeds, all demos;
+    full: the paper's 100k steps, 3 seeds, all demos."""
     results: str = "results"
     """Where results.csv, provenance.json, the tables and the plots go."""
 

@@ -73,7 +73,9 @@ class Scale:
 
 SCALES = {
     "smoke": Scale("smoke", 200, 1, 100, 100, 100, 1, max_demos=3),
-    "reduced": Scale("reduced", 20_000, 3, 5_000, 1_000, 5_000, 10, max_demos=1000),
+    # Reduced shortens training only: Table 4 is about the number of demonstrations, and the
+    # data costs minutes to collect against hours to train on it.
+    "reduced": Scale("reduced", 20_000, 3, 5_000, 1_000, 5_000, 10),
     "full": Scale("full", 100_000, 3, 10_000, 1_000, 10_000, 10),
 }
 
