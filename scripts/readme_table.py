@@ -1,0 +1,36 @@
+"""The README's compact form of a rendered table: ours as mean ± std, the paper's mean in
+brackets, '—' where a cell has not run yet.
+
+    python scripts/readme_table.py results/table1/full/table.csv
+"""
+
+from __future__ import annotations
+
+import csv
+import sys
+
+
+def main(path: str) -> None:
+    rows = list(csv.DictReader(open(path, newline="")))
+    columns = list(dict.fromkeys(r["column"] for r in rows))
+    keys = list(dict.fromkeys((r["task"], r["row"]) for r in rows))
+    cell = {(r["task"], r["row"], r["column"]): r for r in rows}
+    print("| task / data | " + " | ".join(columns) + " |")
+    print("|---" * (len(columns) + 1) + "|")
+    for task, row in keys:
+        out = []
+        for c in columns:
+            r = cell.get((task, row, c))
+            if r is None or not r["mean"]:
+                out.append("—")
+                continue
+            text = f"{float(r['mean']):.1f} ± {float(r['std']):.1f}"
+            if r.get("paper_mean"):
+                text += f" ({float(r['paper_mean']):.1f})"
+            out.append(text)
+        label = f"{task} {row}" if row and row != task else task
+        print(f"| {label} | " + " | ".join(out) + " |")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1])
