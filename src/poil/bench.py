@@ -94,14 +94,19 @@ def step_flops(**shape: Any) -> float:
 
 
 def train_throughput(
-    members: int, chunk: int = 1000, repeats: int = 2, **shape: Any
+    members: int, chunk: int = 1000, repeats: int = 2, warmup: int = 1, **shape: Any
 ) -> dict[str, float]:
-    """Steps/s after compilation (mean of ``repeats`` chunks), and the compile time apart."""
+    """Steady-state steps/s (mean of ``repeats`` chunks after compilation and ``warmup``
+    untimed chunks), and the compile time apart. The first chunk after compilation runs
+    3-5% slower than the ones after it (measured: 27 members 574 member-steps/s, then 591-600);
+    a 100k-step run is a hundred chunks, so the steady state is its rate."""
     trainer = synthetic_trainer(members, **shape)
     state = trainer.init()
     t0 = time.perf_counter()
     state, _ = trainer.run(state, chunk)
     first = time.perf_counter() - t0
+    for _ in range(warmup):
+        state, _ = trainer.run(state, chunk)
     t0 = time.perf_counter()
     for _ in range(repeats):
         state, _ = trainer.run(state, chunk)
