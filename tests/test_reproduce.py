@@ -294,7 +294,12 @@ def test_ray_executor_gives_the_local_rows(tiny, tmp_path, monkeypatch):
 
 def test_running_some_methods_keeps_the_others_rows(tiny):
     args = {k: str(v) for k, v in tiny.items()}
-    reproduce("tiny", "smoke", only_methods=("BC",), progress=False, **args)
+    first = reproduce("tiny", "smoke", only_methods=("BC",), progress=False, render_each=True,
+                      **args)  # fmt: skip
+    # Rendered with the store after the group, before any other method has run.
+    table = (first.parent / "table.md").read_text()
+    assert "| BC | POIL λ=1 | POIL λ=0 |" in table and "not run" in table
+    assert (first.parent / "learning_curves.png").stat().st_size > 0
     store = reproduce("tiny", "smoke", only_methods=("POIL λ=0",), progress=False, **args)
     methods = {r["method"] for r in read_store(store)}
     assert methods == {"BC", "POIL λ=0", "POIL λ=1"}

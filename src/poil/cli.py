@@ -289,6 +289,7 @@ def run_reproduce(args: ReproduceArgs) -> None:
         pin=args.pin,
         progress=args.progress,
         command=" ".join(["poil", *map(shlex.quote, sys.argv[1:])]),
+        render_each=True,
     )
     print(store)
     print(write_table(args.experiment, args.scale, args.results).read_text())

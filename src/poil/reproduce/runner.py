@@ -170,9 +170,11 @@ def reproduce(
     pin: bool = True,
     progress: bool = True,
     command: str | None = None,
+    render_each: bool = False,
 ) -> Path:
     """Run every group of ``experiment`` at ``scale`` (finished groups are skipped, interrupted
-    ones resume); returns the results store's path.
+    ones resume); returns the results store's path. ``render_each``: rewrite the table and the
+    plots with the store after every group, so that results/ stays consistent mid-run.
 
     ``executor="ray"``: each group is a Ray task (``num_cpus=1``) on the cluster at ``address``
     (None: a local instance, or the one already initialised), with ``task_cpus`` CPUs and as
@@ -202,6 +204,12 @@ def reproduce(
         lock = try_lock(out / ".lock", wait=True)
         try:
             refresh_results(exp, scale, Path(work), out, command)
+            if render_each:
+                from poil.reproduce.plot import write_plots
+                from poil.reproduce.render import write_table
+
+                write_table(experiment, scale, results)
+                write_plots(experiment, scale, results)
         finally:
             lock.close()
 
