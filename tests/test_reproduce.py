@@ -325,3 +325,19 @@ def test_a_group_another_process_trains_is_left_to_it(tiny):
     assert not (run_dir / "summary.json").exists()
     store = reproduce("tiny", "smoke", progress=False, **args)
     assert {r["method"] for r in read_store(store)} == {"BC", "POIL λ=0", "POIL λ=1"}
+
+
+def test_data_a_kill_cut_off_is_collected_again(tiny):
+    from poil.reproduce.runner import collected, ensure_data
+
+    cell = ex.get_experiment("tiny").cells[0]
+    sc = ex.SCALES["smoke"]
+    target = Path(ensure_data(cell, sc, tiny["experts"], tiny["data_root"]))
+    assert collected(target, 1)
+    meta_path = target / "data" / "metadata.json"
+    meta = json.loads(meta_path.read_text())
+    del meta["poil"]  # as a kill between the episodes and the final metadata leaves it
+    meta_path.write_text(json.dumps(meta))
+    assert not collected(target, 1)
+    assert Path(ensure_data(cell, sc, tiny["experts"], tiny["data_root"])) == target
+    assert collected(target, 1)

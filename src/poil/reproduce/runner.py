@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import shutil
 import tempfile
 import time
 from pathlib import Path
@@ -60,11 +61,23 @@ def ensure_data(cell: Cell, scale: Scale, experts: Path, data_root: Path | None)
     name = hashlib.sha256(str(target.resolve()).encode()).hexdigest()[:16]
     lock = try_lock(Path(tempfile.gettempdir()) / f"poil-data-{name}.lock", wait=True)
     try:
-        if not (target / "data").is_dir():
+        if not collected(target, episodes):
+            if target.exists():  # a collection a kill cut off: its cleanup never ran
+                shutil.rmtree(target)
             _collect(cell, episodes, experts, root, dataset_id)
     finally:
         lock.close()
     return str(target)
+
+
+def collected(target: Path, episodes: int) -> bool:
+    """Whether ``target`` holds a whole ``poil collect`` dataset of ``episodes`` episodes:
+    ``collect`` writes its "poil" metadata last, after every episode."""
+    try:
+        meta = json.loads((target / "data" / "metadata.json").read_text())
+    except (OSError, ValueError):
+        return False
+    return "poil" in meta and meta.get("total_episodes") == episodes
 
 
 def _collect(cell: Cell, episodes: int, experts: Path, root: Path, dataset_id: str) -> None:
