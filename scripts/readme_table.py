@@ -11,7 +11,8 @@ import sys
 
 
 def main(path: str) -> None:
-    rows = list(csv.DictReader(open(path, newline="")))
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
     columns = list(dict.fromkeys(r["column"] for r in rows))
     keys = list(dict.fromkeys((r["task"], r["row"]) for r in rows))
     cell = {(r["task"], r["row"], r["column"]): r for r in rows}

@@ -19,6 +19,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from poil.tasks import get_task
 from poil.train.checkpoint import load_checkpoint
 from poil.train.run import TrainConfig, prepare_data, trainer_for
 
@@ -31,8 +32,6 @@ def main() -> None:
     p.add_argument("--horizon", type=int, default=1000)
     p.add_argument("--seed", type=int, default=10000, help="the reset's seed")
     a = p.parse_args()
-    from poil.tasks import get_task
-
     cfg = TrainConfig.from_json(json.loads((a.run_dir / "config.json").read_text())["config"])
     task = get_task(cfg.task)
     data = prepare_data(cfg, task)

@@ -271,7 +271,7 @@ def run_expert_export(args: ExpertExportArgs) -> None:
 
 
 def run_reproduce(args: ReproduceArgs) -> None:
-    from poil.reproduce.render import write_table
+    from poil.reproduce.plot import SUFFIXES
     from poil.reproduce.runner import reproduce
 
     store = reproduce(
@@ -291,11 +291,9 @@ def run_reproduce(args: ReproduceArgs) -> None:
         command=" ".join(["poil", *map(shlex.quote, sys.argv[1:])]),
         render_each=True,
     )
-    print(store)
-    print(write_table(args.experiment, args.scale, args.results).read_text())
-    from poil.reproduce.plot import write_plots
-
-    for path in write_plots(args.experiment, args.scale, args.results):
+    print(store)  # the table and plots beside it were written with it (render_each)
+    print((store.parent / "table.md").read_text())
+    for path in sorted(p for p in store.parent.iterdir() if p.suffix in SUFFIXES):
         print(path)
 
 
