@@ -240,6 +240,31 @@ def test_aggregates_compare_methods_on_the_slices_all_of_them_have():
     assert aggregates(partial + rows("MCNN", "b", [1]), "POIL")["methods"] == {}
 
 
+def test_pairwise_compares_each_method_with_the_reference_on_the_slices_they_share():
+    from poil.reproduce.aggregate import pairwise
+    from poil.reproduce.render import pairwise_lines
+
+    def rows(method, task, values):
+        return [
+            {"metric": "last10_score", "method": method, "task": task, "selection": "traj=1",
+             "value": v}
+            for v in values
+        ]  # fmt: skip
+
+    store = rows("POIL", "a", [10, 10]) + rows("POIL", "b", [90, 90])
+    store += rows("BC", "a", [5, 5]) + rows("BC", "b", [95, 95]) + rows("MCNN", "b", [1])
+    pairs = pairwise(store, "POIL")
+    assert set(pairs) == {"BC", "MCNN"}  # no row for the reference itself
+    assert pairs["BC"]["slices"] == [("a", "traj=1"), ("b", "traj=1")]
+    assert pairs["BC"]["p_reference_better"] == 0.5  # wins on a, loses on b
+    assert pairs["MCNN"]["slices"] == [("b", "traj=1")]
+    assert pairs["MCNN"]["reference_iqm"][0] == 90.0  # POIL over b only, not over a and b
+    assert pairs["MCNN"]["p_reference_better"] == 1.0
+    line = "| MCNN | 1 | 1.0 [1.0, 1.0] | 90.0 [90.0, 90.0] | 1.00 |"
+    assert line in pairwise_lines("POIL", store)
+    assert pairwise(rows("BC", "a", [1]), "POIL") == {}
+
+
 def test_plots_are_written(tmp_path):
     from poil.reproduce.plot import write_plots
 

@@ -75,3 +75,31 @@ def aggregates(
             )
         out["methods"][method] = entry
     return out
+
+
+def pairwise(
+    rows: list[dict[str, Any]], reference: str, metric: str = "last10_score"
+) -> dict[str, dict[str, Any]]:
+    """Per method other than the reference: the task slices it shares with the reference, and
+    over those, both IQMs [95% CI] and P(reference > method). Where ``aggregates`` waits for
+    every method, this compares each one with the reference as soon as they share a slice."""
+    by: dict[str, dict[tuple, list[float]]] = defaultdict(lambda: defaultdict(list))
+    for r in rows:
+        if r["metric"] == metric:
+            by[r["method"]][(r["task"], r["selection"])].append(r["value"])
+    if reference not in by:
+        return {}
+    out = {}
+    for method, slices in by.items():
+        shared = sorted(set(slices) & set(by[reference]))
+        if method == reference or not shared:
+            continue
+        ours = [np.asarray(by[reference][k]) for k in shared]
+        theirs = [np.asarray(slices[k]) for k in shared]
+        out[method] = {
+            "slices": shared,
+            "reference_iqm": stratified_bootstrap_ci(ours),
+            "iqm": stratified_bootstrap_ci(theirs),
+            "p_reference_better": probability_of_improvement(ours, theirs),
+        }
+    return out

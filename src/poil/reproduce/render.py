@@ -15,7 +15,7 @@ from collections import defaultdict
 from pathlib import Path
 from typing import Any
 
-from poil.reproduce.aggregate import aggregates
+from poil.reproduce.aggregate import aggregates, pairwise
 from poil.reproduce.experiments import SCALES, get_experiment, paper_method
 from poil.reproduce.paper import paper_lookup
 from poil.reproduce.store import read_store
@@ -146,7 +146,35 @@ def render(experiment: str, scale: str, results: str | Path = "results") -> tupl
     return "\n".join(lines) + "\n", buf.getvalue()
 
 
+def _ci(point_lo_hi: tuple[float, float, float] | list[float]) -> str:
+    point, lo, hi = point_lo_hi
+    return f"{point:.1f} [{lo:.1f}, {hi:.1f}]"
+
+
 def aggregate_lines(reference: str, rows: list[dict[str, Any]]) -> list[str]:
+    return [*_all_methods_lines(reference, rows), "", *pairwise_lines(reference, rows)]
+
+
+def pairwise_lines(reference: str, rows: list[dict[str, Any]]) -> list[str]:
+    pairs = pairwise(rows, reference)
+    if not pairs:
+        return [f"Pairwise: no method shares a task slice with {reference} yet."]
+    lines = [
+        f"Pairwise with {reference}, each method over the task slices it shares with "
+        f"{reference} (normalised score, IQM [95% CI]):",
+        "",
+        f"| method | slices | method's IQM | {reference}'s IQM | P({reference} > method) |",
+        "|---|---|---|---|---|",
+    ]
+    for method, e in pairs.items():
+        lines.append(
+            f"| {method} | {len(e['slices'])} | {_ci(e['iqm'])} | {_ci(e['reference_iqm'])} | "
+            f"{e['p_reference_better']:.2f} |"
+        )
+    return lines
+
+
+def _all_methods_lines(reference: str, rows: list[dict[str, Any]]) -> list[str]:
     agg = aggregates(rows, reference)
     if not agg["slices"]:
         return [
@@ -164,7 +192,7 @@ def aggregate_lines(reference: str, rows: list[dict[str, Any]]) -> list[str]:
     for method, e in agg["methods"].items():
         p = e.get("p_reference_better")
         lines.append(
-            f"| {method} | {e['iqm']:.1f} [{e['ci95'][0]:.1f}, {e['ci95'][1]:.1f}] | "
+            f"| {method} | {_ci([e['iqm'], *e['ci95']])} | "
             + ("—" if p is None else f"{p:.2f}")
             + " |"
         )
