@@ -30,6 +30,9 @@ queue() {  # the experiments in order; "$@": the executor's options
   "${poil[@]}" reproduce table2 --scale reduced "${common[@]}"
   "${poil[@]}" reproduce table4 --scale reduced "${common[@]}"
   "${poil[@]}" reproduce fig2 --scale reduced "${common[@]}"
+  local g=" · gauss"  # Table 3's paper columns (the Gaussian head) before its beyond-paper ones
+  "${poil[@]}" reproduce table3 --scale full --methods "BC$g" "POIL$g" "POIL w/o sigmoid$g" \
+    "POIL w/o stochastic$g" "POIL w/o both$g" "${common[@]}"
   "${poil[@]}" reproduce table1 --scale full "${common[@]}"  # IQ-Learn and O-DICE: 3/4 of it
   "${poil[@]}" reproduce table3 --scale full "${common[@]}"
   "${poil[@]}" reproduce table1_heads --scale full "${common[@]}"  # adds the tanh-head groups
