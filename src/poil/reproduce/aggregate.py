@@ -45,16 +45,22 @@ def probability_of_improvement(x: list[np.ndarray], y: list[np.ndarray]) -> floa
     return float(np.mean(probs))
 
 
+def _scores_by_method(rows: list[dict[str, Any]], metric: str) -> dict[str, dict[tuple, list]]:
+    """method -> (task, selection) -> the seeds' values of ``metric``."""
+    by: dict[str, dict[tuple, list[float]]] = defaultdict(lambda: defaultdict(list))
+    for r in rows:
+        if r["metric"] == metric:
+            by[r["method"]][(r["task"], r["selection"])].append(r["value"])
+    return by
+
+
 def aggregates(
     rows: list[dict[str, Any]], reference: str, metric: str = "last10_score"
 ) -> dict[str, Any]:
     """Per method: IQM [95% CI] over the (task slice, seed) scores, and P(reference > method),
     over only the task slices every method has (a partial table compares like with like;
     ``slices`` lists them, empty when no slice has every method yet)."""
-    by: dict[str, dict[tuple, list[float]]] = defaultdict(lambda: defaultdict(list))
-    for r in rows:
-        if r["metric"] == metric:
-            by[r["method"]][(r["task"], r["selection"])].append(r["value"])
+    by = _scores_by_method(rows, metric)
     common = sorted(set.intersection(*(set(s) for s in by.values()))) if by else []
     out: dict[str, Any] = {
         "metric": metric,
@@ -83,10 +89,7 @@ def pairwise(
     """Per method other than the reference: the task slices it shares with the reference, and
     over those, both IQMs [95% CI] and P(reference > method). Where ``aggregates`` waits for
     every method, this compares each one with the reference as soon as they share a slice."""
-    by: dict[str, dict[tuple, list[float]]] = defaultdict(lambda: defaultdict(list))
-    for r in rows:
-        if r["metric"] == metric:
-            by[r["method"]][(r["task"], r["selection"])].append(r["value"])
+    by = _scores_by_method(rows, metric)
     if reference not in by:
         return {}
     out = {}
