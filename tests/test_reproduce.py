@@ -222,37 +222,33 @@ def test_iqm_bootstrap_and_probability_of_improvement():
     assert probability_of_improvement(x, y) == pytest.approx((1.0 + 0.25) / 2)
 
 
+def _scores(method: str, task: str, values: list[float]) -> list[dict]:
+    """Store rows of one method's last-10 normalised scores on one task slice."""
+    return [
+        {"metric": "last10_score", "method": method, "task": task, "selection": "traj=1",
+         "value": v}
+        for v in values
+    ]  # fmt: skip
+
+
 def test_aggregates_compare_methods_on_the_slices_all_of_them_have():
     from poil.reproduce.aggregate import aggregates
 
-    def rows(method, task, values):
-        return [
-            {"metric": "last10_score", "method": method, "task": task, "selection": "traj=1",
-             "value": v}
-            for v in values
-        ]  # fmt: skip
-
-    partial = rows("POIL", "a", [10, 10]) + rows("POIL", "b", [90, 90]) + rows("BC", "a", [5, 5])
+    partial = _scores("POIL", "a", [10, 10]) + _scores("POIL", "b", [90, 90])
+    partial += _scores("BC", "a", [5, 5])
     agg = aggregates(partial, "POIL")
     assert agg["slices"] == [("a", "traj=1")] and agg["all_slices"] == 2
     assert agg["methods"]["POIL"]["iqm"] == 10.0  # not 50: task b has no BC to compare with
     assert agg["methods"]["BC"]["p_reference_better"] == 1.0
-    assert aggregates(partial + rows("MCNN", "b", [1]), "POIL")["methods"] == {}
+    assert aggregates(partial + _scores("MCNN", "b", [1]), "POIL")["methods"] == {}
 
 
 def test_pairwise_compares_each_method_with_the_reference_on_the_slices_they_share():
     from poil.reproduce.aggregate import pairwise
     from poil.reproduce.render import pairwise_lines
 
-    def rows(method, task, values):
-        return [
-            {"metric": "last10_score", "method": method, "task": task, "selection": "traj=1",
-             "value": v}
-            for v in values
-        ]  # fmt: skip
-
-    store = rows("POIL", "a", [10, 10]) + rows("POIL", "b", [90, 90])
-    store += rows("BC", "a", [5, 5]) + rows("BC", "b", [95, 95]) + rows("MCNN", "b", [1])
+    store = _scores("POIL", "a", [10, 10]) + _scores("POIL", "b", [90, 90])
+    store += _scores("BC", "a", [5, 5]) + _scores("BC", "b", [95, 95]) + _scores("MCNN", "b", [1])
     pairs = pairwise(store, "POIL")
     assert set(pairs) == {"BC", "MCNN"}  # no row for the reference itself
     assert pairs["BC"]["slices"] == [("a", "traj=1"), ("b", "traj=1")]
@@ -262,7 +258,7 @@ def test_pairwise_compares_each_method_with_the_reference_on_the_slices_they_sha
     assert pairs["MCNN"]["p_reference_better"] == 1.0
     line = "| MCNN | 1 | 1.0 [1.0, 1.0] | 90.0 [90.0, 90.0] | 1.00 |"
     assert line in pairwise_lines("POIL", store)
-    assert pairwise(rows("BC", "a", [1]), "POIL") == {}
+    assert pairwise(_scores("BC", "a", [1]), "POIL") == {}
 
 
 def test_plots_are_written(tmp_path):
