@@ -79,6 +79,22 @@ def test_neural_gas_matches_a_direct_implementation(cfg):
         assert counts["deleted"] > 0 and counts["inserted"] > 0
 
 
+@pytest.mark.parametrize("block", [1, 4, 64])
+def test_neural_gas_storage_order_changes_nothing(block):
+    # Clusters in 20 dimensions (so whole blocks are skipped after a chunk of dimensions) and
+    # repeated points (so distances tie and neupy's lowest-index rule decides).
+    rng = np.random.default_rng(4)
+    centres = rng.normal(size=(5, 20)) * 6.0
+    distinct = (centres[rng.integers(0, 5, 40)] + rng.normal(size=(40, 20))).astype(np.float32)
+    obs = distinct[rng.integers(0, 40, 500)]
+    cfg = GasConfig(max_edge_age=2, n_iter_before_neuron_added=20, block=block)
+    got = growing_neural_gas(obs, 32, seed=1, cfg=cfg)
+    want_w, want_edges, ids, counts = reference_gas(obs, 32, seed=1, cfg=cfg)
+    np.testing.assert_allclose(got.weights, want_w, atol=1e-4)
+    assert {frozenset((ids[i], ids[j])) for i, j in got.edges} == want_edges
+    assert counts["deleted"] > 0 and counts["inserted"] > 0
+
+
 def test_neural_gas_follows_a_ring():
     rng = np.random.default_rng(0)
     t = rng.uniform(0, 2 * np.pi, 3000)

@@ -21,9 +21,13 @@ node weights, a live mask, and a bounded adjacency list of ``max_degree`` neighb
 node with edge ages and reverse slot indices. (A ``lax.scan`` version was 10-100x slower: XLA on
 the CPU copies the adjacency arrays on every sample.) The one departure: a node whose slots are
 all taken when a new edge arrives drops its oldest edge (counted in ``GasResult.evictions``).
-Cost: one pass over the live nodes per sample; measured here (2 cores shared with two training
-runs, D = 39) 56 us per sample with 2000 nodes and 267 us with 10000, so 1M Adroit transitions
-take about 12 min with M = 0.025 N and about 45 min with M = 0.1 N (extrapolated).
+Speed without changing the result: the nodes are stored in blocks of nearby points and their
+weights dimension-major with the dimensions in order of decreasing variance, so the distance
+search can leave a block after a chunk of dimensions once its partial distances exceed the
+runner-up's (a sum of squares only grows); ties still go to the lower neupy index (``rank``).
+Measured on pen's 495k observations (D = 45, 49.5k nodes, one core, first 3000 samples):
+205 us per sample against 830 for one full pass per sample, with the same nodes and edges
+(``tests/test_mcnn.py`` checks storage order against a direct implementation).
 
 Memories are then the dataset points nearest to the live nodes (``mems_obs/update_data.py``;
 duplicates possible), and every training row gets its nearest memory, both by L2 distance on raw
@@ -53,6 +57,8 @@ class GasConfig:
     error_decay_rate: float = 0.995
     max_degree: int = 32
     """Neighbour slots per node (poil's bound; see the module docstring)."""
+    block: int = 64
+    """Nodes whose distances are accumulated together (speed only: results do not depend on it)."""
 
 
 @dataclass
@@ -95,32 +101,70 @@ def _connect(nbr, rev, age, a, b):
     return evicted
 
 
-@numba.njit(cache=False, fastmath=True)  # fastmath: lets the distance reduction vectorise
+@numba.njit(cache=False, fastmath=True)  # fastmath: lets the block minimum vectorise
+def _two_nearest(wt, alive, rank, x, acc):
+    """Winner and runner-up among live nodes for sample x: the two smallest (distance, rank).
+
+    ``wt`` is (D, M), dimension-major, so a block of nodes accumulates its distances one
+    dimension at a time over contiguous memory (vectorised across nodes; each node's own sum
+    runs in dimension order). After each chunk of dimensions, a block whose partial sums all
+    exceed the current runner-up's distance is left: its full distances can only be larger, so
+    skipping it changes nothing and saves reading the rest of its weights. Dimensions come in
+    order of decreasing variance and nodes in blocks of nearby points, which makes that common.
+    """
+    D, M = wt.shape
+    B = acc.shape[0]
+    chunk = 8
+    w, s, d1, d2 = -1, -1, np.inf, np.inf
+    for start in range(0, M, B):
+        n = min(B, M - start)
+        for i in range(n):
+            acc[i] = 0.0
+        pruned = False
+        for k0 in range(0, D, chunk):
+            for k in range(k0, min(k0 + chunk, D)):
+                xk = x[k]
+                row = wt[k, start : start + n]
+                for i in range(n):
+                    diff = row[i] - xk
+                    acc[i] += diff * diff
+            low = np.inf
+            for i in range(n):
+                low = min(low, acc[i])
+            if low > d2:
+                pruned = True
+                break
+        if pruned:
+            continue
+        for i in range(n):
+            d, node = acc[i], start + i
+            if d > d2 or not alive[node] or (d == d2 and rank[node] > rank[s]):
+                continue
+            if d < d1 or (d == d1 and rank[node] < rank[w]):
+                s, d2, w, d1 = w, d1, node, d
+            else:
+                s, d2 = node, d
+    return w, s, d1
+
+
+@numba.njit(cache=False)
 def _gas_epoch(
-    weights, alive, error, nbr, rev, age, samples, step, neighbour_step, max_edge_age,
-    n_iter_before_neuron_added, split_decay, error_decay,
+    wt, alive, rank, error, nbr, rev, age, samples, step, neighbour_step, max_edge_age,
+    n_iter_before_neuron_added, split_decay, error_decay, block,
 ):  # fmt: skip
-    M, D = weights.shape
+    """One pass over ``samples``; nodes are stored in any order, ``rank`` is each one's index
+    in neupy's order (what ties go by)."""
+    D, M = wt.shape
     K = nbr.shape[1]
     evicted, live = 0, M
+    acc = np.empty(block, np.float32)
     for t in range(samples.shape[0]):
         x = samples[t]
-        # 1. winner and runner-up (ties: the lower index, like a stable argsort)
-        w, s, d1, d2 = -1, -1, np.inf, np.inf
-        for i in range(M):
-            if not alive[i]:
-                continue
-            d = np.float32(0.0)
-            for k in range(D):
-                diff = weights[i, k] - x[k]
-                d += diff * diff
-            if d < d1:
-                s, d2, w, d1 = w, d1, i, d
-            elif d < d2:
-                s, d2 = i, d
+        # 1. winner and runner-up
+        w, s, d1 = _two_nearest(wt, alive, rank, x, acc)
         error[w] += np.sqrt(d1)
         for k in range(D):
-            weights[w, k] += step * (x[k] - weights[w, k])
+            wt[k, w] += step * (x[k] - wt[k, w])
         # 2. connect winner and runner-up
         evicted += _connect(nbr, rev, age, w, s)
         # 3. the winner's edges: prune the old ones (and nodes left without edges), age and
@@ -145,13 +189,17 @@ def _gas_epoch(
                 age[w, j] += 1
                 age[v, back] += 1
                 for k in range(D):
-                    weights[v, k] += neighbour_step * (x[k] - weights[v, k])
-        # 4. insert a node between the node of largest error and its worst neighbour
+                    wt[k, v] += neighbour_step * (x[k] - wt[k, v])
+        # 4. insert a node between the node of largest error and its worst neighbour, in the
+        # free slot of lowest rank
         if (t + 1) % n_iter_before_neuron_added == 0 and live < M:
-            q, eq = -1, -np.inf
+            q, eq, r = -1, -np.inf, -1
             for i in range(M):
-                if alive[i] and error[i] > eq:
-                    q, eq = i, error[i]
+                if alive[i]:
+                    if error[i] > eq or (error[i] == eq and rank[i] < rank[q]):
+                        q, eq = i, error[i]
+                elif r < 0 or rank[i] < rank[r]:
+                    r = i
             sf, ef = -1, -np.inf
             for j in range(K):
                 v = nbr[q, j]
@@ -159,13 +207,10 @@ def _gas_epoch(
                     sf, ef = j, error[v]
             if sf >= 0:  # a node of largest error with no edge cannot split (neupy raises)
                 f = nbr[q, sf]
-                r = 0
-                while alive[r]:
-                    r += 1
                 error[q] *= split_decay
                 error[f] *= split_decay
                 for k in range(D):
-                    weights[r, k] = 0.5 * (weights[q, k] + weights[f, k])
+                    wt[k, r] = 0.5 * (wt[k, q] + wt[k, f])
                 alive[r] = True
                 live += 1
                 error[r] = 0.0
@@ -181,6 +226,22 @@ def _gas_epoch(
     return evicted
 
 
+def _block_order(points: np.ndarray, leaf: int) -> np.ndarray:
+    """A permutation that puts nearby points in the same consecutive blocks of ``leaf``: k-d
+    splits at the median of the widest dimension, down to leaves of ``leaf`` points."""
+    order, pending = [], [np.arange(len(points))]
+    while pending:
+        ids = pending.pop()
+        if len(ids) <= leaf:
+            order.append(ids)
+            continue
+        p = points[ids]
+        ids = ids[np.argsort(p[:, np.argmax(p.max(0) - p.min(0))], kind="stable")]
+        half = max(len(ids) // 2 // leaf, 1) * leaf  # left halves are whole blocks
+        pending += [ids[half:], ids[:half]]
+    return np.concatenate(order)
+
+
 def growing_neural_gas(
     observations: np.ndarray, num_nodes: int, seed: int, cfg: GasConfig = GasConfig()
 ) -> GasResult:
@@ -193,35 +254,43 @@ def growing_neural_gas(
     rng = np.random.default_rng(seed)
     start = obs[rng.choice(len(obs), num_nodes)]  # neupy samples start nodes with replacement
     samples = obs[rng.permutation(len(obs))]
-    weights = np.ascontiguousarray(start, np.float32)  # float32 halves the bytes per pass
+    # Stored order (speed only): nodes in blocks of nearby points, dimensions by variance.
+    slot_rank = _block_order(start, cfg.block)
+    dims = np.argsort(-obs.var(axis=0), kind="stable")
+    weights_t = np.ascontiguousarray(start[slot_rank][:, dims].T)  # float32: half the bytes
     alive = np.ones(num_nodes, np.bool_)
     error = np.zeros(num_nodes)
     nbr = np.full((num_nodes, cfg.max_degree), -1, np.int64)
     rev = np.zeros_like(nbr)
     age = np.zeros_like(nbr)
     evictions = _gas_epoch(
-        weights,
+        weights_t,
         alive,
+        slot_rank,
         error,
         nbr,
         rev,
         age,
-        np.ascontiguousarray(samples, np.float32),
+        np.ascontiguousarray(samples[:, dims]),
         cfg.step,
         cfg.neighbour_step,
         cfg.max_edge_age,
         cfg.n_iter_before_neuron_added,
         cfg.after_split_error_decay_rate,
         cfg.error_decay_rate,
+        cfg.block,
     )
     live = np.flatnonzero(alive)
+    live = live[np.argsort(slot_rank[live])]  # back to neupy's node order
     renumber = np.full(num_nodes, -1)
     renumber[live] = np.arange(len(live))
     i, k = np.nonzero(nbr[live] >= 0)
     a, b = live[i], nbr[live][i, k]
     pairs = np.stack([renumber[a], renumber[b]], axis=1)
     pairs = np.unique(pairs[pairs[:, 0] < pairs[:, 1]], axis=0)
-    return GasResult(weights[live].astype(np.float32), pairs.reshape(-1, 2), int(evictions))
+    weights = np.empty((len(live), obs.shape[1]), np.float32)
+    weights[:, dims] = weights_t[:, live].T
+    return GasResult(weights, pairs.reshape(-1, 2), int(evictions))
 
 
 @partial(jax.jit, static_argnums=2)
