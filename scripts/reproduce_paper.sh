@@ -33,9 +33,11 @@ queue() {  # the experiments in order; "$@": the executor's options
   local g=" · gauss"  # Table 3's paper columns (the Gaussian head) before its beyond-paper ones
   "${poil[@]}" reproduce table3 --scale full --methods "BC$g" "POIL$g" "POIL w/o sigmoid$g" \
     "POIL w/o stochastic$g" "POIL w/o both$g" "${common[@]}"
+  # BC and POIL on the tanh head too (the head decides the BC-versus-POIL gap), before the
+  # baselines that cost most
+  "${poil[@]}" reproduce table1_heads --scale full "${common[@]}"
   "${poil[@]}" reproduce table1 --scale full "${common[@]}"  # IQ-Learn and O-DICE: 3/4 of it
   "${poil[@]}" reproduce table3 --scale full "${common[@]}"
-  "${poil[@]}" reproduce table1_heads --scale full "${common[@]}"  # adds the tanh-head groups
 }
 
 if [ "${1:-}" = "--lane" ]; then  # internal: one lane, already pinned by its parent
