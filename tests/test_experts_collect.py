@@ -11,6 +11,7 @@ import pytest
 from poil.data import DataError, load_dataset, load_expert
 from poil.data.collect import collect
 from poil.tasks import get_task
+from poil.train.checkpoint import try_lock
 
 # ------------------------------------------------------------------ synthetic expert files
 
@@ -355,6 +356,35 @@ def test_collect_refuses_overwrite_and_bad_inputs(collected, hopper_expert, tmp_
     with pytest.raises(DataError, match="dataset id"):
         collect(hopper_expert, "hopper", dataset_id="no-version", **kw)
     assert not (collected / "test" / "x-v0").exists()
+
+
+def test_collect_keeps_its_temporary_files_in_a_folder_that_outlives_a_kill(
+    hopper_expert, tmp_path, monkeypatch
+):
+    from poil.data import collect as collect_module
+
+    root = tmp_path / "minari"
+    # Left by a collection that was killed (its lock is free), and one still running.
+    (root / ".poil-collect-dead" / "part0-v0").mkdir(parents=True)
+    (root / ".poil-collect-dead2.lock").touch()
+    (root / ".poil-collect-alive").mkdir()
+    held = try_lock(root / ".poil-collect-alive.lock")
+    buffers = []
+    rollout = collect_module._rollout
+
+    def recording_rollout(*args, **kwargs):
+        env = rollout(*args, **kwargs)
+        buffers.append(Path(env._tmp_dir.name))  # minari's episode buffer
+        return env
+
+    monkeypatch.setattr(collect_module, "_rollout", recording_rollout)
+    kw = dict(episodes=1, actions="mean", seed=0, root=str(root), progress=False)
+    collect(hopper_expert, "hopper", dataset_id="test/m-v0", **kw)
+    held.close()
+    (work,) = {b.parent for b in buffers}
+    assert work.parent == root and work.name.startswith(".poil-collect-")
+    hidden = {p.name for p in root.iterdir() if p.name.startswith((".", "tmp"))}
+    assert hidden == {".poil-collect-alive", ".poil-collect-alive.lock"}
 
 
 def test_collect_pen_dapg(tmp_path):

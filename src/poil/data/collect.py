@@ -28,6 +28,7 @@ from poil.data.dataset import DataError
 from poil.data.experts import ExpertPolicy, load_expert
 from poil.data.loaders import minari_root
 from poil.tasks import Task, env_spaces, get_task
+from poil.train.checkpoint import try_lock
 
 ActionMode = Literal["sample", "mean"]
 VERSIONED_PACKAGES = ("gymnasium", "gymnasium-robotics", "mujoco", "minari", "numpy", "poil")
@@ -58,6 +59,38 @@ def _minari_datasets_path(root: Path) -> Iterator[None]:
             os.environ.pop("MINARI_DATASETS_PATH", None)
         else:
             os.environ["MINARI_DATASETS_PATH"] = old
+
+
+WORK_PREFIX = ".poil-collect-"
+"""Hidden folders in a Minari root that hold one collection's temporary files (minari's
+listing skips them)."""
+
+
+@contextlib.contextmanager
+def _work_folder(base: Path) -> Iterator[Path]:
+    """A private folder in ``base`` for one collection's temporary files (minari's episode
+    buffers, the workers' parts), removed afterwards. Its lock file, held while it lives, tells
+    others that it is in use: folders whose lock is free were left by a collection that was
+    killed, and are removed first."""
+    for path in base.glob(WORK_PREFIX + "*"):
+        lock_path = path if path.suffix == ".lock" else path.with_name(path.name + ".lock")
+        if lock := try_lock(lock_path):  # free: its collection is gone
+            shutil.rmtree(lock_path.with_suffix(""), ignore_errors=True)
+            lock_path.unlink(missing_ok=True)
+            lock.close()
+    # The lock is held before the folder exists: a live collection's folder is never taken for
+    # one left behind.
+    fd, lock_path = tempfile.mkstemp(dir=base, prefix=WORK_PREFIX, suffix=".lock")
+    os.close(fd)
+    lock = try_lock(Path(lock_path))
+    folder = Path(lock_path[: -len(".lock")])
+    folder.mkdir()
+    try:
+        yield folder
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+        Path(lock_path).unlink(missing_ok=True)
+        lock.close()
 
 
 @contextlib.contextmanager
@@ -287,9 +320,10 @@ def collect(
     )
 
     try:
-        with _minari_datasets_path(base), _quiet_minari():
+        with _work_folder(base) as work, _minari_datasets_path(base), _quiet_minari():
             if workers == 1:
-                env = _rollout(task, expert, range(episodes), actions, seed, progress)
+                with _minari_datasets_path(work):  # minari's buffers: in the work folder
+                    env = _rollout(task, expert, range(episodes), actions, seed, progress)
                 try:
                     env.create_dataset(dataset_id, **create_kwargs)
                 finally:
@@ -302,7 +336,7 @@ def collect(
                     actions,
                     seed,
                     dataset_id,
-                    base,
+                    work,
                     workers,
                     progress,
                     create_kwargs,
@@ -398,62 +432,58 @@ def _collect_parallel(
     actions: ActionMode,
     seed: int,
     dataset_id: str,
-    base: Path,
+    work: Path,
     workers: int,
     progress: bool,
     create_kwargs: dict[str, Any],
 ) -> None:
-    """Parts in spawned workers, then appended in episode order into ``dataset_id``."""
+    """Parts in spawned workers (written in ``work``), then appended in episode order into
+    ``dataset_id``."""
     import minari
     from minari.data_collector.callbacks import EpisodeMetadataCallback
 
     chunks = [c.tolist() for c in np.array_split(np.arange(episodes), workers)]
-    # A hidden folder in the same root: minari's listing skips it and it is removed afterwards.
-    tmp = Path(tempfile.mkdtemp(dir=base, prefix=".poil-collect-"))
+    jobs = [
+        (
+            expert.path,
+            expert.sha256,
+            task.name,
+            chunk,
+            actions,
+            seed,
+            str(work),
+            f"part{k}-v0",
+            progress,
+            k,
+        )
+        for k, chunk in enumerate(chunks)
+    ]
+    # spawn, not fork: the parent may already hold jax / MuJoCo threads. An executor, not
+    # mp.Pool: a worker that dies makes it raise (BrokenProcessPool) instead of hanging.
+    ctx = mp.get_context("spawn")
     try:
-        jobs = [
-            (
-                expert.path,
-                expert.sha256,
-                task.name,
-                chunk,
-                actions,
-                seed,
-                str(tmp),
-                f"part{k}-v0",
-                progress,
-                k,
-            )
-            for k, chunk in enumerate(chunks)
-        ]
-        # spawn, not fork: the parent may already hold jax / MuJoCo threads. An executor, not
-        # mp.Pool: a worker that dies makes it raise (BrokenProcessPool) instead of hanging.
-        ctx = mp.get_context("spawn")
-        try:
-            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-                futures = [pool.submit(_collect_part, *job) for job in jobs]
-                part_paths = [f.result() for f in futures]
-        except BrokenProcessPool as e:
-            raise RuntimeError(
-                "collect: a worker process died. Spawned workers re-import the main module: a "
-                "script that calls collect(workers>1) must do so under "
-                "`if __name__ == '__main__':`"
-            ) from e
-        env = task.make_env()
-        try:
-            final = minari.create_dataset_from_buffers(dataset_id, [], env=env, **create_kwargs)
-        finally:
-            env.close()
-        for path in part_paths:
-            final.storage.update_from_storage(minari.MinariDataset(path).storage)
-        # update_from_storage drops the per-episode attrs; restore what DataCollector writes
-        # (its reward statistics and the reset seed) so the result matches workers=1.
-        storage = final.storage
-        callback = EpisodeMetadataCallback()
-        metadata = [
-            {**callback(ep), "seed": seed + i}
-            for i, ep in enumerate(storage.get_episodes(range(storage.total_episodes)))
-        ]
-        storage.update_episode_metadata(metadata)
+        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+            futures = [pool.submit(_collect_part, *job) for job in jobs]
+            part_paths = [f.result() for f in futures]
+    except BrokenProcessPool as e:
+        raise RuntimeError(
+            "collect: a worker process died. Spawned workers re-import the main module: a "
+            "script that calls collect(workers>1) must do so under "
+            "`if __name__ == '__main__':`"
+        ) from e
+    env = task.make_env()
+    try:
+        final = minari.create_dataset_from_buffers(dataset_id, [], env=env, **create_kwargs)
     finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+        env.close()
+    for path in part_paths:
+        final.storage.update_from_storage(minari.MinariDataset(path).storage)
+    # update_from_storage drops the per-episode attrs; restore what DataCollector writes
+    # (its reward statistics and the reset seed) so the result matches workers=1.
+    storage = final.storage
+    callback = EpisodeMetadataCallback()
+    metadata = [
+        {**callback(ep), "seed": seed + i}
+        for i, ep in enumerate(storage.get_episodes(range(storage.total_episodes)))
+    ]
+    storage.update_episode_metadata(metadata)
