@@ -282,6 +282,9 @@ def test_plots_are_written(tmp_path):
         f"{n}.{s}" for n in ("learning_curves", "aggregates") for s in ("png", "svg")
     )
     assert all(p.stat().st_size > 1000 for p in paths)
+    first = {p: p.read_bytes() for p in paths}
+    write_plots("table1", "smoke", tmp_path)  # unchanged results: unchanged files
+    assert {p: p.read_bytes() for p in paths} == first
 
 
 def test_ray_executor_gives_the_local_rows(tiny, tmp_path, monkeypatch):

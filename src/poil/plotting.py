@@ -17,6 +17,7 @@ def pyplot() -> Any:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    plt.rcParams["svg.hashsalt"] = "poil"  # fixed SVG ids: the same figure, the same file
     return plt
 
 
@@ -37,12 +38,14 @@ def band(
 
 
 def save(fig: Any, path: Path, suffixes: Sequence[str] = (".png",), dpi: int = 120) -> list[Path]:
-    """Write ``fig`` to ``path`` with each suffix, atomically, then close it."""
+    """Write ``fig`` to ``path`` with each suffix, atomically, then close it (the same figure
+    gives the same bytes)."""
     out = []
     for suffix in suffixes:
         target = Path(path).with_suffix(suffix)
         tmp = target.with_name(f".{target.name}.tmp{suffix}")
-        fig.savefig(tmp, dpi=dpi)
+        # No creation date in the file, so that re-rendering unchanged results changes nothing.
+        fig.savefig(tmp, dpi=dpi, metadata={"Date": None} if suffix in (".svg", ".pdf") else None)
         tmp.replace(target)
         out.append(target)
     pyplot().close(fig)
