@@ -28,6 +28,10 @@ def test_the_paper_matrices():
     t2 = ex.get_experiment("table2")
     assert all(c.demos == 5000 and c.data.actions == "sample" for c in t2.cells)
     assert all(dict(c.hparams)["beta"] == 1.0 for c in t2.cells if c.algo == "poil")
+    # the detach column (beyond the paper) is a group of its own: POIL λ=1 and λ=0 keep theirs
+    t2_groups = {g.key: g for g in ex.groups(t2.cells) if g.cells[0].task == "pen"}
+    assert len(t2_groups) == 6
+    assert sorted(len(g.cells) for g in t2_groups.values()) == [1, 1, 1, 1, 1, 2]
     fig2 = ex.get_experiment("fig2")
     assert len(fig2.cells) == 3 * 5 * 7
     with pytest.raises(ex.UnknownExperimentError, match="table1"):

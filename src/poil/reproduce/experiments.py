@@ -174,6 +174,9 @@ def _table2() -> Experiment:
     methods += [
         ("POIL λ=1", "poil", _hp(beta=1.0, lam=1.0), _opt()),
         ("POIL λ=0", "poil", _hp(beta=1.0, lam=0.0), _opt()),
+        # The paper does not say whether gradients flow through the sampled negative; on
+        # Adroit (beta 1, 24-30 action dimensions) that choice decides whether POIL learns.
+        ("POIL λ=0 detach", "poil", _hp(beta=1.0, lam=0.0), _opt(negative_grad="detach")),
     ]
     cells = tuple(
         Cell("table2", m, a, task, ADROIT[task], demos=5000, hparams=hp, options=o)
@@ -181,7 +184,10 @@ def _table2() -> Experiment:
         for m, a, hp, o in methods
     )
     title = "Adroit, 5000 demonstrations (beta 1)"
-    return Experiment("table2", "4.2", title, cells, "task", reference="POIL λ=0")
+    notes = (
+        "'POIL λ=0 detach' (negative_grad=detach, Table 3's 'POIL detach') is beyond the paper.",
+    )
+    return Experiment("table2", "4.2", title, cells, "task", notes, reference="POIL λ=0")
 
 
 def _table3() -> Experiment:
