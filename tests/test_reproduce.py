@@ -171,10 +171,17 @@ def test_reproduce_resumes_without_lost_or_duplicated_rows(tiny):
     assert sorted((r["method"], r["seed"]) for r in last10) == sorted(
         (m, s) for m in ("BC", "POIL λ=0", "POIL λ=1") for s in (0, 1)
     )
-    # A second call finds everything finished and rewrites the same rows.
-    again = read_store(
-        reproduce("tiny", "smoke", progress=False, **{k: str(v) for k, v in tiny.items()})
-    )
+    # A second call finds everything finished (trains nothing) and rewrites the same rows.
+    import poil.reproduce.runner as runner
+
+    def no_training(*args, **kwargs):
+        raise AssertionError("a finished group was trained again")
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(runner, "run_group", no_training)
+        again = read_store(
+            reproduce("tiny", "smoke", progress=False, **{k: str(v) for k, v in tiny.items()})
+        )
     assert [_key(r) for r in again] == keys and [r["value"] for r in again] == [
         r["value"] for r in rows
     ]

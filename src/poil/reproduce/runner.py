@@ -227,6 +227,9 @@ def reproduce(
             lock.close()
 
     refresh()
+    # Groups that finished before are in the store now: only the others run (and refresh it).
+    unfinished = [i for i, d in enumerate(dirs) if not (Path(d) / "summary.json").exists()]
+    todo, datasets, dirs = ([xs[i] for i in unfinished] for xs in (todo, datasets, dirs))
 
     def finished(i: int, wall: float) -> None:
         refresh()
