@@ -227,14 +227,21 @@ def _table3() -> Experiment:
 
 
 def _table4() -> Experiment:
+    poil = _hp(beta=1.0, lam=0.0)
+    methods = (
+        ("MCNN+MLP", "mcnn", _hp(), _opt()),
+        ("POIL", "poil", poil, _opt()),
+        ("POIL detach", "poil", poil, _opt(negative_grad="detach")),  # as in Table 2
+    )
     cells = tuple(
-        Cell("table4", m, a, task, ADROIT[task], demos=n, hparams=hp)
+        Cell("table4", m, a, task, ADROIT[task], demos=n, hparams=hp, options=o)
         for task in ("door", "pen")
         for n in (100, 500, 1000, 2000, 4000, 5000)
-        for m, a, hp in (("MCNN+MLP", "mcnn", _hp()), ("POIL", "poil", _hp(beta=1.0, lam=0.0)))
+        for m, a, hp, o in methods
     )
+    notes = ("'POIL detach' (negative_grad=detach) is beyond the paper.",)
     return Experiment(
-        "table4", "4.3.3", "Number of demonstrations (door, pen)", cells, "task_demos"
+        "table4", "4.3.3", "Number of demonstrations (door, pen)", cells, "task_demos", notes
     )
 
 
