@@ -318,7 +318,7 @@ def _nearest_block(queries: jnp.ndarray, points: jnp.ndarray, block: int) -> jnp
 
 
 def nearest_index(
-    queries: np.ndarray, points: np.ndarray, query_block: int = 1024, point_block: int = 8192
+    queries: np.ndarray, points: np.ndarray, query_block: int = 1024, point_block: int = 2048
 ) -> np.ndarray:
     """Index of the nearest point (L2) for every query, in blocks that bound the memory used."""
     queries = np.asarray(queries, np.float32)
