@@ -187,6 +187,8 @@ def test_reproduce_resumes_without_lost_or_duplicated_rows(tiny):
     ]
     markdown, _ = render("tiny", "smoke", tiny["results"])
     assert "missing" in markdown and "Scale **smoke**" in markdown
+    prov = json.loads((tiny["results"] / "tiny" / "smoke" / "provenance.json").read_text())
+    assert len(prov["groups"]) == 2 and all(g["poil_commit"] for g in prov["groups"].values())
 
 
 def test_table_rendering_against_a_hand_made_store(tmp_path):

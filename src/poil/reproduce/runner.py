@@ -271,7 +271,9 @@ def refresh_results(
     exp: Experiment, scale: str, work: Path, out: Path, command: str | None = None
 ) -> None:
     """Write ``out/results.csv`` and ``out/provenance.json`` from the run directories of
-    ``exp``'s finished groups (the caller serialises concurrent writers)."""
+    ``exp``'s finished groups (the caller serialises concurrent writers). The top-level
+    ``poil_commit`` is the code that wrote the store; each group records the code that trained
+    it."""
     prov_path = out / "provenance.json"
     prov: dict[str, Any] = json.loads(prov_path.read_text()) if prov_path.exists() else {}
     prov.update(experiment=exp.name, scale=scale)
@@ -300,6 +302,7 @@ def refresh_results(
             "env_id": task.env_id,
             "reference_scores": task.ref_source,
             "dataset": record["config"]["dataset"],
+            "poil_commit": record.get("poil_commit"),  # the code that trained it
         }
     prov["groups"] = entries
     write_store(out / "results.csv", rows)
