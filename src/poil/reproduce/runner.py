@@ -35,7 +35,7 @@ from poil.reproduce.experiments import (
 from poil.reproduce.store import group_rows, write_store
 from poil.tasks import get_task
 from poil.train.checkpoint import atomic_write_text, try_lock
-from poil.train.run import RunLockedError, TrainConfig, train, wall_seconds
+from poil.train.run import RunLockedError, TrainConfig, is_finished, train, wall_seconds
 
 
 def group_dir(work: Path, scale: str, group: Group) -> Path:
@@ -228,7 +228,7 @@ def reproduce(
 
     refresh()
     # Groups that finished before are in the store now: only the others run (and refresh it).
-    unfinished = [i for i, d in enumerate(dirs) if not (Path(d) / "summary.json").exists()]
+    unfinished = [i for i, d in enumerate(dirs) if not is_finished(d)]
     todo, datasets, dirs = ([xs[i] for i in unfinished] for xs in (todo, datasets, dirs))
 
     def finished(i: int, wall: float) -> None:

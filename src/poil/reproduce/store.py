@@ -16,6 +16,7 @@ from typing import Any
 
 from poil.reproduce.experiments import Cell, Experiment, Group
 from poil.train.checkpoint import atomic_write_text
+from poil.train.run import is_finished
 
 COLUMNS = (
     "experiment",
@@ -41,8 +42,7 @@ def _cell_for(group: Group, hparams: dict[str, float]) -> Cell | None:
 
 def group_rows(exp: Experiment, scale: str, group: Group, run_dir: Path) -> list[dict[str, Any]]:
     """Rows of one finished group's run directory (none if it has not finished)."""
-    summary_path = Path(run_dir) / "summary.json"
-    if not summary_path.exists():
+    if not is_finished(run_dir):
         return []
     record = json.loads((Path(run_dir) / "config.json").read_text())
     members = record["members"]
@@ -79,7 +79,7 @@ def group_rows(exp: Experiment, scale: str, group: Group, run_dir: Path) -> list
     for (member, step), metrics in sorted(per_step.items()):
         for metric, values in metrics.items():
             add(member, step, metric, sum(values) / len(values))
-    summary = json.loads(summary_path.read_text())
+    summary = json.loads((Path(run_dir) / "summary.json").read_text())
     final = max(step for _, step in per_step) if per_step else 0
     for m in summary["members"]:
         add(m["member"], final, "last10_return", m["last10_return"])

@@ -465,6 +465,11 @@ def _train(
     return summary
 
 
+def is_finished(run_dir: str | Path) -> bool:
+    """Whether the run in ``run_dir`` trained to the end (its summary is written last)."""
+    return (Path(run_dir) / "summary.json").exists()
+
+
 def wall_seconds(run_dir: str | Path) -> float | None:
     """Training + evaluation seconds summed from timing.jsonl. A chunk that took more than 3x
     the run's median chunk (the process was paused with SIGSTOP for a measurement; the first
