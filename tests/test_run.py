@@ -56,6 +56,32 @@ def test_interrupted_then_resumed_equals_uninterrupted(demo_path, tmp_path):
         np.testing.assert_array_equal(a[k], b[k])
 
 
+def test_checkpoints_between_evaluations_by_wall_time(demo_path, tmp_path, monkeypatch):
+    import poil.train.run as run
+
+    cfg = tiny(demo_path, steps=80, eval_every=40)  # chunks end at 20, 40, 60, 80
+    saved = []
+    real_save = run.save_checkpoint
+
+    def spy(path, tree, meta):
+        saved.append(meta["step"])
+        real_save(path, tree, meta)
+
+    monkeypatch.setattr(run, "save_checkpoint", spy)
+    full = train(cfg, tmp_path / "full", progress=False)
+    assert saved == [40, 80]  # the default interval: only at evaluations here
+    saved.clear()
+    train(cfg, tmp_path / "every", progress=False, checkpoint_every_s=0)
+    assert saved == [20, 40, 60, 80]
+    # stopped between evaluations: the stop saves, and nothing computed is lost
+    saved.clear()
+    assert train(cfg, tmp_path / "cut", progress=False, stop_after=60) is None
+    assert saved == [40, 60]
+    assert train(cfg, tmp_path / "cut", progress=False, resume=True) == full
+    for name in ("eval.csv", "metrics.jsonl"):
+        assert (tmp_path / "full" / name).read_text() == (tmp_path / "cut" / name).read_text()
+
+
 def test_run_directory_contents_and_summary(demo_path, tmp_path):
     cfg = tiny(demo_path, beta=(0.2, 1.0))
     summary = train(cfg, tmp_path / "run", progress=False)

@@ -141,6 +141,8 @@ class TrainConfig:
         return Path(root) / f"{self.algo}_{self.task}_{sel}_{self.digest()}"
 
 
+CHECKPOINT_EVERY_S = 300.0
+"""Longest stretch of training between checkpoints (big groups run minutes per chunk)."""
 HPARAM_FIELDS = ("beta", "lam", "lr", "actor_lr", "margin", "alpha", "eta", "weight_decay")
 OPTION_FIELDS = (
     "sigmoid",
@@ -341,11 +343,14 @@ def train(
     resume: bool = False,
     progress: bool = True,
     stop_after: int | None = None,
+    checkpoint_every_s: float = CHECKPOINT_EVERY_S,
 ) -> dict[str, Any] | None:
     """Train, evaluate and summarise; returns the summary (None if stopped by ``stop_after``).
 
-    ``stop_after`` ends the process's work after that many steps (as if interrupted), leaving a
-    resumable checkpoint; tests and schedulers use it.
+    A checkpoint is written at every evaluation and, between evaluations, at the first chunk
+    boundary ``checkpoint_every_s`` seconds after the last one (wall time only decides when
+    state is saved, never what is computed). ``stop_after`` ends the process's work after that
+    many steps (as if interrupted), leaving a resumable checkpoint; tests and schedulers use it.
     """
     get_algorithm(cfg.algo)  # an unknown name fails before any data is read
     task = get_task(cfg.task)
@@ -369,13 +374,18 @@ def train(
     if lock is None:
         raise RunLockedError(f"{run_dir} is being trained by another process")
     try:
-        return _train(cfg, task, run_dir, progress, stop_after)
+        return _train(cfg, task, run_dir, progress, stop_after, checkpoint_every_s)
     finally:
         lock.close()
 
 
 def _train(
-    cfg: TrainConfig, task: Task, run_dir: Path, progress: bool, stop_after: int | None
+    cfg: TrainConfig,
+    task: Task,
+    run_dir: Path,
+    progress: bool,
+    stop_after: int | None,
+    checkpoint_every_s: float,
 ) -> dict[str, Any] | None:
     """``train`` once the run directory is this process's (locked)."""
     config_path, ckpt_path = run_dir / "config.json", run_dir / "checkpoint.npz"
@@ -420,11 +430,26 @@ def _train(
         task, spec, len(members), cfg.eval_episodes, cfg.eval_seed, policy=trainer.act_fn()
     )
     bar = _progress(cfg.steps, step, progress)
+    saved_step, saved_at = step, time.monotonic()
+
+    def save() -> None:
+        nonlocal saved_step, saved_at
+        save_checkpoint(
+            ckpt_path, state, {"step": step, "metrics": metrics_rows, "eval": eval_rows}
+        )
+        atomic_write_text(
+            run_dir / "metrics.jsonl", "".join(json.dumps(r) + "\n" for r in metrics_rows)
+        )
+        atomic_write_text(run_dir / "eval.csv", csv_text(eval_rows))
+        saved_step, saved_at = step, time.monotonic()
+
     try:
         for end in boundaries:
             if end <= step:
                 continue
             if stop_after is not None and step >= stop_after:
+                if saved_step != step:
+                    save()
                 return None
             t0 = time.perf_counter()
             state, chunk_metrics = trainer.run(state, end - step)
@@ -446,13 +471,9 @@ def _train(
                 timing["eval_s"] = round(time.perf_counter() - t0, 4)
                 eval_rows.extend(_eval_rows(task, members, step, result))
                 bar.set_description(f"return {result.returns.mean():.0f}")
-                save_checkpoint(
-                    ckpt_path, state, {"step": step, "metrics": metrics_rows, "eval": eval_rows}
-                )
-                atomic_write_text(
-                    run_dir / "metrics.jsonl", "".join(json.dumps(r) + "\n" for r in metrics_rows)
-                )
-                atomic_write_text(run_dir / "eval.csv", csv_text(eval_rows))
+                save()
+            elif time.monotonic() - saved_at >= checkpoint_every_s:
+                save()
             # Wall times vary between runs, so they live apart from the reproducible records.
             with (run_dir / "timing.jsonl").open("a") as f:
                 f.write(json.dumps(timing) + "\n")
