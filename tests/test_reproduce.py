@@ -378,3 +378,15 @@ def test_data_a_kill_cut_off_is_collected_again(tiny):
     assert not collected(target, 1)
     assert Path(ensure_data(cell, sc, tiny["experts"], tiny["data_root"])) == target
     assert collected(target, 1)
+
+
+def test_learning_curve_panels_sort_numbers_as_numbers():
+    from poil.reproduce.plot import _natural_key
+
+    keys = [("pen", "demos1000"), ("door", "demos500"), ("door", "demos1000"), ("door", "demos100")]
+    assert sorted(keys, key=_natural_key) == [
+        ("door", "demos100"),
+        ("door", "demos500"),
+        ("door", "demos1000"),
+        ("pen", "demos1000"),
+    ]

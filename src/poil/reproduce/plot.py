@@ -4,6 +4,7 @@ beta, one panel per task) and the aggregate intervals, as PNG and SVG, from the 
 from __future__ import annotations
 
 import json
+import re
 from collections import defaultdict
 from pathlib import Path
 from typing import Any
@@ -18,6 +19,13 @@ from poil.reproduce.store import read_store
 SUFFIXES = (".png", ".svg")
 
 
+def _natural_key(key: tuple[str, ...]) -> tuple:
+    """Sort panels by the numbers in their names as numbers (demos100 < demos500 < demos1000)."""
+    return tuple(
+        tuple(int(t) if t.isdigit() else t for t in re.split(r"(\d+)", part)) for part in key
+    )
+
+
 def _learning_curves(plt, exp_name: str, rows: list[dict[str, Any]], out: Path) -> list[Path]:
     curves: dict[tuple, dict[str, dict[int, list[float]]]] = defaultdict(
         lambda: defaultdict(lambda: defaultdict(list))
@@ -27,7 +35,7 @@ def _learning_curves(plt, exp_name: str, rows: list[dict[str, Any]], out: Path) 
             curves[(r["task"], r["selection"])][r["method"]][r["step"]].append(r["value"])
     if not curves:
         return []
-    panels = sorted(curves)
+    panels = sorted(curves, key=_natural_key)
     # One colour per method across every panel, and one legend of them all.
     methods = list(dict.fromkeys(m for key in panels for m in curves[key]))
     palette = plt.rcParams["axes.prop_cycle"].by_key()["color"]
