@@ -35,7 +35,14 @@ from poil.reproduce.experiments import (
 from poil.reproduce.store import group_rows, write_store
 from poil.tasks import get_task
 from poil.train.checkpoint import atomic_write_text, try_lock
-from poil.train.run import RunLockedError, TrainConfig, is_finished, train, wall_seconds
+from poil.train.run import (
+    RunLockedError,
+    TrainConfig,
+    is_finished,
+    read_summary,
+    train,
+    wall_seconds,
+)
 
 
 def group_dir(work: Path, scale: str, group: Group) -> Path:
@@ -298,7 +305,7 @@ def refresh_results(
         entries[group.key] = {
             "run_dir": str(run_dir),
             "wall_s": None if wall is None else round(wall, 1),
-            "cpu_cores": json.loads((run_dir / "summary.json").read_text()).get("cpu_cores", 1),
+            "cpu_cores": read_summary(run_dir).get("cpu_cores", 1),
             "env_id": task.env_id,
             "reference_scores": task.ref_source,
             "dataset": record["config"]["dataset"],

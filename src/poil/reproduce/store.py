@@ -16,7 +16,7 @@ from typing import Any
 
 from poil.reproduce.experiments import Cell, Experiment, Group
 from poil.train.checkpoint import atomic_write_text
-from poil.train.run import is_finished
+from poil.train.run import is_finished, read_summary
 
 COLUMNS = (
     "experiment",
@@ -79,7 +79,7 @@ def group_rows(exp: Experiment, scale: str, group: Group, run_dir: Path) -> list
     for (member, step), metrics in sorted(per_step.items()):
         for metric, values in metrics.items():
             add(member, step, metric, sum(values) / len(values))
-    summary = json.loads((Path(run_dir) / "summary.json").read_text())
+    summary = read_summary(run_dir)
     final = max(step for _, step in per_step) if per_step else 0
     for m in summary["members"]:
         add(m["member"], final, "last10_return", m["last10_return"])

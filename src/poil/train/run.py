@@ -141,6 +141,8 @@ class TrainConfig:
         return Path(root) / f"{self.algo}_{self.task}_{sel}_{self.digest()}"
 
 
+SUMMARY_FILE = "summary.json"
+"""Written last: a run directory holding it has finished (``is_finished``, ``read_summary``)."""
 CHECKPOINT_EVERY_S = 300.0
 """Longest stretch of training between checkpoints (big groups run minutes per chunk)."""
 HPARAM_FIELDS = ("beta", "lam", "lr", "actor_lr", "margin", "alpha", "eta", "weight_decay")
@@ -356,7 +358,7 @@ def train(
     task = get_task(cfg.task)
     run_dir = Path(out) if out is not None else cfg.default_run_dir()
     config_path, ckpt_path = run_dir / "config.json", run_dir / "checkpoint.npz"
-    summary_path = run_dir / "summary.json"
+    summary_path = run_dir / SUMMARY_FILE
 
     if config_path.exists():
         saved = TrainConfig.from_json(json.loads(config_path.read_text())["config"])
@@ -389,7 +391,7 @@ def _train(
 ) -> dict[str, Any] | None:
     """``train`` once the run directory is this process's (locked)."""
     config_path, ckpt_path = run_dir / "config.json", run_dir / "checkpoint.npz"
-    summary_path = run_dir / "summary.json"
+    summary_path = run_dir / SUMMARY_FILE
     data = prepare_data(cfg, task)
     trainer, members, spec = trainer_for(cfg, data, task, run_dir)
     algo_cfg = trainer.config
@@ -488,7 +490,12 @@ def _train(
 
 def is_finished(run_dir: str | Path) -> bool:
     """Whether the run in ``run_dir`` trained to the end (its summary is written last)."""
-    return (Path(run_dir) / "summary.json").exists()
+    return (Path(run_dir) / SUMMARY_FILE).exists()
+
+
+def read_summary(run_dir: str | Path) -> dict[str, Any]:
+    """The summary of a finished run (``is_finished``)."""
+    return json.loads((Path(run_dir) / SUMMARY_FILE).read_text())
 
 
 def wall_seconds(run_dir: str | Path) -> float | None:
