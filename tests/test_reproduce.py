@@ -390,3 +390,38 @@ def test_learning_curve_panels_sort_numbers_as_numbers():
         ("door", "demos1000"),
         ("pen", "demos1000"),
     ]
+
+
+def test_the_store_outlives_its_work_directory(tiny):
+    """results/ carried to a fresh machine (no run directories, no data): nothing is trained or
+    collected again and no row is lost; a group whose grid changed is not taken for the old one."""
+    import shutil
+
+    import poil.reproduce.runner as runner
+
+    args = {k: str(v) for k, v in tiny.items()}
+    store = reproduce("tiny", "smoke", progress=False, **args)
+    rows = read_store(store)
+    prov = json.loads((store.parent / "provenance.json").read_text())
+    shutil.rmtree(tiny["work"])
+    shutil.rmtree(tiny["data_root"])
+
+    def no_training(*args, **kwargs):
+        raise AssertionError("a group the store holds was trained again")
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(runner, "run_group", no_training)
+        again = read_store(reproduce("tiny", "smoke", progress=False, **args))
+    assert again == rows
+    assert json.loads((store.parent / "provenance.json").read_text())["groups"] == prov["groups"]
+    assert not tiny["data_root"].exists()  # finished groups' data is not collected again
+
+    # The store's rows of a group stand for the group trained with its grid then.
+    moved = {k: {**g, "run_dir": g["run_dir"] + "-other"} for k, g in prov["groups"].items()}
+    prov_path = store.parent / "provenance.json"
+    prov_path.write_text(json.dumps({**prov, "groups": moved}))
+    trained = []
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(runner, "run_group", lambda group, *a, **k: trained.append(group.key) or 0.0)
+        reproduce("tiny", "smoke", progress=False, **args)
+    assert len(trained) == 2

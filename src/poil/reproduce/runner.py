@@ -32,13 +32,12 @@ from poil.reproduce.experiments import (
     get_experiment,
     groups,
 )
-from poil.reproduce.store import group_rows, write_store
+from poil.reproduce.store import group_rows, read_store, write_store
 from poil.tasks import get_task
 from poil.train.checkpoint import atomic_write_text, try_lock
 from poil.train.run import (
     RunLockedError,
     TrainConfig,
-    is_finished,
     read_summary,
     train,
     wall_seconds,
@@ -213,17 +212,16 @@ def reproduce(
     out = Path(results) / experiment / scale
     todo = select(groups(exp.cells), exp.name, only_tasks, only_methods)
     root = None if data_root is None else Path(data_root)
-    datasets = [ensure_data(g.cells[0], sc, Path(experts), root) for g in todo]
-    dirs = [str(group_dir(Path(work), scale, g)) for g in todo]
 
-    def refresh() -> None:
+    def refresh() -> set[str]:
         """Rebuild the store and provenance from every finished group of the experiment, so
         that a run of some methods keeps the others' rows, and two processes working on one
-        experiment (a lock orders them) each write everything either has finished."""
+        experiment (a lock orders them) each write everything either has finished. Returns
+        the keys of the groups the store holds."""
         out.mkdir(parents=True, exist_ok=True)
         lock = try_lock(out / ".lock", wait=True)
         try:
-            refresh_results(exp, scale, Path(work), out, command)
+            stored = refresh_results(exp, scale, Path(work), out, command)
             if render_each:
                 from poil.reproduce.plot import write_plots
                 from poil.reproduce.render import write_table
@@ -232,11 +230,14 @@ def reproduce(
                 write_plots(experiment, scale, results)
         finally:
             lock.close()
+        return stored
 
-    refresh()
-    # Groups that finished before are in the store now: only the others run (and refresh it).
-    unfinished = [i for i, d in enumerate(dirs) if not is_finished(d)]
-    todo, datasets, dirs = ([xs[i] for i in unfinished] for xs in (todo, datasets, dirs))
+    stored = refresh()
+    # Groups that finished before are in the store now: only the others run (and refresh it),
+    # and only their data is collected.
+    todo = [g for g in todo if g.key not in stored]
+    datasets = [ensure_data(g.cells[0], sc, Path(experts), root) for g in todo]
+    dirs = [str(group_dir(Path(work), scale, g)) for g in todo]
 
     def finished(i: int, wall: float) -> None:
         refresh()
@@ -276,13 +277,21 @@ def reproduce(
 
 def refresh_results(
     exp: Experiment, scale: str, work: Path, out: Path, command: str | None = None
-) -> None:
+) -> set[str]:
     """Write ``out/results.csv`` and ``out/provenance.json`` from the run directories of
-    ``exp``'s finished groups (the caller serialises concurrent writers). The top-level
+    ``exp``'s finished groups (the caller serialises concurrent writers); returns the keys of
+    the groups the store holds. A group the store already holds whose run directory is gone
+    (a work directory deleted, or results/ carried to a fresh machine) keeps its rows and its
+    provenance, as long as the scale's settings are those it was trained with. The top-level
     ``poil_commit`` is the code that wrote the store; each group records the code that trained
     it."""
     prov_path = out / "provenance.json"
     prov: dict[str, Any] = json.loads(prov_path.read_text()) if prov_path.exists() else {}
+    settings = json.loads(json.dumps(vars(SCALES[scale])))
+    same_settings = prov.get("scale_settings") == settings
+    old_entries: dict[str, Any] = prov.get("groups", {}) if same_settings else {}
+    store_path = out / "results.csv"
+    old_rows = read_store(store_path) if old_entries and store_path.exists() else []
     prov.update(experiment=exp.name, scale=scale)
     prov.update(
         provenance(), section=exp.section, title=exp.title, scale_settings=vars(SCALES[scale])
@@ -297,6 +306,13 @@ def refresh_results(
         run_dir = group_dir(work, scale, group)
         finished_rows = group_rows(exp, scale, group, run_dir)
         if not finished_rows:
+            # The same group only: its run directory's name hashes its key and its grid.
+            old = old_entries.get(group.key, {})
+            same_group = Path(old.get("run_dir", "")).name == run_dir.name
+            kept = rows_of(group, old_rows) if same_group else []
+            if kept:
+                rows.extend(kept)
+                entries[group.key] = old_entries[group.key]
             continue
         rows.extend(finished_rows)
         record = json.loads((run_dir / "config.json").read_text())
@@ -312,5 +328,12 @@ def refresh_results(
             "poil_commit": record.get("poil_commit"),  # the code that trained it
         }
     prov["groups"] = entries
-    write_store(out / "results.csv", rows)
+    write_store(store_path, rows)
     atomic_write_text(prov_path, json.dumps(prov, indent=2))
+    return set(entries)
+
+
+def rows_of(group: Group, rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The store rows that belong to ``group``'s cells."""
+    cells = {(c.method, c.task, c.data.dataset_id, c.selection) for c in group.cells}
+    return [r for r in rows if (r["method"], r["task"], r["dataset"], r["selection"]) in cells]
