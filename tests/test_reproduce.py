@@ -425,3 +425,14 @@ def test_the_store_outlives_its_work_directory(tiny):
         mp.setattr(runner, "run_group", lambda group, *a, **k: trained.append(group.key) or 0.0)
         reproduce("tiny", "smoke", progress=False, **args)
     assert len(trained) == 2
+
+
+def test_learning_curve_panels_follow_the_tables_rows():
+    from poil.reproduce.plot import panel_order
+
+    table2 = ex.get_experiment("table2")
+    tasks = [task for task, _ in panel_order(table2, {(c.task, c.selection) for c in table2.cells})]
+    assert tasks == list(dict.fromkeys(c.task for c in table2.cells))
+    assert tasks[:2] == ["pen", "hammer"]  # the paper's order, not the alphabet's
+    # A panel no cell names goes last.
+    assert panel_order(table2, [("zzz", "x"), ("door", "demos5000")])[0] == ("door", "demos5000")

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import re
 from collections import defaultdict
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -13,7 +14,7 @@ import numpy as np
 
 from poil import plotting
 from poil.reproduce.aggregate import aggregates
-from poil.reproduce.experiments import get_experiment
+from poil.reproduce.experiments import Experiment, get_experiment
 from poil.reproduce.store import read_store
 
 SUFFIXES = (".png", ".svg")
@@ -26,7 +27,15 @@ def _natural_key(key: tuple[str, ...]) -> tuple:
     )
 
 
-def _learning_curves(plt, exp_name: str, rows: list[dict[str, Any]], out: Path) -> list[Path]:
+def panel_order(exp: Experiment, keys: Iterable[tuple[str, str]]) -> list[tuple[str, str]]:
+    """(task, selection) panels in the order of the experiment's cells, as ``poil table`` orders
+    its rows; panels no cell names (a store from older presets) after them, numbers sorted as
+    numbers."""
+    rank = {k: i for i, k in enumerate(dict.fromkeys((c.task, c.selection) for c in exp.cells))}
+    return sorted(keys, key=lambda k: (rank.get(k, len(rank)), _natural_key(k)))
+
+
+def _learning_curves(plt, exp: Experiment, rows: list[dict[str, Any]], out: Path) -> list[Path]:
     curves: dict[tuple, dict[str, dict[int, list[float]]]] = defaultdict(
         lambda: defaultdict(lambda: defaultdict(list))
     )
@@ -35,7 +44,7 @@ def _learning_curves(plt, exp_name: str, rows: list[dict[str, Any]], out: Path) 
             curves[(r["task"], r["selection"])][r["method"]][r["step"]].append(r["value"])
     if not curves:
         return []
-    panels = sorted(curves, key=_natural_key)
+    panels = panel_order(exp, curves)
     # One colour per method across every panel, and one legend of them all.
     methods = list(dict.fromkeys(m for key in panels for m in curves[key]))
     palette = plt.rcParams["axes.prop_cycle"].by_key()["color"]
@@ -59,12 +68,12 @@ def _learning_curves(plt, exp_name: str, rows: list[dict[str, Any]], out: Path) 
         ax.set_visible(False)
     handles = [plt.Line2D([], [], color=colors[m], marker="o", ms=3, label=m) for m in methods]
     fig.legend(handles=handles, loc="lower center", ncol=min(len(methods), 6), fontsize=7)
-    fig.suptitle(f"{exp_name}: mean over seeds, band = std, markers = evaluations", fontsize=9)
+    fig.suptitle(f"{exp.name}: mean over seeds, band = std, markers = evaluations", fontsize=9)
     fig.tight_layout(rect=(0, 0.06 + 0.03 * ((len(methods) - 1) // 6), 1, 1))
     return plotting.save(fig, out / "learning_curves", SUFFIXES)
 
 
-def _figure2(plt, rows: list[dict[str, Any]], out: Path) -> list[Path]:
+def _figure2(plt, exp: Experiment, rows: list[dict[str, Any]], out: Path) -> list[Path]:
     table: dict[str, dict[float, dict[float, list[float]]]] = defaultdict(
         lambda: defaultdict(lambda: defaultdict(list))
     )
@@ -74,7 +83,8 @@ def _figure2(plt, rows: list[dict[str, Any]], out: Path) -> list[Path]:
             table[r["task"]][hp["beta"]][hp["lam"]].append(r["value"])
     if not table:
         return []
-    tasks = sorted(table)
+    rank = {t: i for i, t in enumerate(dict.fromkeys(c.task for c in exp.cells))}
+    tasks = sorted(table, key=lambda t: (rank.get(t, len(rank)), t))
     fig, axes = plt.subplots(1, len(tasks), figsize=(4.2 * len(tasks), 3.3), squeeze=False)
     for ax, task in zip(axes[0], tasks, strict=True):
         for beta in sorted(table[task]):
@@ -113,9 +123,9 @@ def write_plots(experiment: str, scale: str, results: str | Path = "results") ->
     exp = get_experiment(experiment)
     out = Path(results) / experiment / scale
     rows = read_store(out / "results.csv")
-    paths = _learning_curves(plt, experiment, rows, out)
+    paths = _learning_curves(plt, exp, rows, out)
     if exp.layout == "beta_lambda":
-        paths += _figure2(plt, rows, out)
+        paths += _figure2(plt, exp, rows, out)
     if exp.reference:
         paths += _intervals(plt, exp.reference, rows, out)
     return paths
