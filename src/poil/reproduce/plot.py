@@ -6,7 +6,7 @@ from __future__ import annotations
 import json
 import re
 from collections import defaultdict
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
@@ -14,7 +14,7 @@ import numpy as np
 
 from poil import plotting
 from poil.reproduce.aggregate import aggregates
-from poil.reproduce.experiments import Experiment, get_experiment
+from poil.reproduce.experiments import Cell, Experiment, get_experiment
 from poil.reproduce.store import read_store
 
 SUFFIXES = (".png", ".svg")
@@ -27,12 +27,20 @@ def _natural_key(key: tuple[str, ...]) -> tuple:
     )
 
 
+def in_cell_order(exp: Experiment, keys: Iterable[Any], of_cell: Callable[[Cell], Any]) -> list:
+    """``keys`` (each what ``of_cell`` gives for a cell) in the order of the experiment's cells,
+    as ``poil table`` orders its rows; keys no cell gives (a store from older presets) after
+    them, numbers sorted as numbers."""
+    rank = {k: i for i, k in enumerate(dict.fromkeys(of_cell(c) for c in exp.cells))}
+    return sorted(
+        keys,
+        key=lambda k: (rank.get(k, len(rank)), _natural_key(k if isinstance(k, tuple) else (k,))),
+    )
+
+
 def panel_order(exp: Experiment, keys: Iterable[tuple[str, str]]) -> list[tuple[str, str]]:
-    """(task, selection) panels in the order of the experiment's cells, as ``poil table`` orders
-    its rows; panels no cell names (a store from older presets) after them, numbers sorted as
-    numbers."""
-    rank = {k: i for i, k in enumerate(dict.fromkeys((c.task, c.selection) for c in exp.cells))}
-    return sorted(keys, key=lambda k: (rank.get(k, len(rank)), _natural_key(k)))
+    """(task, selection) panels in the order of the experiment's cells."""
+    return in_cell_order(exp, keys, lambda c: (c.task, c.selection))
 
 
 def _learning_curves(plt, exp: Experiment, rows: list[dict[str, Any]], out: Path) -> list[Path]:
@@ -83,8 +91,7 @@ def _figure2(plt, exp: Experiment, rows: list[dict[str, Any]], out: Path) -> lis
             table[r["task"]][hp["beta"]][hp["lam"]].append(r["value"])
     if not table:
         return []
-    rank = {t: i for i, t in enumerate(dict.fromkeys(c.task for c in exp.cells))}
-    tasks = sorted(table, key=lambda t: (rank.get(t, len(rank)), t))
+    tasks = in_cell_order(exp, table, lambda c: c.task)
     fig, axes = plt.subplots(1, len(tasks), figsize=(4.2 * len(tasks), 3.3), squeeze=False)
     for ax, task in zip(axes[0], tasks, strict=True):
         for beta in sorted(table[task]):
