@@ -13,7 +13,7 @@
 # locked run directory to its owner). Both give the same numbers (same thread layout).
 # Compute on the project's 2-core machine, from measured group times (one core, 3 seeds,
 # 100k steps: BC and MCNN 16-17 min, POIL's 6 members 37, IQ-Learn 103, O-DICE 125): Table 1
-# about 45 core-hours (its tanh-head twin 8 more), Table 3 about 24, Table 2 (reduced) 5,
+# about 45 core-hours (its tanh-head twin 8 more), Table 3 about 24, Table 2 (reduced) 4.5,
 # Table 4 (reduced) 2.6, Figure 2 (reduced) 3.3 (the last three measured: results/*/reduced).
 set -euo pipefail
 cd "$(dirname "$0")/.."
