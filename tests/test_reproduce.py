@@ -436,3 +436,14 @@ def test_learning_curve_panels_follow_the_tables_rows():
     assert tasks[:2] == ["pen", "hammer"]  # the paper's order, not the alphabet's
     # A panel no cell names goes last.
     assert panel_order(table2, [("zzz", "x"), ("door", "demos5000")])[0] == ("door", "demos5000")
+
+
+def test_a_store_row_names_one_group():
+    """The store keeps a vanished group's rows by (method, task, dataset, selection): in every
+    preset each of those belongs to one group."""
+    for exp in ex.EXPERIMENTS.values():
+        owner = {}
+        for group in ex.groups(exp.cells):
+            for c in group.cells:
+                key = (c.method, c.task, c.data.dataset_id, c.selection)
+                assert owner.setdefault(key, group.key) == group.key, (exp.name, key)
