@@ -380,6 +380,47 @@ def test_data_a_kill_cut_off_is_collected_again(tiny):
     assert collected(target, 1)
 
 
+def test_processes_of_one_queue_collect_different_datasets_at_once(tiny):
+    import hashlib
+    import tempfile
+    import threading
+
+    from poil.reproduce.runner import collect_all, collected, ensure_data
+    from poil.train.checkpoint import try_lock
+
+    sc = ex.SCALES["smoke"]
+    busy, free = (
+        ex.Cell(
+            "tiny", "BC", "bc", "hopper", ex.DataSpec("mujoco/hopper.npz", "hopper", 1, "mean", s)
+        )
+        for s in (7, 8)
+    )
+    root = tiny["data_root"]
+    busy_dir = root / busy.data.dataset_id
+    name = hashlib.sha256(str(busy_dir.resolve()).encode()).hexdigest()[:16]
+    # Another process of the queue is collecting the first dataset: it holds its lock.
+    held = try_lock(Path(tempfile.gettempdir()) / f"poil-data-{name}.lock")
+    assert held is not None
+    try:
+        assert ensure_data(busy, sc, tiny["experts"], root, wait=False) is None
+        found: list[list[str]] = []
+        worker = threading.Thread(
+            target=lambda: found.append(collect_all([busy, free], sc, tiny["experts"], root))
+        )
+        worker.start()
+        free_dir = root / free.data.dataset_id
+        for _ in range(600):  # the free dataset is collected while the busy one is waited for
+            if collected(free_dir, 1):
+                break
+            worker.join(0.1)
+        assert collected(free_dir, 1) and worker.is_alive() and not busy_dir.exists()
+    finally:
+        held.close()
+    worker.join(120)
+    assert found == [[str(busy_dir), str(free_dir)]]
+    assert collected(busy_dir, 1)
+
+
 def test_learning_curve_panels_sort_numbers_as_numbers():
     from poil.reproduce.plot import _natural_key
 

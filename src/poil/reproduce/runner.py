@@ -56,8 +56,11 @@ def _episodes(cell: Cell, scale: Scale) -> int:
     return min(cell.data.episodes, scale.max_demos)
 
 
-def ensure_data(cell: Cell, scale: Scale, experts: Path, data_root: Path | None) -> str:
-    """The cell's dataset directory, collected from ``experts`` the first time."""
+def ensure_data(
+    cell: Cell, scale: Scale, experts: Path, data_root: Path | None, wait: bool = True
+) -> str | None:
+    """The cell's dataset directory, collected from ``experts`` the first time; None, with
+    ``wait`` False, when another process is collecting it."""
     episodes = _episodes(cell, scale)
     spec = cell.data
     dataset_id = spec.dataset_id.replace(f"-{spec.episodes}ep-", f"-{episodes}ep-")
@@ -65,7 +68,9 @@ def ensure_data(cell: Cell, scale: Scale, experts: Path, data_root: Path | None)
     target = root / dataset_id
     # Two processes of one queue (one per core) must not collect the same dataset at once.
     name = hashlib.sha256(str(target.resolve()).encode()).hexdigest()[:16]
-    lock = try_lock(Path(tempfile.gettempdir()) / f"poil-data-{name}.lock", wait=True)
+    lock = try_lock(Path(tempfile.gettempdir()) / f"poil-data-{name}.lock", wait=wait)
+    if lock is None:
+        return None
     try:
         if not collected(target, episodes):
             if target.exists():  # a collection a kill cut off: its cleanup never ran
@@ -74,6 +79,19 @@ def ensure_data(cell: Cell, scale: Scale, experts: Path, data_root: Path | None)
     finally:
         lock.close()
     return str(target)
+
+
+def collect_all(
+    cells: list[Cell], scale: Scale, experts: Path, data_root: Path | None
+) -> list[str]:
+    """Each cell's dataset directory (see ``ensure_data``). Datasets another process is
+    collecting are passed over and waited for last, so that processes of one queue collect
+    different datasets at once instead of queueing behind each other."""
+    found: list[str | None] = [ensure_data(c, scale, experts, data_root, wait=False) for c in cells]
+    return [
+        d if d is not None else str(ensure_data(c, scale, experts, data_root))
+        for c, d in zip(cells, found, strict=True)
+    ]
 
 
 def collected(target: Path, episodes: int) -> bool:
@@ -236,7 +254,7 @@ def reproduce(
     # Groups that finished before are in the store now: only the others run (and refresh it),
     # and only their data is collected.
     todo = [g for g in todo if g.key not in stored]
-    datasets = [ensure_data(g.cells[0], sc, Path(experts), root) for g in todo]
+    datasets = collect_all([g.cells[0] for g in todo], sc, Path(experts), root)
     dirs = [str(group_dir(Path(work), scale, g)) for g in todo]
 
     def finished(i: int, wall: float) -> None:
