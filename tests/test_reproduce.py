@@ -380,27 +380,53 @@ def test_data_a_kill_cut_off_is_collected_again(tiny):
     assert collected(target, 1)
 
 
-def test_processes_of_one_queue_collect_different_datasets_at_once(tiny):
+def _hold_data_lock(dataset_dir: Path):
+    """Hold the lock a process collecting ``dataset_dir`` holds."""
     import hashlib
     import tempfile
-    import threading
 
-    from poil.reproduce.runner import collect_all, collected, ensure_data
     from poil.train.checkpoint import try_lock
 
-    sc = ex.SCALES["smoke"]
+    name = hashlib.sha256(str(dataset_dir.resolve()).encode()).hexdigest()[:16]
+    held = try_lock(Path(tempfile.gettempdir()) / f"poil-data-{name}.lock")
+    assert held is not None
+    return held
+
+
+def _two_datasets(monkeypatch):
+    """Two BC cells on Hopper whose datasets differ (collection seeds 7 and 8)."""
     busy, free = (
         ex.Cell(
-            "tiny", "BC", "bc", "hopper", ex.DataSpec("mujoco/hopper.npz", "hopper", 1, "mean", s)
+            "pair",
+            f"BC s{s}",
+            "bc",
+            "hopper",
+            ex.DataSpec("mujoco/hopper.npz", "hopper", 1, "mean", s),
+            traj=1,
         )
         for s in (7, 8)
     )
+    monkeypatch.setitem(ex.EXPERIMENTS, "pair", ex.Experiment("pair", "-", "pair", (busy, free)))
+    return busy, free
+
+
+def _wait_for(condition, worker, seconds: float = 120.0) -> None:
+    for _ in range(int(seconds * 10)):
+        if condition() or not worker.is_alive():
+            return
+        worker.join(0.1)
+
+
+def test_processes_of_one_queue_collect_different_datasets_at_once(tiny, monkeypatch):
+    import threading
+
+    from poil.reproduce.runner import collect_all, collected, ensure_data
+
+    sc = ex.SCALES["smoke"]
+    busy, free = _two_datasets(monkeypatch)
     root = tiny["data_root"]
-    busy_dir = root / busy.data.dataset_id
-    name = hashlib.sha256(str(busy_dir.resolve()).encode()).hexdigest()[:16]
-    # Another process of the queue is collecting the first dataset: it holds its lock.
-    held = try_lock(Path(tempfile.gettempdir()) / f"poil-data-{name}.lock")
-    assert held is not None
+    busy_dir, free_dir = (root / c.data.dataset_id for c in (busy, free))
+    held = _hold_data_lock(busy_dir)  # another process of the queue is collecting it
     try:
         assert ensure_data(busy, sc, tiny["experts"], root, wait=False) is None
         found: list[list[str]] = []
@@ -408,17 +434,36 @@ def test_processes_of_one_queue_collect_different_datasets_at_once(tiny):
             target=lambda: found.append(collect_all([busy, free], sc, tiny["experts"], root))
         )
         worker.start()
-        free_dir = root / free.data.dataset_id
-        for _ in range(600):  # the free dataset is collected while the busy one is waited for
-            if collected(free_dir, 1):
-                break
-            worker.join(0.1)
+        _wait_for(lambda: collected(free_dir, 1), worker)
+        # The free dataset is collected while the busy one is waited for.
         assert collected(free_dir, 1) and worker.is_alive() and not busy_dir.exists()
     finally:
         held.close()
     worker.join(120)
     assert found == [[str(busy_dir), str(free_dir)]]
     assert collected(busy_dir, 1)
+
+
+def test_a_group_whose_data_is_being_collected_runs_after_the_others(tiny, monkeypatch):
+    import threading
+
+    busy, free = _two_datasets(monkeypatch)
+    busy_group, free_group = ex.groups((busy, free))
+    args = {k: str(v) for k, v in tiny.items()}
+    held = _hold_data_lock(tiny["data_root"] / busy.data.dataset_id)
+    try:
+        worker = threading.Thread(target=lambda: reproduce("pair", "smoke", progress=False, **args))
+        worker.start()
+        free_summary = group_dir(tiny["work"], "smoke", free_group) / "summary.json"
+        _wait_for(free_summary.exists, worker)
+        # The second group trained while the first one's data was another process's to make.
+        assert free_summary.exists() and worker.is_alive()
+        assert not group_dir(tiny["work"], "smoke", busy_group).exists()
+    finally:
+        held.close()
+    worker.join(300)
+    store = tiny["results"] / "pair" / "smoke" / "results.csv"
+    assert {r["method"] for r in read_store(store)} == {"BC s7", "BC s8"}
 
 
 def test_learning_curve_panels_sort_numbers_as_numbers():

@@ -254,7 +254,6 @@ def reproduce(
     # Groups that finished before are in the store now: only the others run (and refresh it),
     # and only their data is collected.
     todo = [g for g in todo if g.key not in stored]
-    datasets = collect_all([g.cells[0] for g in todo], sc, Path(experts), root)
     dirs = [str(group_dir(Path(work), scale, g)) for g in todo]
 
     def finished(i: int, wall: float) -> None:
@@ -264,20 +263,30 @@ def reproduce(
 
     if executor == "local":
         # Several processes may work through one queue (one per core): a group another
-        # process is training is left to it.
+        # process is training is left to it, and a group whose data another process is
+        # collecting waits until the groups whose data is free have run.
         elsewhere = []
-        for i, group in enumerate(todo):
+
+        def attempt(i: int, wait: bool) -> bool:
+            dataset = ensure_data(todo[i].cells[0], sc, Path(experts), root, wait=wait)
+            if dataset is None:
+                return False
             if progress:
-                print(f"[{i + 1}/{len(todo)}] {group.key}", flush=True)
+                print(f"[{i + 1}/{len(todo)}] {todo[i].key}", flush=True)
             try:
-                finished(i, run_group(group, sc, datasets[i], dirs[i]))
+                finished(i, run_group(todo[i], sc, dataset, dirs[i]))
             except RunLockedError:
-                elsewhere.append(group.key)
+                elsewhere.append(todo[i].key)
+            return True
+
+        for i in [i for i in range(len(todo)) if not attempt(i, wait=False)]:
+            attempt(i, wait=True)
         if elsewhere and progress:
             print(f"left to the processes training them: {elsewhere}", flush=True)
     else:
         import ray
 
+        datasets = collect_all([g.cells[0] for g in todo], sc, Path(experts), root)
         if not ray.is_initialized():
             ray.init(address=address, include_dashboard=False, log_to_driver=False)
         # A fresh worker process per group (max_calls=1): JAX's device count, XLA's threads and
