@@ -1,7 +1,8 @@
 """The README's compact form of a rendered table: ours as mean ± std, the paper's mean in
-brackets, '—' where a cell has not run yet.
+brackets, '—' where a cell has not run yet (with the paper's number beside it).
 
     python scripts/readme_table.py results/table1/full/table.csv
+    python scripts/readme_table.py results/table3/full/table.csv " · gauss"  # these columns
 """
 
 from __future__ import annotations
@@ -10,10 +11,11 @@ import csv
 import sys
 
 
-def main(path: str) -> None:
+def main(path: str, only: str = "") -> None:
+    """Print the table at ``path``; ``only``: keep the columns whose name contains it."""
     with open(path, newline="") as f:
         rows = list(csv.DictReader(f))
-    columns = list(dict.fromkeys(r["column"] for r in rows))
+    columns = [c for c in dict.fromkeys(r["column"] for r in rows) if only in c]
     keys = list(dict.fromkeys((r["task"], r["row"]) for r in rows))
     cell = {(r["task"], r["row"], r["column"]): r for r in rows}
     print("| task / data | " + " | ".join(columns) + " |")
@@ -22,10 +24,10 @@ def main(path: str) -> None:
         out = []
         for c in columns:
             r = cell.get((task, row, c))
-            if r is None or not r["mean"]:
+            if r is None:
                 out.append("—")
                 continue
-            text = f"{float(r['mean']):.1f} ± {float(r['std']):.1f}"
+            text = f"{float(r['mean']):.1f} ± {float(r['std']):.1f}" if r["mean"] else "—"
             if r.get("paper_mean"):
                 text += f" ({float(r['paper_mean']):.1f})"
             out.append(text)
@@ -34,4 +36,4 @@ def main(path: str) -> None:
 
 
 if __name__ == "__main__":
-    main(sys.argv[1])
+    main(*sys.argv[1:3])
