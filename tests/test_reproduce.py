@@ -382,13 +382,10 @@ def test_data_a_kill_cut_off_is_collected_again(tiny):
 
 def _hold_data_lock(dataset_dir: Path):
     """Hold the lock a process collecting ``dataset_dir`` holds."""
-    import hashlib
-    import tempfile
-
+    from poil.reproduce.runner import data_lock_path
     from poil.train.checkpoint import try_lock
 
-    name = hashlib.sha256(str(dataset_dir.resolve()).encode()).hexdigest()[:16]
-    held = try_lock(Path(tempfile.gettempdir()) / f"poil-data-{name}.lock")
+    held = try_lock(data_lock_path(dataset_dir))
     assert held is not None
     return held
 

@@ -56,6 +56,12 @@ def _episodes(cell: Cell, scale: Scale) -> int:
     return min(cell.data.episodes, scale.max_demos)
 
 
+def data_lock_path(dataset_dir: Path) -> Path:
+    """The lock a process holds while it collects ``dataset_dir``."""
+    name = hashlib.sha256(str(Path(dataset_dir).resolve()).encode()).hexdigest()[:16]
+    return Path(tempfile.gettempdir()) / f"poil-data-{name}.lock"
+
+
 def ensure_data(
     cell: Cell, scale: Scale, experts: Path, data_root: Path | None, wait: bool = True
 ) -> str | None:
@@ -67,8 +73,7 @@ def ensure_data(
     root = minari_root(None if data_root is None else str(data_root))
     target = root / dataset_id
     # Two processes of one queue (one per core) must not collect the same dataset at once.
-    name = hashlib.sha256(str(target.resolve()).encode()).hexdigest()[:16]
-    lock = try_lock(Path(tempfile.gettempdir()) / f"poil-data-{name}.lock", wait=wait)
+    lock = try_lock(data_lock_path(target), wait=wait)
     if lock is None:
         return None
     try:
