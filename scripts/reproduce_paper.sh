@@ -38,6 +38,9 @@ queue() {  # the experiments in order; "$@": the executor's options
   "${poil[@]}" reproduce table1_heads --scale full "${common[@]}"
   "${poil[@]}" reproduce table1 --scale full "${common[@]}"  # IQ-Learn and O-DICE: 3/4 of it
   "${poil[@]}" reproduce table3 --scale full "${common[@]}"
+  # The rest of the beyond-paper settings, at the reduced scale first
+  "${poil[@]}" reproduce table1_prefs --scale reduced "${common[@]}"
+  "${poil[@]}" reproduce table1_tqc --scale reduced "${common[@]}"
 }
 
 if [ "${1:-}" = "--lane" ]; then  # internal: one lane, already pinned by its parent

@@ -125,7 +125,8 @@ class ExperimentArgs:
     """What names one experiment's results: the experiment, its scale, the results directory."""
 
     experiment: Annotated[str, tyro.conf.Positional]
-    """table1, table2, table3, table4 or fig2."""
+    """The paper's table1, table2, table3, table4 or fig2; beyond it, table1_heads (both policy
+    heads), table1_prefs (the preference-loss family) or table1_tqc (the TQC experts' data)."""
     scale: Literal["smoke", "reduced", "full"] = "smoke"
     """smoke: 200 steps, 1 seed, 3 demos (a check); reduced: 20k steps, 3 seeds, all demos;
     full: the paper's 100k steps, 3 seeds, all demos."""
