@@ -510,6 +510,49 @@ def test_the_store_outlives_its_work_directory(tiny):
     assert len(trained) == 2
 
 
+def test_a_group_another_experiments_store_holds_is_not_trained_again(tiny, monkeypatch):
+    """table1_heads' Gaussian cells are Table 1's groups: with the run directories gone, their
+    rows come from Table 1's store, relabelled, and nothing trains; under other scale settings
+    the other store's rows stand for other runs and the group trains."""
+    import poil.reproduce.runner as runner
+
+    heads = tuple(
+        ex.Cell("tiny_heads", ex.with_head(c.method, "gauss"), c.algo, c.task, c.data,
+                traj=c.traj, hparams=c.hparams)
+        for c in ex.get_experiment("tiny").cells
+        if not c.missing
+    )  # fmt: skip
+    monkeypatch.setitem(
+        ex.EXPERIMENTS, "tiny_heads", ex.Experiment("tiny_heads", "-", "tiny heads", heads)
+    )
+    args = {k: str(v) for k, v in tiny.items()}
+    rows = read_store(reproduce("tiny", "smoke", progress=False, **args))
+    shutil.rmtree(tiny["work"])
+
+    def no_training(*args, **kwargs):
+        raise AssertionError("a group another experiment's store holds was trained again")
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(runner, "run_group", no_training)
+        store = reproduce("tiny_heads", "smoke", progress=False, **args)
+        again = read_store(store)  # and from its own store the second time
+        assert read_store(reproduce("tiny_heads", "smoke", progress=False, **args)) == again
+    relabelled = [
+        {**r, "experiment": "tiny_heads", "method": f"{r['method']} · gauss"} for r in rows
+    ]
+    assert sorted(again, key=_key) == sorted(relabelled, key=_key)
+    prov = json.loads((store.parent / "provenance.json").read_text())
+    assert {g["adopted_from"] for g in prov["groups"].values()} == {"tiny/smoke"}
+
+    shutil.rmtree(store.parent)
+    monkeypatch.setitem(ex.SCALES, "smoke", ex.Scale("smoke", 60, 2, 20, 20, 20, 1, max_demos=1))
+    trained = []
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(runner, "run_group", lambda group, *a, **k: trained.append(group.key) or 0.0)
+        reproduce("tiny_heads", "smoke", progress=False, **args)
+    assert len(trained) == 2
+
+
 def test_learning_curve_panels_follow_the_tables_rows():
     from poil.reproduce.plot import panel_order
 

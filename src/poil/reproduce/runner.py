@@ -2,7 +2,8 @@
 
 Layout: the work directory (default ``runs/reproduce``) holds one ``poil train`` run directory
 per group, ``<work>/<scale>/<hash of the group's key and grid>``: a group two experiments share
-(Table 1's BC runs are also the Gaussian-head BC of ``table1_heads``) trains once. The results
+(Table 1's BC runs are also the Gaussian-head BC of ``table1_heads``) trains once, and once its
+run directory is gone the other experiment takes its rows from the first one's store. The results
 directory (default ``results``) holds ``<experiment>/<scale>/results.csv`` (tidy rows, rebuilt
 from the finished run directories after every group, so a kill at any moment loses only the
 unfinished group's last chunk and never duplicates a row) and ``provenance.json``. Data is
@@ -32,7 +33,7 @@ from poil.reproduce.experiments import (
     get_experiment,
     groups,
 )
-from poil.reproduce.store import group_rows, read_store, write_store
+from poil.reproduce.store import cell_for, group_rows, read_store, write_store
 from poil.tasks import get_task
 from poil.train.checkpoint import atomic_write_text, try_lock
 from poil.train.run import (
@@ -345,6 +346,9 @@ def refresh_results(
             if kept:
                 rows.extend(kept)
                 entries[group.key] = old_entries[group.key]
+            elif borrowed := borrowed_rows(exp, scale, group, run_dir, out.parent.parent):
+                rows.extend(borrowed[0])
+                entries[group.key] = borrowed[1]
             continue
         rows.extend(finished_rows)
         record = json.loads((run_dir / "config.json").read_text())
@@ -363,6 +367,43 @@ def refresh_results(
     write_store(store_path, rows)
     atomic_write_text(prov_path, json.dumps(prov, indent=2))
     return set(entries)
+
+
+def borrowed_rows(
+    exp: Experiment, scale: str, group: Group, run_dir: Path, results: Path
+) -> tuple[list[dict[str, Any]], dict[str, Any]] | None:
+    """The rows and provenance entry another experiment's store holds for ``group`` (the same
+    run directory name, trained with the same scale settings), relabelled as ``exp``'s cells:
+    Table 1's Gaussian-head runs stand in ``table1_heads`` too after their run directories are
+    gone. None if no store under ``results`` has the group."""
+    settings = json.loads(json.dumps(vars(SCALES[scale])))
+    for prov_path in sorted(Path(results).glob(f"*/{scale}/provenance.json")):
+        other_name = prov_path.parent.parent.name
+        if other_name == exp.name:
+            continue
+        prov = json.loads(prov_path.read_text())
+        entry = prov.get("groups", {}).get(group.key)
+        if (
+            entry is None
+            or prov.get("scale_settings") != settings
+            or Path(entry.get("run_dir", "")).name != run_dir.name
+        ):
+            continue
+        try:
+            other = get_experiment(other_name)
+        except ValueError:  # a store of an experiment this version no longer has
+            continue
+        twin = next((g for g in groups(other.cells) if g.key == group.key), None)
+        if twin is None:
+            continue
+        rows = []
+        for row in rows_of(twin, read_store(prov_path.parent / "results.csv")):
+            cell = cell_for(group, json.loads(row["hparams"]))
+            if cell is not None:
+                rows.append({**row, "experiment": exp.name, "method": cell.method})
+        if rows:
+            return rows, {**entry, "adopted_from": f"{other_name}/{scale}"}
+    return None
 
 
 def rows_of(group: Group, rows: list[dict[str, Any]]) -> list[dict[str, Any]]:

@@ -33,7 +33,8 @@ COLUMNS = (
 )
 
 
-def _cell_for(group: Group, hparams: dict[str, float]) -> Cell | None:
+def cell_for(group: Group, hparams: dict[str, float]) -> Cell | None:
+    """The cell of ``group`` that a member with these hyper-parameters stands for."""
     for cell in group.cells:
         if all(abs(hparams.get(k, float("nan")) - v) < 1e-9 for k, v in cell.hparams):
             return cell
@@ -46,7 +47,7 @@ def group_rows(exp: Experiment, scale: str, group: Group, run_dir: Path) -> list
         return []
     record = json.loads((Path(run_dir) / "config.json").read_text())
     members = record["members"]
-    cells = [_cell_for(group, m["hparams"]) for m in members]
+    cells = [cell_for(group, m["hparams"]) for m in members]
     per_step: dict[tuple[int, int], dict[str, list[float]]] = defaultdict(lambda: defaultdict(list))
     with open(Path(run_dir) / "eval.csv") as f:
         for row in csv.DictReader(f):
