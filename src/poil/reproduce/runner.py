@@ -308,6 +308,11 @@ def reproduce(
     return out / "results.csv"
 
 
+def scale_settings(scale: str) -> dict[str, Any]:
+    """The scale's settings as provenance.json stores them (JSON types), to compare with it."""
+    return json.loads(json.dumps(vars(SCALES[scale])))
+
+
 def refresh_results(
     exp: Experiment, scale: str, work: Path, out: Path, command: str | None = None
 ) -> set[str]:
@@ -320,7 +325,7 @@ def refresh_results(
     it."""
     prov_path = out / "provenance.json"
     prov: dict[str, Any] = json.loads(prov_path.read_text()) if prov_path.exists() else {}
-    settings = json.loads(json.dumps(vars(SCALES[scale])))
+    settings = scale_settings(scale)
     same_settings = prov.get("scale_settings") == settings
     old_entries: dict[str, Any] = prov.get("groups", {}) if same_settings else {}
     store_path = out / "results.csv"
@@ -376,7 +381,7 @@ def borrowed_rows(
     run directory name, trained with the same scale settings), relabelled as ``exp``'s cells:
     Table 1's Gaussian-head runs stand in ``table1_heads`` too after their run directories are
     gone. None if no store under ``results`` has the group."""
-    settings = json.loads(json.dumps(vars(SCALES[scale])))
+    settings = scale_settings(scale)
     for prov_path in sorted(Path(results).glob(f"*/{scale}/provenance.json")):
         other_name = prov_path.parent.parent.name
         if other_name == exp.name:
