@@ -274,6 +274,30 @@ def test_pairwise_compares_each_method_with_the_reference_on_the_slices_they_sha
     assert pairwise(_scores("BC", "a", [1]), "POIL") == {}
 
 
+def test_head_to_head_pairs_compare_on_the_slices_both_have():
+    from poil.reproduce.experiments import get_experiment, head_comparisons
+    from poil.reproduce.render import comparison_lines
+
+    pairs = head_comparisons(("POIL",), "BC")
+    assert pairs == (
+        ("POIL · gauss", "BC · gauss"),
+        ("POIL · tanh", "BC · tanh"),
+        ("BC · tanh", "BC · gauss"),
+        ("POIL · tanh", "POIL · gauss"),
+    )
+    store = _scores("POIL · gauss", "a", [10, 10]) + _scores("BC · gauss", "a", [5, 5])
+    store += _scores("POIL · tanh", "b", [1, 3]) + _scores("BC · tanh", "b", [2, 2])
+    lines = comparison_lines(pairs, store)
+    assert "| POIL · gauss | BC · gauss | 1 | 10.0 [10.0, 10.0] | 5.0 [5.0, 5.0] | 1.00 |" in lines
+    assert "| POIL · tanh | BC · tanh | 1 | 2.0 [1.0, 3.0] | 2.0 [2.0, 2.0] | 0.50 |" in lines
+    assert "| BC · tanh | BC · gauss | 0 | — | — | — |" in lines  # no slice in common yet
+    # Every pair an experiment asks for names two of its columns.
+    for name in ("table1_heads", "table3"):
+        exp = get_experiment(name)
+        columns = {c.method for c in exp.cells}
+        assert exp.comparisons and {m for pair in exp.comparisons for m in pair} <= columns
+
+
 def test_plots_are_written(tmp_path):
     from poil.reproduce.plot import write_plots
 

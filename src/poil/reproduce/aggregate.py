@@ -83,26 +83,39 @@ def aggregates(
     return out
 
 
+def _compare(by: dict[str, dict[tuple, list]], a: str, b: str) -> dict[str, Any] | None:
+    shared = sorted(set(by.get(a, {})) & set(by.get(b, {})))
+    if not shared:
+        return None
+    xs = [np.asarray(by[a][k]) for k in shared]
+    ys = [np.asarray(by[b][k]) for k in shared]
+    return {
+        "slices": shared,
+        "reference_iqm": stratified_bootstrap_ci(xs),
+        "iqm": stratified_bootstrap_ci(ys),
+        "p_reference_better": probability_of_improvement(xs, ys),
+    }
+
+
+def compare(
+    rows: list[dict[str, Any]], a: str, b: str, metric: str = "last10_score"
+) -> dict[str, Any] | None:
+    """``a`` against ``b`` over the task slices both have: ``a``'s IQM [95% CI]
+    (``reference_iqm``), ``b``'s (``iqm``) and P(a > b); None while they share no slice."""
+    return _compare(_scores_by_method(rows, metric), a, b)
+
+
 def pairwise(
     rows: list[dict[str, Any]], reference: str, metric: str = "last10_score"
 ) -> dict[str, dict[str, Any]]:
-    """Per method other than the reference: the task slices it shares with the reference, and
-    over those, both IQMs [95% CI] and P(reference > method). Where ``aggregates`` waits for
-    every method, this compares each one with the reference as soon as they share a slice."""
+    """Per method other than the reference: ``compare(reference, method)``. Where
+    ``aggregates`` waits for every method, this compares each one with the reference as soon
+    as they share a slice."""
     by = _scores_by_method(rows, metric)
     if reference not in by:
         return {}
     out = {}
-    for method, slices in by.items():
-        shared = sorted(set(slices) & set(by[reference]))
-        if method == reference or not shared:
-            continue
-        ours = [np.asarray(by[reference][k]) for k in shared]
-        theirs = [np.asarray(slices[k]) for k in shared]
-        out[method] = {
-            "slices": shared,
-            "reference_iqm": stratified_bootstrap_ci(ours),
-            "iqm": stratified_bootstrap_ci(theirs),
-            "p_reference_better": probability_of_improvement(ours, theirs),
-        }
+    for method in by:
+        if method != reference and (entry := _compare(by, reference, method)) is not None:
+            out[method] = entry
     return out

@@ -92,6 +92,9 @@ class Experiment:
     notes: tuple[str, ...] = field(default_factory=tuple)
     reference: str | None = None
     """The method the aggregates compare every other against (P(reference > method))."""
+    comparisons: tuple[tuple[str, str], ...] = ()
+    """Pairs (a, b) that ``poil table`` also compares head to head (P(a > b) over the slices
+    both have), e.g. POIL against BC on the same policy head."""
     paper_numbers: str | None = ""
     """Whose paper numbers stand beside ours: "" this experiment's, another experiment's name
     (the same setting), or None (the paper has no such setting)."""
@@ -139,6 +142,18 @@ looked up by the part before it."""
 
 def with_head(method: str, head: str) -> str:
     return f"{method}{HEAD_SEP}{head}"
+
+
+def head_comparisons(
+    methods: tuple[str, ...], baseline: str, heads: tuple[str, ...] = ("gauss", "tanh")
+) -> tuple[tuple[str, str], ...]:
+    """Each method against the baseline on the same head, then every method (baseline first)
+    on each other head against itself on the first: the two questions a head comparison asks."""
+    same = tuple((with_head(m, h), with_head(baseline, h)) for h in heads for m in methods)
+    across = tuple(
+        (with_head(m, h), with_head(m, heads[0])) for m in (baseline, *methods) for h in heads[1:]
+    )
+    return same + across
 
 
 def paper_method(column: str) -> str:
@@ -223,6 +238,7 @@ def _table3() -> Experiment:
         "task",
         ("'POIL detach' (negative_grad=detach) and the tanh head are beyond the paper.",),
         reference=with_head("POIL", "gauss"),
+        comparisons=head_comparisons(("POIL", "POIL detach"), "BC"),
     )
 
 
@@ -277,6 +293,7 @@ def _table1_heads() -> Experiment:
         cells,
         notes=notes,
         reference=with_head("POIL λ=0", "gauss"),
+        comparisons=head_comparisons(("POIL λ=0", "POIL λ=1"), "BC"),
         paper_numbers="table1",
     )
 

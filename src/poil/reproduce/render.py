@@ -15,7 +15,7 @@ from collections import defaultdict
 from pathlib import Path
 from typing import Any
 
-from poil.reproduce.aggregate import aggregates, pairwise
+from poil.reproduce.aggregate import aggregates, compare, pairwise
 from poil.reproduce.experiments import SCALES, get_experiment, paper_method
 from poil.reproduce.paper import paper_lookup
 from poil.reproduce.store import read_store
@@ -139,6 +139,8 @@ def render(experiment: str, scale: str, results: str | Path = "results") -> tupl
         lines.append("| " + " | ".join([*map(str, key), *cells]) + " |")
     if exp.reference and any(r["metric"] == "last10_score" for r in rows):
         lines += ["", *aggregate_lines(exp.reference, rows)]
+    if exp.comparisons and any(r["metric"] == "last10_score" for r in rows):
+        lines += ["", *comparison_lines(exp.comparisons, rows)]
     buf = io.StringIO()
     writer = csv.DictWriter(buf, fieldnames=list(table_rows[0]) if table_rows else ["task"])
     writer.writeheader()
@@ -171,6 +173,25 @@ def pairwise_lines(reference: str, rows: list[dict[str, Any]]) -> list[str]:
             f"| {method} | {len(e['slices'])} | {_ci(e['iqm'])} | {_ci(e['reference_iqm'])} | "
             f"{e['p_reference_better']:.2f} |"
         )
+    return lines
+
+
+def comparison_lines(pairs: tuple[tuple[str, str], ...], rows: list[dict[str, Any]]) -> list[str]:
+    lines = [
+        "Head to head, each pair over the task slices both have (normalised score, IQM [95% CI]):",
+        "",
+        "| A | B | slices | A's IQM | B's IQM | P(A > B) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for a, b in pairs:
+        e = compare(rows, a, b)
+        if e is None:
+            lines.append(f"| {a} | {b} | 0 | — | — | — |")
+        else:
+            lines.append(
+                f"| {a} | {b} | {len(e['slices'])} | {_ci(e['reference_iqm'])} | "
+                f"{_ci(e['iqm'])} | {e['p_reference_better']:.2f} |"
+            )
     return lines
 
 
