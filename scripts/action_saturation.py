@@ -21,9 +21,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from poil.tasks import get_task
-from poil.train.checkpoint import load_checkpoint
-from poil.train.run import TrainConfig, prepare_data, trainer_for
+from poil.train.evaluate_run import load_run
 
 
 def scaled(actions: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
@@ -37,11 +35,7 @@ def main() -> None:
     p.add_argument("--bound", type=float, default=0.999)
     a = p.parse_args()
     for run_dir in a.run_dirs:
-        cfg = TrainConfig.from_json(json.loads((run_dir / "config.json").read_text())["config"])
-        task = get_task(cfg.task)
-        data = prepare_data(cfg, task)
-        trainer, members, _ = trainer_for(cfg, data, task, run_dir)
-        state, _ = load_checkpoint(run_dir / "checkpoint.npz", trainer.init())
+        cfg, task, data, trainer, members, _, state, _ = load_run(run_dir)
         params = trainer.policy_params(state)
         act = jax.jit(jax.vmap(trainer.act_fn(), in_axes=(None, 0, None)))
         space = task.make_env().action_space

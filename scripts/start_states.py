@@ -19,9 +19,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from poil.tasks import get_task
-from poil.train.checkpoint import load_checkpoint
-from poil.train.run import TrainConfig, prepare_data, trainer_for
+from poil.train.evaluate_run import load_run
 
 
 def main() -> None:
@@ -32,11 +30,7 @@ def main() -> None:
     p.add_argument("--horizon", type=int, default=1000)
     p.add_argument("--seed", type=int, default=10000, help="the reset's seed")
     a = p.parse_args()
-    cfg = TrainConfig.from_json(json.loads((a.run_dir / "config.json").read_text())["config"])
-    task = get_task(cfg.task)
-    data = prepare_data(cfg, task)
-    trainer, members, _ = trainer_for(cfg, data, task, a.run_dir)
-    state, _ = load_checkpoint(a.run_dir / "checkpoint.npz", trainer.init())
+    _, task, data, trainer, members, _, state, _ = load_run(a.run_dir)
     params = trainer.policy_params(state)
     act = jax.jit(trainer.act_fn())
     demo = np.asarray(data.observations)  # the selected demonstration(s), in order

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -14,14 +14,33 @@ from poil.train.checkpoint import atomic_write_text, load_checkpoint
 from poil.train.run import TrainConfig, prepare_data, trainer_for
 
 
-def evaluate_run(run_dir: Path, episodes: int = 10, eval_seed: int | None = None) -> dict[str, Any]:
-    """Roll out every member of the run's latest checkpoint; writes ``eval_latest.json``."""
-    record = json.loads((run_dir / "config.json").read_text())
-    cfg = TrainConfig.from_json(record["config"])
+class LoadedRun(NamedTuple):
+    """A run directory's config, data and trainer, with its latest checkpoint's state."""
+
+    cfg: TrainConfig
+    task: Any
+    data: Any
+    trainer: Any
+    members: list
+    spec: Any
+    state: Any
+    meta: dict[str, Any]
+
+
+def load_run(run_dir: Path) -> LoadedRun:
+    """Rebuild a run from ``config.json`` (its data, trainer and members) and load the latest
+    checkpoint into it."""
+    cfg = TrainConfig.from_json(json.loads((run_dir / "config.json").read_text())["config"])
     task = get_task(cfg.task)
     data = prepare_data(cfg, task)
     trainer, members, spec = trainer_for(cfg, data, task, run_dir)
     state, meta = load_checkpoint(run_dir / "checkpoint.npz", trainer.init())
+    return LoadedRun(cfg, task, data, trainer, members, spec, state, meta)
+
+
+def evaluate_run(run_dir: Path, episodes: int = 10, eval_seed: int | None = None) -> dict[str, Any]:
+    """Roll out every member of the run's latest checkpoint; writes ``eval_latest.json``."""
+    cfg, task, _, trainer, members, spec, state, meta = load_run(run_dir)
     seed = cfg.eval_seed if eval_seed is None else eval_seed
     evaluator = Evaluator(task, spec, len(members), episodes, seed, policy=trainer.act_fn())
     try:
