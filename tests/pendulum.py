@@ -13,6 +13,7 @@ import numpy as np
 
 from poil.data.dataset import ExpertDataset
 from poil.tasks import get_task
+from poil.train.run import TrainConfig
 
 DEMO_TASK = "InvertedPendulum-v5"
 GAINS = np.array([1.0, 10.0, 1.0, 1.0])  # force = K . (x, theta, x_dot, theta_dot), clipped
@@ -49,3 +50,22 @@ def controller_demonstrations(episodes: int = 1, seed: int = 0) -> ExpertDataset
         episode_starts=np.asarray(starts, np.int64),
         source=f"tests/pendulum.py linear controller on {DEMO_TASK}",
     )
+
+
+def tiny_config(dataset: str, **kw) -> TrainConfig:
+    """A training run of seconds on ``dataset`` (POIL, traj 1, 2 seeds); ``kw`` overrides."""
+    base = dict(
+        algo="poil",
+        task=DEMO_TASK,
+        dataset=dataset,
+        traj=1,
+        steps=60,
+        seeds=2,
+        hidden=(16,),
+        batch_size=16,
+        chunk=20,
+        eval_every=20,
+        eval_dense_every=0,
+        eval_episodes=2,
+    )
+    return TrainConfig(**{**base, **kw})

@@ -7,7 +7,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from pendulum import DEMO_TASK, controller_demonstrations
+from pendulum import DEMO_TASK, controller_demonstrations, tiny_config
 from poil.algos import UnknownAlgorithmError, get_algorithm
 from poil.data.loaders import save_npz
 from poil.tasks import UnknownTaskError
@@ -22,21 +22,7 @@ def demo_path(tmp_path_factory):
 
 
 def tiny(demo_path, **kw) -> TrainConfig:
-    base = dict(
-        algo="poil",
-        task=DEMO_TASK,
-        dataset=demo_path,
-        traj=1,
-        steps=60,
-        seeds=2,
-        hidden=(16,),
-        batch_size=16,
-        chunk=20,
-        eval_every=20,
-        eval_dense_every=0,
-        eval_episodes=2,
-    )
-    return TrainConfig(**{**base, **kw})
+    return tiny_config(demo_path, **kw)
 
 
 def test_interrupted_then_resumed_equals_uninterrupted(demo_path, tmp_path):

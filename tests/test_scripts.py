@@ -7,9 +7,9 @@ from pathlib import Path
 
 import numpy as np
 
-from pendulum import DEMO_TASK, controller_demonstrations
+from pendulum import controller_demonstrations, tiny_config
 from poil.data.loaders import save_npz
-from poil.train.run import TrainConfig, train
+from poil.train.run import train
 
 SCRIPTS = Path(__file__).parents[1] / "scripts"
 
@@ -17,18 +17,14 @@ SCRIPTS = Path(__file__).parents[1] / "scripts"
 def test_action_saturation_reports_each_member_against_the_expert(tmp_path):
     demo = controller_demonstrations(episodes=2)
     save_npz(demo, tmp_path / "demo.npz")
-    cfg = TrainConfig(
+    cfg = tiny_config(
+        str(tmp_path / "demo.npz"),
         algo="bc",
-        task=DEMO_TASK,
-        dataset=str(tmp_path / "demo.npz"),
-        traj=1,
         steps=600,
-        seeds=2,
         hidden=(32, 32),
         batch_size=64,
         chunk=300,
         eval_every=600,
-        eval_dense_every=0,
         eval_episodes=1,
         head="tanh",
     )
