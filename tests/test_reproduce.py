@@ -624,3 +624,56 @@ def test_the_readme_form_of_a_table_keeps_the_columns_asked_for(tmp_path):
         "| pen | 2703.7 ± 25.9 (2633.0) |",
         "| door | — (969.0) |",
     ]
+
+
+def test_status_reports_each_group_without_touching_the_runs(tiny, capsys):
+    from dataclasses import replace
+
+    from poil.reproduce.runner import ensure_data
+    from poil.reproduce.status import (
+        experiment_status,
+        member_step_rates,
+        remaining_core_s,
+        render_status,
+    )
+
+    args = {k: str(v) for k, v in tiny.items()}
+    bc, poil = ex.groups(ex.get_experiment("tiny").cells)
+    sc = ex.SCALES["smoke"]
+    run_dir = group_dir(tiny["work"], "smoke", bc)
+    dataset = ensure_data(bc.cells[0], sc, tiny["experts"], tiny["data_root"])
+    train(train_config(bc, sc, dataset), run_dir, progress=False, stop_after=20)
+    before = sorted((p.name, p.stat().st_mtime_ns) for p in run_dir.iterdir())
+
+    started = experiment_status("tiny", "smoke", tiny["work"], tiny["results"])
+    assert [(s.state, s.step, s.total, s.members) for s in started] == [
+        ("started", 20, 40, 2),
+        ("queued", 0, 40, 4),  # POIL's two λ × two seeds
+    ]
+    assert started[0].core_s > 0 and started[0].idle_s >= 0
+    assert remaining_core_s(started, member_step_rates(started)) == (0.0, 2)  # nothing measured
+    text = render_status("tiny", "smoke", started)
+    assert "0 of 2 groups done" in text and "Not implemented: DMIL (dmil)" in text
+    assert sorted((p.name, p.stat().st_mtime_ns) for p in run_dir.iterdir()) == before
+
+    reproduce("tiny", "smoke", progress=False, only_methods=("BC",), **args)
+    done = experiment_status("tiny", "smoke", tiny["work"], tiny["results"])
+    assert [s.state for s in done] == ["done", "queued"]
+    rates = member_step_rates(done)
+    assert rates[("bc", "hopper")] == pytest.approx(done[0].core_s / (2 * 40))
+    assert remaining_core_s(done, rates) == (0.0, 1)  # no POIL group measured yet
+    # A BC group half-way would need half the measured BC time per member-step.
+    halfway = replace(done[0], state="started", step=20)
+    assert remaining_core_s([done[0], halfway], rates) == (pytest.approx(done[0].core_s / 2), 0)
+    # The store alone says the group is done once its run directory is gone.
+    shutil.rmtree(run_dir)
+    assert [s.state for s in experiment_status("tiny", "smoke", tiny["work"], tiny["results"])] == [
+        "done",
+        "queued",
+    ]
+    from poil.cli import main
+
+    main(
+        ["status", "tiny", "--scale", "smoke", "--work", args["work"], "--results", args["results"]]
+    )
+    assert "1 of 2 groups done" in capsys.readouterr().out

@@ -164,6 +164,15 @@ class ReproduceArgs(ExperimentArgs):
 
 
 @dataclass(frozen=True)
+class StatusArgs(ExperimentArgs):
+    """Where an experiment stands: each group done, started (step, last logged) or queued, and
+    the core-hours spent and left. Reads only; safe while `poil reproduce` runs."""
+
+    work: str = "runs/reproduce"
+    """The run directories `poil reproduce --work` uses."""
+
+
+@dataclass(frozen=True)
 class TableArgs(ExperimentArgs):
     """Render an experiment's results store as markdown (paper layout, paper's numbers) + CSV."""
 
@@ -305,6 +314,13 @@ def run_plot(args: PlotArgs) -> None:
         print(path)
 
 
+def run_status(args: StatusArgs) -> None:
+    from poil.reproduce.status import experiment_status, render_status
+
+    statuses = experiment_status(args.experiment, args.scale, args.work, args.results)
+    print(render_status(args.experiment, args.scale, statuses), end="")
+
+
 def run_table(args: TableArgs) -> None:
     from poil.reproduce.render import write_table
 
@@ -322,6 +338,7 @@ Commands = (
     | Annotated[CollectArgs, tyro.conf.subcommand("collect")]
     | Annotated[BenchArgs, tyro.conf.subcommand("bench")]
     | Annotated[ReproduceArgs, tyro.conf.subcommand("reproduce")]
+    | Annotated[StatusArgs, tyro.conf.subcommand("status")]
     | Annotated[TableArgs, tyro.conf.subcommand("table")]
     | Annotated[PlotArgs, tyro.conf.subcommand("plot")]
 )
@@ -351,6 +368,7 @@ def main(argv: list[str] | None = None) -> None:
         CollectArgs: run_collect,
         BenchArgs: run_bench,
         ReproduceArgs: run_reproduce,
+        StatusArgs: run_status,
         TableArgs: run_table,
         PlotArgs: run_plot,
     }

@@ -1,0 +1,175 @@
+"""``poil status``: where an experiment stands, read from its store and run directories only.
+
+Nothing is written and no lock is taken (taking a run directory's lock, even for a moment,
+would make a process starting that group leave it to "another process"), so a group being
+trained shows as started, with the time since its run directory last logged a chunk.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+from poil.reproduce.experiments import SCALES, Group, get_experiment, groups
+from poil.reproduce.runner import group_dir, scale_settings
+from poil.train.run import is_finished, wall_seconds
+
+State = Literal["done", "started", "queued"]
+
+
+@dataclass(frozen=True)
+class GroupStatus:
+    group: Group
+    state: State
+    step: int
+    """Last step a chunk was logged at (the total when done, 0 when queued)."""
+    total: int
+    members: int
+    core_s: float | None
+    """Training and evaluation seconds x cores: measured so far (None: no timing records)."""
+    idle_s: float | None
+    """Started: seconds since the run directory last logged a chunk."""
+
+    @property
+    def algo(self) -> str:
+        return self.group.cells[0].algo
+
+
+def members_of(group: Group, seeds: int) -> int:
+    return math.prod(len(v) for v in group.grid.values()) * seeds
+
+
+def _last_step(run_dir: Path) -> int:
+    """The highest step timing.jsonl records (a line being appended right now is skipped)."""
+    path = run_dir / "timing.jsonl"
+    step = 0
+    if path.exists():
+        for line in path.read_text().splitlines():
+            try:
+                step = max(step, int(json.loads(line)["step"]))
+            except (ValueError, KeyError, TypeError):
+                continue
+    return step
+
+
+def _stored_groups(results: Path, experiment: str, scale: str) -> dict[str, Any]:
+    """The groups the experiment's store holds under this scale's settings (provenance)."""
+    path = results / experiment / scale / "provenance.json"
+    if not path.exists():
+        return {}
+    prov = json.loads(path.read_text())
+    return prov.get("groups", {}) if prov.get("scale_settings") == scale_settings(scale) else {}
+
+
+def experiment_status(
+    experiment: str,
+    scale: str,
+    work: str | Path = "runs/reproduce",
+    results: str | Path = "results",
+    now: float | None = None,
+) -> list[GroupStatus]:
+    """Every group of ``experiment`` at ``scale``: done (in the store, or finished in its run
+    directory and not yet stored), started (a run directory with progress) or queued."""
+    exp = get_experiment(experiment)
+    if scale not in SCALES:
+        raise ValueError(f"scale: expected one of {sorted(SCALES)}, got {scale!r}")
+    sc = SCALES[scale]
+    now = time.time() if now is None else now
+    stored = _stored_groups(Path(results), experiment, scale)
+    out = []
+    for group in groups(exp.cells):
+        run_dir = group_dir(Path(work), scale, group)
+        members = members_of(group, sc.seeds)
+        entry = stored.get(group.key)
+        if entry is not None or is_finished(run_dir):
+            if entry is not None and entry.get("wall_s") is not None:
+                core_s = entry["wall_s"] * entry.get("cpu_cores", 1)
+            else:
+                core_s = wall_seconds(run_dir)
+            out.append(GroupStatus(group, "done", sc.steps, sc.steps, members, core_s, None))
+        elif run_dir.exists():
+            timing = run_dir / "timing.jsonl"
+            last = timing if timing.exists() else run_dir
+            out.append(
+                GroupStatus(
+                    group, "started", _last_step(run_dir), sc.steps, members,
+                    wall_seconds(run_dir), max(0.0, now - last.stat().st_mtime),
+                )
+            )  # fmt: skip
+        else:
+            out.append(GroupStatus(group, "queued", 0, sc.steps, members, None, None))
+    return out
+
+
+def member_step_rates(statuses: list[GroupStatus]) -> dict[tuple[str, str], float]:
+    """Core-seconds per member-step of the done groups with timing, by (algorithm, task) and
+    by (algorithm, "") over every task."""
+    sums: dict[tuple[str, str], list[float]] = {}
+    for s in statuses:
+        if s.state == "done" and s.core_s:
+            work = s.members * s.total
+            for key in ((s.algo, s.group.cells[0].task), (s.algo, "")):
+                acc = sums.setdefault(key, [0.0, 0.0])
+                acc[0] += s.core_s
+                acc[1] += work
+    return {k: c / w for k, (c, w) in sums.items()}
+
+
+def remaining_core_s(
+    statuses: list[GroupStatus], rates: dict[tuple[str, str], float]
+) -> tuple[float, int]:
+    """Estimated core-seconds the unfinished groups still need (their remaining member-steps at
+    the measured rate of the same algorithm and task, else of the algorithm), and how many
+    unfinished groups have no rate to go by."""
+    total, unknown = 0.0, 0
+    for s in statuses:
+        if s.state == "done":
+            continue
+        rate = rates.get((s.algo, s.group.cells[0].task), rates.get((s.algo, "")))
+        if rate is None:
+            unknown += 1
+        else:
+            total += rate * s.members * (s.total - s.step)
+    return total, unknown
+
+
+def _ago(seconds: float) -> str:
+    return f"{seconds / 60:.0f} min ago" if seconds >= 60 else f"{seconds:.0f} s ago"
+
+
+def render_status(experiment: str, scale: str, statuses: list[GroupStatus]) -> str:
+    """Markdown: a line of totals, then one row per group (unfinished first)."""
+    count = {st: sum(s.state == st for s in statuses) for st in ("done", "started", "queued")}
+    done_s = sum(s.core_s or 0.0 for s in statuses if s.state == "done")
+    left, unknown = remaining_core_s(statuses, member_step_rates(statuses))
+    estimate = f"about {left / 3600:.1f} core-hours left"
+    if unknown:
+        estimate += f" for the rest ({unknown} group(s) of an algorithm with no finished group)"
+    missing = sorted({f"{c.method} ({c.algo})" for c in get_experiment(experiment).cells
+                      if c.missing})  # fmt: skip
+    lines = [
+        f"{experiment} at scale {scale}: {count['done']} of {len(statuses)} groups done "
+        f"({done_s / 3600:.2f} core-hours), {count['started']} started, {count['queued']} "
+        f"queued; {estimate} (from the done groups' time per member-step)."
+        + (f" Not implemented: {', '.join(missing)}." if missing else ""),
+        "",
+        "| state | methods | task | data | members | progress | core-hours |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    order = {"started": 0, "queued": 1, "done": 2}
+    for s in sorted(statuses, key=lambda s: order[s.state]):
+        cell = s.group.cells[0]
+        progress = f"{s.step} / {s.total}"
+        if s.state == "started" and s.idle_s is not None:
+            progress += f", last logged {_ago(s.idle_s)}"
+        hours = "—" if s.core_s is None else f"{s.core_s / 3600:.2f}"
+        methods = ", ".join(dict.fromkeys(c.method for c in s.group.cells))
+        lines.append(
+            f"| {s.state} | {methods} | {cell.task} | {cell.selection} | {s.members} | "
+            f"{progress} | {hours} |"
+        )
+    return "\n".join(lines) + "\n"
