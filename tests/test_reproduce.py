@@ -654,6 +654,7 @@ def test_status_reports_each_group_without_touching_the_runs(tiny, capsys):
     assert remaining_core_s(started, member_step_rates(started)) == (0.0, 2)  # nothing measured
     text = render_status("tiny", "smoke", started)
     assert "0 of 2 groups done" in text and "Not implemented: DMIL (dmil)" in text
+    assert "no estimate of the time left" in text
     assert sorted((p.name, p.stat().st_mtime_ns) for p in run_dir.iterdir()) == before
 
     reproduce("tiny", "smoke", progress=False, only_methods=("BC",), **args)
@@ -662,9 +663,11 @@ def test_status_reports_each_group_without_touching_the_runs(tiny, capsys):
     rates = member_step_rates(done)
     assert rates[("bc", "hopper")] == pytest.approx(done[0].core_s / (2 * 40))
     assert remaining_core_s(done, rates) == (0.0, 1)  # no POIL group measured yet
+    assert member_step_rates(done + done) == rates  # a group two experiments share counts once
     # A BC group half-way would need half the measured BC time per member-step.
     halfway = replace(done[0], state="started", step=20)
     assert remaining_core_s([done[0], halfway], rates) == (pytest.approx(done[0].core_s / 2), 0)
+    assert "core-hours left (from finished" in render_status("tiny", "smoke", [done[0], halfway])
     # The store alone says the group is done once its run directory is gone.
     shutil.rmtree(run_dir)
     assert [s.state for s in experiment_status("tiny", "smoke", tiny["work"], tiny["results"])] == [

@@ -315,10 +315,17 @@ def run_plot(args: PlotArgs) -> None:
 
 
 def run_status(args: StatusArgs) -> None:
-    from poil.reproduce.status import experiment_status, render_status
+    from poil.reproduce.status import (
+        experiment_status,
+        member_step_rates,
+        render_status,
+        scale_statuses,
+    )
 
     statuses = experiment_status(args.experiment, args.scale, args.work, args.results)
-    print(render_status(args.experiment, args.scale, statuses), end="")
+    # Every store at this scale measures time per member-step, not only this experiment's.
+    rates = member_step_rates(statuses + scale_statuses(args.scale, args.work, args.results))
+    print(render_status(args.experiment, args.scale, statuses, rates), end="")
 
 
 def run_table(args: TableArgs) -> None:

@@ -107,10 +107,14 @@ def experiment_status(
 
 def member_step_rates(statuses: list[GroupStatus]) -> dict[tuple[str, str], float]:
     """Core-seconds per member-step of the done groups with timing, by (algorithm, task) and
-    by (algorithm, "") over every task."""
+    by (algorithm, "") over every task; a group listed twice (two experiments share it) counts
+    once."""
     sums: dict[tuple[str, str], list[float]] = {}
+    seen: set[str] = set()
     for s in statuses:
-        if s.state == "done" and s.core_s:
+        identity = group_dir(Path("."), "", s.group).name
+        if s.state == "done" and s.core_s and identity not in seen:
+            seen.add(identity)
             work = s.members * s.total
             for key in ((s.algo, s.group.cells[0].task), (s.algo, "")):
                 acc = sums.setdefault(key, [0.0, 0.0])
@@ -137,25 +141,48 @@ def remaining_core_s(
     return total, unknown
 
 
+def scale_statuses(scale: str, work: str | Path, results: str | Path) -> list[GroupStatus]:
+    """The groups of every experiment with a store at ``scale``: the measured times the
+    estimate of one experiment's remaining time can draw on."""
+    out = []
+    for prov in sorted(Path(results).glob(f"*/{scale}/provenance.json")):
+        try:
+            out += experiment_status(prov.parent.parent.name, scale, work, results)
+        except ValueError:  # a store of an experiment this version no longer has
+            continue
+    return out
+
+
 def _ago(seconds: float) -> str:
     return f"{seconds / 60:.0f} min ago" if seconds >= 60 else f"{seconds:.0f} s ago"
 
 
-def render_status(experiment: str, scale: str, statuses: list[GroupStatus]) -> str:
-    """Markdown: a line of totals, then one row per group (unfinished first)."""
+def render_status(
+    experiment: str,
+    scale: str,
+    statuses: list[GroupStatus],
+    rates: dict[tuple[str, str], float] | None = None,
+) -> str:
+    """Markdown: a line of totals, then one row per group (unfinished first). ``rates``: the
+    time per member-step to estimate with (default: measured on ``statuses``' own groups)."""
     count = {st: sum(s.state == st for s in statuses) for st in ("done", "started", "queued")}
     done_s = sum(s.core_s or 0.0 for s in statuses if s.state == "done")
-    left, unknown = remaining_core_s(statuses, member_step_rates(statuses))
-    estimate = f"about {left / 3600:.1f} core-hours left"
-    if unknown:
-        estimate += f" for the rest ({unknown} group(s) of an algorithm with no finished group)"
+    rates = member_step_rates(statuses) if rates is None else rates
+    left, unknown = remaining_core_s(statuses, rates)
+    unfinished = len(statuses) - count["done"]
+    if unknown == unfinished and unfinished:
+        estimate = "no estimate of the time left (no finished group of their algorithms)"
+    else:
+        estimate = f"about {left / 3600:.1f} core-hours left"
+        if unknown:
+            estimate += f" besides {unknown} group(s) of an algorithm with no finished group"
+        estimate += " (from finished groups' time per member-step)"
     missing = sorted({f"{c.method} ({c.algo})" for c in get_experiment(experiment).cells
                       if c.missing})  # fmt: skip
     lines = [
         f"{experiment} at scale {scale}: {count['done']} of {len(statuses)} groups done "
         f"({done_s / 3600:.2f} core-hours), {count['started']} started, {count['queued']} "
-        f"queued; {estimate} (from the done groups' time per member-step)."
-        + (f" Not implemented: {', '.join(missing)}." if missing else ""),
+        f"queued; {estimate}." + (f" Not implemented: {', '.join(missing)}." if missing else ""),
         "",
         "| state | methods | task | data | members | progress | core-hours |",
         "|---|---|---|---|---|---|---|",
