@@ -45,10 +45,15 @@ from poil.train.run import (
 )
 
 
+def group_id(group: Group) -> str:
+    """A hash of the group's key and grid: the same for every experiment with this group."""
+    identity = json.dumps([group.key, sorted(group.grid.items())], ensure_ascii=True)
+    return hashlib.sha256(identity.encode()).hexdigest()[:12]
+
+
 def group_dir(work: Path, scale: str, group: Group) -> Path:
     """The group's run directory: the same for every experiment with this group."""
-    identity = json.dumps([group.key, sorted(group.grid.items())], ensure_ascii=True)
-    return Path(work) / scale / hashlib.sha256(identity.encode()).hexdigest()[:12]
+    return Path(work) / scale / group_id(group)
 
 
 def _episodes(cell: Cell, scale: Scale) -> int:

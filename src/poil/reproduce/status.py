@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from poil.reproduce.experiments import SCALES, Group, get_experiment, groups
-from poil.reproduce.runner import group_dir, scale_settings
+from poil.reproduce.runner import group_dir, group_id, scale_settings
 from poil.train.run import is_finished, wall_seconds
 
 State = Literal["done", "started", "queued"]
@@ -112,9 +112,8 @@ def member_step_rates(statuses: list[GroupStatus]) -> dict[tuple[str, str], floa
     sums: dict[tuple[str, str], list[float]] = {}
     seen: set[str] = set()
     for s in statuses:
-        identity = group_dir(Path("."), "", s.group).name
-        if s.state == "done" and s.core_s and identity not in seen:
-            seen.add(identity)
+        if s.state == "done" and s.core_s and group_id(s.group) not in seen:
+            seen.add(group_id(s.group))
             work = s.members * s.total
             for key in ((s.algo, s.group.cells[0].task), (s.algo, "")):
                 acc = sums.setdefault(key, [0.0, 0.0])
