@@ -668,6 +668,8 @@ def test_status_reports_each_group_without_touching_the_runs(tiny, capsys):
     halfway = replace(done[0], state="started", step=20)
     assert remaining_core_s([done[0], halfway], rates) == (pytest.approx(done[0].core_s / 2), 0)
     assert "core-hours left (from finished" in render_status("tiny", "smoke", [done[0], halfway])
+    assert "1 of 1 groups done" in (only_bc := render_status("tiny", "smoke", [done[0]]))
+    assert "nothing left" in only_bc
     # The store alone says the group is done once its run directory is gone.
     shutil.rmtree(run_dir)
     assert [s.state for s in experiment_status("tiny", "smoke", tiny["work"], tiny["results"])] == [

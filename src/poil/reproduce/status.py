@@ -85,6 +85,8 @@ def experiment_status(
         run_dir = group_dir(Path(work), scale, group)
         members = members_of(group, sc.seeds)
         entry = stored.get(group.key)
+        if entry is not None and Path(entry.get("run_dir", "")).name != run_dir.name:
+            entry = None  # the same key with another grid: not this group's rows
         if entry is not None or is_finished(run_dir):
             if entry is not None and entry.get("wall_s") is not None:
                 core_s = entry["wall_s"] * entry.get("cpu_cores", 1)
@@ -169,7 +171,9 @@ def render_status(
     rates = member_step_rates(statuses) if rates is None else rates
     left, unknown = remaining_core_s(statuses, rates)
     unfinished = len(statuses) - count["done"]
-    if unknown == unfinished and unfinished:
+    if not unfinished:
+        estimate = "nothing left"
+    elif unknown == unfinished:
         estimate = "no estimate of the time left (no finished group of their algorithms)"
     else:
         estimate = f"about {left / 3600:.1f} core-hours left"
