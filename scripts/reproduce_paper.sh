@@ -4,6 +4,7 @@
 # expensive rest. Resumable: rerun it after any stop and it continues.
 #
 #   scripts/reproduce_paper.sh            # EXPERTS, WORK, DATA_ROOT and LANES may be set
+#   poil status table1 --scale full --work "$WORK"   # where one experiment stands, any time
 #
 # LANES unset or 0: one Ray task per group, each a fresh process pinned to one free core with
 # one XLA thread (the fastest arrangement for groups of a few members on a small machine:
