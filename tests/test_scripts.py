@@ -46,3 +46,32 @@ def test_action_saturation_reports_each_member_against_the_expert(tmp_path):
         assert 0.0 <= r["policy_at_bound"] <= 1.0
         # BC has learnt something: closer to the expert than always acting 0 would be.
         assert r["mse_to_expert"] < 0.5 * float(np.mean(first**2)), r
+
+
+def test_the_paper_queue_names_known_experiments_scales_and_methods():
+    """A name the queue gets wrong stops every lane (the script runs under set -e)."""
+    import re
+    import shlex
+
+    from poil.reproduce.experiments import SCALES, get_experiment, groups
+    from poil.reproduce.runner import select
+
+    text = (SCRIPTS / "reproduce_paper.sh").read_text()
+    queue = text[text.index("queue() {") : text.index("\n}\n", text.index("queue() {"))]
+    variables = dict(re.findall(r'local (\w+)="([^"]*)"', queue))
+    calls = []
+    for line in re.sub(r"\\\n\s*", " ", queue).splitlines():
+        if '"${poil[@]}" reproduce' not in line:
+            continue
+        line = line.split("#")[0].replace('"${common[@]}"', "").replace('"${poil[@]}"', "")
+        for name, value in variables.items():
+            line = line.replace(f"${name}", value)
+        words = shlex.split(line)
+        assert words[0] == "reproduce", line
+        methods = tuple(words[words.index("--methods") + 1 :]) if "--methods" in words else ()
+        calls.append((words[1], words[words.index("--scale") + 1], methods))
+    assert len(calls) >= 8 and {c[0] for c in calls} >= {"table1", "table2", "table3", "table4"}
+    for experiment, scale, methods in calls:
+        assert scale in SCALES
+        exp = get_experiment(experiment)
+        assert select(groups(exp.cells), exp.name, (), methods)  # raises on an unknown method
