@@ -1,6 +1,9 @@
 """The analysis scripts under scripts/ run on a real run directory and report what they say."""
 
 import json
+import os
+import re
+import shlex
 import subprocess
 import sys
 from pathlib import Path
@@ -48,14 +51,8 @@ def test_action_saturation_reports_each_member_against_the_expert(tmp_path):
         assert r["mse_to_expert"] < 0.5 * float(np.mean(first**2)), r
 
 
-def test_the_paper_queue_names_known_experiments_scales_and_methods():
-    """A name the queue gets wrong stops every lane (the script runs under set -e)."""
-    import re
-    import shlex
-
-    from poil.reproduce.experiments import SCALES, get_experiment, groups
-    from poil.reproduce.runner import select
-
+def _queue_calls() -> list[tuple[str, str, tuple[str, ...]]]:
+    """(experiment, scale, methods) of each `poil reproduce` in reproduce_paper.sh's queue."""
     text = (SCRIPTS / "reproduce_paper.sh").read_text()
     queue = text[text.index("queue() {") : text.index("\n}\n", text.index("queue() {"))]
     variables = dict(re.findall(r'local (\w+)="([^"]*)"', queue))
@@ -70,8 +67,32 @@ def test_the_paper_queue_names_known_experiments_scales_and_methods():
         assert words[0] == "reproduce", line
         methods = tuple(words[words.index("--methods") + 1 :]) if "--methods" in words else ()
         calls.append((words[1], words[words.index("--scale") + 1], methods))
+    return calls
+
+
+def test_the_paper_queue_names_known_experiments_scales_and_methods():
+    """A name the queue gets wrong stops every lane (the script runs under set -e)."""
+    from poil.reproduce.experiments import SCALES, get_experiment, groups
+    from poil.reproduce.runner import select
+
+    calls = _queue_calls()
     assert len(calls) >= 8 and {c[0] for c in calls} >= {"table1", "table2", "table3", "table4"}
     for experiment, scale, methods in calls:
         assert scale in SCALES
         exp = get_experiment(experiment)
         assert select(groups(exp.cells), exp.name, (), methods)  # raises on an unknown method
+
+
+def test_the_paper_queue_reports_where_each_experiment_stands(tmp_path):
+    """--status: one `poil status` line per experiment and scale of the queue, nothing run."""
+    work = tmp_path / "work"
+    out = subprocess.run(
+        [str(SCRIPTS / "reproduce_paper.sh"), "--status"],
+        env={**os.environ, "WORK": str(work)},
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.splitlines()
+    expected = list(dict.fromkeys((e, s) for e, s, _ in _queue_calls()))
+    assert [tuple(line.split(":")[0].split(" at scale ")) for line in out] == expected
+    assert all(" groups done " in line for line in out) and not work.exists()
