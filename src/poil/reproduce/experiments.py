@@ -99,6 +99,11 @@ class Experiment:
     """Whose paper numbers stand beside ours: "" this experiment's, another experiment's name
     (the same setting), or None (the paper has no such setting)."""
 
+    @property
+    def missing_methods(self) -> list[str]:
+        """'method (algo)' of every cell whose algorithm is not implemented."""
+        return sorted({f"{c.method} ({c.algo})" for c in self.cells if c.missing})
+
 
 def _hp(**kw: float) -> tuple[tuple[str, float], ...]:
     return tuple(sorted(kw.items()))

@@ -339,7 +339,7 @@ def refresh_results(
     prov.update(
         provenance(), section=exp.section, title=exp.title, scale_settings=vars(SCALES[scale])
     )
-    prov["missing_methods"] = sorted({f"{c.method} ({c.algo})" for c in exp.cells if c.missing})
+    prov["missing_methods"] = exp.missing_methods
     prov.setdefault("commands", [])
     if command and command not in prov["commands"]:
         prov["commands"].append(command)

@@ -180,8 +180,7 @@ def render_status(
         if unknown:
             estimate += f" besides {unknown} group(s) of an algorithm with no finished group"
         estimate += " (from finished groups' time per member-step)"
-    missing = sorted({f"{c.method} ({c.algo})" for c in get_experiment(experiment).cells
-                      if c.missing})  # fmt: skip
+    missing = get_experiment(experiment).missing_methods
     lines = [
         f"{experiment} at scale {scale}: {count['done']} of {len(statuses)} groups done "
         f"({done_s / 3600:.2f} core-hours), {count['started']} started, {count['queued']} "
