@@ -4,7 +4,7 @@
 # expensive rest. Resumable: rerun it after any stop and it continues.
 #
 #   scripts/reproduce_paper.sh            # EXPERTS, WORK, DATA_ROOT and LANES may be set
-#   scripts/reproduce_paper.sh --status   # where each experiment stands (`poil status`), any time
+#   scripts/reproduce_paper.sh --status   # where each experiment stands (one `poil status`), any time
 #
 # LANES unset or 0: one Ray task per group, each a fresh process pinned to one free core with
 # one XLA thread (the fastest arrangement for groups of a few members on a small machine:
@@ -44,24 +44,26 @@ queue() {  # the experiments in order; "$@": the executor's options
   "${poil[@]}" reproduce table1_tqc --scale reduced "${common[@]}"
 }
 
-status_of() {  # stands in for poil under --status: "reproduce EXP --scale S ...", one line
+status_of() {  # stands in for poil under --status: notes "reproduce EXP --scale S ..." once
   local experiment=$2 scale=smoke
   shift 2
   while [ $# -gt 0 ]; do
     if [ "$1" = --scale ]; then scale=$2; fi
     shift
   done
-  if [ -z "${seen[$experiment/$scale]:-}" ]; then
-    seen[$experiment/$scale]=1
-    "${real[@]}" status "$experiment" --scale "$scale" --work "$WORK" --results results | sed -n 1p
+  if [ -z "${seen[$experiment:$scale]:-}" ]; then
+    seen[$experiment:$scale]=1
+    pairs+=("$experiment:$scale")
   fi
 }
 
 if [ "${1:-}" = "--status" ]; then  # reads the stores and run directories only, trains nothing
   declare -A seen=()
+  pairs=()
   real=("${poil[@]}")
   poil=(status_of)
   queue
+  "${real[@]}" status "${pairs[@]}" --brief --work "$WORK" --results results
 elif [ "${1:-}" = "--lane" ]; then  # internal: one lane, already pinned by its parent
   export POIL_CPU_DEVICES=1 XLA_FLAGS="${XLA_FLAGS:-} --xla_cpu_multi_thread_eigen=false"
   queue

@@ -678,7 +678,15 @@ def test_status_reports_each_group_without_touching_the_runs(tiny, capsys):
     ]
     from poil.cli import main
 
-    main(
-        ["status", "tiny", "--scale", "smoke", "--work", args["work"], "--results", args["results"]]
-    )
-    assert "1 of 2 groups done" in capsys.readouterr().out
+    where = ["--work", args["work"], "--results", args["results"]]
+    main(["status", "tiny", "--scale", "smoke", *where])
+    full = capsys.readouterr().out.splitlines()
+    assert "1 of 2 groups done" in full[0] and len(full) > 4  # the line of totals, then a table
+    # Several experiments in one call (NAME:SCALE overrides --scale), one line each with --brief
+    main(["status", "tiny", "tiny:smoke", "--scale", "full", "--brief", *where])
+    brief = capsys.readouterr().out.splitlines()
+    assert brief[0].startswith("tiny at scale full: 0 of 2 groups done") and brief[1] == full[0]
+    with pytest.raises(SystemExit):
+        main(["status", "tiny", "tiny:huge", *where])
+    out, err = capsys.readouterr()
+    assert out == "" and "scale 'huge' in 'tiny:huge'" in err  # checked before printing

@@ -164,12 +164,21 @@ class ReproduceArgs(ExperimentArgs):
 
 
 @dataclass(frozen=True)
-class StatusArgs(ExperimentArgs):
-    """Where an experiment stands: each group done, started (step, last logged) or queued, and
+class StatusArgs:
+    """Where experiments stand: each group done, started (step, last logged) or queued, and
     the core-hours spent and left. Reads only; safe while `poil reproduce` runs."""
 
+    experiments: Annotated[tuple[str, ...], tyro.conf.Positional]
+    """One or more experiments, as `poil reproduce` names them; NAME:SCALE sets one's scale
+    (e.g. `table1:full table2:reduced`, a whole queue in one call)."""
+    scale: Literal["smoke", "reduced", "full"] = "smoke"
+    """The scale of each experiment named without one."""
+    results: str = "results"
+    """Where the experiments' results stores are."""
     work: str = "runs/reproduce"
     """The run directories `poil reproduce --work` uses."""
+    brief: bool = False
+    """Only each experiment's line of totals, not its table of groups."""
 
 
 @dataclass(frozen=True)
@@ -315,6 +324,7 @@ def run_plot(args: PlotArgs) -> None:
 
 
 def run_status(args: StatusArgs) -> None:
+    from poil.reproduce.experiments import SCALES, get_experiment
     from poil.reproduce.status import (
         experiment_status,
         member_step_rates,
@@ -322,10 +332,29 @@ def run_status(args: StatusArgs) -> None:
         scale_statuses,
     )
 
-    statuses = experiment_status(args.experiment, args.scale, args.work, args.results)
-    # Every store at this scale measures time per member-step, not only this experiment's.
-    rates = member_step_rates(statuses + scale_statuses(args.scale, args.work, args.results))
-    print(render_status(args.experiment, args.scale, statuses, rates), end="")
+    if not args.experiments:
+        raise ValueError("status: name at least one experiment (e.g. table1 or table1:full)")
+    pairs = []
+    for name in args.experiments:  # all checked before anything is printed
+        experiment, _, scale = name.partition(":")
+        scale = scale or args.scale
+        if scale not in SCALES:
+            raise ValueError(f"scale {scale!r} in {name!r}: expected one of {', '.join(SCALES)}")
+        get_experiment(experiment)
+        pairs.append((experiment, scale))
+    measured: dict[str, list] = {}  # scale -> the groups of every store at that scale
+    for i, (experiment, scale) in enumerate(pairs):
+        statuses = experiment_status(experiment, scale, args.work, args.results)
+        if scale not in measured:
+            measured[scale] = scale_statuses(scale, args.work, args.results)
+        # Every store at this scale measures time per member-step, not only this experiment's.
+        text = render_status(
+            experiment, scale, statuses, member_step_rates(statuses + measured[scale])
+        )
+        if args.brief:
+            print(text.splitlines()[0])
+        else:
+            print(("\n" if i else "") + text, end="")
 
 
 def run_table(args: TableArgs) -> None:
