@@ -193,11 +193,9 @@ def test_valuedice_pieces_against_hand_computation():
 def test_odice_value_step_equals_three_separate_gradients():
     """The shared-forward VJP in odice.update gives the gradients of the three losses as the
     official code takes them (three separate backward passes), combined orthogonally."""
-    from jax.flatten_util import ravel_pytree
 
     from poil.algos import odice
-    from poil.algos.base import ADAM, DataStats, adam_step
-    from poil.nets.policy import normalize_obs
+    from poil.algos.base import DataStats
 
     spec = PolicySpec(3, 2, hidden=(8,))
     cfg = odice.Config(spec, value_hidden=(8,))
@@ -211,7 +209,19 @@ def test_odice_value_step_equals_three_separate_gradients():
         "actions": jnp.asarray(rng.uniform(-1, 1, (16, 2)), jnp.float32),
         "terminations": jnp.asarray(rng.uniform(size=16) < 0.2, jnp.float32),
     }
-    new, _ = odice.update(cfg, state, batch, hp)
+    # Both sides jitted: run op by op, the hundreds of small ops cost a minute of dispatch.
+    new, _ = jax.jit(odice.update, static_argnums=0)(cfg, state, batch, hp)
+    want = jax.jit(_odice_value_step_by_three_gradients, static_argnums=0)(cfg, hp, state, batch)
+    for x, y in zip(jax.tree.leaves(new.value), jax.tree.leaves(want), strict=True):
+        np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-5, atol=1e-7)
+
+
+def _odice_value_step_by_three_gradients(cfg, hp, state, batch):
+    from jax.flatten_util import ravel_pytree
+
+    from poil.algos import odice
+    from poil.algos.base import ADAM, adam_step
+    from poil.nets.policy import normalize_obs
 
     norm = normalize_obs(state.policy, batch["observations"])
     norm_next = normalize_obs(state.policy, batch["next_observations"])
@@ -231,6 +241,4 @@ def test_odice_value_step_equals_three_separate_gradients():
     g_v = jax.grad(lambda t: (1.0 - hp.lam) * jnp.mean(values(t, norm)))(flat)
     c = (g_f @ g_b) / (g_f @ g_f)
     grad = unravel(g_v + g_f + (g_b - c * g_f))
-    want, _ = adam_step(state.value, grad, ADAM.init(state.value), hp.lr)
-    for x, y in zip(jax.tree.leaves(new.value), jax.tree.leaves(want), strict=True):
-        np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-5, atol=1e-7)
+    return adam_step(state.value, grad, ADAM.init(state.value), hp.lr)[0]
