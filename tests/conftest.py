@@ -8,27 +8,25 @@ import shutil
 import tempfile
 from pathlib import Path
 
+import jax
 import pytest
 
+from poil.devices import configure_cpu
+
 # The tests compile the same small programs many times over (a second trainer with the same
-# seeds, a resumed run, a CLI subprocess): one XLA compilation cache for the whole session,
-# inherited by subprocesses through the environment, compiles each of them once. It starts
-# empty, so every session still compiles everything it runs at least once.
+# seeds, a resumed run, a CLI subprocess): one XLA compilation cache for the whole session
+# compiles each of them once. It starts empty, so every session still compiles everything it
+# runs at least once. Set here for this process, through the environment for subprocesses.
 _XLA_CACHE = tempfile.mkdtemp(prefix="poil-tests-xla-cache-")
 atexit.register(shutil.rmtree, _XLA_CACHE, ignore_errors=True)
-os.environ.update(
-    JAX_COMPILATION_CACHE_DIR=_XLA_CACHE,
-    JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0",
-    JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES="-1",
-)
-
-import jax  # noqa: E402  (after the environment it reads)
-
-from poil.devices import configure_cpu  # noqa: E402
-
-jax.config.update("jax_compilation_cache_dir", _XLA_CACHE)  # in case jax was imported earlier
-jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
-jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
+_CACHE_OPTIONS = {
+    "jax_compilation_cache_dir": _XLA_CACHE,
+    "jax_persistent_cache_min_compile_time_secs": 0,
+    "jax_persistent_cache_min_entry_size_bytes": -1,
+}
+for _name, _value in _CACHE_OPTIONS.items():
+    jax.config.update(_name, _value)
+    os.environ[_name.upper()] = str(_value)
 
 # Two CPU devices whatever the machine, so every training test also runs the member split.
 configure_cpu(2)
