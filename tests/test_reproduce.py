@@ -219,6 +219,20 @@ def test_table_rendering_against_a_hand_made_store(tmp_path):
     assert list(rows[0]) == list(COLUMNS)
 
 
+def test_a_reduced_table_states_its_own_steps_only(tmp_path):
+    # The scale line gives the steps; a title naming the paper's 100k would contradict it.
+    for name in ex.EXPERIMENTS:
+        assert "steps" not in ex.get_experiment(name).title, name
+    rows = [{
+        "experiment": "table1", "scale": "reduced", "method": "BC", "task": "hopper",
+        "dataset": "d", "selection": "traj1", "seed": 0, "hparams": "{}",
+        "step": 20000, "metric": "last10_return", "value": 1000.0,
+    }]  # fmt: skip
+    write_store(tmp_path / "table1" / "reduced" / "results.csv", rows)
+    markdown, _ = render("table1", "reduced", tmp_path)
+    assert "20000 steps" in markdown and "100k" not in markdown and "100000" not in markdown
+
+
 def test_iqm_bootstrap_and_probability_of_improvement():
     from poil.reproduce.aggregate import iqm, probability_of_improvement, stratified_bootstrap_ci
 

@@ -185,7 +185,7 @@ def _single_demo_cells(
 
 def _table1() -> Experiment:
     cells = _single_demo_cells("table1", TABLE1_METHODS)
-    title = "Single demonstration, MuJoCo (beta 0.2, 100k steps)"
+    title = "Single demonstration, MuJoCo (beta 0.2)"
     return Experiment("table1", "4.1", title, cells, reference="POIL λ=0")
 
 
@@ -289,7 +289,7 @@ def _table1_heads() -> Experiment:
     Table 1's own: same groups, same run directories)."""
     methods = [m for m in TABLE1_METHODS if m[1] in ("bc", "poil")]
     cells = _single_demo_cells("table1_heads", methods, heads=("gauss", "tanh"))
-    title = "Table 1 with both policy heads: BC and POIL (beta 0.2, 100k steps)"
+    title = "Table 1 with both policy heads: BC and POIL (beta 0.2)"
     notes = ("Beyond the paper: the head decides the BC-versus-POIL gap (shared/notes).",)
     return Experiment(
         "table1_heads",
@@ -317,7 +317,7 @@ def _table1_preferences() -> Experiment:
         ("BC + entropy", "bc_ent", _hp(), _opt()),
     ]
     cells = _single_demo_cells("table1_prefs", methods)
-    title = "Preference losses and BC + entropy on Table 1's setting (100k steps)"
+    title = "Preference losses and BC + entropy on Table 1's setting"
     notes = ("Beyond the paper; BC and POIL are Table 1's runs.",)
     return Experiment(
         "table1_prefs",
