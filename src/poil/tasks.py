@@ -95,6 +95,11 @@ TASKS: dict[str, Task] = {
         _mujoco("halfcheetah", "HalfCheetah-v5", -280.178953, 12135.0),
         _mujoco("hopper", "Hopper-v5", -20.272305, 3234.3),
         _mujoco("walker2d", "Walker2d-v5", 1.629008, 4592.3),
+        # The v4 model files (v5 changed, among others, Walker2d's left-foot friction): the
+        # readings study's H4, with the same D4RL reference scores.
+        _mujoco("halfcheetah-v4", "HalfCheetah-v4", -280.178953, 12135.0),
+        _mujoco("hopper-v4", "Hopper-v4", -20.272305, 3234.3),
+        _mujoco("walker2d-v4", "Walker2d-v4", 1.629008, 4592.3),
         _adroit("door", "AdroitHandDoor-v1", 200, -56.512833, 2880.5693087298737),
         _adroit("hammer", "AdroitHandHammer-v1", 200, -274.856578, 12794.134825156867),
         _adroit(

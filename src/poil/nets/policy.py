@@ -1,7 +1,9 @@
 """Gaussian policies with two heads, sharing one MLP torso.
 
-The network maps a (normalised) state to a mean and a state-dependent log-std, clamped to
-``[log_std_min, log_std_max]``. A *latent* ``u ~ N(mean, std)`` becomes the action through the head:
+The network maps a (normalised) state to a mean and a log-std, clamped to
+``[log_std_min, log_std_max]``: a second output of the network (``log_std="state"``, SAC-style
+actors) or one learned vector for every state (``log_std="vector"``, the ``nn.Parameter`` that many
+PyTorch Gaussian actors carry), stored beside the layers as ``params["net"]["log_std"]``. A *latent* ``u ~ N(mean, std)`` becomes the action through the head:
 
 * ``tanh``: a = tanh(u). log pi(a|s) = log N(u) - sum log(1 - tanh(u)^2) (exact change of
   variables). Expert actions sitting exactly at +-1 have u = atanh(+-1) = inf, so they are clipped
@@ -28,8 +30,11 @@ import numpy as np
 from poil.nets.mlp import MLP
 
 Head = Literal["tanh", "gauss"]
+LogStd = Literal["state", "vector"]
 PolicyParams = dict[str, Any]
 _LOG_2PI = float(np.log(2.0 * np.pi))
+LOG_STD_PARAM = "log_std"
+"""The key of the state-independent log-std vector in ``params["net"]``."""
 
 
 @dataclass(frozen=True)
@@ -43,14 +48,18 @@ class PolicySpec:
     log_std_min: float = -5.0
     log_std_max: float = 2.0
     tanh_eps: float = 1e-6
+    log_std: LogStd = "state"
 
     def __post_init__(self) -> None:
         if self.head not in ("tanh", "gauss"):
             raise ValueError(f"policy head: expected 'tanh' or 'gauss', got {self.head!r}")
+        if self.log_std not in ("state", "vector"):
+            raise ValueError(f"policy log_std: expected 'state' or 'vector', got {self.log_std!r}")
 
     @property
     def network(self) -> MLP:
-        return MLP((*self.hidden, 2 * self.act_dim))
+        outputs = 2 * self.act_dim if self.log_std == "state" else self.act_dim
+        return MLP((*self.hidden, outputs))
 
 
 def init_policy(
@@ -63,7 +72,9 @@ def init_policy(
     action_high: np.ndarray | None = None,
 ) -> PolicyParams:
     """Fresh parameters; normalisation statistics default to the identity and bounds to +-1."""
-    net = spec.network.init(key, jnp.zeros((1, spec.obs_dim), jnp.float32))["params"]
+    net = dict(spec.network.init(key, jnp.zeros((1, spec.obs_dim), jnp.float32))["params"])
+    if spec.log_std == "vector":
+        net[LOG_STD_PARAM] = jnp.zeros((spec.act_dim,), jnp.float32)
 
     def const(x, fill):
         return jnp.full((x,), fill, jnp.float32)
@@ -96,8 +107,13 @@ def distribution(
 ) -> tuple[jnp.ndarray, jnp.ndarray]:
     """(mean, log_std) of the latent Gaussian for raw environment observations."""
     x = normalize_obs(params, obs)
-    out = spec.network.apply({"params": params["net"]}, x)
-    mean, raw_log_std = jnp.split(out, 2, axis=-1)
+    net = params["net"]
+    if spec.log_std == "vector":
+        layers = {k: v for k, v in net.items() if k != LOG_STD_PARAM}
+        mean = spec.network.apply({"params": layers}, x)
+        raw_log_std = jnp.broadcast_to(net[LOG_STD_PARAM], mean.shape)
+    else:
+        mean, raw_log_std = jnp.split(spec.network.apply({"params": net}, x), 2, axis=-1)
     return mean, jnp.clip(raw_log_std, spec.log_std_min, spec.log_std_max)
 
 

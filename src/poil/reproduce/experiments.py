@@ -9,6 +9,7 @@ members of one program (see :func:`groups`). Sections cited are the paper's
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
 from dataclasses import dataclass, field
@@ -88,16 +89,18 @@ class Experiment:
     cells: tuple[Cell, ...]
     layout: str = "task_traj"
     """How ``poil table`` lays it out: 'task_traj' (rows task x traj), 'task' (rows task),
-    'task_demos' (rows task x demos), 'beta_lambda' (Figure 2)."""
+    'task_demos' (rows task x demos), 'beta_lambda' (Figure 2), 'reading' (rows task x data x
+    reading, columns the method; the column name is 'method · reading')."""
     notes: tuple[str, ...] = field(default_factory=tuple)
     reference: str | None = None
     """The method the aggregates compare every other against (P(reference > method))."""
     comparisons: tuple[tuple[str, str], ...] = ()
     """Pairs (a, b) that ``poil table`` also compares head to head (P(a > b) over the slices
     both have), e.g. POIL against BC on the same policy head."""
-    paper_numbers: str | None = ""
+    paper_numbers: str | tuple[str, ...] | None = ""
     """Whose paper numbers stand beside ours: "" this experiment's, another experiment's name
-    (the same setting), or None (the paper has no such setting)."""
+    (the same setting) or several (the first that has a number wins), or None (the paper has no
+    such setting)."""
 
     @property
     def missing_methods(self) -> list[str]:
@@ -341,6 +344,124 @@ def _table1_tqc() -> Experiment:
     )
 
 
+@dataclass(frozen=True)
+class Reading:
+    """One reading of what the paper leaves unstated: how every method's policy, POIL's
+    negative, the optimiser or the demonstrations are built (issue "readings": each is one
+    change from R0, the default, unless its summary says otherwise)."""
+
+    name: str
+    summary: str
+    head: str = "gauss"
+    policy: tuple[tuple[str, Any], ...] = ()
+    """Options of every method's policy (``log_std``)."""
+    negative: tuple[tuple[str, Any], ...] = ()
+    """POIL's options for its sampled negative (``negative_grad``); the mean negative of
+    'w/o stochastic' stays differentiable under every reading."""
+    hparams: tuple[tuple[str, float], ...] = ()
+    """Hyper-parameters of every method (``lr``)."""
+    mujoco: tuple[tuple[str, DataSpec], ...] = tuple(MUJOCO.items())
+    """Table 1's task -> data under this reading (traj 1 of each)."""
+    adroit: bool = True
+    """Whether the reading applies to door and pen (readings about MuJoCo data do not)."""
+
+
+def _berkeley(task: str, actions: str = "mean") -> DataSpec:
+    return dataclasses.replace(MUJOCO[task], actions=actions)
+
+
+_TQC = (
+    ("halfcheetah", MUJOCO_TQC["halfcheetah"]),
+    ("hopper", DataSpec("mujoco/alternates/hopper_zoo_tqc.npz", "hopper", 3, "mean")),
+    ("walker2d", MUJOCO_TQC["walker2d"]),
+)
+_TANH_DETACH = {"head": "tanh", "negative": _opt(negative_grad="detach")}
+READINGS = (
+    Reading("R0", "gauss head, reparameterised negative (poil's default)"),
+    Reading("H1", "tanh head, detached negative (PyTorch's dist.sample())", **_TANH_DETACH),
+    # Added: H1's known failure is the expert actions at exactly +-1 (log pi(a_E|s) then set by
+    # tanh_eps); the TQC experts' tanh outputs never reach the bounds, so H1 on them tests the
+    # tanh reading without that failure.
+    Reading("H1+H2", "H1 on the TQC experts' demonstrations", mujoco=_TQC, adroit=False,
+            **_TANH_DETACH),
+    Reading("H1′", "H1 with a state-independent log-std vector", policy=_opt(log_std="vector"),
+            **_TANH_DETACH),
+    Reading("H5", "Adam's default learning rate 1e-3", hparams=_hp(lr=1e-3)),
+    Reading("H2", "demonstrations of the TQC experts (no action at +-1)", mujoco=_TQC,
+            adroit=False),
+    Reading("H3", "stochastic demonstrations: the GAIL-era experts' sampled actions, clipped",
+            mujoco=tuple((t, _berkeley(t, "sample")) for t in MUJOCO), adroit=False),
+    Reading("H4", "the v4 model files: data, training and evaluation on *-v4",
+            mujoco=tuple((f"{t}-v4", dataclasses.replace(MUJOCO[t], task=f"{t}-v4"))
+                         for t in MUJOCO), adroit=False),
+)  # fmt: skip
+READING_VARIANTS = (
+    ("POIL w/o sigmoid", _opt(sigmoid=False)),
+    ("POIL w/o stochastic", _opt(negative="mean")),
+    ("POIL w/o both", _opt(negative="mean", sigmoid=False)),
+)
+"""Table 3's ablations, run on door and pen under every reading that applies to Adroit."""
+
+
+def _reading_cells(r: Reading) -> list[Cell]:
+    """BC and POIL (lambda 0 and 1) on traj 1 of the reading's MuJoCo data (beta 0.2) and on
+    door and pen from 5000 demonstrations (beta 1, with Table 3's ablations)."""
+    base = {"experiment": "readings", "head": r.head}
+    policy = dict(r.policy)
+
+    def poil_opts(extra: tuple = ()) -> tuple:
+        opts = {**policy, **dict(r.negative), **dict(extra)}
+        if opts.get("negative") == "mean":
+            opts.pop("negative_grad", None)
+        return _opt(**opts)
+
+    def methods(beta: float) -> list[tuple[str, str, tuple, tuple]]:
+        return [
+            ("BC", "bc", _hp(**dict(r.hparams)), _opt(**policy)),
+            *((f"POIL λ={lam:g}", "poil", _hp(beta=beta, lam=lam, **dict(r.hparams)),
+               poil_opts()) for lam in (1.0, 0.0)),
+        ]  # fmt: skip
+
+    cells = [
+        Cell(**base, method=with_head(m, r.name), algo=a, task=task, data=spec, traj=1,
+             hparams=hp, options=opt)
+        for task, spec in r.mujoco
+        for m, a, hp, opt in methods(0.2)
+    ]  # fmt: skip
+    if r.adroit:
+        adroit = methods(1.0) + [
+            (m, "poil", _hp(beta=1.0, lam=0.0, **dict(r.hparams)), poil_opts(o))
+            for m, o in READING_VARIANTS
+        ]
+        cells += [
+            Cell(**base, method=with_head(m, r.name), algo=a, task=task, data=ADROIT[task],
+                 demos=5000, hparams=hp, options=opt)
+            for task in ("door", "pen")
+            for m, a, hp, opt in adroit
+        ]  # fmt: skip
+    return cells
+
+
+def _readings() -> Experiment:
+    """The issue's readings study: each plausible implementation of the paper's unstated
+    choices, BC beside POIL under the same reading (the cells are in the order the queue runs
+    them: readings first to last)."""
+    cells = tuple(c for r in READINGS for c in _reading_cells(r))
+    notes = tuple(f"{r.name}: {r.summary}." for r in READINGS)
+    return Experiment(
+        "readings",
+        "4.1, 4.3.1",
+        "Readings of the paper's unstated choices: BC and POIL under each",
+        cells,
+        "reading",
+        notes,
+        comparisons=tuple(
+            (with_head("POIL λ=0", r.name), with_head("BC", r.name)) for r in READINGS
+        ),
+        paper_numbers=("table1", "table2", "table3"),
+    )
+
+
 EXPERIMENTS: dict[str, Experiment] = {
     e.name: e
     for e in (
@@ -352,6 +473,7 @@ EXPERIMENTS: dict[str, Experiment] = {
         _table1_heads(),
         _table1_preferences(),
         _table1_tqc(),
+        _readings(),
     )
 }
 
@@ -384,25 +506,36 @@ def _group_key(cell: Cell) -> tuple:
 def groups(cells: tuple[Cell, ...] | list[Cell]) -> list[Group]:
     """Group cells by everything but their traced hyper-parameters. A group's members are the
     product of its cells' hyper-parameter values; where that product would add settings no cell
-    asked for, the cells train separately."""
-    by_key: dict[tuple, list[Cell]] = {}
+    asked for, the cells train separately. Cells that set different hyper-parameters (one a
+    learning rate, another none: the algorithm's default) form separate groups, whose keys name
+    the hyper-parameters the others leave at their default."""
+    by_key: dict[tuple, dict[tuple[str, ...], list[Cell]]] = {}
     for cell in cells:
         if not cell.missing:
-            by_key.setdefault(_group_key(cell), []).append(cell)
+            names = tuple(sorted(k for k, _ in cell.hparams))
+            by_key.setdefault(_group_key(cell), {}).setdefault(names, []).append(cell)
     out = []
-    for key, members in by_key.items():
-        names = sorted({k for c in members for k, _ in c.hparams})
-        values = {
-            n: tuple(sorted({dict(c.hparams).get(n) for c in members} - {None})) for n in names
-        }
-        settings = {tuple(dict(c.hparams).get(n) for n in names) for c in members}
-        product = set(itertools.product(*values.values())) if names else {()}
-        if settings == product and all(len(c.hparams) == len(names) for c in members):
-            out.append(Group(_key_text(key), tuple(members), values))
-        else:
-            for c in members:
-                out.append(Group(_key_text(key, c.hparams), (c,), {k: (v,) for k, v in c.hparams}))
-    return out
+    for key, parts in by_key.items():
+        common = set.intersection(*(set(names) for names in parts))
+        for names, members in parts.items():
+            values = {
+                n: tuple(sorted({dict(c.hparams)[n] for c in members})) for n in names
+            }
+            settings = {tuple(dict(c.hparams)[n] for n in names) for c in members}
+            product = set(itertools.product(*values.values())) if names else {()}
+            if settings == product:
+                extra = tuple(
+                    (n, ",".join(map(str, values[n]))) for n in names if n not in common
+                )
+                out.append(Group(_key_text(key, extra), tuple(members), values))
+            else:
+                for c in members:
+                    grid = {k: (v,) for k, v in c.hparams}
+                    out.append(Group(_key_text(key, c.hparams), (c,), grid))
+    first = {}  # the experiment's order is the queue's: each group where its first cell is
+    for i, cell in enumerate(cells):
+        first.setdefault(cell, i)
+    return sorted(out, key=lambda g: first[g.cells[0]])
 
 
 def _key_text(key: tuple, hparams: tuple = ()) -> str:

@@ -91,9 +91,21 @@ def paper_numbers() -> list[dict]:
     return [dict(zip(keys, r, strict=True)) for r in rows]
 
 
-def paper_lookup(experiment: str) -> dict[tuple[str, str, str], tuple[float, float | None]]:
-    return {
-        (r["task"], r["selection"], r["method"]): (r["mean"], r["std"])
-        for r in paper_numbers()
-        if r["experiment"] == experiment
-    }
+def paper_lookup(
+    experiments: str | tuple[str, ...],
+) -> dict[tuple[str, str, str], tuple[float, float | None]]:
+    """(task, selection, method) -> the paper's (mean, std) in ``experiments``; where several
+    have a number for one key, the first named wins."""
+    names = (experiments,) if isinstance(experiments, str) else experiments
+    out: dict[tuple[str, str, str], tuple[float, float | None]] = {}
+    for name in names:
+        for r in paper_numbers():
+            if r["experiment"] == name:
+                out.setdefault((r["task"], r["selection"], r["method"]), (r["mean"], r["std"]))
+    return out
+
+
+def paper_task(task: str) -> str:
+    """The paper's name of a task: our ``hopper-v4`` (another version of the model files) is the
+    paper's ``hopper``."""
+    return task.split("-v")[0] if task.split("-v")[-1].isdigit() else task

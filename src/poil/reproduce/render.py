@@ -16,8 +16,8 @@ from pathlib import Path
 from typing import Any
 
 from poil.reproduce.aggregate import aggregates, compare, pairwise
-from poil.reproduce.experiments import SCALES, get_experiment, paper_method
-from poil.reproduce.paper import paper_lookup
+from poil.reproduce.experiments import HEAD_SEP, SCALES, get_experiment, paper_method
+from poil.reproduce.paper import paper_lookup, paper_task
 from poil.reproduce.store import read_store
 from poil.train.checkpoint import atomic_write_text
 
@@ -28,6 +28,9 @@ def _row_col(layout: str, row: dict[str, Any]) -> tuple[tuple, str]:
         return (row["task"], f"β={hp['beta']:g}"), f"λ={hp['lam']:g}"
     if layout == "task":
         return (row["task"],), row["method"]
+    if layout == "reading":
+        method, _, reading = row["method"].partition(HEAD_SEP)
+        return (row["task"], row["selection"], reading), method
     return (row["task"], row["selection"]), row["method"]
 
 
@@ -46,7 +49,9 @@ def aggregate(experiment: str, rows: list[dict[str, Any]]) -> dict[tuple, dict[s
 
 
 def _row_header(layout: str) -> list[str]:
-    return ["task", "β"] if layout == "beta_lambda" else ["task", "data"]
+    if layout == "beta_lambda":
+        return ["task", "β"]
+    return ["task", "data", "reading"] if layout == "reading" else ["task", "data"]
 
 
 def _fmt(mean: float, std: float | None) -> str:
@@ -81,6 +86,9 @@ def render(experiment: str, scale: str, results: str | Path = "results") -> tupl
         if col not in cols:
             cols.append(col)
         methods[col] = methods.get(col, False) or cell.missing
+    if exp.layout == "reading":  # the readings of one slice together, in the experiment's order
+        tasks = list(dict.fromkeys(paper_task(k[0]) for k in row_keys))
+        row_keys.sort(key=lambda k: tasks.index(paper_task(k[0])))  # stable: readings in order
 
     sc = SCALES[scale]
     entries = prov.get("groups", {}).values()
@@ -120,7 +128,8 @@ def render(experiment: str, scale: str, results: str | Path = "results") -> tupl
             else:
                 text = _fmt(v["mean"], v["std"])
                 text = f"**{text}**" if c == best else (f"<u>{text}</u>" if c == second else text)
-            p = paper.get((key[0], key[1] if len(key) > 1 else "demos5000", paper_method(c)))
+            selection = key[1] if len(key) > 1 else "demos5000"
+            p = paper.get((paper_task(key[0]), selection, paper_method(c)))
             if p is not None:
                 text += f"<br>paper {_fmt(*p)}"
             cells.append(text)

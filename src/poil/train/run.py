@@ -109,6 +109,8 @@ class TrainConfig:
     """Lower clamp of the policy's state-dependent log-std."""
     log_std_max: float = 2.0
     """Upper clamp of the policy's state-dependent log-std."""
+    log_std: Literal["state", "vector"] = "state"
+    """Policy log-std: an output of the network ('state') or one learned vector ('vector')."""
     batch_size: int = 256
     """Expert transitions per update, drawn with replacement on the device."""
     chunk: int = 1000
@@ -238,6 +240,7 @@ def trainer_for(
         cfg.log_std_min,
         cfg.log_std_max,
         cfg.tanh_eps,
+        cfg.log_std,
     )
     members = expand_members(algo, cfg)
     hps = [algo.hparams_cls(**{k: jnp.float32(v) for k, v in m.hparams.items()}) for m in members]
