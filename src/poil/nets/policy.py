@@ -3,7 +3,8 @@
 The network maps a (normalised) state to a mean and a log-std, clamped to
 ``[log_std_min, log_std_max]``: a second output of the network (``log_std="state"``, SAC-style
 actors) or one learned vector for every state (``log_std="vector"``, the ``nn.Parameter`` that many
-PyTorch Gaussian actors carry), stored beside the layers as ``params["net"]["log_std"]``. A *latent* ``u ~ N(mean, std)`` becomes the action through the head:
+PyTorch Gaussian actors carry), stored beside the layers as ``params["net"]["log_std"]``.
+A *latent* ``u ~ N(mean, std)`` becomes the action through the head:
 
 * ``tanh``: a = tanh(u). log pi(a|s) = log N(u) - sum log(1 - tanh(u)^2) (exact change of
   variables). Expert actions sitting exactly at +-1 have u = atanh(+-1) = inf, so they are clipped

@@ -518,15 +518,11 @@ def groups(cells: tuple[Cell, ...] | list[Cell]) -> list[Group]:
     for key, parts in by_key.items():
         common = set.intersection(*(set(names) for names in parts))
         for names, members in parts.items():
-            values = {
-                n: tuple(sorted({dict(c.hparams)[n] for c in members})) for n in names
-            }
+            values = {n: tuple(sorted({dict(c.hparams)[n] for c in members})) for n in names}
             settings = {tuple(dict(c.hparams)[n] for n in names) for c in members}
             product = set(itertools.product(*values.values())) if names else {()}
             if settings == product:
-                extra = tuple(
-                    (n, ",".join(map(str, values[n]))) for n in names if n not in common
-                )
+                extra = tuple((n, ",".join(map(str, values[n]))) for n in names if n not in common)
                 out.append(Group(_key_text(key, extra), tuple(members), values))
             else:
                 for c in members:
