@@ -340,6 +340,50 @@ def test_collect_workers_do_not_change_the_data(collected):
     assert not [p for p in collected.iterdir() if p.name.startswith(".")]  # parts cleaned up
 
 
+@pytest.mark.parametrize("envs", [1, 2])
+def test_collect_equals_a_plain_step_loop(hopper_expert, tmp_path, monkeypatch, envs):
+    """Episodes stepped together, one batched expert call per step (fewer environments than
+    episodes, so episodes end and start out of order), give exactly what one environment
+    stepped by hand gives: reset(seed + i), noise from default_rng([seed, i]), infos of the
+    reset-info keys (zeros on the reset row) and the expert's Gaussian."""
+    import minari
+
+    from poil.data import collect as collect_module
+
+    monkeypatch.setattr(collect_module, "ENVS_PER_WORKER", envs)
+    monkeypatch.setattr(collect_module, "FLUSH_EPISODES", 2)  # several writes
+    kw = dict(episodes=5, actions="sample", seed=7, root=str(tmp_path), progress=False)
+    out = collect(hopper_expert, "hopper", dataset_id="test/s-v0", **kw)
+    expert, task = load_expert(hopper_expert), get_task("hopper")
+    env = task.make_env()
+    stored = list(minari.MinariDataset(Path(out) / "data").iterate_episodes())
+    assert len(stored) == 5
+    for i, ep in enumerate(stored):
+        obs, info = env.reset(seed=7 + i)
+        rng = np.random.default_rng([7, i])
+        keys = [k for k, v in info.items() if np.asarray(v).dtype.kind in "biuf"]
+        observations, actions, rewards, means, infos = [obs], [], [], [], {k: [0.0] for k in keys}
+        done = False
+        while not done:
+            a, mean, _ = expert.sample_action(obs, rng)
+            action = np.clip(a.astype(np.float32), -1.0, 1.0)
+            obs, reward, terminated, truncated, info = env.step(action)
+            observations.append(obs), actions.append(action), rewards.append(reward)
+            means.append(mean.astype(np.float32))
+            for k in keys:
+                infos[k].append(info.get(k, 0.0))
+            done = terminated or truncated
+        np.testing.assert_array_equal(ep.observations, np.stack(observations))
+        np.testing.assert_array_equal(ep.actions, np.stack(actions))
+        np.testing.assert_array_equal(ep.rewards, rewards)
+        assert ep.terminations[-1] == terminated and ep.truncations[-1] == truncated
+        np.testing.assert_array_equal(ep.infos["action_mean"][1:], np.stack(means))
+        assert not ep.infos["action_mean"][0].any()
+        for k in keys:
+            np.testing.assert_array_equal(ep.infos[k], np.asarray(infos[k], ep.infos[k].dtype))
+    env.close()
+
+
 def test_collect_refuses_overwrite_and_bad_inputs(collected, hopper_expert, tmp_path):
     kw = dict(episodes=1, actions="mean", seed=0, root=str(collected), progress=False)
     with pytest.raises(DataError, match="already exists"):
@@ -369,19 +413,19 @@ def test_collect_keeps_its_temporary_files_in_a_folder_that_outlives_a_kill(
     (root / ".poil-collect-dead2.lock").touch()
     (root / ".poil-collect-alive").mkdir()
     held = try_lock(root / ".poil-collect-alive.lock")
-    buffers = []
-    rollout = collect_module._rollout
+    works = []
+    parallel = collect_module._collect_parallel
 
-    def recording_rollout(*args, **kwargs):
-        env = rollout(*args, **kwargs)
-        buffers.append(Path(env._tmp_dir.name))  # minari's episode buffer
-        return env
+    def recording_parallel(*args, **kwargs):
+        works.append(Path(args[6]))  # where the workers write their parts
+        assert any(works[-1].glob("*")) is False
+        return parallel(*args, **kwargs)
 
-    monkeypatch.setattr(collect_module, "_rollout", recording_rollout)
-    kw = dict(episodes=1, actions="mean", seed=0, root=str(root), progress=False)
+    monkeypatch.setattr(collect_module, "_collect_parallel", recording_parallel)
+    kw = dict(episodes=2, actions="mean", seed=0, root=str(root), progress=False, workers=2)
     collect(hopper_expert, "hopper", dataset_id="test/m-v0", **kw)
     held.close()
-    (work,) = {b.parent for b in buffers}
+    (work,) = works
     assert work.parent == root and work.name.startswith(".poil-collect-")
     hidden = {p.name for p in root.iterdir() if p.name.startswith((".", "tmp"))}
     assert hidden == {".poil-collect-alive", ".poil-collect-alive.lock"}

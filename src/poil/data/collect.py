@@ -16,7 +16,7 @@ import shlex
 import shutil
 import tempfile
 import warnings
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
@@ -102,46 +102,66 @@ def _quiet_minari() -> Iterator[None]:
         yield
 
 
-class _Pending:
-    """The expert's Gaussian for the step about to be taken, handed to the step callback."""
+ENVS_PER_WORKER = 16
+"""Episodes a worker steps together: one expert call per step for all of them."""
+FLUSH_EPISODES = 256
+"""Finished episodes held in memory before they are written (in episode order)."""
 
-    def __init__(self) -> None:
-        self.infos: dict[str, np.ndarray] = {}
 
+class _Lane:
+    """One environment and the episode it is in: the arrays minari's DataCollector would record
+    (observations from the reset on, actions, rewards, terminations, truncations, infos)."""
 
-def _step_callback(pending: _Pending, extra: dict[str, np.ndarray]) -> type:
-    """A minari StepDataCallback class recording infos with one fixed structure per episode.
+    def __init__(self, env) -> None:
+        self.env = env
+        self.index = -1
 
-    Minari requires every step's info to have the reset info's structure. We keep the env's
-    reset-info keys (numeric only; a key missing at a step is recorded as zeros) plus ``extra``
-    (zeros on the reset row, then the pending values). Keys that only appear after reset
-    (e.g. Hopper's ``x_velocity``, Adroit's ``success``) are not recorded.
-    """
-    from minari import StepDataCallback
+    def start(self, index: int, seed: int, extra: dict[str, np.ndarray]) -> None:
+        self.index = index
+        self.rng = np.random.default_rng([seed, index])
+        obs, info = self.env.reset(seed=seed + index)
+        # The info structure of the whole episode: the reset info's numeric keys, then the
+        # expert's Gaussian when sampling; zeros on the reset row (as poil's callback wrote).
+        self.template = {
+            k: np.zeros_like(np.asarray(v))
+            for k, v in info.items()
+            if np.asarray(v).dtype.kind in "biuf"
+        }
+        self.template.update(extra)
+        self.obs = obs
+        self.observations = [obs]
+        self.actions: list[np.ndarray] = []
+        self.rewards: list[Any] = []
+        self.terminations: list[bool] = []
+        self.truncations: list[bool] = []
+        self.infos = {k: [v.copy()] for k, v in self.template.items()}
 
-    class _Callback(StepDataCallback):
-        def __init__(self) -> None:
-            self.template: dict[str, np.ndarray] = {}
+    def step(self, action: np.ndarray, gaussian: dict[str, np.ndarray]) -> bool:
+        """One environment step; True when the episode ended."""
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        values = {**info, **gaussian}
+        for k, z in self.template.items():
+            self.infos[k].append(np.asarray(values.get(k, z), dtype=z.dtype).reshape(z.shape))
+        self.obs = obs
+        self.observations.append(obs)
+        self.actions.append(action)
+        self.rewards.append(reward)
+        self.terminations.append(bool(terminated))
+        self.truncations.append(bool(truncated))
+        return bool(terminated or truncated)
 
-        def __call__(self, env, obs, info, action=None, rew=None, terminated=None, truncated=None):
-            data = super().__call__(env, obs, info, action, rew, terminated, truncated)
-            if action is None:  # reset
-                self.template = {
-                    k: np.zeros_like(np.asarray(v))
-                    for k, v in info.items()
-                    if np.asarray(v).dtype.kind in "biuf"
-                }
-                self.template.update(extra)
-                data["info"] = {k: v.copy() for k, v in self.template.items()}
-            else:
-                values = {**info, **pending.infos}
-                data["info"] = {
-                    k: np.asarray(values.get(k, z), dtype=z.dtype).reshape(z.shape)
-                    for k, z in self.template.items()
-                }
-            return data
+    def buffer(self, seed: int):
+        from minari.data_collector import EpisodeBuffer
 
-    return _Callback
+        return EpisodeBuffer(
+            seed=seed + self.index,
+            observations=np.stack(self.observations),
+            actions=np.stack(self.actions),
+            rewards=np.asarray(self.rewards),
+            terminations=np.asarray(self.terminations),
+            truncations=np.asarray(self.truncations),
+            infos={k: np.stack(v) for k, v in self.infos.items()},
+        )
 
 
 def _rollout(
@@ -150,55 +170,119 @@ def _rollout(
     indices: Sequence[int],
     mode: ActionMode,
     seed: int,
+    write: Callable[[list[Any]], None],
     progress: bool,
     position: int = 0,
-):
-    """Roll episodes ``indices`` out into a fresh minari DataCollector (the caller closes it)."""
-    from minari import DataCollector
+    envs: int = ENVS_PER_WORKER,
+) -> None:
+    """Roll episodes ``indices`` out, ``envs`` at a time, and hand them to ``write`` in episode
+    order, ``FLUSH_EPISODES`` at a time (minari EpisodeBuffers).
+
+    Every live environment is stepped once per round, with one batched expert call for all of
+    them; an environment whose episode ended starts the next index. Episode ``i`` resets with
+    ``seed + i`` and draws its noise from ``default_rng([seed, i])`` alone, so the data is the
+    same whatever ``envs`` is (and whatever the split into workers)."""
     from tqdm.auto import tqdm
 
-    pending = _Pending()
+    order = [int(i) for i in indices]
     extra = (
         {k: np.zeros(expert.act_dim, np.float32) for k in SAMPLE_INFO_KEYS}
         if mode == "sample"
         else {}
     )
-    env = DataCollector(
-        task.make_env(), step_data_callback=_step_callback(pending, extra), record_infos=True
-    )
-    space = env.action_space
+    lanes = [_Lane(task.make_env()) for _ in range(max(1, min(envs, len(order))))]
+    space = lanes[0].env.action_space
     bar = tqdm(
-        indices,
+        total=len(order),
         desc=f"collect {task.name}" + (f" [{position}]" if position else ""),
         unit="ep",
         disable=not progress,
         position=position,
         leave=position == 0,
     )
+    todo = iter(order)
+    done: dict[int, Any] = {}  # finished, waiting for the episodes before them
+    ready: list[Any] = []  # in episode order, not yet written
+    next_out = 0
     try:
-        for i in bar:
-            i = int(i)
-            obs, _ = env.reset(seed=seed + i)
-            rng = np.random.default_rng([seed, i])
-            done = False
-            while not done:
-                if mode == "sample":
-                    a, mean, log_std = expert.sample_action(obs, rng)
-                    pending.infos = {
-                        "action_mean": mean.astype(np.float32),
-                        "action_log_std": log_std.astype(np.float32),
-                    }
-                else:
-                    a = expert.mean_action(obs)
-                action = np.clip(a.astype(space.dtype), space.low, space.high)
-                obs, _, terminated, truncated, _ = env.step(action)
-                done = terminated or truncated
-    except BaseException:
-        env.close()
-        raise
+        live = []
+        for lane in lanes:
+            if (i := next(todo, None)) is not None:
+                lane.start(i, seed, extra)
+                live.append(lane)
+        while live:
+            obs = np.stack([lane.obs for lane in live])
+            if mode == "sample":
+                pre, log_std = expert.gaussian(obs)
+                noise = np.stack([lane.rng.standard_normal(expert.act_dim) for lane in live])
+                actions = expert.to_action(pre + np.exp(log_std) * noise)
+                means = (expert.to_action(pre) if expert.squash else pre).astype(np.float32)
+                log_stds = log_std.astype(np.float32)
+            else:
+                actions = expert.mean_action(obs)
+            actions = np.clip(actions.astype(space.dtype), space.low, space.high)
+            still = []
+            for j, lane in enumerate(live):
+                gaussian = (
+                    {"action_mean": means[j], "action_log_std": log_stds[j]}
+                    if mode == "sample"
+                    else {}
+                )
+                if not lane.step(actions[j], gaussian):
+                    still.append(lane)
+                    continue
+                done[lane.index] = lane.buffer(seed)
+                bar.update(1)
+                if (i := next(todo, None)) is not None:
+                    lane.start(i, seed, extra)
+                    still.append(lane)
+            live = still
+            while next_out < len(order) and order[next_out] in done:  # episode order
+                ready.append(done.pop(order[next_out]))
+                next_out += 1
+            if len(ready) >= FLUSH_EPISODES or (ready and next_out == len(order)):
+                write(ready)
+                ready = []
     finally:
         bar.close()
-    return env
+        for lane in lanes:
+            lane.env.close()
+
+
+class _Writer:
+    """Appends episode buffers to one minari dataset, created with the first of them."""
+
+    def __init__(self, dataset_id: str, task: Task, create_kwargs: dict[str, Any]) -> None:
+        self.dataset_id, self.task, self.create_kwargs = dataset_id, task, create_kwargs
+        self.dataset = None
+
+    def __call__(self, buffers: list[Any]) -> None:
+        import minari
+
+        if self.dataset is None:
+            env = self.task.make_env()
+            try:
+                self.dataset = minari.create_dataset_from_buffers(
+                    self.dataset_id, buffers, env=env, **self.create_kwargs
+                )
+            finally:
+                env.close()
+        else:
+            self.dataset.update_dataset_from_buffer(buffers)
+
+
+def _episode_metadata(storage, seed: int) -> None:
+    """Per-episode attrs as minari's DataCollector writes them: its reward statistics, and the
+    reset seed."""
+    from minari.data_collector.callbacks import EpisodeMetadataCallback
+
+    callback = EpisodeMetadataCallback()
+    storage.update_episode_metadata(
+        [
+            {**callback(ep), "seed": seed + i}
+            for i, ep in enumerate(storage.get_episodes(range(storage.total_episodes)))
+        ]
+    )
 
 
 def _collect_part(
@@ -220,12 +304,10 @@ def _collect_part(
     expert = load_expert(expert_path)
     if expert.sha256 != expert_sha256:
         raise DataError(f"{expert_path}: expert file changed while collecting (sha256 differs)")
+    task = get_task(task_name)
     with _minari_datasets_path(Path(part_root)), _quiet_minari():
-        env = _rollout(get_task(task_name), expert, indices, mode, seed, progress, position)
-        try:
-            env.create_dataset(part_id, algorithm_name="poil collect part")
-        finally:
-            env.close()
+        write = _Writer(part_id, task, {"algorithm_name": "poil collect part"})
+        _rollout(task, expert, indices, mode, seed, write, progress, position)
     return str(Path(part_root) / part_id / "data")
 
 
@@ -322,12 +404,9 @@ def collect(
     try:
         with _work_folder(base) as work, _minari_datasets_path(base), _quiet_minari():
             if workers == 1:
-                with _minari_datasets_path(work):  # minari's buffers: in the work folder
-                    env = _rollout(task, expert, range(episodes), actions, seed, progress)
-                try:
-                    env.create_dataset(dataset_id, **create_kwargs)
-                finally:
-                    env.close()
+                write = _Writer(dataset_id, task, create_kwargs)
+                _rollout(task, expert, range(episodes), actions, seed, write, progress)
+                _episode_metadata(write.dataset.storage, seed)
             else:
                 _collect_parallel(
                     task,
@@ -440,7 +519,6 @@ def _collect_parallel(
     """Parts in spawned workers (written in ``work``), then appended in episode order into
     ``dataset_id``."""
     import minari
-    from minari.data_collector.callbacks import EpisodeMetadataCallback
 
     chunks = [c.tolist() for c in np.array_split(np.arange(episodes), workers)]
     jobs = [
@@ -478,12 +556,5 @@ def _collect_parallel(
         env.close()
     for path in part_paths:
         final.storage.update_from_storage(minari.MinariDataset(path).storage)
-    # update_from_storage drops the per-episode attrs; restore what DataCollector writes
-    # (its reward statistics and the reset seed) so the result matches workers=1.
-    storage = final.storage
-    callback = EpisodeMetadataCallback()
-    metadata = [
-        {**callback(ep), "seed": seed + i}
-        for i, ep in enumerate(storage.get_episodes(range(storage.total_episodes)))
-    ]
-    storage.update_episode_metadata(metadata)
+    # update_from_storage drops the per-episode attrs: restored as workers=1 writes them.
+    _episode_metadata(final.storage, seed)

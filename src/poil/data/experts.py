@@ -98,7 +98,14 @@ class ExpertPolicy:
             log_std = np.full(mean.shape, -np.inf)  # deterministic-only policy
         return mean, log_std, one
 
-    def _to_action(self, u: np.ndarray) -> np.ndarray:
+    def gaussian(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(pre-squash mean, log_std), each (B, act_dim) float64, for a batch of observations."""
+        mean, log_std, _ = self._forward(np.atleast_2d(obs))
+        return mean, log_std
+
+    def to_action(self, u: np.ndarray) -> np.ndarray:
+        """The action within the bounds for pre-squash values ``u``: tanh and rescaling for
+        squashing formats, clipping for the others."""
         if self.squash:
             y = np.tanh(u)
             a = self.action_low + 0.5 * (y + 1.0) * (self.action_high - self.action_low)
@@ -113,7 +120,7 @@ class ExpertPolicy:
         A single observation (obs_dim,) gives a single action (act_dim,).
         """
         mean, _, one = self._forward(obs)
-        a = self._to_action(mean)
+        a = self.to_action(mean)
         return a[0] if one else a
 
     def sample_action(
@@ -127,8 +134,8 @@ class ExpertPolicy:
         """
         pre, log_std, one = self._forward(obs)
         noise = rng.standard_normal(pre.shape)
-        action = self._to_action(pre + np.exp(log_std) * noise)
-        mean = self._to_action(pre) if self.squash else pre
+        action = self.to_action(pre + np.exp(log_std) * noise)
+        mean = self.to_action(pre) if self.squash else pre
         if one:
             return action[0], mean[0], log_std[0]
         return action, mean, log_std
