@@ -75,3 +75,24 @@ def test_deterministic_action_in_env_bounds_and_normalisation(head):
     np.testing.assert_allclose(distribution(spec, params, obs)[0], raw[:, :2], rtol=1e-5)
     x = jnp.array([[-3.0, 0.5]])
     np.testing.assert_allclose(to_env_action(params, normalize_action(params, x)), x, atol=1e-6)
+
+
+def test_a_log_std_vector_is_one_learned_value_per_action_dimension():
+    spec = PolicySpec(4, 3, hidden=(8,), head="tanh", log_std="vector")
+    params = init_policy(jax.random.PRNGKey(0), spec)
+    assert params["net"]["log_std"].shape == (3,)
+    params["net"]["log_std"] = jnp.array([-1.0, 0.5, 9.0])  # the last beyond the clamp
+    obs = jax.random.normal(jax.random.PRNGKey(1), (5, 4))
+    mean, log_std = distribution(spec, params, obs)
+    assert mean.shape == log_std.shape == (5, 3)
+    np.testing.assert_allclose(log_std, np.tile([-1.0, 0.5, spec.log_std_max], (5, 1)))
+
+    def nll(net):
+        m, ls = distribution(spec, {**params, "net": net}, obs)
+        return -log_prob(spec, m, ls, jnp.zeros_like(m)).mean()
+
+    grads = jax.grad(nll)(params["net"])
+    assert np.all(np.asarray(grads["log_std"])[:2] != 0)  # trained like the layers
+    assert np.asarray(grads["log_std"])[2] == 0  # clamped: no gradient, as the state head
+    with pytest.raises(ValueError, match="log_std"):
+        PolicySpec(4, 3, log_std="sometimes")

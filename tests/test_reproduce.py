@@ -704,3 +704,68 @@ def test_status_reports_each_group_without_touching_the_runs(tiny, capsys):
         main(["status", "tiny", "tiny:huge", *where])
     out, err = capsys.readouterr()
     assert out == "" and "scale 'huge' in 'tiny:huge'" in err  # checked before printing
+
+
+def test_cells_that_set_a_hyper_parameter_others_leave_default_group_apart():
+    data = ex.MUJOCO["hopper"]
+
+    def cell(method, **hp):
+        return ex.Cell("x", method, "poil", "hopper", data, traj=1, hparams=ex._hp(**hp))
+
+    cells = [
+        cell("λ=0", beta=0.2, lam=0.0),
+        cell("λ=1", beta=0.2, lam=1.0),
+        cell("λ=0 lr", beta=0.2, lam=0.0, lr=1e-3),
+        cell("λ=1 lr", beta=0.2, lam=1.0, lr=1e-3),
+    ]
+    plain, fast = ex.groups(cells)
+    assert [c.method for c in plain.cells] == ["λ=0", "λ=1"]
+    assert plain.grid == {"beta": (0.2,), "lam": (0.0, 1.0)}
+    assert fast.grid == {"beta": (0.2,), "lam": (0.0, 1.0), "lr": (1e-3,)}
+    assert json.loads(fast.key)[-1] == "lr=0.001" and json.loads(plain.key)[-1] == "gauss"
+    # The group that sets no learning rate is the one other experiments have (same run).
+    assert plain.key == ex.groups(cells[:2])[0].key
+
+
+def test_the_readings_study():
+    e = ex.get_experiment("readings")
+    readings = [r.name for r in ex.READINGS]
+    assert readings[:2] == ["R0", "H1"]  # the queue's order: the default, then tanh + detach
+    cells = {(c.method, c.task, c.selection): c for c in e.cells}
+    assert len(cells) == len(e.cells)  # every cell names one (method, task, slice)
+    h1 = cells[("POIL λ=0 · H1", "door", "demos5000")]
+    assert h1.head == "tanh" and dict(h1.options) == {"negative_grad": "detach"}
+    # "w/o stochastic" keeps its mean negative differentiable under a detaching reading
+    mean = cells[("POIL w/o both · H1′", "pen", "demos5000")]
+    assert dict(mean.options) == {"negative": "mean", "sigmoid": False, "log_std": "vector"}
+    assert dict(cells[("BC · H1′", "hopper", "traj1")].options) == {"log_std": "vector"}
+    assert dict(cells[("BC · H5", "door", "demos5000")].hparams) == {"lr": 1e-3}
+    assert cells[("BC · H4", "walker2d-v4", "traj1")].data.task == "walker2d-v4"
+    assert cells[("BC · H3", "hopper", "traj1")].data.actions == "sample"
+    assert "zoo_tqc" in cells[("POIL λ=0 · H2", "hopper", "traj1")].data.expert
+    assert not any(c.task in ("door", "pen") for c in e.cells if c.method.endswith("· H4"))
+    keys = [g.key for g in ex.groups(e.cells)]
+    assert len(keys) == len(set(keys))
+    # R0's Adroit BC and POIL are Table 2's groups: trained once, for both.
+    table2 = {g.key for g in ex.groups(ex.get_experiment("table2").cells)}
+    assert len(table2 & set(keys)) == 4
+    for c in e.cells:  # every cell's options are TrainConfig fields
+        train_config(next(g for g in ex.groups(e.cells) if c in g.cells), ex.SCALES["smoke"], "d")
+
+
+def test_the_readings_table_puts_each_slices_readings_together(tmp_path):
+    rows = [
+        {"experiment": "readings", "scale": "reduced", "method": m, "task": task,
+         "dataset": "d", "selection": "traj1", "seed": 0, "hparams": "{}",
+         "step": 20000, "metric": "last10_return", "value": v}
+        for m, task, v in (("BC · R0", "hopper", 3000.0), ("POIL λ=0 · H1", "hopper", 500.0),
+                           ("BC · H4", "hopper-v4", 1500.0))
+    ]  # fmt: skip
+    write_store(tmp_path / "readings" / "reduced" / "results.csv", rows)
+    markdown, _ = render("readings", "reduced", tmp_path)
+    lines = [x for x in markdown.splitlines() if x.startswith("| hopper")]
+    assert [x.split(" | ")[2] for x in lines] == [r.name for r in ex.READINGS]
+    assert lines[0].startswith("| hopper | traj1 | R0 | **3000.0 ± 0.0**<br>paper 1548.3")
+    assert "500.0 ± 0.0" in lines[1] and "paper 3501.7" in lines[1]  # Table 1's POIL λ=0
+    assert lines[-1].startswith("| hopper-v4 | traj1 | H4 | **1500.0 ± 0.0**<br>paper 1548.3")
+    assert "| task | data | reading | BC | POIL λ=1 | POIL λ=0 | POIL w/o sigmoid |" in markdown

@@ -12,7 +12,7 @@ from typing import Annotated, Literal
 
 import tyro
 
-from poil.train.run import TrainConfig
+from poil.train.config import TrainConfig
 
 
 @dataclass(frozen=True)
@@ -380,22 +380,32 @@ Commands = (
 )
 
 
+COMPILING = ("TrainArgs", "EvalArgs", "ReproduceArgs")
+"""Commands that compile XLA programs: they get the persistent compilation cache."""
+
+
 def main(argv: list[str] | None = None) -> None:
-    """Entry point of the ``poil`` console script."""
+    """Entry point of the ``poil`` console script. Arguments are parsed before anything heavy
+    is imported, so that ``--help`` and argument errors answer at once."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["expert"]:
+        args = tyro.cli(ExpertCommands, args=argv[1:], prog="poil expert")
+    else:
+        args = tyro.cli(Commands, args=argv, description=__doc__)
+
     from poil.devices import configure_cpu
 
     configure_cpu()  # before any JAX array exists
+    if type(args).__name__ in COMPILING:
+        from poil.compile_cache import enable_compile_cache
+
+        enable_compile_cache()
     from poil.algos import UnknownAlgorithmError
     from poil.data.dataset import DataError
     from poil.reproduce.experiments import UnknownExperimentError
     from poil.tasks import UnknownTaskError
     from poil.train.run import RunExistsError
 
-    argv = sys.argv[1:] if argv is None else list(argv)
-    if argv[:1] == ["expert"]:
-        args = tyro.cli(ExpertCommands, args=argv[1:], prog="poil expert")
-    else:
-        args = tyro.cli(Commands, args=argv, description=__doc__)
     handlers = {
         ExpertTrainArgs: run_expert_train,
         ExpertExportArgs: run_expert_export,

@@ -12,13 +12,13 @@ first (MCNN's memories) and, when finished, ``summary.json``. ``metrics.jsonl`` 
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import itertools
 import json
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -39,109 +39,8 @@ from poil.train.checkpoint import (
     save_checkpoint,
     try_lock,
 )
+from poil.train.config import TrainConfig
 from poil.train.loop import Trainer
-
-
-@dataclass(frozen=True)
-class TrainConfig:
-    """Everything that determines a run's numbers."""
-
-    algo: str = "poil"
-    """Algorithm name (see `poil train --help` for the list)."""
-    task: str = "hopper"
-    """Task name (halfcheetah, hopper, walker2d, door, hammer, pen, relocate) or a gymnasium id."""
-    dataset: str = ""
-    """Expert data: poil .npz, D4RL-layout .hdf5, Minari dataset directory, or local Minari id."""
-    traj: int | None = None
-    """Keep only the K-th trajectory (1-based, the paper's traj1..traj3)."""
-    demos: int | None = None
-    """Keep only the first N trajectories."""
-    steps: int = 100_000
-    """Gradient steps per member."""
-    seeds: int = 3
-    """Seeds per hyper-parameter setting (seed_offset .. seed_offset + seeds - 1)."""
-    seed_offset: int = 0
-    """First seed."""
-    beta: tuple[float, ...] | None = None
-    """POIL's beta (several values train as members of one program); None: default."""
-    lam: tuple[float, ...] | None = None
-    """POIL's lambda (the BC weight; also the preference family's BC weight, O-DICE's Lambda and
-    MCNN's distance scale lambda); None: the algorithm's default."""
-    lr: tuple[float, ...] | None = None
-    """Adam learning rate(s) (the critic's where there is one); None: the default."""
-    actor_lr: tuple[float, ...] | None = None
-    """IQ-Learn: the actor's learning rate; None: the algorithm's default (3e-5)."""
-    margin: tuple[float, ...] | None = None
-    """Preference family (simpo, slic_hf): the target margin; None: the algorithm's default."""
-    alpha: tuple[float, ...] | None = None
-    """bc_ent: weight of the entropy bonus; IQ-Learn: the temperature; None: the default."""
-    eta: tuple[float, ...] | None = None
-    """O-DICE: weight of the backward residual; None: the algorithm's default (1.0)."""
-    weight_decay: tuple[float, ...] | None = None
-    """O-DICE: L2 weight decay of the policy (PyTorch Adam style); None: default (1e-5)."""
-    sigmoid: bool | None = None
-    """POIL: log-sigmoid preference loss (True) or the linear loss of Eq. 6 (False)."""
-    negative: Literal["sample", "mean"] | None = None
-    """POIL: negative action drawn from the policy ('sample') or its mean ('mean')."""
-    negative_grad: Literal["reparam", "detach"] | None = None
-    """POIL: let gradients flow through the sampled negative ('reparam') or not ('detach')."""
-    ref_steps: int | None = None
-    """dpo: BC updates before the policy is frozen as the reference."""
-    box_halfwidth: float | None = None
-    """orpo: half-width of the action box whose probability defines the odds."""
-    q_bound: Literal["tanh", "none"] | None = None
-    """iq_learn: bound Q by tanh(raw) / (1 - gamma) ('tanh', default) or leave it unbounded."""
-    memory_frac: float | None = None
-    """mcnn: memories as a fraction of the training rows (default 0.1)."""
-    lipschitz: float | None = None
-    """mcnn: L, the bound on the network's part of the action (default 1.0)."""
-    memory_seed: int | None = None
-    """mcnn: seed of the neural gas that builds the memories (default 0)."""
-    head: Literal["gauss", "tanh"] = "gauss"
-    """Policy head: plain Gaussian clipped at the environment, or tanh-squashed Gaussian."""
-    hidden: tuple[int, ...] = (256, 256)
-    """Hidden layer widths of the policy MLP."""
-    normalize_obs: bool = True
-    """Normalise states with the demonstrations' mean and std (+1e-3); stored with the policy."""
-    tanh_eps: float = 1e-6
-    """tanh head: expert actions are clipped to +-(1 - eps) before atanh."""
-    log_std_min: float = -5.0
-    """Lower clamp of the policy's state-dependent log-std."""
-    log_std_max: float = 2.0
-    """Upper clamp of the policy's state-dependent log-std."""
-    log_std: Literal["state", "vector"] = "state"
-    """Policy log-std: an output of the network ('state') or one learned vector ('vector')."""
-    batch_size: int = 256
-    """Expert transitions per update, drawn with replacement on the device."""
-    chunk: int = 1000
-    """Updates per jitted call (the host logs, evaluates and checkpoints between chunks)."""
-    eval_every: int = 10_000
-    """Evaluate every this many steps (0: only the dense window and the last step)."""
-    eval_dense_every: int = 1_000
-    """Over the last `eval_dense_window` steps, evaluate this often."""
-    eval_dense_window: int = 10_000
-    """Length of the final stretch evaluated every `eval_dense_every` steps."""
-    eval_episodes: int = 10
-    """Episodes per member and evaluation (deterministic actions)."""
-    eval_seed: int = 10_000
-    """Evaluation episode e resets with seed eval_seed + e (apart from training seeds)."""
-
-    def to_json(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
-
-    @classmethod
-    def from_json(cls, d: dict[str, Any]) -> TrainConfig:
-        known = {f.name for f in dataclasses.fields(cls)}
-        d = {k: (tuple(v) if isinstance(v, list) else v) for k, v in d.items() if k in known}
-        return cls(**d)
-
-    def digest(self) -> str:
-        return hashlib.sha256(json.dumps(self.to_json(), sort_keys=True).encode()).hexdigest()[:8]
-
-    def default_run_dir(self, root: str | Path = "runs") -> Path:
-        sel = f"traj{self.traj}" if self.traj else (f"demos{self.demos}" if self.demos else "all")
-        return Path(root) / f"{self.algo}_{self.task}_{sel}_{self.digest()}"
-
 
 SUMMARY_FILE = "summary.json"
 """Written last: a run directory holding it has finished (``is_finished``, ``read_summary``)."""
@@ -436,6 +335,7 @@ def _train(
     )
     bar = _progress(cfg.steps, step, progress)
     saved_step, saved_at = step, time.monotonic()
+    compiled = False
 
     def save() -> None:
         nonlocal saved_step, saved_at
@@ -456,9 +356,15 @@ def _train(
                 if saved_step != step:
                     save()
                 return None
+            first = not compiled
+            if first and progress:
+                bar.write(_compiling_line(len(members)), file=sys.stderr)
             t0 = time.perf_counter()
             state, chunk_metrics = trainer.run(state, end - step)
             dt = time.perf_counter() - t0
+            if first and progress:
+                bar.write(f"poil: first chunk, compilation included: {dt:.1f} s", file=sys.stderr)
+            compiled = True
             for m in range(len(members)):
                 row = {
                     "step": end,
@@ -523,6 +429,16 @@ def wall_seconds(run_dir: str | Path) -> float | None:
         return sum(v if v <= 3 * median else median for v in values)
 
     return robust_sum(list(train.values())) + robust_sum(list(evals.values()))
+
+
+def _compiling_line(members: int) -> str:
+    cache = jax.config.jax_compilation_cache_dir
+    where = (
+        f"cached in {cache}: an identical run compiles from it"
+        if cache
+        else "no compilation cache: POIL_COMPILE_CACHE is off"
+    )
+    return f"poil: compiling the training program for {members} member(s) ({where})"
 
 
 def _progress(total: int, initial: int, enabled: bool):
