@@ -10,8 +10,17 @@ Everything is measured in one process tree, at the same time, so ratios are mean
 * evaluation: HalfCheetah-v5 environment steps/s with 27 members x 10 episodes through poil's
   evaluator (batched stepping, ``poil.evaluate.mujoco_batch``), against a plain loop (one env,
   one policy call per step) and bare stepping;
+* collection (``poil collect``): environment steps/s of one worker and of two, to a Minari
+  dataset and to ``.npz``, against bare ``env.step`` replaying the very same episodes (same
+  resets, same actions, so the same physics work): door from ``../shared/experts`` when it is
+  there, else Hopper from the embedded expert;
+* start-up: ``poil --help`` wall time, and two identical small ``poil train`` runs with one
+  fresh compilation cache (time to the first line on screen, first chunk with compilation,
+  wall time, peak RSS of each);
 * peak resident memory;
-* the eager-PyTorch peer (``../shared/bench/peer_torch_poil.py``) when torch is importable.
+* the PyTorch peers when torch is importable: the eager one (``peer_torch_poil.py``, one member)
+  and the ``torch.func.vmap`` ensemble (``peer_torch_vmap.py``, 27 members); the 27-member ratio
+  is poil against the better of the two.
 """
 
 from __future__ import annotations
@@ -21,6 +30,7 @@ import os
 import resource
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -165,7 +175,7 @@ def eval_throughput(members: int = 27, episodes: int = 10) -> dict[str, float]:
 
 
 def peer_throughput(peer: Path, steps: int = 2000) -> dict[str, float | None]:
-    """The torch peer: one process with two threads, and two one-thread processes at once."""
+    """The eager peer: one process with two threads, and two one-thread processes at once."""
     try:
         import torch  # noqa: F401
     except ImportError:
@@ -176,17 +186,143 @@ def peer_throughput(peer: Path, steps: int = 2000) -> dict[str, float | None]:
         args += ["--act", str(ACT), "--batch", str(BATCH), "--threads", str(threads)]
         return subprocess.Popen(args, stdout=subprocess.PIPE, text=True)
 
-    def rate(proc: subprocess.Popen) -> float:
-        out, _ = proc.communicate()
-        return float(out.strip().split()[-1])
-
-    single = rate(launch(2))
+    single = _rate(launch(2))
     pair = [launch(1), launch(1)]
-    aggregate = sum(rate(p) for p in pair)
+    aggregate = sum(_rate(p) for p in pair)
     return {"peer_steps_per_s": single, "peer_best_aggregate_steps_per_s": max(single, aggregate)}
 
 
-def run_bench(peer: Path | None = None, members: tuple[int, ...] = (1, 3, 27)) -> dict[str, Any]:
+def vmap_peer_throughput(peer: Path, members: int = 27, steps: int = 300) -> dict[str, Any]:
+    """The torch.func.vmap ensemble peer: ``members`` members in one process (all threads),
+    and in two one-thread processes of half the members each (the better of the two)."""
+    try:
+        import torch  # noqa: F401
+    except ImportError:
+        return {"vmap_peer_member_steps_per_s": None}
+
+    def launch(m: int, threads: int) -> subprocess.Popen:
+        args = [sys.executable, str(peer), "--members", str(m), "--steps", str(steps)]
+        args += ["--obs", str(OBS), "--act", str(ACT), "--batch", str(BATCH)]
+        args += ["--threads", str(threads)]
+        return subprocess.Popen(args, stdout=subprocess.PIPE, text=True)
+
+    single = _rate(launch(members, 0))
+    pair = [launch(members // 2, 1), launch(members - members // 2, 1)]
+    aggregate = sum(_rate(p) for p in pair)
+    return {"vmap_peer_members": members, "vmap_peer_member_steps_per_s": max(single, aggregate)}
+
+
+def _rate(proc: subprocess.Popen) -> float:
+    out, _ = proc.communicate()
+    if proc.returncode:
+        raise RuntimeError(f"{proc.args}: exit status {proc.returncode}")
+    return float(out.strip().split()[-1])
+
+
+def _collect_source(experts: Path | None) -> tuple[str, str, int]:
+    """(task, expert file, episodes) that the collection figures use."""
+    door = None if experts is None else Path(experts) / "adroit" / "door.npz"
+    if door is not None and door.is_file():
+        return "door", str(door), 100  # 20k steps
+    from poil.embedded import expert_path
+
+    return "hopper", str(expert_path("hopper")), 20  # 20k steps
+
+
+def collect_throughput(experts: Path | None, workers: int = 2) -> dict[str, Any]:
+    """``poil collect`` against bare ``env.step`` on the same episodes (module docstring)."""
+    import minari
+
+    from poil.data.collect import collect, collect_npz
+    from poil.tasks import get_task
+
+    task_name, expert, episodes = _collect_source(experts)
+    kw = dict(episodes=episodes, actions="sample", seed=0, progress=False)
+    with tempfile.TemporaryDirectory() as tmp:
+        rates, paths = {}, {}
+        for name, n in (("one", 1), ("two", workers)):
+            t0 = time.perf_counter()
+            paths[name] = collect(expert, task_name, dataset_id=f"bench/{name}-v0", root=tmp,
+                                  **kw, workers=n)  # fmt: skip
+            rates[name] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        collect_npz(expert, task_name, Path(tmp) / "one.npz", **kw)
+        npz_s = time.perf_counter() - t0
+        episodes_data = list(minari.MinariDataset(Path(paths["one"]) / "data").iterate_episodes())
+        steps = sum(len(e.rewards) for e in episodes_data)
+        env = get_task(task_name).make_env()
+        t0 = time.perf_counter()
+        for i, ep in enumerate(episodes_data):
+            env.reset(seed=i)
+            for a in ep.actions:
+                env.step(a)
+        bare = steps / (time.perf_counter() - t0)
+        env.close()
+    one, two = steps / rates["one"], steps / rates["two"]
+    return {
+        "collect_task": task_name,
+        "collect_steps": steps,
+        "collect_steps_per_s": one,
+        "collect_npz_steps_per_s": steps / npz_s,
+        f"collect_{workers}_workers_steps_per_s": two,
+        "collect_bare_env_steps_per_s": bare,
+        "collect_vs_bare": one / bare,
+        f"collect_{workers}_workers_vs_bare_per_core": two / workers / bare,
+        "collect_minari_vs_npz": (steps / rates["one"]) / (steps / npz_s),
+    }
+
+
+def startup_times() -> dict[str, Any]:
+    """``poil --help``, and two identical small ``poil train`` runs sharing one fresh
+    compilation cache: time to the first line on screen, first chunk (with compilation), wall
+    time and peak RSS of each (module docstring)."""
+    from poil.embedded import demos_path
+
+    poil = [sys.executable, "-m", "poil.cli"]
+    t0 = time.perf_counter()
+    subprocess.run([*poil, "--help"], capture_output=True, check=True)
+    out: dict[str, Any] = {"help_s": time.perf_counter() - t0}
+    with tempfile.TemporaryDirectory() as tmp:
+        env = {k: v for k, v in os.environ.items() if not k.startswith("JAX_COMPILATION")}
+        env["POIL_COMPILE_CACHE"] = str(Path(tmp) / "cache")
+        for run in ("first", "second"):
+            args = [*poil, "train", "--algo", "poil", "--task", "hopper", "--dataset",
+                    str(demos_path("hopper")), "--steps", "2000", "--seeds", "3",
+                    "--eval-every", "0", "--eval-dense-window", "0", "--eval-episodes", "1",
+                    "--progress", "--out", str(Path(tmp) / run)]  # fmt: skip
+            before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+            t0 = time.perf_counter()
+            proc = subprocess.Popen(args, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL,
+                                    text=True, env=env)  # fmt: skip
+            first_line = None
+            for _line in proc.stderr:
+                if first_line is None:
+                    first_line = time.perf_counter() - t0
+            if proc.wait():
+                raise RuntimeError(f"poil train exited with status {proc.returncode}")
+            timing = [json.loads(x) for x in (Path(tmp) / run / "timing.jsonl").open()]
+            rss = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+            out[f"train_{run}_run"] = {
+                "first_output_s": first_line,
+                "first_chunk_s": timing[0]["train_s"],
+                "second_chunk_s": timing[1]["train_s"],
+                "compile_s": max(timing[0]["train_s"] - timing[1]["train_s"], 0.0),
+                "wall_s": time.perf_counter() - t0,
+                "peak_rss_mb": max(rss, before) / 1024,
+            }
+    return out
+
+
+def _shared_bench() -> Path:
+    return Path(__file__).resolve().parents[3] / "shared" / "bench"
+
+
+def run_bench(
+    peer: Path | None = None,
+    members: tuple[int, ...] = (1, 3, 27),
+    experts: Path | None = None,
+    vmap_peer: Path | None = None,
+) -> dict[str, Any]:
     gflops = matmul_gflops()
     flops = step_flops()
     train = {m: train_throughput(m) for m in members}
@@ -202,15 +338,52 @@ def run_bench(peer: Path | None = None, members: tuple[int, ...] = (1, 3, 27)) -
         "roofline_fraction": train[members[-1]]["member_steps_per_s"] * flops / (gflops * 1e9),
     }
     result.update(eval_throughput())
-    if peer is None:
-        peer = Path(__file__).resolve().parents[3] / "shared" / "bench" / "peer_torch_poil.py"
-    result.update(peer_throughput(peer) if peer.exists() else {"peer_steps_per_s": None})
+    if experts is None:
+        experts = _shared_bench().parent / "experts"
+    result.update(collect_throughput(experts if experts.exists() else None))
+    result.update(startup_times())
+    peers = {p.name: p for p in (peer, vmap_peer) if p is not None}
+    eager = peers.pop("peer_torch_poil.py", None) or _shared_bench() / "peer_torch_poil.py"
+    ensemble = peers.pop("peer_torch_vmap.py", None) or _shared_bench() / "peer_torch_vmap.py"
+    if peers:
+        raise ValueError(f"peer: expected peer_torch_poil.py or peer_torch_vmap.py, got {peers}")
+    result.update(peer_throughput(eager) if eager.exists() else {"peer_steps_per_s": None})
+    if ensemble.exists():
+        result.update(vmap_peer_throughput(ensemble, members=members[-1]))
+    best = [
+        v
+        for v in (
+            result.get("peer_best_aggregate_steps_per_s"),
+            result.get("vmap_peer_member_steps_per_s"),
+        )
+        if v
+    ]
+    if best:
+        result["ratio_1_member_vs_eager_peer"] = (
+            result["train_steps_per_s"] / result["peer_steps_per_s"]
+            if result.get("peer_steps_per_s")
+            else None
+        )
+        result[f"ratio_{members[-1]}_members_vs_best_peer"] = result[
+            "train_member_steps_per_s"
+        ] / max(best)
     result["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     return result
 
 
-def main(as_json: bool = False, peer: str | None = None) -> None:
-    result = run_bench(Path(peer) if peer else None)
+def main(
+    as_json: bool = False,
+    peer: tuple[str, ...] = (),
+    members: tuple[int, ...] = (1, 3, 27),
+    experts: str | None = None,
+) -> None:
+    paths = [Path(p) for p in peer]
+    eager = next((p for p in paths if p.name == "peer_torch_poil.py"), None)
+    ensemble = next((p for p in paths if p.name == "peer_torch_vmap.py"), None)
+    unknown = [str(p) for p in paths if p not in (eager, ensemble)]
+    if unknown:
+        raise ValueError(f"--peer: expected peer_torch_poil.py or peer_torch_vmap.py: {unknown}")
+    result = run_bench(eager, members, Path(experts) if experts else None, ensemble)
     if as_json:
         print(json.dumps(result))
         return

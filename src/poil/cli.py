@@ -70,12 +70,18 @@ class CollectArgs:
 
 @dataclass(frozen=True)
 class BenchArgs:
-    """Measure training and evaluation throughput on this machine (see poil.bench)."""
+    """Measure training, evaluation, collection and start-up on this machine (see poil.bench)."""
 
     json: bool = False
     """Print one JSON object instead of one line per figure."""
-    peer: str | None = None
-    """Path of the eager-PyTorch peer script (default: ../shared/bench/peer_torch_poil.py)."""
+    peer: tuple[str, ...] = ()
+    """PyTorch peer scripts: peer_torch_poil.py (eager, one member) and/or peer_torch_vmap.py
+    (torch.func.vmap ensemble); each defaults to its file in ../shared/bench."""
+    members: tuple[int, ...] = (1, 3, 27)
+    """Member counts of the training figures (the last is the one the peers are held to)."""
+    experts: str | None = None
+    """Expert folder for the collection figures (door; default ../shared/experts, else the
+    embedded Hopper expert)."""
 
 
 @dataclass(frozen=True)
@@ -262,7 +268,7 @@ def run_collect(args: CollectArgs) -> None:
 def run_bench(args: BenchArgs) -> None:
     from poil.bench import main as bench_main
 
-    bench_main(as_json=args.json, peer=args.peer)
+    bench_main(as_json=args.json, peer=args.peer, members=args.members, experts=args.experts)
 
 
 def run_expert_train(args: ExpertTrainArgs) -> None:

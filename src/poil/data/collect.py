@@ -102,49 +102,79 @@ def _quiet_minari() -> Iterator[None]:
         yield
 
 
-ENVS_PER_WORKER = 16
-"""Episodes a worker steps together: one expert call per step for all of them."""
+ENVS_PER_WORKER = 8
+"""Episodes a worker steps together: one expert call per step for all of them. More gain
+little: on Adroit their MjData then crowd the caches (16 interleaved door environments step
+6% slower than one)."""
 FLUSH_EPISODES = 256
 """Finished episodes held in memory before they are written (in episode order)."""
 
 
 class _Lane:
-    """One environment and the episode it is in: the arrays minari's DataCollector would record
-    (observations from the reset on, actions, rewards, terminations, truncations, infos)."""
+    """One environment and the episode it is in, recorded into preallocated arrays: what
+    minari's DataCollector would record (observations from the reset on, actions, rewards,
+    terminations, truncations, infos)."""
 
-    def __init__(self, env) -> None:
+    def __init__(self, env, horizon: int) -> None:
         self.env = env
+        self.horizon = max(1, horizon)
         self.index = -1
 
-    def start(self, index: int, seed: int, extra: dict[str, np.ndarray]) -> None:
+    def start(self, index: int, seed: int, extra: dict[str, np.ndarray]) -> np.ndarray:
+        """Reset for episode ``index``; returns its first observation."""
         self.index = index
         self.rng = np.random.default_rng([seed, index])
         obs, info = self.env.reset(seed=seed + index)
         # The info structure of the whole episode: the reset info's numeric keys, then the
         # expert's Gaussian when sampling; zeros on the reset row (as poil's callback wrote).
-        self.template = {
+        template = {
             k: np.zeros_like(np.asarray(v))
             for k, v in info.items()
             if np.asarray(v).dtype.kind in "biuf"
         }
-        self.template.update(extra)
-        self.obs = obs
-        self.observations = [obs]
-        self.actions: list[np.ndarray] = []
+        template.update(extra)
+        self.env_keys = [(k, z.dtype, z.shape) for k, z in template.items() if k not in extra]
+        rows = self.horizon + 1
+        obs = np.asarray(obs)
+        self.observations = np.empty((rows, *obs.shape), obs.dtype)
+        self.observations[0] = obs
+        space = self.env.action_space
+        self.actions = np.empty((rows - 1, *space.shape), space.dtype)
         self.rewards: list[Any] = []
         self.terminations: list[bool] = []
         self.truncations: list[bool] = []
-        self.infos = {k: [v.copy()] for k, v in self.template.items()}
+        self.infos = {k: np.zeros((rows, *z.shape), z.dtype) for k, z in template.items()}
+        self.t = 0
+        return obs
+
+    def _grow(self) -> None:
+        """Double the arrays (an episode longer than the task's time limit: a bare gym id)."""
+        self.horizon *= 2
+
+        def grown(a: np.ndarray, rows: int) -> np.ndarray:
+            out = np.zeros((rows, *a.shape[1:]), a.dtype)
+            out[: len(a)] = a
+            return out
+
+        self.observations = grown(self.observations, self.horizon + 1)
+        self.actions = grown(self.actions, self.horizon)
+        self.infos = {k: grown(v, self.horizon + 1) for k, v in self.infos.items()}
 
     def step(self, action: np.ndarray, gaussian: dict[str, np.ndarray]) -> bool:
-        """One environment step; True when the episode ended."""
+        """One environment step (the new observation in ``self.obs``); True when the episode
+        ended."""
+        if self.t == self.horizon:
+            self._grow()
         obs, reward, terminated, truncated, info = self.env.step(action)
-        values = {**info, **gaussian}
-        for k, z in self.template.items():
-            self.infos[k].append(np.asarray(values.get(k, z), dtype=z.dtype).reshape(z.shape))
+        t = self.t = self.t + 1
+        for k, dtype, shape in self.env_keys:
+            if k in info:
+                self.infos[k][t] = np.asarray(info[k], dtype=dtype).reshape(shape)
+        for k, v in gaussian.items():
+            self.infos[k][t] = v
         self.obs = obs
-        self.observations.append(obs)
-        self.actions.append(action)
+        self.observations[t] = obs
+        self.actions[t - 1] = action
         self.rewards.append(reward)
         self.terminations.append(bool(terminated))
         self.truncations.append(bool(truncated))
@@ -153,14 +183,15 @@ class _Lane:
     def buffer(self, seed: int):
         from minari.data_collector import EpisodeBuffer
 
+        t = self.t
         return EpisodeBuffer(
             seed=seed + self.index,
-            observations=np.stack(self.observations),
-            actions=np.stack(self.actions),
+            observations=self.observations[: t + 1],
+            actions=self.actions[:t],
             rewards=np.asarray(self.rewards),
             terminations=np.asarray(self.terminations),
             truncations=np.asarray(self.truncations),
-            infos={k: np.stack(v) for k, v in self.infos.items()},
+            infos={k: v[: t + 1] for k, v in self.infos.items()},
         )
 
 
@@ -173,10 +204,10 @@ def _rollout(
     write: Callable[[list[Any]], None],
     progress: bool,
     position: int = 0,
-    envs: int = ENVS_PER_WORKER,
+    envs: int | None = None,
 ) -> None:
-    """Roll episodes ``indices`` out, ``envs`` at a time, and hand them to ``write`` in episode
-    order, ``FLUSH_EPISODES`` at a time (minari EpisodeBuffers).
+    """Roll episodes ``indices`` out, ``envs`` at a time (default ``ENVS_PER_WORKER``), and hand
+    them to ``write`` in episode order, ``FLUSH_EPISODES`` at a time (minari EpisodeBuffers).
 
     Every live environment is stepped once per round, with one batched expert call for all of
     them; an environment whose episode ended starts the next index. Episode ``i`` resets with
@@ -190,8 +221,11 @@ def _rollout(
         if mode == "sample"
         else {}
     )
-    lanes = [_Lane(task.make_env()) for _ in range(max(1, min(envs, len(order))))]
+    count = max(1, min(envs or ENVS_PER_WORKER, len(order)))
+    lanes = [_Lane(task.make_env(), task.max_episode_steps) for _ in range(count)]
     space = lanes[0].env.action_space
+    obs = np.zeros((count, expert.obs_dim))  # each live lane's current observation, a row
+    noise = np.zeros((count, expert.act_dim))
     bar = tqdm(
         total=len(order),
         desc=f"collect {task.name}" + (f" [{position}]" if position else ""),
@@ -208,18 +242,19 @@ def _rollout(
         live = []
         for lane in lanes:
             if (i := next(todo, None)) is not None:
-                lane.start(i, seed, extra)
+                obs[len(live)] = lane.start(i, seed, extra)
                 live.append(lane)
         while live:
-            obs = np.stack([lane.obs for lane in live])
+            n = len(live)
             if mode == "sample":
-                pre, log_std = expert.gaussian(obs)
-                noise = np.stack([lane.rng.standard_normal(expert.act_dim) for lane in live])
-                actions = expert.to_action(pre + np.exp(log_std) * noise)
+                pre, log_std = expert.gaussian(obs[:n])
+                for j, lane in enumerate(live):
+                    lane.rng.standard_normal(out=noise[j])
+                actions = expert.to_action(pre + np.exp(log_std) * noise[:n])
                 means = (expert.to_action(pre) if expert.squash else pre).astype(np.float32)
                 log_stds = log_std.astype(np.float32)
             else:
-                actions = expert.mean_action(obs)
+                actions = expert.mean_action(obs[:n])
             actions = np.clip(actions.astype(space.dtype), space.low, space.high)
             still = []
             for j, lane in enumerate(live):
@@ -229,12 +264,13 @@ def _rollout(
                     else {}
                 )
                 if not lane.step(actions[j], gaussian):
+                    obs[len(still)] = lane.obs
                     still.append(lane)
                     continue
                 done[lane.index] = lane.buffer(seed)
                 bar.update(1)
                 if (i := next(todo, None)) is not None:
-                    lane.start(i, seed, extra)
+                    obs[len(still)] = lane.start(i, seed, extra)
                     still.append(lane)
             live = still
             while next_out < len(order) and order[next_out] in done:  # episode order
@@ -250,14 +286,21 @@ def _rollout(
 
 
 class _Writer:
-    """Appends episode buffers to one minari dataset, created with the first of them."""
+    """Appends episode buffers to one minari dataset, created with the first of them, and keeps
+    each episode's attrs as minari's DataCollector writes them (its reward statistics and the
+    reset seed) for :meth:`finish`."""
 
     def __init__(self, dataset_id: str, task: Task, create_kwargs: dict[str, Any]) -> None:
         self.dataset_id, self.task, self.create_kwargs = dataset_id, task, create_kwargs
         self.dataset = None
+        self.metadata: list[dict[str, Any]] = []
 
     def __call__(self, buffers: list[Any]) -> None:
         import minari
+        from minari.data_collector.callbacks import EpisodeMetadataCallback
+
+        callback = EpisodeMetadataCallback()
+        self.metadata += [{**callback({"rewards": b.rewards}), "seed": b.seed} for b in buffers]
 
         if self.dataset is None:
             env = self.task.make_env()
@@ -270,19 +313,8 @@ class _Writer:
         else:
             self.dataset.update_dataset_from_buffer(buffers)
 
-
-def _episode_metadata(storage, seed: int) -> None:
-    """Per-episode attrs as minari's DataCollector writes them: its reward statistics, and the
-    reset seed."""
-    from minari.data_collector.callbacks import EpisodeMetadataCallback
-
-    callback = EpisodeMetadataCallback()
-    storage.update_episode_metadata(
-        [
-            {**callback(ep), "seed": seed + i}
-            for i, ep in enumerate(storage.get_episodes(range(storage.total_episodes)))
-        ]
-    )
+    def finish(self) -> None:
+        self.dataset.storage.update_episode_metadata(self.metadata)
 
 
 def _collect_part(
@@ -296,10 +328,10 @@ def _collect_part(
     part_id: str,
     progress: bool,
     position: int,
-) -> str:
+) -> tuple[str, list[dict[str, Any]]]:
     """Worker: roll ``indices`` out and write them as minari dataset ``part_id`` in ``part_root``.
 
-    Returns the part's data directory.
+    Returns the part's data directory and its episodes' attrs (``_Writer.metadata``).
     """
     expert = load_expert(expert_path)
     if expert.sha256 != expert_sha256:
@@ -308,7 +340,7 @@ def _collect_part(
     with _minari_datasets_path(Path(part_root)), _quiet_minari():
         write = _Writer(part_id, task, {"algorithm_name": "poil collect part"})
         _rollout(task, expert, indices, mode, seed, write, progress, position)
-    return str(Path(part_root) / part_id / "data")
+    return str(Path(part_root) / part_id / "data"), write.metadata
 
 
 def _check_dataset_id(dataset_id: str) -> None:
@@ -406,7 +438,7 @@ def collect(
             if workers == 1:
                 write = _Writer(dataset_id, task, create_kwargs)
                 _rollout(task, expert, range(episodes), actions, seed, write, progress)
-                _episode_metadata(write.dataset.storage, seed)
+                write.finish()
             else:
                 _collect_parallel(
                     task,
@@ -542,7 +574,7 @@ def _collect_parallel(
     try:
         with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
             futures = [pool.submit(_collect_part, *job) for job in jobs]
-            part_paths = [f.result() for f in futures]
+            parts = [f.result() for f in futures]
     except BrokenProcessPool as e:
         raise RuntimeError(
             "collect: a worker process died. Spawned workers re-import the main module: a "
@@ -554,7 +586,7 @@ def _collect_parallel(
         final = minari.create_dataset_from_buffers(dataset_id, [], env=env, **create_kwargs)
     finally:
         env.close()
-    for path in part_paths:
+    for path, _ in parts:
         final.storage.update_from_storage(minari.MinariDataset(path).storage)
     # update_from_storage drops the per-episode attrs: restored as workers=1 writes them.
-    _episode_metadata(final.storage, seed)
+    final.storage.update_episode_metadata([m for _, metadata in parts for m in metadata])

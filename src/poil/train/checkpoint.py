@@ -1,4 +1,6 @@
-"""Whole-state checkpoints: every leaf of a pytree plus JSON metadata in one atomic npz."""
+"""Whole-state checkpoints: every leaf of a pytree plus JSON metadata in one atomic npz; and the
+file primitives every writer shares (atomic writes, advisory locks). JAX is imported only by the
+checkpoint functions, so that the data layer's processes (collection workers) start without it."""
 
 from __future__ import annotations
 
@@ -11,7 +13,6 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-import jax
 import numpy as np
 
 _META = "__meta__"
@@ -66,6 +67,8 @@ def atomic_write_text(path: Path, text: str) -> None:
 
 
 def _named_leaves(tree: Any) -> list[tuple[str, Any]]:
+    import jax
+
     flat, _ = jax.tree_util.tree_flatten_with_path(tree)
     return [(jax.tree_util.keystr(p), leaf) for p, leaf in flat]
 
@@ -100,5 +103,7 @@ def load_checkpoint(path: Path, template: Any) -> tuple[Any, dict[str, Any]]:
                     f"{path}: array {stored!r} does not match {name!r} with shape {np.shape(ref)}"
                 )
             leaves.append(value)
+    import jax
+
     treedef = jax.tree_util.tree_structure(template)
     return jax.tree_util.tree_unflatten(treedef, leaves), meta
