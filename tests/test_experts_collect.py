@@ -402,33 +402,30 @@ def test_collect_refuses_overwrite_and_bad_inputs(collected, hopper_expert, tmp_
     assert not (collected / "test" / "x-v0").exists()
 
 
-def test_collect_keeps_its_temporary_files_in_a_folder_that_outlives_a_kill(
-    hopper_expert, tmp_path, monkeypatch
-):
+def test_collect_leaves_nothing_beside_its_dataset(hopper_expert, tmp_path):
+    root = tmp_path / "minari"
+    kw = dict(episodes=3, actions="mean", seed=0, root=str(root), progress=False, workers=2)
+    collect(hopper_expert, "hopper", dataset_id="test/m-v0", **kw)
+    assert sorted(p.name for p in root.iterdir()) == ["test"]
+    assert sorted(p.name for p in (root / "test").iterdir()) == [
+        "m-v0",
+        "namespace_metadata.json",
+    ]
+
+
+def test_a_failing_collection_worker_stops_the_collection(hopper_expert, tmp_path):
+    """A worker that fails reports its traceback and the collection raises (never hangs)."""
+    import dataclasses
+
     from poil.data import collect as collect_module
 
-    root = tmp_path / "minari"
-    # Left by a collection that was killed (its lock is free), and one still running.
-    (root / ".poil-collect-dead" / "part0-v0").mkdir(parents=True)
-    (root / ".poil-collect-dead2.lock").touch()
-    (root / ".poil-collect-alive").mkdir()
-    held = try_lock(root / ".poil-collect-alive.lock")
-    works = []
-    parallel = collect_module._collect_parallel
-
-    def recording_parallel(*args, **kwargs):
-        works.append(Path(args[6]))  # where the workers write their parts
-        assert any(works[-1].glob("*")) is False
-        return parallel(*args, **kwargs)
-
-    monkeypatch.setattr(collect_module, "_collect_parallel", recording_parallel)
-    kw = dict(episodes=2, actions="mean", seed=0, root=str(root), progress=False, workers=2)
-    collect(hopper_expert, "hopper", dataset_id="test/m-v0", **kw)
-    held.close()
-    (work,) = works
-    assert work.parent == root and work.name.startswith(".poil-collect-")
-    hidden = {p.name for p in root.iterdir() if p.name.startswith((".", "tmp"))}
-    assert hidden == {".poil-collect-alive", ".poil-collect-alive.lock"}
+    expert = dataclasses.replace(load_expert(hopper_expert), path=tmp_path / "gone.npz")
+    writes = []
+    with pytest.raises(RuntimeError, match="a worker failed: .*gone.npz: file not found"):
+        collect_module._collect_parallel(
+            get_task("hopper"), expert, 4, "mean", 0, writes.append, 2, False
+        )
+    assert writes == []
 
 
 def test_collect_pen_dapg(tmp_path):

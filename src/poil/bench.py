@@ -223,10 +223,10 @@ def _collect_source(experts: Path | None) -> tuple[str, str, int]:
     """(task, expert file, episodes) that the collection figures use."""
     door = None if experts is None else Path(experts) / "adroit" / "door.npz"
     if door is not None and door.is_file():
-        return "door", str(door), 100  # 20k steps
+        return "door", str(door), 200  # 40k steps
     from poil.embedded import expert_path
 
-    return "hopper", str(expert_path("hopper")), 20  # 20k steps
+    return "hopper", str(expert_path("hopper")), 40  # 40k steps
 
 
 def collect_throughput(experts: Path | None, workers: int = 2) -> dict[str, Any]:

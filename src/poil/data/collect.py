@@ -1,9 +1,13 @@
 """Make a Minari dataset by rolling an expert policy out in a task's environment.
 
-Written with Minari's own API (``DataCollector(record_infos=True)`` + ``create_dataset``), so
-``minari.load_dataset(dataset_id)`` reads it and :func:`poil.data.loaders.load_dataset` flattens
-it. Episode ``i`` always uses ``env.reset(seed=seed + i)`` and action noise from
-``np.random.default_rng([seed, i])``, so the data does not depend on the number of workers.
+Written with Minari's own API (``create_dataset_from_buffers``, with the arrays, infos and episode
+attrs its ``DataCollector(record_infos=True)`` records), so ``minari.load_dataset(dataset_id)``
+reads it and :func:`poil.data.loaders.load_dataset` flattens it. Episode ``i`` always uses
+``env.reset(seed=seed + i)`` and action noise from ``np.random.default_rng([seed, i])``, so the
+data does not depend on how many environments a worker steps together, nor on the number of
+workers. The cost is the simulator's: a worker steps ``ENVS_PER_WORKER`` environments with one
+batched expert call per step and records into preallocated arrays (``poil bench`` measures it
+against bare ``env.step`` on the same episodes).
 """
 
 from __future__ import annotations
@@ -17,8 +21,6 @@ import shutil
 import tempfile
 import warnings
 from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import ProcessPoolExecutor
-from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import Any, Literal
 
@@ -28,7 +30,6 @@ from poil.data.dataset import DataError
 from poil.data.experts import ExpertPolicy, load_expert
 from poil.data.loaders import minari_root
 from poil.tasks import Task, env_spaces, get_task
-from poil.train.checkpoint import try_lock
 
 ActionMode = Literal["sample", "mean"]
 VERSIONED_PACKAGES = ("gymnasium", "gymnasium-robotics", "mujoco", "minari", "numpy", "poil")
@@ -59,38 +60,6 @@ def _minari_datasets_path(root: Path) -> Iterator[None]:
             os.environ.pop("MINARI_DATASETS_PATH", None)
         else:
             os.environ["MINARI_DATASETS_PATH"] = old
-
-
-WORK_PREFIX = ".poil-collect-"
-"""Hidden folders in a Minari root that hold one collection's temporary files (minari's
-listing skips them)."""
-
-
-@contextlib.contextmanager
-def _work_folder(base: Path) -> Iterator[Path]:
-    """A private folder in ``base`` for one collection's temporary files (minari's episode
-    buffers, the workers' parts), removed afterwards. Its lock file, held while it lives, tells
-    others that it is in use: folders whose lock is free were left by a collection that was
-    killed, and are removed first."""
-    for path in base.glob(WORK_PREFIX + "*"):
-        lock_path = path if path.suffix == ".lock" else path.with_name(path.name + ".lock")
-        if lock := try_lock(lock_path):  # free: its collection is gone
-            shutil.rmtree(lock_path.with_suffix(""), ignore_errors=True)
-            lock_path.unlink(missing_ok=True)
-            lock.close()
-    # The lock is held before the folder exists: a live collection's folder is never taken for
-    # one left behind.
-    fd, lock_path = tempfile.mkstemp(dir=base, prefix=WORK_PREFIX, suffix=".lock")
-    os.close(fd)
-    lock = try_lock(Path(lock_path))
-    folder = Path(lock_path[: -len(".lock")])
-    folder.mkdir()
-    try:
-        yield folder
-    finally:
-        shutil.rmtree(folder, ignore_errors=True)
-        Path(lock_path).unlink(missing_ok=True)
-        lock.close()
 
 
 @contextlib.contextmanager
@@ -205,9 +174,11 @@ def _rollout(
     progress: bool,
     position: int = 0,
     envs: int | None = None,
+    flush: int | None = None,
 ) -> None:
     """Roll episodes ``indices`` out, ``envs`` at a time (default ``ENVS_PER_WORKER``), and hand
-    them to ``write`` in episode order, ``FLUSH_EPISODES`` at a time (minari EpisodeBuffers).
+    them to ``write`` in the order of ``indices``, ``flush`` at a time (default
+    ``FLUSH_EPISODES``; minari EpisodeBuffers).
 
     Every live environment is stepped once per round, with one batched expert call for all of
     them; an environment whose episode ended starts the next index. Episode ``i`` resets with
@@ -276,7 +247,7 @@ def _rollout(
             while next_out < len(order) and order[next_out] in done:  # episode order
                 ready.append(done.pop(order[next_out]))
                 next_out += 1
-            if len(ready) >= FLUSH_EPISODES or (ready and next_out == len(order)):
+            if len(ready) >= (flush or FLUSH_EPISODES) or (ready and next_out == len(order)):
                 write(ready)
                 ready = []
     finally:
@@ -317,6 +288,10 @@ class _Writer:
         self.dataset.storage.update_episode_metadata(self.metadata)
 
 
+WORKER_BATCH = 16
+"""Episodes a collection worker sends the writer at a time."""
+
+
 def _collect_part(
     expert_path: str,
     expert_sha256: str,
@@ -324,23 +299,30 @@ def _collect_part(
     indices: list[int],
     mode: ActionMode,
     seed: int,
-    part_root: str,
-    part_id: str,
+    queue: Any,
     progress: bool,
     position: int,
-) -> tuple[str, list[dict[str, Any]]]:
-    """Worker: roll ``indices`` out and write them as minari dataset ``part_id`` in ``part_root``.
+) -> None:
+    """Worker: roll ``indices`` out and put ``("episodes", [(index, buffer), ...])`` on
+    ``queue`` as they finish, then ``("done", position)``; ``("error", text)`` if it fails."""
+    import traceback
 
-    Returns the part's data directory and its episodes' attrs (``_Writer.metadata``).
-    """
-    expert = load_expert(expert_path)
-    if expert.sha256 != expert_sha256:
-        raise DataError(f"{expert_path}: expert file changed while collecting (sha256 differs)")
-    task = get_task(task_name)
-    with _minari_datasets_path(Path(part_root)), _quiet_minari():
-        write = _Writer(part_id, task, {"algorithm_name": "poil collect part"})
-        _rollout(task, expert, indices, mode, seed, write, progress, position)
-    return str(Path(part_root) / part_id / "data"), write.metadata
+    try:
+        expert = load_expert(expert_path)
+        if expert.sha256 != expert_sha256:
+            raise DataError(f"{expert_path}: expert changed while collecting (sha256 differs)")
+
+        def send(buffers: list[Any]) -> None:
+            queue.put(("episodes", [(b.seed - seed, b) for b in buffers]))
+
+        task = get_task(task_name)
+        with _quiet_minari():
+            _rollout(task, expert, indices, mode, seed, send, progress, position,
+                     flush=WORKER_BATCH)  # fmt: skip
+        queue.put(("done", position))
+    except BaseException:
+        queue.put(("error", traceback.format_exc()))
+        raise
 
 
 def _check_dataset_id(dataset_id: str) -> None:
@@ -372,9 +354,9 @@ def collect(
 
     ``actions="sample"``: draw from the expert's Gaussian, clip to the bounds, and store the
     Gaussian as ``infos/action_mean`` and ``infos/action_log_std`` (as D4RL's Adroit data did);
-    ``"mean"``: the deterministic action. With ``workers > 1`` episodes are split into contiguous
-    chunks rolled out in spawned processes, each written as a part dataset; the parts are then
-    appended in order into the final dataset and deleted. Returns the dataset directory.
+    ``"mean"``: the deterministic action. With ``workers > 1`` episodes are rolled out in spawned
+    processes and written by this one as they arrive, in episode order. Returns the dataset
+    directory.
     """
     import minari
 
@@ -434,24 +416,13 @@ def collect(
     )
 
     try:
-        with _work_folder(base) as work, _minari_datasets_path(base), _quiet_minari():
+        with _minari_datasets_path(base), _quiet_minari():
+            write = _Writer(dataset_id, task, create_kwargs)
             if workers == 1:
-                write = _Writer(dataset_id, task, create_kwargs)
                 _rollout(task, expert, range(episodes), actions, seed, write, progress)
-                write.finish()
             else:
-                _collect_parallel(
-                    task,
-                    expert,
-                    episodes,
-                    actions,
-                    seed,
-                    dataset_id,
-                    work,
-                    workers,
-                    progress,
-                    create_kwargs,
-                )
+                _collect_parallel(task, expert, episodes, actions, seed, write, workers, progress)
+            write.finish()
             dataset = minari.load_dataset(dataset_id)
             extra: dict[str, Any] = {
                 "poil": {
@@ -542,51 +513,69 @@ def _collect_parallel(
     episodes: int,
     actions: ActionMode,
     seed: int,
-    dataset_id: str,
-    work: Path,
+    write: _Writer,
     workers: int,
     progress: bool,
-    create_kwargs: dict[str, Any],
 ) -> None:
-    """Parts in spawned workers (written in ``work``), then appended in episode order into
-    ``dataset_id``."""
-    import minari
+    """Episodes rolled out by ``workers`` spawned processes (episode i by worker i mod workers,
+    so that they finish at about the same pace) and written here, in episode order, as they
+    arrive: nothing is written twice, and the writer holds only the episodes that wait for an
+    earlier one."""
+    import queue as queues
 
-    chunks = [c.tolist() for c in np.array_split(np.arange(episodes), workers)]
-    jobs = [
-        (
-            expert.path,
-            expert.sha256,
-            task.name,
-            chunk,
-            actions,
-            seed,
-            str(work),
-            f"part{k}-v0",
-            progress,
-            k,
-        )
-        for k, chunk in enumerate(chunks)
+    ctx = mp.get_context("spawn")  # not fork: the parent may hold jax / MuJoCo threads
+    channel = ctx.Queue(maxsize=4 * workers)  # a lagging writer holds the workers back
+    procs = [
+        ctx.Process(
+            target=_collect_part,
+            args=(
+                expert.path,
+                expert.sha256,
+                task.name,
+                list(range(k, episodes, workers)),
+                actions,
+                seed,
+                channel,
+                progress,
+                k,
+            ),
+            daemon=True,
+        )  # fmt: skip
+        for k in range(workers)
     ]
-    # spawn, not fork: the parent may already hold jax / MuJoCo threads. An executor, not
-    # mp.Pool: a worker that dies makes it raise (BrokenProcessPool) instead of hanging.
-    ctx = mp.get_context("spawn")
+    for proc in procs:
+        proc.start()
+    waiting: dict[int, Any] = {}
+    ready: list[Any] = []
+    next_index, finished = 0, 0
     try:
-        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-            futures = [pool.submit(_collect_part, *job) for job in jobs]
-            parts = [f.result() for f in futures]
-    except BrokenProcessPool as e:
-        raise RuntimeError(
-            "collect: a worker process died. Spawned workers re-import the main module: a "
-            "script that calls collect(workers>1) must do so under "
-            "`if __name__ == '__main__':`"
-        ) from e
-    env = task.make_env()
-    try:
-        final = minari.create_dataset_from_buffers(dataset_id, [], env=env, **create_kwargs)
+        while next_index < episodes or finished < workers:
+            try:
+                kind, payload = channel.get(timeout=1.0)
+            except queues.Empty:
+                dead = [p for p in procs if p.exitcode not in (None, 0)]
+                if dead:
+                    raise RuntimeError(
+                        f"collect: a worker process died (exit code {dead[0].exitcode}). Spawned "
+                        "workers re-import the main module: a script that calls "
+                        "collect(workers>1) must do so under `if __name__ == '__main__':`"
+                    ) from None
+                continue
+            if kind == "error":
+                last = payload.strip().splitlines()[-1]
+                raise RuntimeError(f"collect: a worker failed: {last}\n{payload}")
+            if kind == "done":
+                finished += 1
+                continue
+            waiting.update(payload)
+            while next_index in waiting:
+                ready.append(waiting.pop(next_index))
+                next_index += 1
+            if len(ready) >= FLUSH_EPISODES or (ready and next_index == episodes):
+                write(ready)
+                ready = []
     finally:
-        env.close()
-    for path, _ in parts:
-        final.storage.update_from_storage(minari.MinariDataset(path).storage)
-    # update_from_storage drops the per-episode attrs: restored as workers=1 writes them.
-    final.storage.update_episode_metadata([m for _, metadata in parts for m in metadata])
+        for proc in procs:
+            if proc.is_alive():
+                proc.terminate()
+            proc.join()
