@@ -11,7 +11,6 @@ import pytest
 from poil.data import DataError, load_dataset, load_expert
 from poil.data.collect import collect
 from poil.tasks import get_task
-from poil.train.checkpoint import try_lock
 
 # ------------------------------------------------------------------ synthetic expert files
 
