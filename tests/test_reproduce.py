@@ -754,13 +754,25 @@ def test_the_readings_study():
 
 
 def test_the_readings_table_puts_each_slices_readings_together(tmp_path):
-    rows = [
-        {"experiment": "readings", "scale": "reduced", "method": m, "task": task,
-         "dataset": "d", "selection": "traj1", "seed": 0, "hparams": "{}",
-         "step": 20000, "metric": "last10_return", "value": v}
-        for m, task, v in (("BC · R0", "hopper", 3000.0), ("POIL λ=0 · H1", "hopper", 500.0),
-                           ("BC · H4", "hopper-v4", 1500.0))
-    ]  # fmt: skip
+    from poil.tasks import get_task
+
+    def row(m, task, v, sel="traj1", seed=0, metric="last10_return"):
+        return {"experiment": "readings", "scale": "reduced", "method": m, "task": task,
+                "dataset": "d", "selection": sel, "seed": seed, "hparams": "{}",
+                "step": 20000, "metric": metric, "value": v}  # fmt: skip
+
+    rows = [row("BC · R0", "hopper", 3000.0), row("POIL λ=0 · H1", "hopper", 500.0),
+            row("BC · H4", "hopper-v4", 1500.0)]  # fmt: skip
+    # H1: POIL λ=0 beats BC on both seeds of hopper; "w/o both" collapses on door and pen
+    for seed, (bc, poil) in enumerate(((10.0, 40.0), (12.0, 44.0))):
+        rows += [
+            row("BC · H1", "hopper", bc, seed=seed, metric="last10_score"),
+            row("POIL λ=0 · H1", "hopper", poil, seed=seed, metric="last10_score"),
+        ]
+    rows += [row("POIL w/o both · H1", "door", -52.7, sel="demos5000"),
+             row("POIL w/o both · H1", "pen", 2000.0, sel="demos5000"),
+             row("POIL w/o both · R0", "door", -50.0, sel="demos5000"),
+             row("POIL w/o both · R0", "pen", 200.0, sel="demos5000")]  # fmt: skip
     write_store(tmp_path / "readings" / "reduced" / "results.csv", rows)
     markdown, _ = render("readings", "reduced", tmp_path)
     lines = [x for x in markdown.splitlines() if x.startswith("| hopper")]
@@ -769,3 +781,14 @@ def test_the_readings_table_puts_each_slices_readings_together(tmp_path):
     assert "500.0 ± 0.0" in lines[1] and "paper 3501.7" in lines[1]  # Table 1's POIL λ=0
     assert lines[-1].startswith("| hopper-v4 | traj1 | H4 | **1500.0 ± 0.0**<br>paper 1548.3")
     assert "| task | data | reading | BC | POIL λ=1 | POIL λ=0 | POIL w/o sigmoid |" in markdown
+    summary = {x.split(" | ")[0][2:]: x for x in markdown.splitlines() if x.startswith("| H")}
+    summary["R0"] = next(x for x in markdown.splitlines() if x.startswith("| R0 | "))
+    assert "| 1 | 11.0 [10.0, 12.0] | 42.0 [40.0, 44.0] | 1.00 |" in summary["H1"]
+    door, pen = get_task("door").normalized_score, get_task("pen").normalized_score
+    assert f"{door(-52.7):.1f} / {pen(2000.0):.1f}: no collapse" in summary["H1"]
+    assert f"{door(-50.0):.1f} / {pen(200.0):.1f}: collapses" in summary["R0"]
+    # H1's cells beside the paper's: hopper POIL λ=0 500 (paper 3501.67), w/o both on door
+    # -52.7 (-52.73) and on pen 2000 (253.26)
+    distance = (3001.67 / 3501.67 + 0.03 / 52.73 + 1746.74 / 253.26) / 3
+    assert f"| {distance:.2f} (3) |" in summary["H1"]
+    assert "n/a (MuJoCo only)" in summary["H4"]

@@ -15,6 +15,8 @@ from collections import defaultdict
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from poil.reproduce.aggregate import aggregates, compare, pairwise
 from poil.reproduce.experiments import HEAD_SEP, SCALES, get_experiment, paper_method
 from poil.reproduce.paper import paper_lookup, paper_task
@@ -148,7 +150,9 @@ def render(experiment: str, scale: str, results: str | Path = "results") -> tupl
         lines.append("| " + " | ".join([*map(str, key), *cells]) + " |")
     if exp.reference and any(r["metric"] == "last10_score" for r in rows):
         lines += ["", *aggregate_lines(exp.reference, rows)]
-    if exp.comparisons and any(r["metric"] == "last10_score" for r in rows):
+    if exp.layout == "reading" and rows:
+        lines += ["", *readings_lines(exp, agg, paper, rows)]
+    elif exp.comparisons and any(r["metric"] == "last10_score" for r in rows):
         lines += ["", *comparison_lines(exp.comparisons, rows)]
     buf = io.StringIO()
     writer = csv.DictWriter(buf, fieldnames=list(table_rows[0]) if table_rows else ["task"])
@@ -201,6 +205,65 @@ def comparison_lines(pairs: tuple[tuple[str, str], ...], rows: list[dict[str, An
                 f"| {a} | {b} | {len(e['slices'])} | {_ci(e['reference_iqm'])} | "
                 f"{_ci(e['iqm'])} | {e['p_reference_better']:.2f} |"
             )
+    return lines
+
+
+COLLAPSE_SCORE = 10.0
+"""A normalised score below this is a collapse: the paper's "w/o both" scores 0.1 on door and
+5.3 on pen (-52.7 and 253.3), a random policy 0."""
+
+
+def readings_lines(
+    exp: Any,
+    agg: dict[tuple, dict[str, Any]],
+    paper: dict[tuple[str, str, str], tuple[float, float | None]],
+    rows: list[dict[str, Any]],
+) -> list[str]:
+    """One line per reading: POIL λ=0 against BC on the same reading (IQM [95% CI] of both
+    over the slices both have, P(POIL λ=0 > BC)); the mean absolute relative distance of our
+    cells from the paper's (every column the paper has a number for); and "w/o both" on door
+    and pen (normalised last-10 score, and whether both collapse below ``COLLAPSE_SCORE``)."""
+    from poil.reproduce.experiments import READINGS
+    from poil.tasks import get_task
+
+    lines = [
+        "Readings (normalised score, IQM [95% CI] over seeds and the slices both methods have; "
+        "distance: mean |ours - paper| / |paper| over the cells with a paper number; w/o both: "
+        f"normalised score on door / pen, collapse below {COLLAPSE_SCORE:g} on both):",
+        "",
+        "| reading | slices | BC | POIL λ=0 | P(POIL λ=0 > BC) | distance to the paper (cells) "
+        "| w/o both door / pen |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in READINGS:
+        e = compare(rows, f"POIL λ=0{HEAD_SEP}{r.name}", f"BC{HEAD_SEP}{r.name}")
+        if e is None:
+            head = "| 0 | — | — | — "
+        else:
+            head = (
+                f"| {len(e['slices'])} | {_ci(e['iqm'])} | {_ci(e['reference_iqm'])} | "
+                f"{e['p_reference_better']:.2f} "
+            )
+        distances = [
+            abs(v["mean"] - p[0]) / abs(p[0])
+            for (key, col), v in agg.items()
+            if key[2] == r.name
+            and (p := paper.get((paper_task(key[0]), key[1], paper_method(col)))) is not None
+        ]
+        distance = f"{np.mean(distances):.2f} ({len(distances)})" if distances else "—"
+        collapse = []
+        for task in ("door", "pen"):
+            v = agg.get(((task, "demos5000", r.name), "POIL w/o both"))
+            score = None if v is None else get_task(task).normalized_score(v["mean"])
+            collapse.append(None if score is None else float(score))
+        if not r.adroit:
+            both = "n/a (MuJoCo only)"
+        elif None in collapse:
+            both = " / ".join("—" if c is None else f"{c:.1f}" for c in collapse)
+        else:
+            verdict = "collapses" if max(collapse) < COLLAPSE_SCORE else "no collapse"
+            both = f"{collapse[0]:.1f} / {collapse[1]:.1f}: {verdict}"
+        lines.append(f"| {r.name} {head}| {distance} | {both} |")
     return lines
 
 
