@@ -375,7 +375,7 @@ def test_minari_corrupt_dataset(minari_root):
     data = minari_root / "test" / "broken-v0" / "data"
     data.mkdir(parents=True)
     (data / "metadata.json").write_text("{not json")
-    with pytest.raises(DataError, match=r"test/broken-v0: Minari dataset at .* could not be read"):
+    with pytest.raises(DataError, match=r"test/broken-v0: .*metadata.json: expected JSON"):
         load_dataset("test/broken-v0")
 
 

@@ -100,7 +100,7 @@ def test_members_grid_and_bad_names(demo_path):
     assert {(m.hparams["beta"], m.hparams["lam"]) for m in members} == {
         (b, lam) for b in (0.1, 0.2) for lam in (0.0, 1.0)
     }
-    with pytest.raises(ValueError, match="no hyper-parameter 'beta'"):
+    with pytest.raises(ValueError, match="no hyper-parameter --beta"):
         expand_members(get_algorithm("bc"), tiny(demo_path, algo="bc", beta=(0.2,)))
     with pytest.raises(UnknownAlgorithmError, match="unknown algorithm 'nope'"):
         train(tiny(demo_path, algo="nope"), progress=False)

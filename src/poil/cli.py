@@ -229,9 +229,10 @@ def run_train(args: TrainArgs) -> None:
 
 
 def run_eval(args: EvalArgs) -> None:
+    from poil.train.checkpoint import json_text
     from poil.train.evaluate_run import evaluate_run
 
-    print(json.dumps(evaluate_run(Path(args.run), args.episodes, args.eval_seed), indent=2))
+    print(json_text(evaluate_run(Path(args.run), args.episodes, args.eval_seed), indent=2))
 
 
 def run_collect(args: CollectArgs) -> None:

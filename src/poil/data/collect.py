@@ -30,6 +30,7 @@ from poil.data.dataset import DataError
 from poil.data.experts import ExpertPolicy, load_expert
 from poil.data.loaders import minari_root
 from poil.tasks import Task, env_spaces, get_task
+from poil.train.checkpoint import check_writable
 
 ActionMode = Literal["sample", "mean"]
 VERSIONED_PACKAGES = ("gymnasium", "gymnasium-robotics", "mujoco", "minari", "numpy", "poil")
@@ -386,6 +387,7 @@ def collect(
                 "(or choose another id)"
             )
         shutil.rmtree(target)
+    check_writable(base, "--root")  # before the rollouts, not after them
     base.mkdir(parents=True, exist_ok=True)
 
     versions = _versions()
@@ -479,6 +481,9 @@ def collect_npz(
     path = Path(path)
     if path.exists() and not overwrite:
         raise DataError(f"{path}: already exists; pass overwrite=True (--overwrite)")
+    if path.is_dir():
+        raise DataError(f"{path}: is a directory; --out expected a file ending in .npz")
+    check_writable(path.parent, "--out")
     with tempfile.TemporaryDirectory() as tmp:
         directory = collect(
             expert_path,
@@ -503,7 +508,13 @@ def collect_npz(
     )
     description = description.split(" Command: ")[0] + f" Command: {command}. Versions: "
     description += ", ".join(f"{k} {v}" for k, v in _versions().items())
-    save_npz(replace(data, source=description), path)
+    try:
+        save_npz(replace(data, source=description), path)
+    except OSError as e:  # the rollouts are not lost: kept beside the temporary folder
+        fd, kept = tempfile.mkstemp(prefix="poil-collect-", suffix=".npz")
+        os.close(fd)
+        save_npz(replace(data, source=description), kept)
+        raise DataError(f"{path}: not written ({e.strerror}); the data is kept in {kept}") from e
     return str(path)
 
 

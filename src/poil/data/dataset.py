@@ -9,6 +9,7 @@ off: bootstrap from ``next_observations``) are kept apart.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -32,6 +33,15 @@ def _numeric(source: str, name: str, x: object, expected: str) -> np.ndarray:
     """``x`` as an array of numbers (bool, int or float), or a DataError naming the field."""
     arr = np.asarray(x)
     if arr.dtype.kind not in "biuf":
+        raise _fail(source, name, expected, f"dtype {arr.dtype}")
+    return arr
+
+
+def _floating(source: str, name: str, x: object, expected: str) -> np.ndarray:
+    """``x`` as a floating-point array: integer states or actions are refused, not cast (an
+    integer action is usually a discrete action id, which no policy here can imitate)."""
+    arr = np.asarray(x)
+    if arr.dtype.kind != "f":
         raise _fail(source, name, expected, f"dtype {arr.dtype}")
     return arr
 
@@ -79,14 +89,14 @@ def validate_arrays(
     starts int64. Raises :class:`DataError` for a wrong dtype or shape, NaN/inf (naming the first
     bad row), malformed episode starts, or a termination/truncation flag inside an episode.
     """
-    obs = _numeric(source, "observations", observations, "shape (N, obs_dim) float")
+    obs = _floating(source, "observations", observations, "shape (N, obs_dim) float")
     if obs.ndim != 2 or obs.shape[0] == 0 or obs.shape[1] == 0:
         raise _fail(source, "observations", "shape (N, obs_dim) float, N >= 1", f"{obs.shape}")
     n, obs_dim = obs.shape
-    act = _numeric(source, "actions", actions, f"shape ({n}, act_dim) float")
+    act = _floating(source, "actions", actions, f"shape ({n}, act_dim) float")
     if act.ndim != 2 or act.shape[0] != n or act.shape[1] == 0:
         raise _fail(source, "actions", f"shape ({n}, act_dim) float", f"{act.shape}")
-    nxt = _numeric(source, "next_observations", next_observations, f"shape {obs.shape} float")
+    nxt = _floating(source, "next_observations", next_observations, f"shape {obs.shape} float")
     if nxt.shape != obs.shape:
         raise _fail(source, "next_observations", f"shape {obs.shape} float", f"{nxt.shape}")
     rew = _numeric(source, "rewards", rewards, f"shape ({n},) float")
@@ -209,6 +219,17 @@ class ExpertDataset:
     def episode_lengths(self) -> np.ndarray:
         """(E,) int64 number of transitions in each episode."""
         return np.diff(np.append(self.episode_starts, self.num_transitions))
+
+    def digest(self) -> str:
+        """sha256 of the arrays training reads (their canonical dtypes, in order): the data's
+        identity by content, whatever file or format it came from."""
+        h = hashlib.sha256()
+        for name in ("observations", "actions", "next_observations", "rewards", "terminations",
+                     "truncations", "episode_starts"):  # fmt: skip
+            arr = np.ascontiguousarray(getattr(self, name))
+            h.update(f"{name}{arr.dtype.str}{arr.shape}".encode())
+            h.update(arr.tobytes())
+        return h.hexdigest()
 
     def episode_returns(self) -> np.ndarray:
         """(E,) float64 undiscounted sum of rewards of each episode."""

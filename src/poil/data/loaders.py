@@ -8,6 +8,7 @@ to get it.
 from __future__ import annotations
 
 import io
+import json
 import os
 from pathlib import Path
 
@@ -105,6 +106,25 @@ def _step_infos(infos: dict[str, np.ndarray], t: int) -> dict[str, np.ndarray]:
     return out
 
 
+def _check_minari_files(source: str, data_path: Path) -> None:
+    """The two files minari reads, named when missing or broken (minari's own messages name
+    neither: 'No data found in data path', a bare JSON error)."""
+    meta = data_path / "metadata.json"
+    if not meta.is_file():
+        raise DataError(f"{source}: {meta}: file not found (a Minari dataset's metadata)")
+    try:
+        fields = json.loads(meta.read_text())
+    except (OSError, ValueError) as e:
+        raise DataError(f"{source}: {meta}: expected JSON, could not parse it ({e})") from e
+    if not isinstance(fields, dict):
+        raise DataError(f"{source}: {meta}: expected a JSON object, got {type(fields).__name__}")
+    for name in ("observation_space", "action_space", "data_format"):
+        if name not in fields:
+            raise DataError(f"{source}: {meta}: field {name!r}: missing")
+    if fields["data_format"] == "hdf5" and not (data_path / "main_data.hdf5").is_file():
+        raise DataError(f"{source}: {data_path / 'main_data.hdf5'}: file not found")
+
+
 def load_minari(id_or_path: str | os.PathLike, root: str | None = None) -> ExpertDataset:
     """Read a local Minari dataset, by id (in the local root) or by the dataset's directory.
 
@@ -125,6 +145,7 @@ def load_minari(id_or_path: str | os.PathLike, root: str | None = None) -> Exper
         source, data_path = spec, base / spec / "data"
         if not data_path.is_dir():
             raise _not_local(spec, base)
+    _check_minari_files(source, data_path)
     try:
         ds = MinariDataset(data_path)
     except Exception as e:  # minari raises ValueError/KeyError/OSError for broken folders

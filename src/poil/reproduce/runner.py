@@ -87,9 +87,27 @@ def ensure_data(
             if target.exists():  # a collection a kill cut off: its cleanup never ran
                 shutil.rmtree(target)
             _collect(cell, episodes, experts, root, dataset_id)
+        else:
+            check_expert(target, Path(experts) / spec.expert)
     finally:
         lock.close()
     return str(target)
+
+
+def check_expert(target: Path, expert: Path) -> None:
+    """A dataset collected before is used only if the expert file behind it is the same one
+    (by content: the sha256 the collection recorded)."""
+    from poil.data.dataset import DataError
+
+    recorded = json.loads((target / "data" / "metadata.json").read_text())["poil"]
+    if expert.is_file():
+        found = hashlib.sha256(expert.read_bytes()).hexdigest()
+        if found != recorded.get("expert_sha256"):
+            raise DataError(
+                f"{expert}: expert file changed since {target} was collected from it (sha256 "
+                f"{found[:16]}..., the dataset recorded {str(recorded.get('expert_sha256'))[:16]}"
+                "...); delete the dataset to collect it again, or put the original expert back"
+            )
 
 
 def collect_all(

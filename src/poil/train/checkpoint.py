@@ -66,6 +66,40 @@ def atomic_write_text(path: Path, text: str) -> None:
     atomic_write_bytes(path, text.encode())
 
 
+def check_writable(path: Path, what: str) -> None:
+    """Refuse, before any work, a ``path`` that could not be written: the nearest existing
+    folder on its way must be a writable directory. ``what`` names the argument."""
+    from poil.validation import ConfigError
+
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise ConfigError(f"{what} {path}: expected a directory, found a file")
+    probe = path
+    while not probe.exists():
+        probe = probe.parent
+    if not probe.is_dir():
+        raise ConfigError(f"{what} {path}: {probe} is a file, not a directory")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise ConfigError(f"{what} {path}: {probe} is not writable")
+
+
+def finite(obj: Any) -> Any:
+    """``obj`` with every non-finite float (NaN, +-inf) replaced by None, so that it is valid
+    JSON (``json.dumps`` would write ``NaN``, which JSON readers reject)."""
+    if isinstance(obj, float | np.floating):
+        return float(obj) if np.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: finite(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [finite(v) for v in obj]
+    return obj
+
+
+def json_text(obj: Any, indent: int | None = None) -> str:
+    """Valid JSON for ``obj``: non-finite floats become null (:func:`finite`)."""
+    return json.dumps(finite(obj), indent=indent, allow_nan=False)
+
+
 def _named_leaves(tree: Any) -> list[tuple[str, Any]]:
     import jax
 

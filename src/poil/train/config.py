@@ -13,6 +13,24 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
+from poil.validation import (
+    ConfigError,
+    require_bool,
+    require_choice,
+    require_float,
+    require_floats,
+    require_int,
+)
+
+_CHOICES = {
+    "head": ("gauss", "tanh"),
+    "log_std": ("state", "vector"),
+    "negative": ("sample", "mean"),
+    "negative_grad": ("reparam", "detach"),
+    "q_bound": ("tanh", "none"),
+}
+_REQUIRED = ("head", "log_std")
+
 
 @dataclass(frozen=True)
 class TrainConfig:
@@ -97,6 +115,50 @@ class TrainConfig:
     """Episodes per member and evaluation (deterministic actions)."""
     eval_seed: int = 10_000
     """Evaluation episode e resets with seed eval_seed + e (apart from training seeds)."""
+
+    def validate(self) -> TrainConfig:
+        """Every field in its range and among its choices (``ConfigError`` naming the first
+        that is not); returns the config. Which hyper-parameters and options the chosen
+        algorithm has is checked by ``poil.train.run.check_algorithm`` (it needs the registry)."""
+        if not self.algo:
+            raise ConfigError("--algo is required (see `poil train --help` for the list)")
+        if not self.task:
+            raise ConfigError("--task is required")
+        if not self.dataset:
+            raise ConfigError("--dataset is required")
+        for name in ("steps", "seeds", "batch_size", "chunk", "eval_episodes"):
+            require_int(name, getattr(self, name), 1)
+        for name in ("seed_offset", "eval_every", "eval_dense_every", "eval_dense_window"):
+            require_int(name, getattr(self, name), 0)
+        require_int("eval_seed", self.eval_seed, 0)
+        for name in ("traj", "demos"):
+            require_int(name, getattr(self, name), 1, optional=True)
+        for name in ("ref_steps", "memory_seed"):
+            require_int(name, getattr(self, name), 0, optional=True)
+        if not self.hidden:
+            raise ConfigError("--hidden: expected one width or more, got ()")
+        for width in self.hidden:
+            require_int("hidden", width, 1)
+        for name in ("beta", "lr", "actor_lr"):
+            require_floats(name, getattr(self, name), 0.0, low_open=True)
+        for name in ("lam", "margin", "alpha", "eta", "weight_decay"):
+            require_floats(name, getattr(self, name), 0.0)
+        require_float("tanh_eps", self.tanh_eps, 0.0, 1.0, low_open=True, high_open=True)
+        require_float("log_std_min", self.log_std_min)
+        require_float("log_std_max", self.log_std_max)
+        if self.log_std_min >= self.log_std_max:
+            raise ConfigError(
+                f"--log-std-min / --log-std-max: expected min < max, got {self.log_std_min!r} "
+                f"and {self.log_std_max!r}"
+            )
+        require_float("box_halfwidth", self.box_halfwidth, 0.0, low_open=True, optional=True)
+        require_float("memory_frac", self.memory_frac, 0.0, 1.0, low_open=True, optional=True)
+        require_float("lipschitz", self.lipschitz, 0.0, low_open=True, optional=True)
+        require_bool("sigmoid", self.sigmoid, optional=True)
+        require_bool("normalize_obs", self.normalize_obs)
+        for name, choices in _CHOICES.items():
+            require_choice(name, getattr(self, name), choices, optional=name not in _REQUIRED)
+        return self
 
     def to_json(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

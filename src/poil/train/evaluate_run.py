@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -10,7 +11,7 @@ import numpy as np
 
 from poil.evaluate.rollout import Evaluator
 from poil.tasks import get_task
-from poil.train.checkpoint import atomic_write_text, load_checkpoint
+from poil.train.checkpoint import atomic_write_text, json_text, load_checkpoint
 from poil.train.run import TrainConfig, prepare_data, trainer_for
 
 
@@ -30,9 +31,10 @@ class LoadedRun(NamedTuple):
 def load_run(run_dir: Path) -> LoadedRun:
     """Rebuild a run from ``config.json`` (its data, trainer and members) and load the latest
     checkpoint into it."""
-    cfg = TrainConfig.from_json(json.loads((run_dir / "config.json").read_text())["config"])
+    record = json.loads((run_dir / "config.json").read_text())
+    cfg = TrainConfig.from_json(record["config"])
     task = get_task(cfg.task)
-    data = prepare_data(cfg, task)
+    data = prepare_data(cfg, task, record)
     trainer, members, spec = trainer_for(cfg, data, task, run_dir)
     state, meta = load_checkpoint(run_dir / "checkpoint.npz", trainer.init())
     return LoadedRun(cfg, task, data, trainer, members, spec, state, meta)
@@ -67,5 +69,14 @@ def evaluate_run(run_dir: Path, episodes: int = 10, eval_seed: int | None = None
         ],
         "reference_scores": task.ref_source,
     }
-    atomic_write_text(run_dir / "eval_latest.json", json.dumps(out, indent=2))
+    text = json_text(out, indent=2)
+    try:
+        atomic_write_text(run_dir / "eval_latest.json", text)
+    except OSError as e:  # a read-only run: the evaluation is kept, on screen
+        print(
+            f"poil: could not write {run_dir / 'eval_latest.json'} ({e.strerror}); the result "
+            "is printed below",
+            file=sys.stderr,
+        )
+        out["written"] = False
     return out

@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import json
+import os
 import sys
 import time
 from dataclasses import dataclass, field
@@ -35,12 +36,14 @@ from poil.tasks import Task, env_spaces, get_task
 from poil.train.checkpoint import (
     atomic_write_text,
     csv_text,
+    json_text,
     load_checkpoint,
     save_checkpoint,
     try_lock,
 )
 from poil.train.config import TrainConfig
 from poil.train.loop import Trainer
+from poil.validation import ConfigError, flag
 
 SUMMARY_FILE = "summary.json"
 """Written last: a run directory holding it has finished (``is_finished``, ``read_summary``)."""
@@ -81,9 +84,9 @@ def expand_members(algo: Algorithm, cfg: TrainConfig) -> list[Member]:
     grid: dict[str, tuple[float, ...]] = {}
     for name, values in given.items():
         if values is not None and name not in algo.hparam_names:
-            raise ValueError(
-                f"algorithm {algo.name!r} has no hyper-parameter {name!r} "
-                f"(it has {', '.join(algo.hparam_names)})"
+            raise ConfigError(
+                f"algorithm {algo.name!r} has no hyper-parameter {flag(name)} "
+                f"(it has {', '.join(flag(n) for n in algo.hparam_names)})"
             )
     for name in algo.hparam_names:
         if name not in given:
@@ -99,20 +102,49 @@ def expand_members(algo: Algorithm, cfg: TrainConfig) -> list[Member]:
     ]
 
 
-def make_algo_config(algo: Algorithm, cfg: TrainConfig, spec: PolicySpec) -> Any:
+def chosen_options(algo: Algorithm, cfg: TrainConfig) -> dict[str, Any]:
+    """The options ``cfg`` sets; one the algorithm does not have is refused, never ignored."""
     chosen = {k: getattr(cfg, k) for k in OPTION_FIELDS if getattr(cfg, k) is not None}
     unknown = set(chosen) - set(algo.option_names)
     if unknown:
-        raise ValueError(
-            f"algorithm {algo.name!r} has no option(s) {sorted(unknown)} "
-            f"(it has {', '.join(algo.option_names) or 'none'})"
+        raise ConfigError(
+            f"algorithm {algo.name!r} has no option(s) "
+            f"{', '.join(flag(k) for k in sorted(unknown))} "
+            f"(it has {', '.join(flag(k) for k in algo.option_names) or 'none'})"
         )
-    return algo.make_config(spec, **chosen)
+    return chosen
 
 
-def prepare_data(cfg: TrainConfig, task: Task) -> ExpertDataset:
+def check_config(cfg: TrainConfig) -> Algorithm:
+    """Every argument of ``cfg`` (ranges, choices, the algorithm's own hyper-parameters and
+    options), before anything is read or written; returns the algorithm."""
+    cfg.validate()
+    algo = get_algorithm(cfg.algo)
+    expand_members(algo, cfg)
+    chosen_options(algo, cfg)
+    return algo
+
+
+def make_algo_config(algo: Algorithm, cfg: TrainConfig, spec: PolicySpec) -> Any:
+    return algo.make_config(spec, **chosen_options(algo, cfg))
+
+
+class DataChangedError(RunExistsError):
+    """The data a run directory was trained on is not the data at its path now."""
+
+
+def prepare_data(cfg: TrainConfig, task: Task, recorded: dict[str, Any] | None = None):
+    """The selected, validated data of ``cfg``; with ``recorded`` (a run's ``config.json``), it
+    must be the data that run was trained on (same content: ``ExpertDataset.digest``)."""
     data = load_dataset(cfg.dataset).select(traj=cfg.traj, demos=cfg.demos)
     data.validate_for(task)
+    expected = (recorded or {}).get("data", {}).get("sha256")
+    if expected is not None and (found := data.digest()) != expected:
+        raise DataChangedError(
+            f"{cfg.dataset}: the data changed since the run was made (sha256 of the selected "
+            f"arrays {found[:16]}..., the run recorded {expected[:16]}...); train a new run "
+            "(another --out) or put the original data back"
+        )
     return data
 
 
@@ -184,10 +216,25 @@ def _eval_rows(task: Task, members: list[Member], step: int, result) -> list[dic
     return rows
 
 
+def diverged_members(metrics_rows: list[dict[str, Any]]) -> set[int]:
+    """Members with a non-finite chunk mean of any metric (the loss turned NaN or infinite)."""
+    return {
+        r["member"]
+        for r in metrics_rows
+        if any(isinstance(v, float) and not np.isfinite(v) for v in r.values())
+    }
+
+
 def summarize(
-    cfg: TrainConfig, task: Task, members: list[Member], eval_rows: list[dict[str, Any]]
+    cfg: TrainConfig,
+    task: Task,
+    members: list[Member],
+    eval_rows: list[dict[str, Any]],
+    metrics_rows: list[dict[str, Any]] = (),
 ) -> dict[str, Any]:
-    """Per-member headline numbers and their mean and std (population, ddof=0) over seeds."""
+    """Per-member headline numbers and their mean and std (population, ddof=0) over seeds; a
+    member whose training metrics turned non-finite is marked ``diverged``."""
+    diverged = diverged_members(list(metrics_rows))
     per_member = []
     for m, member in enumerate(members):
         rows = [r for r in eval_rows if r["member"] == m]
@@ -210,6 +257,7 @@ def summarize(
                 "best_return": float(curve.max()),
                 "best_step": int(steps[int(curve.argmax())]),
                 "eval_steps_in_last10": steps[-10:],
+                "diverged": m in diverged,
             }
         )
     groups = []
@@ -217,6 +265,7 @@ def summarize(
     for key in keys:
         group = [m for m in per_member if json.dumps(m["hparams"], sort_keys=True) == key]
         entry: dict[str, Any] = {"hparams": json.loads(key), "seeds": [m["seed"] for m in group]}
+        entry["diverged_seeds"] = [m["seed"] for m in group if m["diverged"]]
         for metric in ("last10_return", "last10_score", "final_return", "best_return"):
             values = [m[metric] for m in group if m[metric] is not None]
             if values:
@@ -256,14 +305,18 @@ def train(
     state is saved, never what is computed). ``stop_after`` ends the process's work after that
     many steps (as if interrupted), leaving a resumable checkpoint; tests and schedulers use it.
     """
-    get_algorithm(cfg.algo)  # an unknown name fails before any data is read
+    check_config(cfg)  # a bad argument fails before any data is read
     task = get_task(cfg.task)
     run_dir = Path(out) if out is not None else cfg.default_run_dir()
     config_path, ckpt_path = run_dir / "config.json", run_dir / "checkpoint.npz"
     summary_path = run_dir / SUMMARY_FILE
+    if run_dir.exists() and not run_dir.is_dir():
+        raise ConfigError(f"--out {run_dir}: expected a run directory, found a file")
 
+    record = None
     if config_path.exists():
-        saved = TrainConfig.from_json(json.loads(config_path.read_text())["config"])
+        record = json.loads(config_path.read_text())
+        saved = TrainConfig.from_json(record["config"])
         if saved != cfg:
             raise RunExistsError(
                 f"{run_dir} holds a run with a different config; use another --out"
@@ -273,12 +326,18 @@ def train(
         if ckpt_path.exists() and not resume:
             raise RunExistsError(f"{run_dir} holds an unfinished run: pass --resume to continue it")
 
-    run_dir.mkdir(parents=True, exist_ok=True)
+    data = prepare_data(cfg, task, record)  # read and checked before the run directory is made
+    try:
+        run_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise ConfigError(f"--out {run_dir}: cannot make the run directory ({e.strerror})") from e
+    if not os.access(run_dir, os.W_OK):
+        raise ConfigError(f"--out {run_dir}: the run directory is not writable")
     lock = try_lock(run_dir / ".lock")
     if lock is None:
         raise RunLockedError(f"{run_dir} is being trained by another process")
     try:
-        return _train(cfg, task, run_dir, progress, stop_after, checkpoint_every_s)
+        return _train(cfg, task, data, run_dir, progress, stop_after, checkpoint_every_s)
     finally:
         lock.close()
 
@@ -286,6 +345,7 @@ def train(
 def _train(
     cfg: TrainConfig,
     task: Task,
+    data: ExpertDataset,
     run_dir: Path,
     progress: bool,
     stop_after: int | None,
@@ -294,7 +354,6 @@ def _train(
     """``train`` once the run directory is this process's (locked)."""
     config_path, ckpt_path = run_dir / "config.json", run_dir / "checkpoint.npz"
     summary_path = run_dir / SUMMARY_FILE
-    data = prepare_data(cfg, task)
     trainer, members, spec = trainer_for(cfg, data, task, run_dir)
     algo_cfg = trainer.config
 
@@ -316,10 +375,11 @@ def _train(
                 "transitions": data.num_transitions,
                 "episodes": data.num_episodes,
                 "episode_returns": [float(r) for r in data.episode_returns()],
+                "sha256": data.digest(),
             },
             **provenance(),
         }
-        atomic_write_text(config_path, json.dumps(record, indent=2))
+        atomic_write_text(config_path, json_text(record, indent=2))
 
     state = trainer.init()
     step, metrics_rows, eval_rows = 0, [], []
@@ -343,7 +403,7 @@ def _train(
             ckpt_path, state, {"step": step, "metrics": metrics_rows, "eval": eval_rows}
         )
         atomic_write_text(
-            run_dir / "metrics.jsonl", "".join(json.dumps(r) + "\n" for r in metrics_rows)
+            run_dir / "metrics.jsonl", "".join(json_text(r) + "\n" for r in metrics_rows)
         )
         atomic_write_text(run_dir / "eval.csv", csv_text(eval_rows))
         saved_step, saved_at = step, time.monotonic()
@@ -392,8 +452,8 @@ def _train(
         bar.close()
         evaluator.close()
 
-    summary = {**summarize(cfg, task, members, eval_rows), **provenance()}
-    atomic_write_text(summary_path, json.dumps(summary, indent=2))
+    summary = {**summarize(cfg, task, members, eval_rows, metrics_rows), **provenance()}
+    atomic_write_text(summary_path, json_text(summary, indent=2))
     return summary
 
 

@@ -1,0 +1,173 @@
+"""Bad arguments and files are refused before any work, with one line naming the field; what
+was finished is not lost (issue "Guard rails")."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import stat
+
+import numpy as np
+import pytest
+
+from pendulum import controller_demonstrations
+from poil.cli import main
+from poil.data.loaders import save_npz
+from test_cli import train_args
+
+
+@pytest.fixture(scope="module")
+def demo_path(tmp_path_factory):
+    path = tmp_path_factory.mktemp("guard") / "pendulum.npz"
+    save_npz(controller_demonstrations(episodes=1), path)
+    return str(path)
+
+
+def run_cli(args, capsys) -> tuple[int, str]:
+    try:
+        main(args)
+    except SystemExit as e:
+        return int(e.code or 0), capsys.readouterr().err
+    return 0, capsys.readouterr().err
+
+
+def with_flag(args: list[str], name: str, *values: str) -> list[str]:
+    """``args`` with ``name`` set to ``values`` (replacing its values if present)."""
+    args = list(args)
+    if name in args:
+        i = args.index(name)
+        j = i + 1
+        while j < len(args) and not args[j].startswith("--"):
+            j += 1
+        args[i + 1 : j] = list(values)
+    else:
+        args += [name, *values]
+    return args
+
+
+@pytest.mark.parametrize(
+    "name, values, message",
+    [
+        ("--lam", ("nan",), "--lam: expected a finite number >= 0, got nan"),
+        ("--beta", ("-1",), "--beta: expected a finite number > 0, got -1.0"),
+        ("--lr", ("-1",), "--lr: expected a finite number > 0, got -1.0"),
+        ("--batch-size", ("0",), "--batch-size: expected an integer >= 1, got 0"),
+        ("--steps", ("0",), "--steps: expected an integer >= 1, got 0"),
+        ("--steps", ("-5",), "--steps: expected an integer >= 1, got -5"),
+        ("--seeds", ("0",), "--seeds: expected an integer >= 1, got 0"),
+        ("--eval-episodes", ("0",), "--eval-episodes: expected an integer >= 1, got 0"),
+        ("--hidden", ("0",), "--hidden: expected an integer >= 1, got 0"),
+        ("--chunk", ("0",), "--chunk: expected an integer >= 1, got 0"),
+        ("--tanh-eps", ("1.5",), "--tanh-eps: expected a number in (0, 1), got 1.5"),
+        ("--log-std-min", ("3",), "--log-std-min / --log-std-max: expected min < max"),
+        ("--margin", ("0.1",), "algorithm 'poil' has no hyper-parameter --margin"),
+        ("--q-bound", ("none",), "algorithm 'poil' has no option(s) --q-bound"),
+        ("--dataset", ("",), "--dataset is required"),
+    ],
+)
+def test_a_bad_argument_is_one_line_before_any_work(
+    demo_path, tmp_path, capsys, name, values, message
+):
+    out = tmp_path / "run"
+    code, err = run_cli(with_flag(train_args(demo_path, out), name, *values), capsys)
+    assert code == 2
+    assert err.strip() == f"poil: error: {err.strip().removeprefix('poil: error: ')}"
+    assert message in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+    assert not out.exists()  # nothing made
+
+
+def test_integer_actions_are_refused_naming_the_field(tmp_path, capsys):
+    ds = controller_demonstrations(episodes=1)
+    names = ("observations", "next_observations", "rewards", "terminations", "truncations",
+             "episode_starts")  # fmt: skip
+    arrays = {k: getattr(ds, k) for k in names}
+    path = tmp_path / "ints.npz"
+    np.savez(path, format=np.array("poil-dataset/1"), source=np.array("t"),
+             selection=np.array("all"), actions=np.round(ds.actions).astype(np.int64),
+             **arrays)  # fmt: skip
+    code, err = run_cli(train_args(str(path), tmp_path / "run"), capsys)
+    assert code == 2 and "field 'actions': expected shape" in err and "dtype int64" in err
+
+
+@pytest.mark.parametrize("damage", ["delete", "garble", "no hdf5"])
+def test_broken_minari_metadata_names_the_file(minari_root, damage):
+    from poil.data.dataset import DataError
+    from poil.data.loaders import load_dataset
+    from test_data import write_minari_hopper
+
+    write_minari_hopper("test/x-v0", stop_at=(5,))
+    directory = minari_root / "test" / "x-v0"
+    meta = directory / "data" / "metadata.json"
+    if damage == "delete":
+        meta.unlink()
+        expected = "metadata.json: file not found"
+    elif damage == "garble":
+        meta.write_text(meta.read_text()[:40])
+        expected = "metadata.json: expected JSON, could not parse it"
+    else:
+        (directory / "data" / "main_data.hdf5").unlink()
+        expected = "main_data.hdf5: file not found"
+    with pytest.raises(DataError, match=expected):
+        load_dataset(str(directory))
+
+
+def test_a_changed_dataset_is_refused_on_resume_and_eval(demo_path, tmp_path, capsys):
+    data = tmp_path / "data.npz"
+    shutil.copy(demo_path, data)
+    out = tmp_path / "run"
+    args = train_args(str(data), out)
+    assert run_cli(args + ["--resume"], capsys)[0] == 0
+    recorded = json.loads((out / "config.json").read_text())["data"]["sha256"]
+    # another dataset at the same path
+    save_npz(controller_demonstrations(episodes=1, seed=5), data)
+    (out / "summary.json").unlink()  # as if interrupted
+    code, err = run_cli(args + ["--resume"], capsys)
+    assert code == 2 and "the data changed since the run was made" in err
+    assert recorded[:16] in err and str(data) in err
+    code, err = run_cli(["eval", "--run", str(out)], capsys)
+    assert code == 2 and "the data changed" in err
+
+
+def test_output_that_cannot_be_written_is_refused_first(demo_path, tmp_path, capsys):
+    a_file = tmp_path / "file"
+    a_file.write_text("x")
+    code, err = run_cli(train_args(demo_path, a_file), capsys)
+    assert code == 2 and "expected a run directory, found a file" in err
+    if os.geteuid() == 0:
+        pytest.skip("root writes to read-only folders")
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(stat.S_IRUSR | stat.S_IXUSR)
+    code, err = run_cli(train_args(demo_path, ro / "run"), capsys)
+    assert code == 2 and "cannot make the run directory" in err
+
+
+def test_a_collection_to_an_unwritable_place_is_refused_before_the_rollouts(tmp_path, capsys):
+    from test_experts_collect import berkeley_arrays, write
+
+    expert = write(tmp_path / "hopper.npz", berkeley_arrays())
+    a_file = tmp_path / "file"
+    a_file.write_text("x")
+    args = ["collect", "--expert", expert, "--task", "hopper", "--episodes", "2"]
+    code, err = run_cli(args + ["--out", "poil/x-v0", "--root", str(a_file)], capsys)
+    assert code == 2 and "--root" in err and "found a file" in err
+    code, err = run_cli(args + ["--out", str(a_file / "x.npz")], capsys)
+    assert code == 2 and "--out" in err and "expected a directory, found a file" in err
+
+
+def test_json_never_holds_nan(demo_path, tmp_path, capsys):
+    """A member whose loss turns non-finite (an absurd learning rate) is marked diverged, and
+    every JSON file stays valid JSON (null where a value is not finite)."""
+    out = tmp_path / "run"
+    args = with_flag(train_args(demo_path, out), "--lr", "1e30")
+    assert run_cli(args, capsys)[0] == 0
+    summary = json.loads((out / "summary.json").read_text(), parse_constant=_no_constants)
+    for line in (out / "metrics.jsonl").read_text().splitlines():
+        json.loads(line, parse_constant=_no_constants)
+    assert any(m["diverged"] for m in summary["members"])
+    assert all(g["diverged_seeds"] for g in summary["groups"])
+
+
+def _no_constants(name: str):
+    raise AssertionError(f"invalid JSON constant {name}")
