@@ -171,3 +171,66 @@ def test_json_never_holds_nan(demo_path, tmp_path, capsys):
 
 def _no_constants(name: str):
     raise AssertionError(f"invalid JSON constant {name}")
+
+
+# ----------------------------------------------------------------- random arguments and files
+
+_FLAGS = {
+    "--steps": ["0", "-3", "20", "40", "1.5", "x"],
+    "--seeds": ["0", "1", "2", "-1"],
+    "--batch-size": ["0", "1", "8", "-8"],
+    "--chunk": ["0", "7", "20", "1000"],
+    "--hidden": ["0", "4", "8 8", "-2"],
+    "--beta": ["0", "0.2", "-1", "nan", "inf", "1e3"],
+    "--lam": ["0", "1", "-0.5", "nan"],
+    "--lr": ["0", "3e-4", "-1", "inf"],
+    "--eval-episodes": ["0", "1", "2"],
+    "--eval-every": ["0", "20", "-1"],
+    "--tanh-eps": ["0", "1e-6", "1", "2"],
+    "--head": ["gauss", "tanh", "box"],
+    "--traj": ["0", "1", "2", "9"],
+    "--negative": ["sample", "mean", "both"],
+}
+
+
+def _corrupt(source: bytes, rng: np.random.Generator) -> bytes:
+    data = bytearray(source)
+    kind = rng.integers(3)
+    if kind == 0:  # truncated
+        return bytes(data[: int(rng.integers(0, len(data)))])
+    if kind == 1:  # bytes flipped
+        for i in rng.integers(0, len(data), size=int(rng.integers(1, 64))):
+            data[i] ^= 0xFF
+        return bytes(data)
+    return bytes(rng.integers(0, 256, size=len(data), dtype=np.uint8))  # noise
+
+
+def test_random_arguments_and_files_give_a_run_or_one_line(demo_path, tmp_path, capsys):
+    """Seeded random argument values and corruptions of a small dataset file thrown at
+    `poil train`: exit 0 with a finished run and valid JSON, or exit 2 with one line, never a
+    traceback and never a half-made run directory."""
+    rng = np.random.default_rng(2026)
+    with open(demo_path, "rb") as f:
+        source = f.read()
+    outcomes = {0: 0, 2: 0}
+    for case in range(40):
+        out = tmp_path / f"run{case}"
+        dataset = demo_path
+        if case % 4 == 3:
+            dataset = str(tmp_path / f"corrupt{case}.npz")
+            with open(dataset, "wb") as f:
+                f.write(_corrupt(source, rng))
+        args = with_flag(train_args(dataset, out), "--steps", "20")
+        for name in rng.choice(list(_FLAGS), size=int(rng.integers(1, 4)), replace=False):
+            value = str(rng.choice(_FLAGS[name]))
+            args = with_flag(args, name, *value.split())
+        code, err = run_cli(args, capsys)
+        assert code in (0, 2), (args, err)
+        outcomes[code] += 1
+        if code == 0:
+            summary = json.loads((out / "summary.json").read_text(), parse_constant=_no_constants)
+            assert summary["members"]
+        else:
+            assert "Traceback" not in err and len(err.strip().splitlines()) == 1, (args, err)
+            assert not out.exists(), (args, err)
+    assert outcomes[0] >= 3 and outcomes[2] >= 10  # both kinds were thrown

@@ -387,6 +387,53 @@ Commands = (
 )
 
 
+DEBUG_VAR = "POIL_DEBUG"
+"""Set to 1 for tyro's full boxed messages and Python tracebacks instead of one-line errors."""
+
+
+def _parse(argv: list[str]):
+    """tyro's parse of ``argv``; its boxed error message, when the arguments do not parse,
+    becomes one line (``POIL_DEBUG=1`` keeps the box)."""
+    import contextlib
+    import io
+    import os
+
+    def cli():
+        if argv[:1] == ["expert"]:
+            return tyro.cli(ExpertCommands, args=argv[1:], prog="poil expert")
+        return tyro.cli(Commands, args=argv, description=__doc__)
+
+    if os.environ.get(DEBUG_VAR):
+        return cli()
+    captured = io.StringIO()
+    try:
+        with contextlib.redirect_stderr(captured):
+            args = cli()
+    except SystemExit as e:
+        if e.code in (0, None):
+            sys.stderr.write(captured.getvalue())
+            raise
+        print(f"poil: error: {_one_line(captured.getvalue())}", file=sys.stderr)
+        raise SystemExit(2) from None
+    sys.stderr.write(captured.getvalue())  # warnings, if any
+    return args
+
+
+def _one_line(boxed: str) -> str:
+    """The message inside tyro's box (up to its first rule), as one line."""
+    inner = []
+    for line in boxed.splitlines()[1:]:
+        text = line.strip().strip("│").strip()
+        if not text or set(text) <= set("─╰╯"):
+            if inner:
+                break
+            continue
+        inner.append(text)
+    if inner:
+        return " ".join(inner)
+    return boxed.strip().splitlines()[-1] if boxed.strip() else "the arguments do not parse"
+
+
 COMPILING = ("TrainArgs", "EvalArgs", "ReproduceArgs")
 """Commands that compile XLA programs: they get the persistent compilation cache."""
 
@@ -395,10 +442,7 @@ def main(argv: list[str] | None = None) -> None:
     """Entry point of the ``poil`` console script. Arguments are parsed before anything heavy
     is imported, so that ``--help`` and argument errors answer at once."""
     argv = sys.argv[1:] if argv is None else list(argv)
-    if argv[:1] == ["expert"]:
-        args = tyro.cli(ExpertCommands, args=argv[1:], prog="poil expert")
-    else:
-        args = tyro.cli(Commands, args=argv, description=__doc__)
+    args = _parse(argv)
 
     from poil.devices import configure_cpu
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import contextlib
 import importlib.metadata
+import json
 import multiprocessing as mp
 import os
 import shlex
@@ -338,6 +339,16 @@ def _check_dataset_id(dataset_id: str) -> None:
         ) from e
 
 
+def is_complete(target: Path, episodes: int | None = None) -> bool:
+    """Whether ``target`` holds a whole ``collect`` dataset (of ``episodes`` episodes, if
+    given): its "poil" metadata is written last, after every episode."""
+    try:
+        meta = json.loads((Path(target) / "data" / "metadata.json").read_text())
+    except (OSError, ValueError):
+        return False
+    return "poil" in meta and (episodes is None or meta.get("total_episodes") == episodes)
+
+
 def collect(
     expert_path: str,
     task_name: str,
@@ -381,12 +392,12 @@ def collect(
     base = minari_root(root)
     target = base / dataset_id
     if target.exists():
-        if not overwrite:
+        if not overwrite and is_complete(target):
             raise DataError(
                 f"{dataset_id}: dataset already exists at {target}; pass overwrite=True "
                 "(or choose another id)"
             )
-        shutil.rmtree(target)
+        shutil.rmtree(target)  # replaced, or a collection a kill cut off (never finished)
     check_writable(base, "--root")  # before the rollouts, not after them
     base.mkdir(parents=True, exist_ok=True)
 

@@ -10,6 +10,8 @@ from __future__ import annotations
 import io
 import json
 import os
+import zipfile
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -413,11 +415,13 @@ def load_npz(path: str | os.PathLike) -> ExpertDataset:
             infos = {k[len("infos/") :]: z[k] for k in sorted(files) if k.startswith("infos/")}
             stored = str(z["source"]) if "source" in files else ""
             selection = str(z["selection"]) if "selection" in files else "all"
+    except DataError:
+        raise
     except ValueError as e:
-        if isinstance(e, DataError):
-            raise
         # np.load refuses object arrays (pickles) with a ValueError.
         msg = f"{path}: could not read arrays (object arrays are not allowed): {e}"
         raise DataError(msg) from e
+    except (zipfile.BadZipFile, zlib.error, OSError, EOFError, KeyError) as e:
+        raise DataError(f"{path}: not a readable npz file (a member is damaged: {e})") from e
     source = f"{path} (saved from {stored})" if stored and stored != str(path) else str(path)
     return ExpertDataset(**arrays, source=source, infos=infos, selection=selection)

@@ -20,7 +20,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from poil.data.collect import collect
+from poil.data.collect import collect, is_complete
 from poil.data.loaders import minari_root
 from poil.devices import available_cores, claim_cores, configure_cpu
 from poil.provenance import provenance
@@ -124,13 +124,8 @@ def collect_all(
 
 
 def collected(target: Path, episodes: int) -> bool:
-    """Whether ``target`` holds a whole ``poil collect`` dataset of ``episodes`` episodes:
-    ``collect`` writes its "poil" metadata last, after every episode."""
-    try:
-        meta = json.loads((target / "data" / "metadata.json").read_text())
-    except (OSError, ValueError):
-        return False
-    return "poil" in meta and meta.get("total_episodes") == episodes
+    """Whether ``target`` holds a whole ``poil collect`` dataset of ``episodes`` episodes."""
+    return is_complete(target, episodes)
 
 
 def _collect(cell: Cell, episodes: int, experts: Path, root: Path, dataset_id: str) -> None:

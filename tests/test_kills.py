@@ -1,0 +1,116 @@
+"""Real kills (SIGKILL) at seeded random moments of `poil train`, `poil collect` and
+`poil reproduce`: rerunning the same command after each gives the uninterrupted result, and the
+results store has no lost or duplicated row (issue "Guard rails", 5)."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pendulum import controller_demonstrations
+from poil import embedded
+from poil.data.loaders import save_npz
+from test_cli import train_args
+from test_experts_collect import berkeley_arrays, write
+
+HERE = Path(__file__).parent
+POIL = [sys.executable, "-m", "poil.cli"]
+
+
+def kill_and_finish(cmd: list[str], rng: np.random.Generator, kills: int, span: tuple) -> int:
+    """Start ``cmd`` again and again, each time killing it after a random delay in ``span``
+    seconds, until ``kills`` kills were made (a start that finishes before its kill counts
+    none); then once more to the end. Returns the number of kills made."""
+    made = 0
+    for _ in range(4 * kills):
+        if made == kills:
+            break
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                cwd=HERE)  # fmt: skip
+        try:
+            proc.wait(timeout=float(rng.uniform(*span)))
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+            made += 1
+    subprocess.run(cmd, check=True, capture_output=True, cwd=HERE)
+    return made
+
+
+@pytest.fixture(scope="module")
+def demo_path(tmp_path_factory):
+    path = tmp_path_factory.mktemp("kills") / "pendulum.npz"
+    save_npz(controller_demonstrations(episodes=1), path)
+    return str(path)
+
+
+def test_train_killed_eight_times_resumes_to_the_uninterrupted_run(demo_path, tmp_path):
+    def args(out):
+        a = train_args(demo_path, out, "--resume")
+        a[a.index("--steps") + 1] = "400"
+        return a
+
+    subprocess.run([*POIL, *args(tmp_path / "full")], check=True, capture_output=True)
+    kills = kill_and_finish([*POIL, *args(tmp_path / "cut")], np.random.default_rng(8), 8,
+                            (1.5, 6.0))  # fmt: skip
+    assert kills == 8
+    for name in ("eval.csv", "metrics.jsonl", "summary.json"):
+        full, cut = (tmp_path / d / name for d in ("full", "cut"))
+        if name == "summary.json":  # provenance (timestamps aside) and numbers
+            a, b = json.loads(full.read_text()), json.loads(cut.read_text())
+            assert a["members"] == b["members"] and a["groups"] == b["groups"]
+        else:
+            assert full.read_text() == cut.read_text()
+
+
+def test_collect_killed_six_times_gives_the_uninterrupted_dataset(tmp_path):
+    import minari
+
+    expert = write(tmp_path / "hopper.npz", berkeley_arrays())
+
+    def cmd(root):
+        return [*POIL, "collect", "--expert", expert, "--task", "hopper", "--episodes", "400",
+                "--actions", "sample", "--seed", "4", "--out", "test/k-v0",
+                "--root", str(root)]  # fmt: skip
+
+    subprocess.run(cmd(tmp_path / "full"), check=True, capture_output=True)
+    assert kill_and_finish(cmd(tmp_path / "cut"), np.random.default_rng(6), 6, (1.0, 5.0)) == 6
+    one, two = (minari.MinariDataset(tmp_path / d / "test" / "k-v0" / "data") for d in
+                ("full", "cut"))  # fmt: skip
+    assert one.total_episodes == two.total_episodes == 400
+    for a, b in zip(one.iterate_episodes(), two.iterate_episodes(), strict=True):
+        for name in ("observations", "actions", "rewards", "terminations", "truncations"):
+            np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+        for key in a.infos:
+            np.testing.assert_array_equal(a.infos[key], b.infos[key])
+
+
+def test_reproduce_killed_six_times_keeps_every_row_once(tmp_path):
+    experts = tmp_path / "experts" / "mujoco"
+    experts.mkdir(parents=True)
+    shutil.copy(embedded.expert_path("hopper"), experts / "hopper.npz")
+
+    def cmd(name):
+        run = tmp_path / name
+        return [sys.executable, str(HERE / "kill_target.py"),
+                "--experts", str(tmp_path / "experts"), "--work", str(run / "work"),
+                "--results", str(run / "results"), "--data-root", str(tmp_path / "minari")]  # fmt: skip
+
+    subprocess.run(cmd("full"), check=True, capture_output=True, cwd=HERE)
+    assert kill_and_finish(cmd("cut"), np.random.default_rng(7), 6, (1.5, 7.0)) == 6
+
+    def rows(name):
+        with open(tmp_path / name / "results" / "tiny" / "smoke" / "results.csv") as f:
+            import csv
+
+            return [(r["method"], r["seed"], r["step"], r["metric"], r["value"])
+                    for r in csv.DictReader(f)]  # fmt: skip
+
+    full, cut = rows("full"), rows("cut")
+    assert len(cut) == len(set(cut)) and sorted(cut) == sorted(full)
