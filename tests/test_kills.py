@@ -100,7 +100,8 @@ def test_reproduce_killed_six_times_keeps_every_row_once(tmp_path):
         run = tmp_path / name
         return [sys.executable, str(HERE / "kill_target.py"),
                 "--experts", str(tmp_path / "experts"), "--work", str(run / "work"),
-                "--results", str(run / "results"), "--data-root", str(tmp_path / "minari")]  # fmt: skip
+                "--results", str(run / "results"),
+                "--data-root", str(tmp_path / "minari")]  # fmt: skip
 
     subprocess.run(cmd("full"), check=True, capture_output=True, cwd=HERE)
     assert kill_and_finish(cmd("cut"), np.random.default_rng(7), 6, (1.5, 7.0)) == 6
