@@ -234,3 +234,22 @@ def test_random_arguments_and_files_give_a_run_or_one_line(demo_path, tmp_path, 
             assert "Traceback" not in err and len(err.strip().splitlines()) == 1, (args, err)
             assert not out.exists(), (args, err)
     assert outcomes[0] >= 3 and outcomes[2] >= 10  # both kinds were thrown
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["collect", "--expert", "e.npz", "--task", "hopper", "--out", "a/b-v0", "--workers",
+          "0"], "--workers: expected an integer >= 1, got 0"),
+        (["eval", "--run", "r", "--episodes", "0"], "--episodes: expected an integer >= 1, got 0"),
+        (["expert", "train", "--out", "x", "--lr", "-1"], "--lr: expected a finite number > 0"),
+        (["reproduce", "table1", "--task-cpus", "0"], "--task-cpus: expected an integer >= 1"),
+        (["train", "--dataset", "d.npz", "--head", "box"], "invalid choice 'box' for argument"),
+        (["train", "--steps", "1.5"], "Error parsing --steps"),
+    ],
+)  # fmt: skip
+def test_every_command_checks_its_arguments_first(tmp_path, capsys, args, message, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    code, err = run_cli(args, capsys)
+    assert code == 2 and message in err and len(err.strip().splitlines()) == 1
+    assert list(tmp_path.iterdir()) == []  # nothing made

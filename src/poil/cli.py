@@ -13,6 +13,7 @@ from typing import Annotated, Literal
 import tyro
 
 from poil.train.config import TrainConfig
+from poil.validation import ConfigError, require_float, require_int
 
 
 @dataclass(frozen=True)
@@ -42,6 +43,10 @@ class EvalArgs:
     eval_seed: int | None = None
     """First evaluation seed (default: the run's)."""
 
+    def validate(self) -> None:
+        require_int("episodes", self.episodes, 1)
+        require_int("eval_seed", self.eval_seed, 0, optional=True)
+
 
 @dataclass(frozen=True)
 class CollectArgs:
@@ -66,6 +71,11 @@ class CollectArgs:
     """Parallel rollout processes."""
     overwrite: bool = False
     """Replace an existing dataset with the same id."""
+
+    def validate(self) -> None:
+        require_int("episodes", self.episodes, 1)
+        require_int("seed", self.seed, 0)
+        require_int("workers", self.workers, 1)
 
 
 @dataclass(frozen=True)
@@ -112,6 +122,17 @@ class ExpertTrainArgs:
     """Continue the run in --out from its last checkpoint."""
     progress: bool = True
     """Show a progress bar."""
+
+    def validate(self) -> None:
+        for name in ("steps", "batch_size", "eval_every"):
+            require_int(name, getattr(self, name), 1)
+        for name in ("seed", "start_steps"):
+            require_int(name, getattr(self, name), 0)
+        if not self.hidden:
+            raise ConfigError("--hidden: expected one width or more, got ()")
+        for width in self.hidden:
+            require_int("hidden", width, 1)
+        require_float("lr", self.lr, 0.0, low_open=True)
 
 
 @dataclass(frozen=True)
@@ -167,6 +188,9 @@ class ReproduceArgs(ExperimentArgs):
     one XLA thread when that is 1 core)."""
     progress: bool = True
     """Show progress bars."""
+
+    def validate(self) -> None:
+        require_int("task_cpus", self.task_cpus, 1)
 
 
 @dataclass(frozen=True)
@@ -470,6 +494,8 @@ def main(argv: list[str] | None = None) -> None:
         PlotArgs: run_plot,
     }
     try:
+        if hasattr(args, "validate"):
+            args.validate()
         handlers[type(args)](args)
     except (
         DataError,
