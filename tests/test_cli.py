@@ -60,7 +60,7 @@ def test_train_then_eval(demo_path, tmp_path, capsys):
     assert "| beta=0.5, lam=0, lr=0.0003 | 2 |" in printed
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert len(summary["members"]) == 4
-    main(["eval", "--run", str(tmp_path / "run"), "--episodes", "2"])
+    main(["eval", "--run", str(tmp_path / "run"), "--episodes", "2", "--json"])
     result = json.loads(capsys.readouterr().out)
     assert result["step"] == 40 and len(result["members"]) == 4
 

@@ -34,18 +34,55 @@ class TrainArgs(TrainConfig):
 
 @dataclass(frozen=True)
 class EvalArgs:
-    """Evaluate the latest checkpoint of a run directory and print its summary."""
+    """Evaluate a run directory's policies, or an exported policy file, and print a table (no
+    dataset needed)."""
 
-    run: str
-    """Run directory written by `poil train`."""
+    run: str | None = None
+    """Run directory written by `poil train` (every member)."""
+    policy: str | None = None
+    """A poil-policy/1 file (`poil export`), instead of --run."""
+    task: str | None = None
+    """The task to evaluate on (default: the one the policy was trained on)."""
     episodes: int = 10
     """Evaluation episodes per member."""
     eval_seed: int | None = None
     """First evaluation seed (default: the run's)."""
+    which: Literal["last", "best"] = "last"
+    """last: the latest checkpoint's policies; best: each member's best-evaluated one."""
+    stochastic: bool = False
+    """Sampled actions (fresh noise at every step) instead of the deterministic ones."""
+    json: bool = False
+    """Print the evaluation as JSON instead of the table."""
 
     def validate(self) -> None:
+        if (self.run is None) == (self.policy is None):
+            raise ConfigError("eval: expected one of --run RUN or --policy FILE")
+        if self.run is not None and self.task is not None:
+            raise ConfigError("--task: only with --policy (a run evaluates on its own task)")
         require_int("episodes", self.episodes, 1)
         require_int("eval_seed", self.eval_seed, 0, optional=True)
+
+
+@dataclass(frozen=True)
+class ExportArgs:
+    """Export one member's policy of a `poil train` run as a self-contained poil-policy/1 file
+    (plain arrays), read by poil.load_policy, `poil eval --policy` and `poil collect --expert`."""
+
+    run: Annotated[str, tyro.conf.Positional]
+    """Run directory written by `poil train`."""
+    out: str
+    """Output .npz path."""
+    member: int | None = None
+    """Member index (default: 0, or the one --seed names)."""
+    seed: int | None = None
+    """The member with this seed (with several hyper-parameter settings, use --member)."""
+    which: Literal["last", "best"] = "last"
+    """last: the latest checkpoint's policy; best: the member's best-evaluated one."""
+
+    def validate(self) -> None:
+        require_int("member", self.member, 0, optional=True)
+        if not self.out.endswith(".npz"):
+            raise ConfigError(f"--out: expected a path ending in .npz, got {self.out!r}")
 
 
 @dataclass(frozen=True)
@@ -253,10 +290,24 @@ def run_train(args: TrainArgs) -> None:
 
 
 def run_eval(args: EvalArgs) -> None:
+    from poil.policy import evaluate_policies, format_evaluation
     from poil.train.checkpoint import json_text
     from poil.train.evaluate_run import evaluate_run
 
-    print(json_text(evaluate_run(Path(args.run), args.episodes, args.eval_seed), indent=2))
+    deterministic = not args.stochastic
+    if args.run is not None:
+        out = evaluate_run(Path(args.run), args.episodes, args.eval_seed, args.which,
+                           deterministic)  # fmt: skip
+    else:
+        out = evaluate_policies(args.policy, args.episodes, args.eval_seed, task=args.task,
+                                deterministic=deterministic)  # fmt: skip
+    print(json_text(out, indent=2) if args.json or "algo" not in out else format_evaluation(out))
+
+
+def run_export(args: ExportArgs) -> None:
+    from poil.policy import export_policy
+
+    print(export_policy(args.run, args.out, args.member, seed=args.seed, which=args.which))
 
 
 def run_collect(args: CollectArgs) -> None:
@@ -402,6 +453,7 @@ ExpertCommands = (
 Commands = (
     Annotated[TrainArgs, tyro.conf.subcommand("train")]
     | Annotated[EvalArgs, tyro.conf.subcommand("eval")]
+    | Annotated[ExportArgs, tyro.conf.subcommand("export")]
     | Annotated[CollectArgs, tyro.conf.subcommand("collect")]
     | Annotated[BenchArgs, tyro.conf.subcommand("bench")]
     | Annotated[ReproduceArgs, tyro.conf.subcommand("reproduce")]
@@ -458,7 +510,7 @@ def _one_line(boxed: str) -> str:
     return boxed.strip().splitlines()[-1] if boxed.strip() else "the arguments do not parse"
 
 
-COMPILING = ("TrainArgs", "EvalArgs", "ReproduceArgs")
+COMPILING = ("TrainArgs", "EvalArgs", "ExportArgs", "ReproduceArgs")
 """Commands that compile XLA programs: they get the persistent compilation cache."""
 
 
@@ -486,6 +538,7 @@ def main(argv: list[str] | None = None) -> None:
         ExpertExportArgs: run_expert_export,
         TrainArgs: run_train,
         EvalArgs: run_eval,
+        ExportArgs: run_export,
         CollectArgs: run_collect,
         BenchArgs: run_bench,
         ReproduceArgs: run_reproduce,

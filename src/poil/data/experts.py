@@ -295,6 +295,7 @@ def load_expert(path: str | os.PathLike) -> ExpertPolicy:
         if "format" in keys:
             fmt = str(_Reader(path, z, "?").raw("format"))
             import poil.expert.export  # noqa: F401  (registers poil's own "poil-actor/1")
+            import poil.policy  # noqa: F401  (registers "poil-policy/1", `poil export`)
 
             loader = EXPERT_FORMATS.get(fmt)
             if loader is None:

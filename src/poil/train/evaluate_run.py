@@ -40,11 +40,27 @@ def load_run(run_dir: Path) -> LoadedRun:
     return LoadedRun(cfg, task, data, trainer, members, spec, state, meta)
 
 
-def evaluate_run(run_dir: Path, episodes: int = 10, eval_seed: int | None = None) -> dict[str, Any]:
-    """Roll out every member of the run's latest checkpoint; writes ``eval_latest.json``."""
+def evaluate_run(
+    run_dir: Path,
+    episodes: int = 10,
+    eval_seed: int | None = None,
+    which: str = "last",
+    deterministic: bool = True,
+) -> dict[str, Any]:
+    """Roll out every member of the run's latest (or best) policies; writes
+    ``eval_latest.json``. The run's ``policies.npz`` needs no dataset; a run made before poil
+    kept it is rebuilt from its dataset and checkpoint."""
+    from poil.policy import LAST_FILE, evaluate_policies
+
+    if (run_dir / LAST_FILE).exists() or which == "best":
+        out = evaluate_policies(run_dir, episodes, eval_seed, which=which,
+                                deterministic=deterministic)  # fmt: skip
+        out["run"] = str(run_dir)
+        return _write_latest(run_dir, out)
     cfg, task, _, trainer, members, spec, state, meta = load_run(run_dir)
     seed = cfg.eval_seed if eval_seed is None else eval_seed
-    evaluator = Evaluator(task, spec, len(members), episodes, seed, policy=trainer.act_fn())
+    evaluator = Evaluator(task, spec, len(members), episodes, seed, deterministic=deterministic,
+                          policy=trainer.act_fn(deterministic))  # fmt: skip
     try:
         result = evaluator(trainer.policy_params(state))
     finally:
@@ -69,6 +85,10 @@ def evaluate_run(run_dir: Path, episodes: int = 10, eval_seed: int | None = None
         ],
         "reference_scores": task.ref_source,
     }
+    return _write_latest(run_dir, out)
+
+
+def _write_latest(run_dir: Path, out: dict[str, Any]) -> dict[str, Any]:
     text = json_text(out, indent=2)
     try:
         atomic_write_text(run_dir / "eval_latest.json", text)

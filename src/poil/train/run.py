@@ -25,6 +25,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from poil import policy as policy_files
 from poil.algos import get_algorithm
 from poil.algos.base import Algorithm, DataStats
 from poil.data.dataset import ExpertDataset
@@ -396,12 +397,14 @@ def _train(
     bar = _progress(cfg.steps, step, progress)
     saved_step, saved_at = step, time.monotonic()
     compiled = False
+    policies = PolicyKeeper(run_dir, cfg, task, spec, members, eval_rows)
 
     def save() -> None:
         nonlocal saved_step, saved_at
         save_checkpoint(
             ckpt_path, state, {"step": step, "metrics": metrics_rows, "eval": eval_rows}
         )
+        policies.save(trainer.policy_params(state), step)
         atomic_write_text(
             run_dir / "metrics.jsonl", "".join(json_text(r) + "\n" for r in metrics_rows)
         )
@@ -441,6 +444,7 @@ def _train(
                 result = evaluator(trainer.policy_params(state))
                 timing["eval_s"] = round(time.perf_counter() - t0, 4)
                 eval_rows.extend(_eval_rows(task, members, step, result))
+                policies.evaluated(trainer.policy_params(state), result.returns.mean(axis=1))
                 bar.set_description(f"return {result.returns.mean():.0f}")
                 save()
             elif time.monotonic() - saved_at >= checkpoint_every_s:
@@ -455,6 +459,79 @@ def _train(
     summary = {**summarize(cfg, task, members, eval_rows, metrics_rows), **provenance()}
     atomic_write_text(summary_path, json_text(summary, indent=2))
     return summary
+
+
+class PolicyKeeper:
+    """Keeps every member's policy beside the checkpoint (``policies.npz``) and each member's
+    best-evaluated one (``policies_best.npz``, by mean evaluation return), in the
+    ``poil-policy/1`` format of :mod:`poil.policy`: the run needs no dataset to be evaluated,
+    loaded or exported."""
+
+    def __init__(self, run_dir: Path, cfg: TrainConfig, task: Task, spec: PolicySpec,
+                 members: list[Member], eval_rows: list[dict[str, Any]]) -> None:  # fmt: skip
+        self.run_dir = run_dir
+        self.meta = {
+            "algo": cfg.algo,
+            "task": cfg.task,
+            "env_id": task.env_id,
+            "obs_dim": spec.obs_dim,
+            "act_dim": spec.act_dim,
+            "config": cfg.to_json(),
+            "members": [dataclasses.asdict(m) for m in members],
+            "provenance": provenance(),
+        }
+        n = len(members)
+        self.best = np.full(n, -np.inf)
+        self.best_steps: list[int | None] = [None] * n
+        for m in range(n):  # a resumed run: its evaluations so far
+            by_step: dict[int, list[float]] = {}
+            for r in eval_rows:
+                if r["member"] == m:
+                    by_step.setdefault(r["step"], []).append(r["return"])
+            for s, values in sorted(by_step.items()):
+                if np.mean(values) > self.best[m]:
+                    self.best[m], self.best_steps[m] = float(np.mean(values)), s
+        self.best_params = None
+        best_file = run_dir / policy_files.BEST_FILE
+        if best_file.exists() and any(s is not None for s in self.best_steps):
+            self.best_params, _ = policy_files.read_policies(best_file)
+        self.dirty = False
+
+    def evaluated(self, params: Any, returns: np.ndarray) -> None:
+        """After an evaluation at the current step: members that beat their best so far."""
+        better = np.asarray(returns) > self.best
+        if not better.any():
+            return
+        current = jax.tree.map(np.asarray, params)
+        if self.best_params is None:
+            self.best_params = jax.tree.map(np.copy, current)
+        else:
+            self.best_params = jax.tree.map(
+                lambda b, c: np.where(better.reshape((-1,) + (1,) * (c.ndim - 1)), c, b),
+                self.best_params,
+                current,
+            )
+        self.best = np.where(better, returns, self.best)
+        self.better = better
+        self.dirty = True
+
+    def save(self, params: Any, step: int) -> None:
+        n = len(self.meta["members"])
+        policy_files.save_policies(
+            self.run_dir / policy_files.LAST_FILE,
+            jax.tree.map(np.asarray, params),
+            {**self.meta, "which": "last", "steps": [step] * n},
+        )
+        if self.dirty:
+            for m in np.flatnonzero(self.better):
+                self.best_steps[m] = step
+            policy_files.save_policies(
+                self.run_dir / policy_files.BEST_FILE,
+                self.best_params,
+                {**self.meta, "which": "best", "steps": self.best_steps,
+                 "best_returns": self.best.tolist()},
+            )  # fmt: skip
+            self.dirty = False
 
 
 def is_finished(run_dir: str | Path) -> bool:

@@ -1,0 +1,462 @@
+"""A trained policy as a product: load it, act with it, export it (``poil-policy/1``).
+
+``poil train`` keeps every member's policy beside its checkpoint (``policies.npz``, at every
+checkpoint) and each member's best-evaluated one (``policies_best.npz``), so a run directory
+needs no dataset to be evaluated, loaded or exported. :func:`load_policy` reads a run directory
+or an exported file; ``Policy.act`` takes numpy observations and returns numpy actions inside
+the action bounds (state normalisation, head and bounds are inside the policy).
+
+The ``poil-policy/1`` format (``np.load(path, allow_pickle=False)``, plain arrays only):
+
+* ``format`` = "poil-policy/1"; ``meta``: a JSON string with ``algo``, ``task``, ``env_id``,
+  ``obs_dim``, ``act_dim``, ``config`` (the run's ``TrainConfig``, which rebuilds the policy's
+  shape and options), ``members`` (each member's seed and hyper-parameters), ``which`` ("last"
+  or "best"), ``steps`` (each member's training step) and ``provenance``;
+* ``params/<path>``: every leaf of the policy parameters, nested dict keys joined by "/", with
+  a leading member axis (one row per member; an exported file holds one). For the Gaussian
+  heads these are ``params/net/Dense_i/{kernel,bias}`` (the last layer gives the mean and, with
+  ``log_std="state"``, the log-std), ``params/obs_mean``, ``params/obs_std``,
+  ``params/action_low``, ``params/action_high``; MCNN's memories travel as
+  ``params/memory_observations`` and ``params/memory_actions``.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from poil.data.dataset import DataError
+from poil.train.checkpoint import atomic_write_bytes
+
+FORMAT = "poil-policy/1"
+LAST_FILE = "policies.npz"
+BEST_FILE = "policies_best.npz"
+
+
+def _flatten(tree: Any, prefix: str = "params") -> dict[str, np.ndarray]:
+    if isinstance(tree, dict):
+        out: dict[str, np.ndarray] = {}
+        for k, v in tree.items():
+            out.update(_flatten(v, f"{prefix}/{k}"))
+        return out
+    return {prefix: np.asarray(tree)}
+
+
+def _unflatten(arrays: dict[str, np.ndarray]) -> dict[str, Any]:
+    tree: dict[str, Any] = {}
+    for key, value in arrays.items():
+        parts = key.split("/")[1:]
+        node = tree
+        for p in parts[:-1]:
+            node = node.setdefault(p, {})
+        node[parts[-1]] = value
+    return tree
+
+
+def save_policies(path: str | Path, params: Any, meta: dict[str, Any]) -> None:
+    """Write stacked policy parameters (leading member axis) and ``meta`` atomically."""
+    from poil.train.checkpoint import json_text
+
+    arrays = _flatten(params)
+    arrays["format"] = np.asarray(FORMAT)
+    arrays["meta"] = np.asarray(json_text(meta))
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    atomic_write_bytes(Path(path), buf.getvalue())
+
+
+def read_policies(path: str | Path) -> tuple[dict[str, Any], dict[str, Any]]:
+    """(stacked params, meta) of a ``poil-policy/1`` file; a DataError names what is wrong."""
+    path = Path(path)
+    if not path.is_file():
+        raise DataError(f"{path}: file not found")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            fmt = str(z["format"]) if "format" in z.files else None
+            if fmt != FORMAT:
+                raise DataError(f"{path}: field 'format': expected {FORMAT!r}, got {fmt!r}")
+            meta = json.loads(str(z["meta"]))
+            arrays = {k: z[k] for k in z.files if k.startswith("params/")}
+    except DataError:
+        raise
+    except Exception as e:  # a damaged zip, a pickled array, broken JSON
+        raise DataError(f"{path}: not a readable {FORMAT} file: {e}") from e
+    for key in ("algo", "task", "obs_dim", "act_dim", "config", "members"):
+        if key not in meta:
+            raise DataError(f"{path}: field 'meta': missing key {key!r}")
+    if not arrays:
+        raise DataError(f"{path}: no 'params/...' arrays")
+    return _unflatten(arrays), meta
+
+
+@dataclass
+class Policy:
+    """One member's policy. ``act(obs)`` maps raw observations (``(obs_dim,)`` or
+    ``(N, obs_dim)``) to environment actions within the bounds."""
+
+    algo: str
+    task: str
+    env_id: str
+    obs_dim: int
+    act_dim: int
+    member: dict[str, Any]
+    """The member's seed and hyper-parameters."""
+    params: Any
+    config: Any
+    """The algorithm's config (policy shape and options) the run used."""
+    provenance: dict[str, Any] = field(default_factory=dict)
+    source: str = ""
+    which: str = "last"
+    step: int | None = None
+
+    def __post_init__(self) -> None:
+        import jax
+
+        from poil.algos import get_algorithm
+        from poil.nets.policy import act
+
+        entry = get_algorithm(self.algo)
+        one = entry.act if entry.act is not None else None
+        cfg = self.config
+
+        def step(params, obs, key, deterministic):
+            if one is not None:
+                return one(cfg, params, obs, key, deterministic=deterministic)
+            return act(cfg.policy, params, obs, key, deterministic=deterministic)
+
+        self._act = jax.jit(step, static_argnums=3)
+        self._key = jax.random.PRNGKey(0)
+
+    def act(
+        self, obs: np.ndarray, deterministic: bool = True, seed: int | None = None
+    ) -> np.ndarray:
+        """Actions for ``obs``. Stochastic actions draw from ``seed``'s key when given, else
+        from the policy's own key, split at every call (fresh, reproducible noise)."""
+        import jax
+
+        x = np.asarray(obs, dtype=np.float32)
+        single = x.ndim == 1
+        x = np.atleast_2d(x)
+        if x.ndim != 2 or x.shape[1] != self.obs_dim:
+            raise ValueError(
+                f"{self.source}: observation: expected shape ({self.obs_dim},) or "
+                f"(N, {self.obs_dim}), got {np.shape(obs)}"
+            )
+        if seed is not None:
+            key = jax.random.PRNGKey(seed)
+        else:
+            self._key, key = jax.random.split(self._key)
+        out = np.asarray(self._act(self.params, x, key, deterministic))
+        return out[0] if single else out
+
+    def __repr__(self) -> str:
+        return (
+            f"Policy({self.algo} on {self.task}, member {self.member}, {self.which} "
+            f"from {self.source})"
+        )
+
+
+def _algo_config(meta: dict[str, Any]) -> Any:
+    from poil.algos import get_algorithm
+    from poil.nets.policy import PolicySpec
+    from poil.train.config import TrainConfig
+    from poil.train.run import chosen_options
+
+    cfg = TrainConfig.from_json(meta["config"])
+    algo = get_algorithm(meta["algo"])
+    spec = PolicySpec(
+        int(meta["obs_dim"]),
+        int(meta["act_dim"]),
+        tuple(cfg.hidden),
+        cfg.head,
+        cfg.log_std_min,
+        cfg.log_std_max,
+        cfg.tanh_eps,
+        cfg.log_std,
+    )
+    return algo.make_config(spec, **chosen_options(algo, cfg))
+
+
+def choose_member(
+    members: list[dict[str, Any]],
+    member: int | None = None,
+    seed: int | None = None,
+    hparams: dict[str, float] | None = None,
+    source: str = "",
+) -> int:
+    """The index of the member asked for: by index, or by seed and hyper-parameters; with no
+    choice member 0 (a warning names it when there are several)."""
+    if member is not None:
+        if not 0 <= member < len(members):
+            raise ValueError(f"{source}: member {member}: expected 0 .. {len(members) - 1}")
+        return member
+    if seed is None and hparams is None:
+        if len(members) > 1:
+            warnings.warn(
+                f"{source}: {len(members)} members; using member 0 ({members[0]}); choose "
+                "one with member=, seed= or hparams=",
+                stacklevel=3,
+            )
+        return 0
+    found = [
+        i
+        for i, m in enumerate(members)
+        if (seed is None or m["seed"] == seed)
+        and (hparams is None or all(m["hparams"].get(k) == v for k, v in hparams.items()))
+    ]
+    if len(found) != 1:
+        raise ValueError(
+            f"{source}: seed={seed} hparams={hparams}: expected one member, matched "
+            f"{len(found)} of {members}"
+        )
+    return found[0]
+
+
+def _policy_file(path: Path, which: str) -> Path:
+    if which not in ("last", "best"):
+        raise ValueError(f"which: expected 'last' or 'best', got {which!r}")
+    if path.is_dir():
+        file = path / (LAST_FILE if which == "last" else BEST_FILE)
+        if not file.is_file():
+            raise DataError(
+                f"{path}: no {file.name}: a run trained before poil kept its policies "
+                "(evaluate it with `poil eval --run`, which rebuilds it from its dataset)"
+            )
+        return file
+    return path
+
+
+def load_policy(
+    path: str | Path,
+    member: int | None = None,
+    *,
+    seed: int | None = None,
+    hparams: dict[str, float] | None = None,
+    which: str = "last",
+) -> Policy:
+    """The policy of a ``poil train`` run directory (its ``which`` = "last" or "best" policy
+    of one member) or of an exported ``poil-policy/1`` file."""
+    file = _policy_file(Path(path), which)
+    params, meta = read_policies(file)
+    i = choose_member(meta["members"], member, seed, hparams, str(path))
+    import jax
+
+    one = jax.tree.map(lambda x: x[i], params)
+    steps = meta.get("steps") or [None] * len(meta["members"])
+    return Policy(
+        algo=meta["algo"],
+        task=meta["task"],
+        env_id=meta.get("env_id", meta["task"]),
+        obs_dim=int(meta["obs_dim"]),
+        act_dim=int(meta["act_dim"]),
+        member=meta["members"][i],
+        params=one,
+        config=_algo_config(meta),
+        provenance=meta.get("provenance", {}),
+        source=str(path),
+        which=meta.get("which", which),
+        step=steps[i],
+    )
+
+
+def export_policy(
+    run: str | Path,
+    out: str | Path,
+    member: int | None = None,
+    *,
+    seed: int | None = None,
+    hparams: dict[str, float] | None = None,
+    which: str = "last",
+) -> Path:
+    """One member of a run directory as a self-contained ``poil-policy/1`` file."""
+    import jax
+
+    file = _policy_file(Path(run), which)
+    params, meta = read_policies(file)
+    i = choose_member(meta["members"], member, seed, hparams, str(run))
+    one = jax.tree.map(lambda x: x[i : i + 1], params)
+    steps = meta.get("steps") or [None] * len(meta["members"])
+    meta = {**meta, "members": [meta["members"][i]], "steps": [steps[i]], "exported_from": str(run)}
+    save_policies(out, one, meta)
+    return Path(out)
+
+
+def evaluate_policies(
+    path: str | Path,
+    episodes: int = 10,
+    eval_seed: int | None = None,
+    *,
+    which: str = "last",
+    task: str | None = None,
+    deterministic: bool = True,
+) -> dict[str, Any]:
+    """Roll out every member of a run directory's (or an exported file's) policies, with no
+    dataset: per member the mean and std of the return, the normalised score and the length.
+    ``task`` overrides the file's (an environment with the same spaces)."""
+    import jax
+
+    from poil.algos import get_algorithm
+    from poil.evaluate.rollout import Evaluator
+    from poil.nets.policy import act
+    from poil.tasks import env_spaces, get_task
+    from poil.train.config import TrainConfig
+
+    file = _policy_file(Path(path), which)
+    params, meta = read_policies(file)
+    the_task = get_task(task or meta["task"])
+    obs_dim, act_dim, _, _ = env_spaces(the_task)
+    if (obs_dim, act_dim) != (int(meta["obs_dim"]), int(meta["act_dim"])):
+        raise DataError(
+            f"{path}: the policy takes obs_dim {meta['obs_dim']} / act_dim {meta['act_dim']}; "
+            f"task {the_task.name} ({the_task.env_id}) has {obs_dim} / {act_dim}"
+        )
+    cfg = _algo_config(meta)
+    entry = get_algorithm(meta["algo"])
+
+    def one(p, o, k):
+        if entry.act is not None:
+            return entry.act(cfg, p, o, k, deterministic=deterministic)
+        return act(cfg.policy, p, o, k, deterministic=deterministic)
+
+    members = meta["members"]
+    seed = TrainConfig.from_json(meta["config"]).eval_seed if eval_seed is None else eval_seed
+    evaluator = Evaluator(the_task, cfg.policy, len(members), episodes, seed,
+                          deterministic=deterministic, policy=one)  # fmt: skip
+    try:
+        result = evaluator(jax.tree.map(np.asarray, params))
+    finally:
+        evaluator.close()
+    steps = meta.get("steps") or [None] * len(members)
+    return {
+        "policies": str(file),
+        "step": steps[0] if len(set(steps)) == 1 else None,
+        "which": meta.get("which", which),
+        "algo": meta["algo"],
+        "task": the_task.name,
+        "env_id": the_task.env_id,
+        "episodes": episodes,
+        "eval_seed": seed,
+        "deterministic": deterministic,
+        "members": [
+            {
+                **m,
+                "step": steps[i],
+                "return_mean": float(result.returns[i].mean()),
+                "return_std": float(result.returns[i].std()),
+                "score": None
+                if the_task.normalized_score(0.0) is None
+                else float(the_task.normalized_score(result.returns[i].mean())),
+                "length_mean": float(np.mean(result.lengths[i])),
+            }
+            for i, m in enumerate(members)
+        ],
+        "reference_scores": the_task.ref_source,
+    }
+
+
+def format_evaluation(out: dict[str, Any]) -> str:
+    """The evaluation as the table ``poil train`` prints: one row per hyper-parameter setting,
+    mean ± std over its seeds of each seed's mean return (and score)."""
+    source = out.get("reference_scores")
+    lines = [
+        f"{out['algo']} on {out['task']} ({out['env_id']}), {out['which']} policies, "
+        f"{out['episodes']} episode(s) per member from seed {out['eval_seed']}"
+        + ("" if out["deterministic"] else ", sampled actions")
+        + (f"; scores normalised with {source}" if source else "; no reference scores"),
+        "",
+        "| hparams | seeds | return | score | length |",
+        "|---|---|---|---|---|",
+    ]
+    groups: dict[str, list[dict[str, Any]]] = {}
+    for m in out["members"]:
+        groups.setdefault(json.dumps(m["hparams"], sort_keys=True), []).append(m)
+
+    def cell(values: list[Any]) -> str:
+        values = [v for v in values if v is not None]
+        return f"{np.mean(values):.1f} ± {np.std(values):.1f}" if values else "n/a"
+
+    for key, ms in groups.items():
+        hp = ", ".join(f"{k}={v:g}" for k, v in json.loads(key).items())
+        lines.append(
+            f"| {hp} | {len(ms)} | {cell([m['return_mean'] for m in ms])} | "
+            f"{cell([m['score'] for m in ms])} | {cell([m['length_mean'] for m in ms])} |"
+        )
+    return "\n".join(lines)
+
+
+def _as_expert(path: Path, reader: Any) -> Any:
+    """A ``poil-policy/1`` file as an expert that ``poil collect`` rolls out (numpy forward):
+    Gaussian-MLP policies of either head; MCNN's memory-based policy is not one."""
+    from poil.data.experts import ExpertPolicy
+
+    params, meta = read_policies(path)
+    if meta["algo"] == "mcnn" or "net" not in params:
+        raise DataError(
+            f"{path}: a {meta['algo']} policy: `poil collect --expert` rolls out Gaussian-MLP "
+            "policies only (evaluate this one with `poil eval --policy`)"
+        )
+    if len(meta["members"]) != 1:
+        raise DataError(f"{path}: {len(meta['members'])} members: export one with `poil export`")
+    cfg = _algo_config(meta).policy
+    net = {k: v for k, v in params["net"].items() if isinstance(v, dict)}
+    names = sorted(net, key=lambda k: int(k.rsplit("_", 1)[1]))
+    layers = [(net[n]["kernel"][0].astype(np.float64), net[n]["bias"][0].astype(np.float64))
+              for n in names]  # fmt: skip
+    act_dim = int(meta["act_dim"])
+    W, b = layers[-1]
+    log_std_head, log_std = None, None
+    if cfg.log_std == "state":
+        log_std_head = (W[:, act_dim:], b[act_dim:])
+        layers[-1] = (W[:, :act_dim], b[:act_dim])
+    else:
+        log_std = np.clip(params["net"]["log_std"][0].astype(np.float64), cfg.log_std_min,
+                          cfg.log_std_max)  # fmt: skip
+    low = params["action_low"][0].astype(np.float64)
+    high = params["action_high"][0].astype(np.float64)
+    squash = cfg.head == "tanh"
+    bounds = (cfg.log_std_min, cfg.log_std_max)
+    if not squash:  # the expert adds noise in environment units: the std scales with the bounds
+        half = (high - low) / 2
+        if not np.allclose(half, half[0]):
+            raise DataError(f"{path}: a gauss-head policy with unequal action ranges: not an "
+                            "expert `poil collect` can sample")  # fmt: skip
+        shift = float(np.log(half[0]))
+        bounds = (bounds[0] + shift, bounds[1] + shift)
+        if log_std_head is not None:
+            log_std_head = (log_std_head[0], log_std_head[1] + shift)
+        else:
+            log_std = log_std + shift
+    return ExpertPolicy(
+        path=str(path),
+        kind=FORMAT,
+        obs_dim=int(meta["obs_dim"]),
+        act_dim=act_dim,
+        layers=tuple(layers),
+        activation="relu",
+        in_shift=params["obs_mean"][0].astype(np.float64),
+        in_scale=params["obs_std"][0].astype(np.float64),
+        out_shift=np.zeros(act_dim) if squash else (high + low) / 2,
+        out_scale=np.ones(act_dim) if squash else (high - low) / 2,
+        action_low=low,
+        action_high=high,
+        squash=squash,
+        log_std=log_std,
+        log_std_head=log_std_head,
+        log_std_bounds=bounds,
+        variant=f"poil-policy ({meta['algo']})",
+    )
+
+
+def _register() -> None:
+    from poil.data.experts import EXPERT_FORMATS
+
+    EXPERT_FORMATS[FORMAT] = _as_expert
+
+
+_register()

@@ -1,0 +1,104 @@
+"""A trained policy as a product: poil.load_policy, `poil export`, evaluation without the
+dataset, `poil collect --expert` of an exported file (issue "A trained policy is a product")."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import jax
+import numpy as np
+import pytest
+
+import poil
+from pendulum import DEMO_TASK, controller_demonstrations, tiny_config
+from poil.algos import REGISTRY
+from poil.cli import main
+from poil.data.loaders import save_npz
+from poil.tasks import get_task
+from poil.train.evaluate_run import load_run
+from poil.train.run import train
+
+
+@pytest.fixture(scope="module")
+def demo_path(tmp_path_factory):
+    path = tmp_path_factory.mktemp("artefact") / "pendulum.npz"
+    save_npz(controller_demonstrations(episodes=2), path)
+    return str(path)
+
+
+def _observations(n: int = 6) -> np.ndarray:
+    env = get_task(DEMO_TASK).make_env()
+    obs = [env.reset(seed=s)[0] for s in range(n)]
+    env.close()
+    return np.stack(obs).astype(np.float32)
+
+
+@pytest.mark.parametrize("head", ["gauss", "tanh"])
+@pytest.mark.parametrize("algo", sorted(REGISTRY))
+def test_load_and_export_act_as_the_checkpoint(demo_path, tmp_path, algo, head):
+    cfg = tiny_config(demo_path, algo=algo, head=head, steps=20, chunk=20, eval_every=20,
+                      seeds=2, hidden=(8,), eval_episodes=1)  # fmt: skip
+    run = tmp_path / "run"
+    train(cfg, run, progress=False)
+    loaded = load_run(run)  # the checkpoint, rebuilt with the dataset
+    params = loaded.trainer.policy_params(loaded.state)
+    step = jax.jit(loaded.trainer.act_fn())
+    obs = _observations()
+    with pytest.warns(UserWarning, match="2 members; using member 0"):
+        policy = poil.load_policy(run)
+    for member in (0, 1):
+        want = np.asarray(step(jax.tree.map(lambda x, m=member: x[m], params), obs, None))
+        got = poil.load_policy(run, member).act(obs)
+        np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-6)
+        out = tmp_path / f"m{member}.npz"
+        main(["export", str(run), "--out", str(out), "--member", str(member)])
+        exported = poil.load_policy(out)
+        np.testing.assert_allclose(exported.act(obs), want, rtol=1e-5, atol=1e-6)
+        assert exported.member == loaded.members[member].__dict__
+    assert policy.act(obs[0]).shape == (policy.act_dim,)
+    space = get_task(DEMO_TASK).make_env().action_space
+    low, high = space.low, space.high
+    sampled = policy.act(obs, deterministic=False, seed=3)
+    assert np.all(sampled >= low) and np.all(sampled <= high)
+    np.testing.assert_array_equal(sampled, policy.act(obs, deterministic=False, seed=3))
+    assert (policy.algo, policy.task, policy.obs_dim) == (algo, DEMO_TASK, obs.shape[1])
+
+
+def test_a_run_needs_no_dataset_after_training(demo_path, tmp_path, capsys):
+    data = tmp_path / "data.npz"
+    shutil.copy(demo_path, data)
+    run = tmp_path / "run"
+    train(tiny_config(str(data), steps=40, eval_every=20), run, progress=False)
+    data.unlink()
+    main(["eval", "--run", str(run), "--episodes", "2", "--json"])
+    out = json.loads(capsys.readouterr().out)
+    assert out["step"] == 40 and len(out["members"]) == 2
+    main(["eval", "--run", str(run), "--episodes", "2", "--which", "best"])
+    table = capsys.readouterr().out
+    assert "best policies" in table and "| beta=0.2, lam=0, lr=0.0003 | 2 |" in table
+    best = json.loads((run / "summary.json").read_text())["members"]
+    meta = poil.load_policy(run, 0, which="best")
+    assert meta.step == best[0]["best_step"]  # the step of the member's best evaluation
+    main(["export", str(run), "--out", str(tmp_path / "p.npz"), "--seed", "1"])
+    capsys.readouterr()
+    main(["eval", "--policy", str(tmp_path / "p.npz"), "--episodes", "3", "--stochastic",
+          "--json"])  # fmt: skip
+    out = json.loads(capsys.readouterr().out)
+    assert out["members"][0]["seed"] == 1 and not out["deterministic"]
+
+
+def test_collect_rolls_out_an_exported_policy(demo_path, tmp_path, capsys):
+    import minari
+
+    run = tmp_path / "run"
+    train(tiny_config(demo_path, steps=20, chunk=20, eval_every=20), run, progress=False)
+    file = tmp_path / "policy.npz"
+    main(["export", str(run), "--out", str(file)])
+    main(["collect", "--expert", str(file), "--task", DEMO_TASK, "--episodes", "2",
+          "--out", "test/p-v0", "--root", str(tmp_path / "minari")])  # fmt: skip
+    capsys.readouterr()
+    ds = minari.MinariDataset(tmp_path / "minari" / "test" / "p-v0" / "data")
+    policy = poil.load_policy(file)
+    for ep in ds.iterate_episodes():
+        np.testing.assert_allclose(ep.actions, policy.act(ep.observations[:-1]), atol=1e-5)
