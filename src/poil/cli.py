@@ -26,6 +26,9 @@ class TrainArgs(TrainConfig):
     """Continue an interrupted run in --out from its last checkpoint."""
     progress: bool = True
     """Show a progress bar."""
+    log: Literal["none", "tensorboard", "wandb"] = "none"
+    """Also send the scalars (metrics.jsonl is always written) to TensorBoard event files in the
+    run directory, or to Weights & Biases (offline unless WANDB_MODE=online)."""
 
     def config(self) -> TrainConfig:
         names = {f.name for f in dataclasses.fields(TrainConfig)}
@@ -53,8 +56,18 @@ class EvalArgs:
     """Sampled actions (fresh noise at every step) instead of the deterministic ones."""
     json: bool = False
     """Print the evaluation as JSON instead of the table."""
+    video: str | None = None
+    """Write an MP4 per member into this folder (its first --video-episodes episodes, rendered
+    offscreen; MUJOCO_GL=egl unless set)."""
+    video_episodes: int = 1
+    """Episodes per member in each video."""
 
     def validate(self) -> None:
+        require_int("video_episodes", self.video_episodes, 1)
+        if self.video is not None:
+            from poil.evaluate.video import check_video
+
+            check_video()
         if (self.run is None) == (self.policy is None):
             raise ConfigError("eval: expected one of --run RUN or --policy FILE")
         if self.run is not None and self.task is not None:
@@ -285,11 +298,16 @@ def format_summary(summary: dict) -> str:
 def run_train(args: TrainArgs) -> None:
     from poil.train.run import train
 
-    summary = train(args.config(), args.out, resume=args.resume, progress=args.progress)
+    summary = train(args.config(), args.out, resume=args.resume, progress=args.progress,
+                    log=args.log)  # fmt: skip
     print(format_summary(summary))
 
 
 def run_eval(args: EvalArgs) -> None:
+    if args.video is not None:
+        from poil.evaluate.video import use_offscreen_gl
+
+        use_offscreen_gl()  # before MuJoCo is imported
     from poil.policy import evaluate_policies, format_evaluation
     from poil.train.checkpoint import json_text
     from poil.train.evaluate_run import evaluate_run
@@ -302,6 +320,27 @@ def run_eval(args: EvalArgs) -> None:
         out = evaluate_policies(args.policy, args.episodes, args.eval_seed, task=args.task,
                                 deterministic=deterministic)  # fmt: skip
     print(json_text(out, indent=2) if args.json or "algo" not in out else format_evaluation(out))
+    if args.video is not None:
+        film(args, out)
+
+
+def film(args: EvalArgs, out: dict) -> None:
+    """One MP4 per member of the evaluation ``out`` into ``args.video``."""
+    from poil.evaluate.video import record
+    from poil.policy import load_policy
+    from poil.tasks import get_task
+
+    task = get_task(out["task"])
+    source = args.run if args.run is not None else args.policy
+    for i, m in enumerate(out["members"]):
+        policy = load_policy(source, i, which=args.which)
+        name = "member{}_seed{}{}.mp4".format(
+            i, m["seed"], "".join(f"_{k}{v:g}" for k, v in sorted(m["hparams"].items()))
+        )
+        info = record(policy, task, Path(args.video) / name, args.video_episodes,
+                      out["eval_seed"], not args.stochastic)  # fmt: skip
+        print(f"{info['file']}: {info['frames']} frames {info['width']}x{info['height']} at "
+              f"{info['fps']} fps, returns {[round(r, 1) for r in info['returns']]}")  # fmt: skip
 
 
 def run_export(args: ExportArgs) -> None:

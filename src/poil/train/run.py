@@ -44,6 +44,7 @@ from poil.train.checkpoint import (
 )
 from poil.train.config import TrainConfig
 from poil.train.loop import Trainer
+from poil.train.sinks import Sinks, check_log
 from poil.validation import ConfigError, flag
 
 SUMMARY_FILE = "summary.json"
@@ -298,8 +299,10 @@ def train(
     progress: bool = True,
     stop_after: int | None = None,
     checkpoint_every_s: float = CHECKPOINT_EVERY_S,
+    log: str = "none",
 ) -> dict[str, Any] | None:
     """Train, evaluate and summarise; returns the summary (None if stopped by ``stop_after``).
+    ``log``: also send the scalars to "tensorboard" or "wandb" (``poil.train.sinks``).
 
     A checkpoint is written at every evaluation and, between evaluations, at the first chunk
     boundary ``checkpoint_every_s`` seconds after the last one (wall time only decides when
@@ -307,6 +310,7 @@ def train(
     many steps (as if interrupted), leaving a resumable checkpoint; tests and schedulers use it.
     """
     check_config(cfg)  # a bad argument fails before any data is read
+    check_log(log)
     task = get_task(cfg.task)
     run_dir = Path(out) if out is not None else cfg.default_run_dir()
     config_path, ckpt_path = run_dir / "config.json", run_dir / "checkpoint.npz"
@@ -338,7 +342,7 @@ def train(
     if lock is None:
         raise RunLockedError(f"{run_dir} is being trained by another process")
     try:
-        return _train(cfg, task, data, run_dir, progress, stop_after, checkpoint_every_s)
+        return _train(cfg, task, data, run_dir, progress, stop_after, checkpoint_every_s, log)
     finally:
         lock.close()
 
@@ -351,6 +355,7 @@ def _train(
     progress: bool,
     stop_after: int | None,
     checkpoint_every_s: float,
+    log: str = "none",
 ) -> dict[str, Any] | None:
     """``train`` once the run directory is this process's (locked)."""
     config_path, ckpt_path = run_dir / "config.json", run_dir / "checkpoint.npz"
@@ -398,6 +403,7 @@ def _train(
     saved_step, saved_at = step, time.monotonic()
     compiled = False
     policies = PolicyKeeper(run_dir, cfg, task, spec, members, eval_rows)
+    sinks = Sinks(log, run_dir, len(members), cfg.to_json(), resume_step=step)
 
     def save() -> None:
         nonlocal saved_step, saved_at
@@ -435,6 +441,7 @@ def _train(
                     **{k: float(v[m]) for k, v in chunk_metrics.items()},
                 }
                 metrics_rows.append(row)
+                sinks.metrics(row)
             bar.set_postfix_str(f"{(end - step) / dt:,.0f} steps/s/member", refresh=False)
             bar.update(end - step)
             step = end
@@ -444,17 +451,25 @@ def _train(
                 result = evaluator(trainer.policy_params(state))
                 timing["eval_s"] = round(time.perf_counter() - t0, 4)
                 eval_rows.extend(_eval_rows(task, members, step, result))
+                for m in range(len(members)):
+                    mean_return = float(result.returns[m].mean())
+                    score = task.normalized_score(mean_return)
+                    sinks.evaluation(step, m, mean_return,
+                                     None if score is None else float(score),
+                                     float(result.lengths[m].mean()))  # fmt: skip
                 policies.evaluated(trainer.policy_params(state), result.returns.mean(axis=1))
                 bar.set_description(f"return {result.returns.mean():.0f}")
                 save()
             elif time.monotonic() - saved_at >= checkpoint_every_s:
                 save()
+            sinks.flush()
             # Wall times vary between runs, so they live apart from the reproducible records.
             with (run_dir / "timing.jsonl").open("a") as f:
                 f.write(json.dumps(timing) + "\n")
     finally:
         bar.close()
         evaluator.close()
+        sinks.close()
 
     summary = {**summarize(cfg, task, members, eval_rows, metrics_rows), **provenance()}
     atomic_write_text(summary_path, json_text(summary, indent=2))

@@ -1,0 +1,76 @@
+"""Film a policy: MP4 files of its episodes, rendered offscreen by MuJoCo.
+
+``MUJOCO_GL`` must be chosen before MuJoCo is first imported: :func:`use_offscreen_gl` sets
+``egl`` (headless, no display needed) unless the user chose one. Frames are written with
+imageio's ffmpeg plugin (``pip install 'poil[video]'``).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from poil.validation import ConfigError
+
+FPS_DEFAULT = 30
+
+
+def use_offscreen_gl() -> None:
+    os.environ.setdefault("MUJOCO_GL", "egl")
+
+
+def check_video() -> None:
+    import importlib.util
+
+    for package in ("imageio", "imageio_ffmpeg"):
+        if importlib.util.find_spec(package) is None:
+            raise ConfigError(f"--video: needs {package} (pip install 'poil[video]')")
+
+
+def record(
+    policy: Any,
+    task: Any,
+    out: str | Path,
+    episodes: int = 1,
+    seed: int = 10_000,
+    deterministic: bool = True,
+    size: tuple[int, int] = (480, 360),
+) -> dict[str, Any]:
+    """Roll ``policy`` (a :class:`poil.policy.Policy`) out for ``episodes`` episodes (episode
+    ``e`` resets with ``seed + e``) and write them, one after another, to the MP4 ``out``.
+    Returns the file, its frame count and size, and each episode's return."""
+    import warnings
+
+    import imageio.v2 as imageio
+
+    width, height = size
+    env = task.make_env(render_mode="rgb_array", width=width, height=height)
+    fps = int(env.metadata.get("render_fps") or FPS_DEFAULT)
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    returns, frames = [], 0
+    try:
+        with warnings.catch_warnings():  # ffmpeg starts by fork + exec, harmless beside JAX
+            warnings.filterwarnings("ignore", message=r"os\.fork\(\) was called")
+            writer = imageio.get_writer(out, fps=fps, codec="libx264", macro_block_size=8)
+        with writer:
+            for e in range(episodes):
+                obs, _ = env.reset(seed=seed + e)
+                writer.append_data(np.asarray(env.render()))
+                frames += 1
+                total, done = 0.0, False
+                while not done:
+                    action = policy.act(obs, deterministic=deterministic, seed=None)
+                    obs, reward, terminated, truncated, _ = env.step(action)
+                    total += float(reward)
+                    writer.append_data(np.asarray(env.render()))
+                    frames += 1
+                    done = terminated or truncated
+                returns.append(total)
+    finally:
+        env.close()
+    return {"file": str(out), "frames": frames, "width": width, "height": height, "fps": fps,
+            "returns": returns}  # fmt: skip

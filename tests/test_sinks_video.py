@@ -1,0 +1,88 @@
+"""TensorBoard and W&B sinks hold the scalars of metrics.jsonl; videos decode to frames."""
+
+from __future__ import annotations
+
+import csv
+import json
+import struct
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pendulum import DEMO_TASK, controller_demonstrations, tiny_config
+from poil.data.loaders import save_npz
+from poil.train.run import train
+from poil.train.sinks import tag
+
+
+@pytest.fixture(scope="module")
+def demo_path(tmp_path_factory):
+    path = tmp_path_factory.mktemp("sinks") / "pendulum.npz"
+    save_npz(controller_demonstrations(episodes=1), path)
+    return str(path)
+
+
+def read_events(directory: Path) -> dict[str, dict[int, float]]:
+    """tag -> step -> value of every scalar in a directory's TFRecord event files (each record:
+    length u64, its crc u32, the Event proto, its crc u32)."""
+    from tensorboardX.proto import event_pb2
+
+    out: dict[str, dict[int, float]] = {}
+    for file in sorted(directory.glob("events.out.tfevents.*")):
+        data = file.read_bytes()
+        i = 0
+        while i < len(data):
+            (n,) = struct.unpack("<Q", data[i : i + 8])
+            event = event_pb2.Event.FromString(data[i + 12 : i + 12 + n])
+            i += 12 + n + 4
+            for value in event.summary.value:
+                out.setdefault(value.tag, {})[event.step] = value.simple_value
+    return out
+
+
+def test_tensorboard_events_hold_the_metrics(demo_path, tmp_path):
+    run = tmp_path / "run"
+    train(tiny_config(demo_path, steps=60, eval_every=20), run, progress=False, log="tensorboard")
+    rows = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines()]
+    evals = list(csv.DictReader((run / "eval.csv").read_text().splitlines()))
+    for member in (0, 1):
+        events = read_events(run / "tensorboard" / f"member_{member}")
+        mine = [r for r in rows if r["member"] == member]
+        for name in ("loss", "preference_accuracy", "logp_expert", "log_std"):
+            assert events[tag(name)] == pytest.approx({r["step"]: r[name] for r in mine})
+        returns = {
+            s: np.mean([float(r["return"]) for r in evals
+                        if int(r["member"]) == member and int(r["step"]) == s])
+            for s in (20, 40, 60)
+        }  # fmt: skip
+        assert events["eval/return"] == pytest.approx(returns)
+    assert tag("preference_accuracy") == "pref/accuracy" and tag("loss") == "loss/total"
+
+
+def test_wandb_runs_offline(demo_path, tmp_path, monkeypatch):
+    pytest.importorskip("wandb")
+    monkeypatch.setenv("WANDB_MODE", "offline")
+    monkeypatch.setenv("WANDB_SILENT", "true")
+    run = tmp_path / "run"
+    train(tiny_config(demo_path, steps=40, eval_every=20), run, progress=False, log="wandb")
+    (offline,) = (run / "wandb").glob("offline-run-*")
+    assert list(offline.glob("*.wandb"))
+
+
+def test_a_video_decodes_to_frames_of_its_size(demo_path, tmp_path):
+    import imageio.v2 as imageio
+
+    from poil.evaluate.video import record, use_offscreen_gl
+    from poil.policy import load_policy
+    from poil.tasks import get_task
+
+    use_offscreen_gl()
+    run = tmp_path / "run"
+    train(tiny_config(demo_path, steps=20, chunk=20, eval_every=20), run, progress=False)
+    policy = load_policy(run, 0)
+    info = record(policy, get_task(DEMO_TASK), tmp_path / "v.mp4", episodes=1, size=(96, 64))
+    reader = imageio.get_reader(tmp_path / "v.mp4", "ffmpeg")
+    frames = [f for f in reader]  # not list(): its length hint is inf
+    assert len(frames) == info["frames"] >= 2
+    assert frames[0].shape == (64, 96, 3) and frames[0].std() > 0  # a picture, not blank
