@@ -114,3 +114,20 @@ def test_expert_train_and_export_commands(tmp_path, capsys):
     assert last["step"] == 100
     main(["expert", "export", str(out), "--out", str(tmp_path / "actor.npz")])
     assert (tmp_path / "actor.npz").exists()
+
+
+def test_help_lists_the_algorithms_and_their_defaults(capsys):
+    from poil.algos import REGISTRY
+
+    with pytest.raises(SystemExit):
+        main(["train", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    algo_help = text[text.index("--algo") : text.index("--task")]
+    assert all(name in algo_help for name in REGISTRY)
+    for name, entry in REGISTRY.items():
+        for field, value in vars(entry.default_hparams()).items():
+            flag = "--" + field.replace("_", "-")
+            start = text.index(f"{flag} {{None}}|")
+            doc = text[start : start + 400]
+            want = f"{value:g}" if field != "lr" or value != 3e-4 else "0.0003"
+            assert want in doc, (name, field, value)

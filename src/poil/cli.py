@@ -1,4 +1,5 @@
-"""The ``poil`` command: train, eval, collect, bench."""
+"""The ``poil`` command: train, eval, export, collect, bench, reproduce, status, table, plot;
+and ``poil expert train | export`` for experts of your own (``poil expert --help``)."""
 
 from __future__ import annotations
 
@@ -121,6 +122,8 @@ class CollectArgs:
     """Parallel rollout processes."""
     overwrite: bool = False
     """Replace an existing dataset with the same id."""
+    progress: bool = True
+    """Show a progress bar."""
 
     def validate(self) -> None:
         require_int("episodes", self.episodes, 1)
@@ -298,9 +301,12 @@ def format_summary(summary: dict) -> str:
 def run_train(args: TrainArgs) -> None:
     from poil.train.run import train
 
-    summary = train(args.config(), args.out, resume=args.resume, progress=args.progress,
+    out = args.out if args.out is not None else str(args.config().default_run_dir())
+    print(f"poil: run directory {out}", file=sys.stderr)
+    summary = train(args.config(), out, resume=args.resume, progress=args.progress,
                     log=args.log)  # fmt: skip
     print(format_summary(summary))
+    print(f"poil: finished; run directory {out}", file=sys.stderr)
 
 
 def run_eval(args: EvalArgs) -> None:
@@ -362,6 +368,7 @@ def run_collect(args: CollectArgs) -> None:
                 actions=args.actions,
                 seed=args.seed,
                 workers=args.workers,
+                progress=args.progress,
                 overwrite=args.overwrite,
             )
         )
@@ -375,6 +382,7 @@ def run_collect(args: CollectArgs) -> None:
         dataset_id=args.out,
         root=args.root,
         workers=args.workers,
+        progress=args.progress,
         overwrite=args.overwrite,
     )
     print(path)

@@ -37,7 +37,8 @@ class TrainConfig:
     """Everything that determines a run's numbers."""
 
     algo: str = "poil"
-    """Algorithm name (see `poil train --help` for the list)."""
+    """Algorithm: poil, bc, bc_ent, bc_mse, dpo, iq_learn, mcnn, odice, orpo, rrhf, simpo,
+    slic_hf or valuedice (README, "Algorithms")."""
     task: str = "hopper"
     """Task name (halfcheetah, hopper, walker2d, door, hammer, pen, relocate) or a gymnasium id."""
     dataset: str = ""
@@ -53,22 +54,28 @@ class TrainConfig:
     seed_offset: int = 0
     """First seed."""
     beta: tuple[float, ...] | None = None
-    """POIL's beta (several values train as members of one program); None: default."""
+    """beta of the preference losses (poil 0.2, dpo 0.2, orpo 1, rrhf 1, simpo 2, slic_hf 1);
+    several values train as members of one program. None: the algorithm's default."""
     lam: tuple[float, ...] | None = None
-    """POIL's lambda (the BC weight; also the preference family's BC weight, O-DICE's Lambda and
-    MCNN's distance scale lambda); None: the algorithm's default."""
+    """lambda: the BC weight of POIL and the preference family (poil 0, dpo 0, orpo 0.1, rrhf 1,
+    simpo 1, slic_hf 1), O-DICE's Lambda (odice 0.4), MCNN's distance scale (mcnn 1). None:
+    the algorithm's default."""
     lr: tuple[float, ...] | None = None
-    """Adam learning rate(s) (the critic's where there is one); None: the default."""
+    """Adam learning rate(s), the critic's where there is one: 0.0003 (odice 0.0001, valuedice
+    0.001). None: the algorithm's default."""
     actor_lr: tuple[float, ...] | None = None
-    """IQ-Learn: the actor's learning rate; None: the algorithm's default (3e-5)."""
+    """The actor's learning rate (iq_learn 3e-05, valuedice 1e-05). None: the default."""
     margin: tuple[float, ...] | None = None
-    """Preference family (simpo, slic_hf): the target margin; None: the algorithm's default."""
+    """The preference family's target margin (dpo 0, orpo 0, rrhf 0, simpo 1, slic_hf 1). None:
+    the algorithm's default."""
     alpha: tuple[float, ...] | None = None
-    """bc_ent: weight of the entropy bonus; IQ-Learn: the temperature; None: the default."""
+    """bc_ent: weight of the entropy bonus (0.1); iq_learn: the temperature (0.01). None: the
+    algorithm's default."""
     eta: tuple[float, ...] | None = None
-    """O-DICE: weight of the backward residual; None: the algorithm's default (1.0)."""
+    """O-DICE: weight of the backward residual (odice 1). None: the algorithm's default."""
     weight_decay: tuple[float, ...] | None = None
-    """O-DICE: L2 weight decay of the policy (PyTorch Adam style); None: default (1e-5)."""
+    """O-DICE: L2 weight decay of the policy, PyTorch Adam style (odice 1e-05). None: the
+    algorithm's default."""
     sigmoid: bool | None = None
     """POIL: log-sigmoid preference loss (True) or the linear loss of Eq. 6 (False)."""
     negative: Literal["sample", "mean"] | None = None
