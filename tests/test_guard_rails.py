@@ -125,6 +125,10 @@ def test_a_changed_dataset_is_refused_on_resume_and_eval(demo_path, tmp_path, ca
     code, err = run_cli(args + ["--resume"], capsys)
     assert code == 2 and "the data changed since the run was made" in err
     assert recorded[:16] in err and str(data) in err
+    # evaluation reads the run's own policies, not the data ...
+    assert run_cli(["eval", "--run", str(out), "--episodes", "1"], capsys)[0] == 0
+    # ... except for a run made before poil kept them: rebuilt from its data, refused here
+    (out / "policies.npz").unlink()
     code, err = run_cli(["eval", "--run", str(out)], capsys)
     assert code == 2 and "the data changed" in err
 
