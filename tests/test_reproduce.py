@@ -792,3 +792,26 @@ def test_the_readings_table_puts_each_slices_readings_together(tmp_path):
     distance = (3001.67 / 3501.67 + 0.03 / 52.73 + 1746.74 / 253.26) / 3
     assert f"| {distance:.2f} (3) |" in summary["H1"]
     assert "n/a (MuJoCo only)" in summary["H4"]
+
+
+def test_provenance_holds_no_machine_path():
+    """Every store's commands, run directories and datasets are relative to the repository or
+    named by their role (<work>, <data-root>): commands anyone can rerun."""
+    import shlex
+
+    from poil.reproduce.runner import portable_command, portable_path
+
+    assert portable_path("/x/runs/reproduce/full/abc123") == "<work>/full/abc123"
+    assert portable_path("/home/u/.minari/datasets/poil-reproduce/door/d-v0") == (
+        "<data-root>/poil-reproduce/door/d-v0"
+    )
+    assert portable_command("poil reproduce t --work /w/runs --data-root /d --results r") == (
+        "poil reproduce t --results r"
+    )
+    results = Path(__file__).resolve().parents[1] / "results"
+    for prov_path in results.glob("*/*/provenance.json"):
+        prov = json.loads(prov_path.read_text())
+        words = [w for c in prov["commands"] for w in shlex.split(c)]
+        paths = [e.get(k, "") for e in prov["groups"].values() for k in ("run_dir", "dataset")]
+        for value in words + paths:
+            assert not value.startswith("/"), (prov_path, value)
