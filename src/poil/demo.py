@@ -100,7 +100,27 @@ def run_demo(
     figure = plot_curves(
         out, runs, expert["mean"], f"{task.env_id}: one demonstration, {seeds} seeds"
     )
-    return {"rows": rows, "expert": expert, "task": task, "figure": figure, "seeds": seeds}
+    video = film_poil(runs[METHODS[0][0]], task, out)
+    return {"rows": rows, "expert": expert, "task": task, "figure": figure, "seeds": seeds,
+            "video": video}  # fmt: skip
+
+
+VIDEO_STEPS = 300
+"""Steps of the demo's film (2.4 s of Hopper at 125 frames/s; offscreen rendering on a CPU
+takes about 10-20 frames/s)."""
+
+
+def film_poil(run_dir: Path, task: Any, out: Path) -> dict[str, Any] | None:
+    """A short MP4 of POIL's best policy (member 0), or None without the video extra."""
+    import importlib.util
+
+    if importlib.util.find_spec("imageio_ffmpeg") is None:
+        return None
+    from poil.evaluate.video import record
+    from poil.policy import load_policy
+
+    policy = load_policy(run_dir, 0, which="best")
+    return record(policy, task, out / "poil_policy.mp4", size=(320, 240), max_steps=VIDEO_STEPS)
 
 
 def format_table(result: dict[str, Any]) -> str:
@@ -126,10 +146,20 @@ def format_table(result: dict[str, Any]) -> str:
         + " | |"
     )
     lines += ["", f"learning curves: {result['figure']}"]
+    v = result.get("video")
+    lines.append(
+        "POIL's policy: (pip install 'poil[video]' to film it)"
+        if v is None
+        else f"POIL's policy: {v['file']} ({v['frames']} frames {v['width']}x{v['height']}, "
+        f"return {v['returns'][0]:.0f} over the {v['frames'] - 1} steps filmed)"
+    )
     return "\n".join(lines)
 
 
 def main() -> None:
+    from poil.evaluate.video import use_offscreen_gl
+
+    use_offscreen_gl()  # before MuJoCo is imported
     print("poil demo: POIL and BC from one embedded Hopper demonstration (no data step)\n")
     t0 = time.perf_counter()
     result = run_demo()

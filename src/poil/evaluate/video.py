@@ -38,10 +38,12 @@ def record(
     seed: int = 10_000,
     deterministic: bool = True,
     size: tuple[int, int] = (480, 360),
+    max_steps: int | None = None,
 ) -> dict[str, Any]:
     """Roll ``policy`` (a :class:`poil.policy.Policy`) out for ``episodes`` episodes (episode
-    ``e`` resets with ``seed + e``) and write them, one after another, to the MP4 ``out``.
-    Returns the file, its frame count and size, and each episode's return."""
+    ``e`` resets with ``seed + e``; at most ``max_steps`` steps each, when given) and write
+    them, one after another, to the MP4 ``out``. Returns the file, its frame count and size,
+    and each episode's return (over the steps filmed)."""
     import warnings
 
     import imageio.v2 as imageio
@@ -61,8 +63,9 @@ def record(
                 obs, _ = env.reset(seed=seed + e)
                 writer.append_data(np.asarray(env.render()))
                 frames += 1
-                total, done = 0.0, False
-                while not done:
+                total, done, t = 0.0, False, 0
+                while not done and (max_steps is None or t < max_steps):
+                    t += 1
                     action = policy.act(obs, deterministic=deterministic, seed=None)
                     obs, reward, terminated, truncated, _ = env.step(action)
                     total += float(reward)
