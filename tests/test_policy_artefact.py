@@ -102,3 +102,18 @@ def test_collect_rolls_out_an_exported_policy(demo_path, tmp_path, capsys):
     policy = poil.load_policy(file)
     for ep in ds.iterate_episodes():
         np.testing.assert_allclose(ep.actions, policy.act(ep.observations[:-1]), atol=1e-5)
+
+
+def test_stochastic_evaluation_draws_fresh_noise_at_every_step(demo_path, tmp_path):
+    """Sampled actions give another evaluation than the deterministic ones, the same one again
+    from the same evaluation seed (the noise comes from explicit keys)."""
+    from poil.policy import evaluate_policies
+
+    run = tmp_path / "run"
+    train(tiny_config(demo_path, steps=20, chunk=20, eval_every=20, seeds=1), run,
+          progress=False)  # fmt: skip
+    mean = evaluate_policies(run, 4)["members"][0]
+    one = evaluate_policies(run, 4, deterministic=False)["members"][0]
+    two = evaluate_policies(run, 4, deterministic=False)["members"][0]
+    assert one == two  # same evaluation seed, same noise
+    assert one["return_mean"] != mean["return_mean"] or one["length_mean"] != mean["length_mean"]
