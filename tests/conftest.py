@@ -8,10 +8,14 @@ import shutil
 import tempfile
 from pathlib import Path
 
-import jax
-import pytest
+# Offscreen rendering for the video tests: gymnasium picks MuJoCo's GL backend when its
+# renderer module is first imported, so it is chosen here, before any test imports it.
+os.environ.setdefault("MUJOCO_GL", "egl")
 
-from poil.devices import configure_cpu
+import jax  # noqa: E402
+import pytest  # noqa: E402
+
+from poil.devices import configure_cpu  # noqa: E402
 
 # The tests compile the same small programs many times over (a second trainer with the same
 # seeds, a resumed run, a CLI subprocess): one XLA compilation cache for the whole session
