@@ -29,10 +29,9 @@ queue() {  # the experiments in order; "$@": the executor's options
   if [ -n "${DATA_ROOT:-}" ]; then common+=(--data-root "$DATA_ROOT"); fi
   # The readings study first (issue "Fidelity"): R0 and H1 on MuJoCo, then every reading in
   # the experiment's order (Adroit's data is collected when its first group comes)
-  local r0h1=()
-  for m in BC "POIL λ=1" "POIL λ=0"; do r0h1+=("$m · R0" "$m · H1"); done
   "${poil[@]}" reproduce readings --scale reduced --tasks halfcheetah hopper walker2d \
-    --methods "${r0h1[@]}" "${common[@]}"
+    --methods "BC · R0" "BC · H1" "POIL λ=1 · R0" "POIL λ=1 · H1" "POIL λ=0 · R0" \
+    "POIL λ=0 · H1" "${common[@]}"
   "${poil[@]}" reproduce readings --scale reduced "${common[@]}"
   "${poil[@]}" reproduce table1 --scale full --methods BC "POIL λ=1" MCNN "${common[@]}"
   "${poil[@]}" reproduce table2 --scale reduced "${common[@]}"

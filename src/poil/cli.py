@@ -302,11 +302,11 @@ def run_train(args: TrainArgs) -> None:
     from poil.train.run import train
 
     out = args.out if args.out is not None else str(args.config().default_run_dir())
-    print(f"poil: run directory {out}", file=sys.stderr)
     summary = train(args.config(), out, resume=args.resume, progress=args.progress,
                     log=args.log)  # fmt: skip
     print(format_summary(summary))
-    print(f"poil: finished; run directory {out}", file=sys.stderr)
+    if args.progress:
+        print(f"poil: finished; run directory {out}", file=sys.stderr)
 
 
 def run_eval(args: EvalArgs) -> None:

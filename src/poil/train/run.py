@@ -338,6 +338,8 @@ def train(
         raise ConfigError(f"--out {run_dir}: cannot make the run directory ({e.strerror})") from e
     if not os.access(run_dir, os.W_OK):
         raise ConfigError(f"--out {run_dir}: the run directory is not writable")
+    if progress:
+        print(f"poil: run directory {run_dir}", file=sys.stderr)
     lock = try_lock(run_dir / ".lock")
     if lock is None:
         raise RunLockedError(f"{run_dir} is being trained by another process")
