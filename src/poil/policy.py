@@ -164,22 +164,12 @@ class Policy:
 
 def _algo_config(meta: dict[str, Any]) -> Any:
     from poil.algos import get_algorithm
-    from poil.nets.policy import PolicySpec
     from poil.train.config import TrainConfig
-    from poil.train.run import chosen_options
+    from poil.train.run import chosen_options, policy_spec
 
     cfg = TrainConfig.from_json(meta["config"])
     algo = get_algorithm(meta["algo"])
-    spec = PolicySpec(
-        int(meta["obs_dim"]),
-        int(meta["act_dim"]),
-        tuple(cfg.hidden),
-        cfg.head,
-        cfg.log_std_min,
-        cfg.log_std_max,
-        cfg.tanh_eps,
-        cfg.log_std,
-    )
+    spec = policy_spec(cfg, int(meta["obs_dim"]), int(meta["act_dim"]))
     return algo.make_config(spec, **chosen_options(algo, cfg))
 
 
@@ -232,6 +222,14 @@ def _policy_file(path: Path, which: str) -> Path:
     return path
 
 
+def _member_of(
+    path: str | Path, member: int | None, seed: int | None, hparams: dict | None, which: str
+) -> tuple[dict[str, Any], dict[str, Any], int]:
+    """(stacked params, meta, the chosen member's index) of a run directory or a file."""
+    params, meta = read_policies(_policy_file(Path(path), which))
+    return params, meta, choose_member(meta["members"], member, seed, hparams, str(path))
+
+
 def load_policy(
     path: str | Path,
     member: int | None = None,
@@ -242,11 +240,9 @@ def load_policy(
 ) -> Policy:
     """The policy of a ``poil train`` run directory (its ``which`` = "last" or "best" policy
     of one member) or of an exported ``poil-policy/1`` file."""
-    file = _policy_file(Path(path), which)
-    params, meta = read_policies(file)
-    i = choose_member(meta["members"], member, seed, hparams, str(path))
     import jax
 
+    params, meta, i = _member_of(path, member, seed, hparams, which)
     one = jax.tree.map(lambda x: x[i], params)
     steps = meta.get("steps") or [None] * len(meta["members"])
     return Policy(
@@ -277,9 +273,7 @@ def export_policy(
     """One member of a run directory as a self-contained ``poil-policy/1`` file."""
     import jax
 
-    file = _policy_file(Path(run), which)
-    params, meta = read_policies(file)
-    i = choose_member(meta["members"], member, seed, hparams, str(run))
+    params, meta, i = _member_of(run, member, seed, hparams, which)
     one = jax.tree.map(lambda x: x[i : i + 1], params)
     steps = meta.get("steps") or [None] * len(meta["members"])
     meta = {**meta, "members": [meta["members"][i]], "steps": [steps[i]], "exported_from": str(run)}
@@ -344,19 +338,22 @@ def evaluate_policies(
         "eval_seed": seed,
         "deterministic": deterministic,
         "members": [
-            {
-                **m,
-                "step": steps[i],
-                "return_mean": float(result.returns[i].mean()),
-                "return_std": float(result.returns[i].std()),
-                "score": None
-                if the_task.normalized_score(0.0) is None
-                else float(the_task.normalized_score(result.returns[i].mean())),
-                "length_mean": float(np.mean(result.lengths[i])),
-            }
+            {**m, "step": steps[i], **member_result(the_task, result, i)}
             for i, m in enumerate(members)
         ],
         "reference_scores": the_task.ref_source,
+    }
+
+
+def member_result(task: Any, result: Any, i: int) -> dict[str, Any]:
+    """Member ``i``'s line of an evaluation: mean and std of the return, its normalised score
+    (None without reference scores) and the mean episode length."""
+    score = task.normalized_score(float(result.returns[i].mean()))
+    return {
+        "return_mean": float(result.returns[i].mean()),
+        "return_std": float(result.returns[i].std()),
+        "score": None if score is None else float(score),
+        "length_mean": float(np.mean(result.lengths[i])),
     }
 
 

@@ -7,8 +7,6 @@ import sys
 from pathlib import Path
 from typing import Any, NamedTuple
 
-import numpy as np
-
 from poil.evaluate.rollout import Evaluator
 from poil.tasks import get_task
 from poil.train.checkpoint import atomic_write_text, json_text, load_checkpoint
@@ -50,7 +48,7 @@ def evaluate_run(
     """Roll out every member of the run's latest (or best) policies; writes
     ``eval_latest.json``. The run's ``policies.npz`` needs no dataset; a run made before poil
     kept it is rebuilt from its dataset and checkpoint."""
-    from poil.policy import LAST_FILE, evaluate_policies
+    from poil.policy import LAST_FILE, evaluate_policies, member_result
 
     if (run_dir / LAST_FILE).exists() or which == "best":
         out = evaluate_policies(run_dir, episodes, eval_seed, which=which,
@@ -71,16 +69,7 @@ def evaluate_run(
         "episodes": episodes,
         "eval_seed": seed,
         "members": [
-            {
-                "seed": m.seed,
-                "hparams": m.hparams,
-                "return_mean": float(result.returns[i].mean()),
-                "return_std": float(result.returns[i].std()),
-                "score": None
-                if task.normalized_score(0.0) is None
-                else float(task.normalized_score(result.returns[i].mean())),
-                "length_mean": float(np.mean(result.lengths[i])),
-            }
+            {"seed": m.seed, "hparams": m.hparams, **member_result(task, result, i)}
             for i, m in enumerate(members)
         ],
         "reference_scores": task.ref_source,

@@ -159,22 +159,19 @@ def data_stats(cfg: TrainConfig, data: ExpertDataset, task: Task) -> DataStats:
     return DataStats(*(jnp.asarray(x, jnp.float32) for x in (mean, std, low, high)))
 
 
+def policy_spec(cfg: TrainConfig, obs_dim: int, act_dim: int) -> PolicySpec:
+    """The policy shape and head ``cfg`` describes, for these dimensions."""
+    return PolicySpec(obs_dim, act_dim, tuple(cfg.hidden), cfg.head, cfg.log_std_min,
+                      cfg.log_std_max, cfg.tanh_eps, cfg.log_std)  # fmt: skip
+
+
 def trainer_for(
     cfg: TrainConfig, data: ExpertDataset, task: Task, run_dir: Path | None = None
 ) -> tuple[Trainer, list[Member], PolicySpec]:
     """The trainer, its members and the policy spec that ``cfg`` describes for ``data``
     (with ``run_dir``, the algorithm's prepared data is cached there as ``prepared.npz``)."""
     algo = get_algorithm(cfg.algo)
-    spec = PolicySpec(
-        data.obs_dim,
-        data.act_dim,
-        tuple(cfg.hidden),
-        cfg.head,
-        cfg.log_std_min,
-        cfg.log_std_max,
-        cfg.tanh_eps,
-        cfg.log_std,
-    )
+    spec = policy_spec(cfg, data.obs_dim, data.act_dim)
     members = expand_members(algo, cfg)
     hps = [algo.hparams_cls(**{k: jnp.float32(v) for k, v in m.hparams.items()}) for m in members]
     arrays = {
