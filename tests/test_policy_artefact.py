@@ -82,6 +82,9 @@ def test_a_run_needs_no_dataset_after_training(demo_path, tmp_path, capsys):
     assert meta.step == best[0]["best_step"]  # the step of the member's best evaluation
     main(["export", str(run), "--out", str(tmp_path / "p.npz"), "--seed", "1"])
     capsys.readouterr()
+    with pytest.raises(SystemExit):  # the expert exporter sends a train run to `poil export`
+        main(["expert", "export", str(run), "--out", str(tmp_path / "e.npz")])
+    assert "use `poil export" in capsys.readouterr().err
     main(["eval", "--policy", str(tmp_path / "p.npz"), "--episodes", "3", "--stochastic",
           "--json"])  # fmt: skip
     out = json.loads(capsys.readouterr().out)

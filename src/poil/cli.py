@@ -291,9 +291,11 @@ def format_summary(summary: dict) -> str:
 
     for g in summary["groups"]:
         hp = ", ".join(f"{k}={v:g}" for k, v in g["hparams"].items())
+        diverged = g.get("diverged_seeds") or []
         lines.append(
             f"| {hp} | {len(g['seeds'])} | {cell(g, 'last10_return')} | {cell(g, 'last10_score')} "
             f"| {cell(g, 'final_return')} | {cell(g, 'best_return')} |"
+            + (f" diverged: seed(s) {', '.join(map(str, diverged))}" if diverged else "")
         )
     return "\n".join(lines)
 

@@ -275,6 +275,16 @@ def export_run(
     from poil.expert.export import export_actor
 
     run_dir = Path(run_dir)
+    from poil.policy import LAST_FILE
+
+    record = run_dir / "config.json"
+    if (run_dir / LAST_FILE).exists() or (
+        record.exists() and "dataset" in json.loads(record.read_text()).get("config", {})
+    ):
+        raise ValueError(
+            f"{run_dir}: a `poil train` run, not an expert run: use `poil export {run_dir} "
+            "--out FILE.npz` (its policies, in the poil-policy/1 format)"
+        )
     if which == "best":
         best = run_dir / "best_actor.npz"
         if not best.exists():
