@@ -451,3 +451,11 @@ def test_collect_pen_dapg(tmp_path):
 
     meta = minari.MinariDataset(Path(out) / "data").storage.metadata
     assert meta["ref_max_score"] == pen.ref_max and "pen drops" in meta["description"]
+
+
+def test_collect_into_a_relative_root(hopper_expert, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    kw = dict(episodes=3, actions="mean", seed=0, progress=False)
+    out = collect(hopper_expert, "hopper", dataset_id="test/r-v0", root="minari", **kw)
+    assert Path(out) == (tmp_path / "minari" / "test" / "r-v0")
+    assert load_dataset(out).num_episodes == 3

@@ -389,7 +389,7 @@ def collect(
             f"{expert.act_dim}"
         )
     _check_dataset_id(dataset_id)
-    base = minari_root(root)
+    base = minari_root(root).absolute()  # minari joins a relative root twice
     target = base / dataset_id
     if target.exists():
         if not overwrite and is_complete(target):

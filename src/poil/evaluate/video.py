@@ -57,22 +57,21 @@ def record(
     try:
         with warnings.catch_warnings():  # ffmpeg starts by fork + exec, harmless beside JAX
             warnings.filterwarnings("ignore", message=r"os\.fork\(\) was called")
-            writer = imageio.get_writer(out, fps=fps, codec="libx264", macro_block_size=8)
-        with writer:
-            for e in range(episodes):
-                obs, _ = env.reset(seed=seed + e)
-                writer.append_data(np.asarray(env.render()))
-                frames += 1
-                total, done, t = 0.0, False, 0
-                while not done and (max_steps is None or t < max_steps):
-                    t += 1
-                    action = policy.act(obs, deterministic=deterministic, seed=None)
-                    obs, reward, terminated, truncated, _ = env.step(action)
-                    total += float(reward)
+            with imageio.get_writer(out, fps=fps, codec="libx264", macro_block_size=8) as writer:
+                for e in range(episodes):
+                    obs, _ = env.reset(seed=seed + e)
                     writer.append_data(np.asarray(env.render()))
                     frames += 1
-                    done = terminated or truncated
-                returns.append(total)
+                    total, done, t = 0.0, False, 0
+                    while not done and (max_steps is None or t < max_steps):
+                        t += 1
+                        action = policy.act(obs, deterministic=deterministic, seed=None)
+                        obs, reward, terminated, truncated, _ = env.step(action)
+                        total += float(reward)
+                        writer.append_data(np.asarray(env.render()))
+                        frames += 1
+                        done = terminated or truncated
+                    returns.append(total)
     finally:
         env.close()
     return {"file": str(out), "frames": frames, "width": width, "height": height, "fps": fps,
