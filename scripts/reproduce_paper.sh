@@ -33,6 +33,8 @@ queue() {  # the experiments in order; "$@": the executor's options
     --methods "BC · R0" "BC · H1" "POIL λ=1 · R0" "POIL λ=1 · H1" "POIL λ=0 · R0" \
     "POIL λ=0 · H1" "${common[@]}"
   "${poil[@]}" reproduce readings --scale reduced "${common[@]}"
+  # Then Table 2 at full scale (the readings' chosen one goes before it once it is chosen)
+  "${poil[@]}" reproduce table2 --scale full "${common[@]}"
   "${poil[@]}" reproduce table1 --scale full --methods BC "POIL λ=1" MCNN "${common[@]}"
   "${poil[@]}" reproduce table2 --scale reduced "${common[@]}"
   "${poil[@]}" reproduce table4 --scale reduced "${common[@]}"
