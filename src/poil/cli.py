@@ -14,7 +14,7 @@ from typing import Annotated, Literal
 import tyro
 
 from poil.train.config import TrainConfig
-from poil.validation import ConfigError, require_float, require_int
+from poil.validation import ConfigError, require_float, require_int, require_widths
 
 
 @dataclass(frozen=True)
@@ -181,10 +181,7 @@ class ExpertTrainArgs:
             require_int(name, getattr(self, name), 1)
         for name in ("seed", "start_steps"):
             require_int(name, getattr(self, name), 0)
-        if not self.hidden:
-            raise ConfigError("--hidden: expected one width or more, got ()")
-        for width in self.hidden:
-            require_int("hidden", width, 1)
+        require_widths("hidden", self.hidden)
         require_float("lr", self.lr, 0.0, low_open=True)
 
 

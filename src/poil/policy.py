@@ -119,16 +119,11 @@ class Policy:
         import jax
 
         from poil.algos import get_algorithm
-        from poil.nets.policy import act
 
-        entry = get_algorithm(self.algo)
-        one = entry.act if entry.act is not None else None
-        cfg = self.config
+        entry, cfg = get_algorithm(self.algo), self.config
 
         def step(params, obs, key, deterministic):
-            if one is not None:
-                return one(cfg, params, obs, key, deterministic=deterministic)
-            return act(cfg.policy, params, obs, key, deterministic=deterministic)
+            return entry.act_fn(cfg, deterministic)(params, obs, key)
 
         self._act = jax.jit(step, static_argnums=3)
         self._key = jax.random.PRNGKey(0)
@@ -297,7 +292,6 @@ def evaluate_policies(
 
     from poil.algos import get_algorithm
     from poil.evaluate.rollout import Evaluator
-    from poil.nets.policy import act
     from poil.tasks import env_spaces, get_task
     from poil.train.config import TrainConfig
 
@@ -311,12 +305,7 @@ def evaluate_policies(
             f"task {the_task.name} ({the_task.env_id}) has {obs_dim} / {act_dim}"
         )
     cfg = _algo_config(meta)
-    entry = get_algorithm(meta["algo"])
-
-    def one(p, o, k):
-        if entry.act is not None:
-            return entry.act(cfg, p, o, k, deterministic=deterministic)
-        return act(cfg.policy, p, o, k, deterministic=deterministic)
+    one = get_algorithm(meta["algo"]).act_fn(cfg, deterministic)
 
     members = meta["members"]
     seed = TrainConfig.from_json(meta["config"]).eval_seed if eval_seed is None else eval_seed

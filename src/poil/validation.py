@@ -89,3 +89,11 @@ def require_bool(name: str, value: Any, *, optional: bool = False) -> None:
         return
     if not isinstance(value, bool):
         _fail(name, "True or False", value)
+
+
+def require_widths(name: str, widths: Any) -> None:
+    """One layer width or more, each an integer >= 1."""
+    if not widths:
+        raise ConfigError(f"{flag(name)}: expected one width or more, got ()")
+    for width in widths:
+        require_int(name, width, 1)

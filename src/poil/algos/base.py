@@ -124,6 +124,16 @@ class Algorithm:
     def default_hparams(self) -> Any:
         return self.hparams_cls(**self.hparam_defaults)
 
+    def act_fn(self, config: Any, deterministic: bool = True) -> Callable[..., jnp.ndarray]:
+        """``(params, obs, key) -> environment action`` of one member."""
+        from functools import partial
+
+        from poil.nets.policy import act
+
+        if self.act is not None:
+            return partial(self.act, config, deterministic=deterministic)
+        return partial(act, config.policy, deterministic=deterministic)
+
     def make_config(self, policy: PolicySpec, **options: Any) -> Any:
         return self.config_cls(policy=policy, **{**self.config_defaults, **options})
 

@@ -20,6 +20,7 @@ from poil.validation import (
     require_float,
     require_floats,
     require_int,
+    require_widths,
 )
 
 _CHOICES = {
@@ -142,10 +143,7 @@ class TrainConfig:
             require_int(name, getattr(self, name), 1, optional=True)
         for name in ("ref_steps", "memory_seed"):
             require_int(name, getattr(self, name), 0, optional=True)
-        if not self.hidden:
-            raise ConfigError("--hidden: expected one width or more, got ()")
-        for width in self.hidden:
-            require_int("hidden", width, 1)
+        require_widths("hidden", self.hidden)
         for name in ("beta", "lr", "actor_lr"):
             require_floats(name, getattr(self, name), 0.0, low_open=True)
         for name in ("lam", "margin", "alpha", "eta", "weight_decay"):

@@ -32,7 +32,6 @@ import io
 import itertools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from functools import partial
 from pathlib import Path
 from typing import Any, Literal, NamedTuple
 
@@ -42,7 +41,6 @@ import numpy as np
 from flax import struct
 
 from poil.algos.base import Algorithm, DataStats
-from poil.nets.policy import act
 from poil.train.checkpoint import atomic_write_bytes
 
 
@@ -282,6 +280,4 @@ class Trainer:
 
     def act_fn(self, deterministic: bool = True) -> Callable[[Any, Any, Any], Any]:
         """``(params, obs, key) -> environment action`` of one member."""
-        if self.algo.act is not None:
-            return partial(self.algo.act, self.config, deterministic=deterministic)
-        return partial(act, self.config.policy, deterministic=deterministic)
+        return self.algo.act_fn(self.config, deterministic)
