@@ -33,8 +33,13 @@ queue() {  # the experiments in order; "$@": the executor's options
     --methods "BC · R0" "BC · H1" "POIL λ=1 · R0" "POIL λ=1 · H1" "POIL λ=0 · R0" \
     "POIL λ=0 · H1" "${common[@]}"
   "${poil[@]}" reproduce readings --scale reduced "${common[@]}"
-  # Then Table 2 at full scale (the readings' chosen one goes before it once it is chosen)
+  # Then the chosen reading (CHOSEN_READING in experiments.py) at full scale: Table 1 and
+  # Table 3, Table 2, then Table 4 and Figure 2 under the reading
+  "${poil[@]}" reproduce table1_reading --scale full "${common[@]}"
+  "${poil[@]}" reproduce table3_reading --scale full "${common[@]}"
   "${poil[@]}" reproduce table2 --scale full "${common[@]}"
+  "${poil[@]}" reproduce table4_reading --scale full "${common[@]}"
+  "${poil[@]}" reproduce fig2_reading --scale full "${common[@]}"
   "${poil[@]}" reproduce table1 --scale full --methods BC "POIL λ=1" MCNN "${common[@]}"
   "${poil[@]}" reproduce table2 --scale reduced "${common[@]}"
   "${poil[@]}" reproduce table4 --scale reduced "${common[@]}"

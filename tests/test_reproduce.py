@@ -566,6 +566,11 @@ def test_a_group_another_experiments_store_holds_is_not_trained_again(tiny, monk
     args = {k: str(v) for k, v in tiny.items()}
     rows = read_store(reproduce("tiny", "smoke", progress=False, **args))
     shutil.rmtree(tiny["work"])
+    from poil.reproduce.status import experiment_status
+
+    # Status counts the groups another experiment's store holds as done before adoption.
+    states = experiment_status("tiny_heads", "smoke", tiny["work"], tiny["results"])
+    assert [s.state for s in states] == ["done"] * len(states) and states
 
     def no_training(*args, **kwargs):
         raise AssertionError("a group another experiment's store holds was trained again")
@@ -751,6 +756,38 @@ def test_the_readings_study():
     assert len(table2 & set(keys)) == 4
     for c in e.cells:  # every cell's options are TrainConfig fields
         train_config(next(g for g in ex.groups(e.cells) if c in g.cells), ex.SCALES["smoke"], "d")
+
+
+def test_the_chosen_reading_at_full_scale_shares_the_runs_it_can():
+    """The *_reading experiments run CHOSEN_READING (tanh + detach) on Tables 1, 3, 4 and
+    Figure 2; a group another experiment already has (table1_heads' tanh BC, table3's tanh
+    columns, readings' traj-1 groups) trains once, and every option is a TrainConfig field."""
+
+    def keyed(name: str) -> dict:
+        return {g.key: g for g in ex.groups(ex.get_experiment(name).cells)}
+
+    t1, t3, t4, f2 = (keyed(f"{n}_reading") for n in ("table1", "table3", "table4", "fig2"))
+    assert ex.CHOSEN_READING == "H1"
+    assert len(ex.get_experiment("table1_reading").cells) == 3 * 3 * 3  # tasks x traj x method
+    first = ex.get_experiment("table1_reading").cells[:9]
+    assert {c.traj for c in first} == {1}  # traj 1 of every task first: the screen's slices
+    assert all(c.head == "tanh" for g in (*t1.values(), *t3.values()) for c in g.cells)
+    poil = [c for g in t1.values() for c in g.cells if c.algo == "poil"]
+    assert {dict(c.options)["negative_grad"] for c in poil} == {"detach"}
+    bc_tanh = {k for k, g in keyed("table1_heads").items() if g.cells[0].algo == "bc"} & set(t1)
+    assert len(bc_tanh) == 9
+    assert len(set(t3) & set(keyed("table3"))) == 4 * 4  # all but 'w/o sigmoid' (no detach)
+    assert {c.method for g in t3.values() for c in g.cells} == {
+        f"{m} · H1" for m in ("BC", "POIL", "POIL w/o sigmoid", "POIL w/o stochastic",
+                              "POIL w/o both")
+    }  # fmt: skip
+    mcnn = [g for g in t4.values() if g.cells[0].algo == "mcnn"]
+    assert len(mcnn) == 12 and {g.cells[0].head for g in mcnn} == {"gauss"}
+    assert set(g.key for g in mcnn) <= set(keyed("table4"))  # MCNN as the paper ran it
+    assert len(f2) == 3 and all(len(g.cells) == 35 for g in f2.values())
+    for e in ("table1_reading", "table3_reading", "table4_reading", "fig2_reading"):
+        for g in ex.groups(ex.get_experiment(e).cells):
+            train_config(g, ex.SCALES["smoke"], "d")
 
 
 def test_the_readings_table_puts_each_slices_readings_together(tmp_path):

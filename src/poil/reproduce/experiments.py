@@ -403,34 +403,36 @@ READING_VARIANTS = (
 """Table 3's ablations, run on door and pen under every reading that applies to Adroit."""
 
 
+def _poil_options(r: Reading, extra: tuple = ()) -> tuple:
+    """POIL's options under a reading: its policy, its negative, then the variant's own."""
+    opts = {**dict(r.policy), **dict(r.negative), **dict(extra)}
+    if opts.get("negative") == "mean":  # the mean negative has no sample to detach
+        opts.pop("negative_grad", None)
+    return _opt(**opts)
+
+
+def _reading_methods(r: Reading, beta: float, lams: tuple[float, ...] = (1.0, 0.0)) -> list:
+    """(label, algo, hparams, options) of BC and POIL (each lambda) under a reading."""
+    return [
+        ("BC", "bc", _hp(**dict(r.hparams)), _opt(**dict(r.policy))),
+        *((f"POIL λ={lam:g}", "poil", _hp(beta=beta, lam=lam, **dict(r.hparams)),
+           _poil_options(r)) for lam in lams),
+    ]  # fmt: skip
+
+
 def _reading_cells(r: Reading) -> list[Cell]:
     """BC and POIL (lambda 0 and 1) on traj 1 of the reading's MuJoCo data (beta 0.2) and on
     door and pen from 5000 demonstrations (beta 1, with Table 3's ablations)."""
     base = {"experiment": "readings", "head": r.head}
-    policy = dict(r.policy)
-
-    def poil_opts(extra: tuple = ()) -> tuple:
-        opts = {**policy, **dict(r.negative), **dict(extra)}
-        if opts.get("negative") == "mean":
-            opts.pop("negative_grad", None)
-        return _opt(**opts)
-
-    def methods(beta: float) -> list[tuple[str, str, tuple, tuple]]:
-        return [
-            ("BC", "bc", _hp(**dict(r.hparams)), _opt(**policy)),
-            *((f"POIL λ={lam:g}", "poil", _hp(beta=beta, lam=lam, **dict(r.hparams)),
-               poil_opts()) for lam in (1.0, 0.0)),
-        ]  # fmt: skip
-
     cells = [
         Cell(**base, method=with_head(m, r.name), algo=a, task=task, data=spec, traj=1,
              hparams=hp, options=opt)
         for task, spec in r.mujoco
-        for m, a, hp, opt in methods(0.2)
+        for m, a, hp, opt in _reading_methods(r, 0.2)
     ]  # fmt: skip
     if r.adroit:
-        adroit = methods(1.0) + [
-            (m, "poil", _hp(beta=1.0, lam=0.0, **dict(r.hparams)), poil_opts(o))
+        adroit = _reading_methods(r, 1.0) + [
+            (m, "poil", _hp(beta=1.0, lam=0.0, **dict(r.hparams)), _poil_options(r, o))
             for m, o in READING_VARIANTS
         ]
         cells += [
@@ -462,6 +464,114 @@ def _readings() -> Experiment:
     )
 
 
+READING_BY_NAME = {r.name: r for r in READINGS}
+CHOSEN_READING = "H1"
+"""The reading nearest the paper's pattern in the reduced screen (``results/readings/reduced``:
+the highest P(POIL lambda=0 > BC), the only one whose 'w/o both' collapses on door and pen, the
+smallest distance to the paper); the ``*_reading`` experiments run it at full scale."""
+
+
+def _table1_reading() -> Experiment:
+    """Table 1's nine slices (traj 1 of every task first) under the chosen reading, BC beside
+    POIL."""
+    r = READING_BY_NAME[CHOSEN_READING]
+    cells = tuple(
+        Cell("table1_reading", with_head(m, r.name), a, task, MUJOCO[task], traj=traj,
+             hparams=hp, options=opt, head=r.head)
+        for traj in (1, 2, 3)
+        for task in MUJOCO
+        for m, a, hp, opt in _reading_methods(r, 0.2)
+    )  # fmt: skip
+    return Experiment(
+        "table1_reading",
+        "4.1",
+        f"Single demonstration, MuJoCo (beta 0.2), under reading {r.name}",
+        cells,
+        notes=(f"{r.name}: {r.summary} (the readings study's choice).",),
+        reference=with_head("POIL λ=0", r.name),
+        comparisons=tuple(
+            (with_head(m, r.name), with_head("BC", r.name)) for m in ("POIL λ=0", "POIL λ=1")
+        ),
+        paper_numbers="table1",
+    )
+
+
+def _table3_reading() -> Experiment:
+    """Table 3's five columns on its four tasks under the chosen reading."""
+    r = READING_BY_NAME[CHOSEN_READING]
+    variants = _reading_methods(r, 1.0, lams=(0.0,)) + [
+        (m, "poil", _hp(beta=1.0, lam=0.0, **dict(r.hparams)), _poil_options(r, o))
+        for m, o in READING_VARIANTS
+    ]
+    variants = [(m.replace("POIL λ=0", "POIL"), a, hp, o) for m, a, hp, o in variants]
+    cells = tuple(
+        Cell("table3_reading", with_head(m, r.name), a, task, ADROIT[task], demos=5000,
+             hparams=hp, options=o, head=r.head)
+        for task in ("door", "pen", "hammer", "relocate")
+        for m, a, hp, o in variants
+    )  # fmt: skip
+    return Experiment(
+        "table3_reading",
+        "4.3.1",
+        f"Component analysis on Adroit (POIL λ=0, beta 1), under reading {r.name}",
+        cells,
+        "task",
+        (f"{r.name}: {r.summary} (the readings study's choice).",),
+        reference=with_head("POIL", r.name),
+        comparisons=((with_head("POIL", r.name), with_head("BC", r.name)),),
+        paper_numbers="table3",
+    )
+
+
+def _table4_reading() -> Experiment:
+    """Table 4 (door, pen over the number of demonstrations) under the chosen reading: POIL and
+    BC under it, MCNN+MLP as the paper ran it (its own defaults)."""
+    r = READING_BY_NAME[CHOSEN_READING]
+    poil = ("POIL", "poil", _hp(beta=1.0, lam=0.0, **dict(r.hparams)), _poil_options(r), r.head)
+    mcnn = ("MCNN+MLP", "mcnn", _hp(), _opt(), "gauss")
+    bc = ("BC", "bc", _hp(**dict(r.hparams)), _opt(**dict(r.policy)), r.head)
+    cells = tuple(
+        Cell("table4_reading", m if a == "mcnn" else with_head(m, r.name), a, task, ADROIT[task],
+             demos=n, hparams=hp, options=o, head=head)
+        for task in ("door", "pen")
+        for n in (100, 500, 1000, 2000, 4000, 5000)
+        for m, a, hp, o, head in (poil, mcnn, bc)
+    )  # fmt: skip
+    return Experiment(
+        "table4_reading",
+        "4.3.3",
+        f"Number of demonstrations (door, pen), POIL and BC under reading {r.name}",
+        cells,
+        "task_demos",
+        (f"{r.name}: {r.summary} (the readings study's choice); BC is beyond the paper.",),
+        comparisons=((with_head("POIL", r.name), "MCNN+MLP"),
+                     (with_head("POIL", r.name), with_head("BC", r.name))),
+        paper_numbers="table4",
+    )  # fmt: skip
+
+
+def _figure2_reading() -> Experiment:
+    """Figure 2's beta x lambda grid (traj 1) under the chosen reading."""
+    r = READING_BY_NAME[CHOSEN_READING]
+    cells = tuple(
+        Cell("fig2_reading", with_head(f"β={b} λ={lam}", r.name), "poil", task, MUJOCO[task],
+             traj=1, hparams=_hp(beta=b, lam=lam, **dict(r.hparams)), options=_poil_options(r),
+             head=r.head)
+        for task in MUJOCO
+        for b in (0.1, 0.2, 0.5, 0.8, 1.0)
+        for lam in (0.0, 0.2, 0.4, 0.6, 0.8, 1.0, 3.0)
+    )  # fmt: skip
+    return Experiment(
+        "fig2_reading",
+        "4.3.2",
+        f"POIL over beta x lambda (traj 1), under reading {r.name}",
+        cells,
+        "beta_lambda",
+        (f"{r.name}: {r.summary} (the readings study's choice).",),
+        paper_numbers="fig2",
+    )
+
+
 EXPERIMENTS: dict[str, Experiment] = {
     e.name: e
     for e in (
@@ -474,6 +584,10 @@ EXPERIMENTS: dict[str, Experiment] = {
         _table1_preferences(),
         _table1_tqc(),
         _readings(),
+        _table1_reading(),
+        _table3_reading(),
+        _table4_reading(),
+        _figure2_reading(),
     )
 }
 

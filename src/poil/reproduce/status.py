@@ -72,21 +72,31 @@ def experiment_status(
     results: str | Path = "results",
     now: float | None = None,
 ) -> list[GroupStatus]:
-    """Every group of ``experiment`` at ``scale``: done (in the store, or finished in its run
-    directory and not yet stored), started (a run directory with progress) or queued."""
+    """Every group of ``experiment`` at ``scale``: done (in its store or another experiment's,
+    or finished in its run directory and not yet stored), started (a run directory with
+    progress) or queued."""
     exp = get_experiment(experiment)
     if scale not in SCALES:
         raise ValueError(f"scale: expected one of {sorted(SCALES)}, got {scale!r}")
     sc = SCALES[scale]
     now = time.time() if now is None else now
     stored = _stored_groups(Path(results), experiment, scale)
+    elsewhere: dict[str, list[dict[str, Any]]] = {}
+    for path in sorted(Path(results).glob(f"*/{scale}/provenance.json")):
+        if path.parent.parent.name != experiment:
+            for key, e in _stored_groups(Path(results), path.parent.parent.name, scale).items():
+                elsewhere.setdefault(key, []).append(e)
     out = []
     for group in groups(exp.cells):
         run_dir = group_dir(Path(work), scale, group)
         members = members_of(group, sc.seeds)
-        entry = stored.get(group.key)
-        if entry is not None and Path(entry.get("run_dir", "")).name != run_dir.name:
-            entry = None  # the same key with another grid: not this group's rows
+        # The same key with another grid is not this group's rows; another experiment's
+        # store holding the same group counts too (``poil reproduce`` adopts its rows).
+        entry = next(
+            (e for e in (stored.get(group.key), *elsewhere.get(group.key, ()))
+             if e is not None and Path(e.get("run_dir", "")).name == run_dir.name),
+            None,
+        )  # fmt: skip
         if entry is not None or is_finished(run_dir):
             if entry is not None and entry.get("wall_s") is not None:
                 core_s = entry["wall_s"] * entry.get("cpu_cores", 1)
