@@ -21,7 +21,7 @@ from pathlib import Path
 
 from poil.algos import REGISTRY
 from poil.devices import configure_cpu
-from poil.train.checkpoint import atomic_write_text
+from poil.io import atomic_write_text
 from poil.train.run import TrainConfig, train, wall_seconds
 
 TASKS = {

@@ -18,9 +18,9 @@ from poil import embedded
 from poil.data.collect import collect_npz
 from poil.data.loaders import load_npz
 from poil.expert.train import export_run
+from poil.io import atomic_write_text, file_sha256
 from poil.provenance import provenance
 from poil.tasks import get_task
-from poil.train.checkpoint import atomic_write_text
 
 
 def main() -> None:
@@ -74,13 +74,13 @@ def main() -> None:
             "expert": {
                 "path": expert_file.name,
                 "format": "poil-actor/1",
-                "sha256": embedded.sha256(expert_file),
+                "sha256": file_sha256(expert_file),
                 "command": f"poil expert export {run} --out {expert_file.name} --which best",
             },
             "demos": {
                 "path": demos_file.name,
                 "format": "poil npz",
-                "sha256": embedded.sha256(demos_file),
+                "sha256": file_sha256(demos_file),
                 "command": (
                     f"poil collect --expert {expert_file.name} --task {args.task} --episodes "
                     f"{args.episodes} --actions mean --seed {args.seed} --out {demos_file.name}"

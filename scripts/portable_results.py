@@ -10,10 +10,10 @@ import json
 import sys
 from pathlib import Path
 
+from poil.io import atomic_write_text
 from poil.reproduce.experiments import EXPERIMENTS
 from poil.reproduce.render import write_table
 from poil.reproduce.runner import portable_provenance
-from poil.train.checkpoint import atomic_write_text
 
 
 def main(results: Path) -> None:

@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from poil.train.evaluate_run import load_run
+from poil.policy.run_eval import load_run
 
 
 def main() -> None:

@@ -10,11 +10,11 @@ from scipy.stats import norm
 
 from poil import losses
 from poil.algos import REGISTRY
-from poil.algos.base import DataStats
 from poil.algos.preference import _log_box_prob, log_odds
 from poil.nets.policy import PolicySpec
 from poil.train.checkpoint import load_checkpoint, save_checkpoint
 from poil.train.loop import Trainer
+from poil.types import DataStats
 
 SPEC = PolicySpec(5, 3, hidden=(16, 16))
 STATS = DataStats(jnp.zeros(5), jnp.ones(5), -jnp.ones(3), jnp.ones(3))
@@ -195,7 +195,7 @@ def test_odice_value_step_equals_three_separate_gradients():
     official code takes them (three separate backward passes), combined orthogonally."""
 
     from poil.algos import odice
-    from poil.algos.base import DataStats
+    from poil.types import DataStats
 
     spec = PolicySpec(3, 2, hidden=(8,))
     cfg = odice.Config(spec, value_hidden=(8,))
@@ -220,7 +220,7 @@ def _odice_value_step_by_three_gradients(cfg, hp, state, batch):
     from jax.flatten_util import ravel_pytree
 
     from poil.algos import odice
-    from poil.algos.base import ADAM, adam_step
+    from poil.nets.optim import ADAM, adam_step
     from poil.nets.policy import normalize_obs
 
     norm = normalize_obs(state.policy, batch["observations"])

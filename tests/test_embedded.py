@@ -7,13 +7,14 @@ import numpy as np
 from poil import embedded
 from poil.data.experts import load_expert
 from poil.data.loaders import load_dataset
+from poil.io import file_sha256
 
 
 def test_card_matches_the_shipped_files():
     card = embedded.card("hopper")
     for entry in card["files"].values():
         path = embedded.asset_dir("hopper") / entry["path"]
-        assert embedded.sha256(path) == entry["sha256"], f"{path} differs from its data card"
+        assert file_sha256(path) == entry["sha256"], f"{path} differs from its data card"
     demos = load_dataset("embedded:hopper")
     returns = demos.episode_returns()
     ret = card["expert_return"]

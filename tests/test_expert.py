@@ -5,13 +5,13 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from poil.algos.base import DataStats
 from poil.data.experts import load_expert
 from poil.data.loaders import load_dataset
 from poil.expert import sac, td3
 from poil.expert.export import export_actor
 from poil.expert.train import ExpertConfig, export_run, train_expert
 from poil.nets.policy import PolicySpec, act, init_policy
+from poil.types import DataStats
 
 
 @pytest.mark.parametrize("algo", [sac, td3], ids=["sac", "td3"])

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from poil.algos import get_algorithm
-from poil.algos.base import DataStats
 from poil.nets.policy import PolicySpec
 from poil.train.loop import Trainer, member_devices, member_keys, wrap_schedule
+from poil.types import DataStats
 
 SPEC = PolicySpec(4, 2, hidden=(16, 16))
 STATS = DataStats(jnp.zeros(4), jnp.ones(4), -jnp.ones(2), jnp.ones(2))

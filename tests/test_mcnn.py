@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from poil.algos import mcnn
-from poil.data.memories import GasConfig, build_memories, growing_neural_gas, nearest_index
+from poil.algos.memories import GasConfig, build_memories, growing_neural_gas, nearest_index
 from poil.nets.policy import PolicySpec, init_policy
 
 
@@ -183,8 +183,8 @@ def test_prepared_memories_are_cached_and_rebuilt_when_the_data_changes(tmp_path
     import dataclasses
 
     from poil.algos import get_algorithm
-    from poil.algos.base import DataStats
     from poil.train.loop import Trainer
+    from poil.types import DataStats
 
     algo = get_algorithm("mcnn")
     rng = np.random.default_rng(0)

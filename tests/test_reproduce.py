@@ -384,7 +384,7 @@ def test_running_some_methods_keeps_the_others_rows(tiny):
 
 
 def test_a_group_another_process_trains_is_left_to_it(tiny):
-    from poil.train.checkpoint import try_lock
+    from poil.io import try_lock
 
     args = {k: str(v) for k, v in tiny.items()}
     bc = ex.groups(ex.get_experiment("tiny").cells)[0]
@@ -420,8 +420,8 @@ def test_data_a_kill_cut_off_is_collected_again(tiny):
 
 def _hold_data_lock(dataset_dir: Path):
     """Hold the lock a process collecting ``dataset_dir`` holds."""
+    from poil.io import try_lock
     from poil.reproduce.runner import data_lock_path
-    from poil.train.checkpoint import try_lock
 
     held = try_lock(data_lock_path(dataset_dir))
     assert held is not None

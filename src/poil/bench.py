@@ -40,9 +40,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from poil.algos import get_algorithm
-from poil.algos.base import DataStats
 from poil.nets.policy import PolicySpec, act, init_policy
 from poil.train.loop import Trainer, member_devices
+from poil.types import DataStats
 
 OBS, ACT, BATCH = 17, 6, 256
 

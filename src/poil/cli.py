@@ -313,9 +313,9 @@ def run_eval(args: EvalArgs) -> None:
         from poil.evaluate.video import use_offscreen_gl
 
         use_offscreen_gl()  # before MuJoCo is imported
+    from poil.io import json_text
     from poil.policy import evaluate_policies, format_evaluation
-    from poil.train.checkpoint import json_text
-    from poil.train.evaluate_run import evaluate_run
+    from poil.policy.run_eval import evaluate_run
 
     deterministic = not args.stochastic
     if args.run is not None:
@@ -355,6 +355,7 @@ def run_export(args: ExportArgs) -> None:
 
 
 def run_collect(args: CollectArgs) -> None:
+    import poil.policy  # noqa: F401  (registers "poil-policy/1": a trained policy as the expert)
     from poil.data.collect import collect, collect_npz
 
     if args.out.endswith(".npz"):

@@ -64,7 +64,7 @@ def claim_cores(count: int, lock_dir: str | Path | None = None) -> list[int] | N
     creates its backend. Returns the cores, or None (and leaves the process as it was) when
     fewer than ``count`` of the allowed cores are free.
     """
-    from poil.train.checkpoint import try_lock
+    from poil.io import try_lock
 
     if _claimed:
         return list(_claimed)

@@ -8,7 +8,6 @@ every file's sha256). ``poil train --dataset embedded:hopper`` reads the demonst
 
 from __future__ import annotations
 
-import hashlib
 import json
 from pathlib import Path
 from typing import Any
@@ -40,10 +39,6 @@ def demos_path(name: str) -> Path:
 
 def expert_path(name: str) -> Path:
     return asset_dir(name) / card(name)["files"]["expert"]["path"]
-
-
-def sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 def resolve(spec: str, kind: str) -> str:

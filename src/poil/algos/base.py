@@ -9,59 +9,16 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field, fields
-from typing import Any, NamedTuple
+from typing import Any
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optax
 from flax import struct
 
+from poil.nets.optim import ADAM, adam_step
 from poil.nets.policy import PolicyParams, PolicySpec, init_policy
-
-Batch = dict[str, jnp.ndarray]
-Metrics = dict[str, jnp.ndarray]
-
-# Adam with PyTorch's defaults (b1 0.9, b2 0.999, eps 1e-8). The learning rate is applied by
-# hand so that it can be a traced, per-member hyper-parameter.
-ADAM = optax.scale_by_adam()
-
-
-def adam_step(params: Any, grads: Any, opt_state: Any, lr: jnp.ndarray) -> tuple[Any, Any]:
-    """One Adam step with a traced learning rate: returns (new params, new optimiser state)."""
-    updates, opt_state = ADAM.update(grads, opt_state)
-    return jax.tree.map(lambda p, u: p - lr * u, params, updates), opt_state
-
-
-def soft_update(target: Any, online: Any, tau: float) -> Any:
-    """Polyak averaging of a target network: (1 - tau) target + tau online."""
-    return jax.tree.map(lambda t, o: (1.0 - tau) * t + tau * o, target, online)
-
-
-def target_copy(online: Any) -> Any:
-    """A target network's starting parameters: a copy in distinct buffers, since the training
-    call donates the whole state (online and target may not share memory)."""
-    return jax.tree.map(jnp.copy, online)
-
-
-class DataStats(NamedTuple):
-    """What ``init`` needs from the data: state normalisation, the action bounds, and whatever an
-    algorithm's ``prepare`` built from the data (``aux``, e.g. MCNN's memories)."""
-
-    obs_mean: jnp.ndarray
-    obs_std: jnp.ndarray
-    action_low: jnp.ndarray
-    action_high: jnp.ndarray
-    aux: Any = None
-
-    def policy_kwargs(self) -> dict[str, jnp.ndarray]:
-        """The keyword arguments of ``init_policy``."""
-        return {
-            "obs_mean": self.obs_mean,
-            "obs_std": self.obs_std,
-            "action_low": self.action_low,
-            "action_high": self.action_high,
-        }
+from poil.types import Batch, DataStats, Metrics
 
 
 @struct.dataclass

@@ -25,18 +25,10 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from poil.algos.base import (
-    ADAM,
-    Algorithm,
-    Batch,
-    DataStats,
-    Metrics,
-    adam_step,
-    soft_update,
-    target_copy,
-)
+from poil.algos.base import Algorithm
 from poil.losses import iq_chi2_loss
 from poil.nets.mlp import MLP
+from poil.nets.optim import ADAM, adam_step, soft_update, target_copy
 from poil.nets.policy import (
     PolicySpec,
     distribution,
@@ -47,6 +39,7 @@ from poil.nets.policy import (
     normalize_obs,
     sample_latent,
 )
+from poil.types import Batch, DataStats, Metrics
 
 
 @dataclass(frozen=True)

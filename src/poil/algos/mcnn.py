@@ -2,7 +2,7 @@
 
 Follows ``kaustubhsridhar/MCNN`` (``offlinerlkit/modules/actor_module.py`` MemActor, ``algo-name
 mem_bc``; ``../shared/notes/baselines.md`` section 4). Memories are built once from the expert
-observations (``poil.data.memories``: growing neural gas with M = memory_frac * N nodes, each
+observations (``poil.algos.memories``: growing neural gas with M = memory_frac * N nodes, each
 snapped to its nearest data point), and every row's nearest memory (s_m, a_m) is precomputed by L2
 distance on raw observations. The policy is
 
@@ -31,17 +31,10 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from poil.algos.base import (
-    ADAM,
-    Algorithm,
-    Batch,
-    DataStats,
-    Metrics,
-    PolicyState,
-    policy_gradient_step,
-)
-from poil.data.memories import build_memories
+from poil.algos.base import Algorithm, PolicyState, policy_gradient_step
+from poil.algos.memories import build_memories
 from poil.nets.mlp import MLP
+from poil.nets.optim import ADAM
 from poil.nets.policy import (
     PolicySpec,
     init_policy,
@@ -49,6 +42,7 @@ from poil.nets.policy import (
     normalize_obs,
     to_env_action,
 )
+from poil.types import Batch, DataStats, Metrics
 
 
 @dataclass(frozen=True)

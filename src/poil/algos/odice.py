@@ -30,17 +30,9 @@ import jax.numpy as jnp
 from flax import struct
 from jax.flatten_util import ravel_pytree
 
-from poil.algos.base import (
-    ADAM,
-    Algorithm,
-    Batch,
-    DataStats,
-    Metrics,
-    adam_step,
-    soft_update,
-    target_copy,
-)
+from poil.algos.base import Algorithm
 from poil.nets.mlp import MLP, apply_stacked, init_stacked
+from poil.nets.optim import ADAM, adam_step, soft_update, target_copy
 from poil.nets.policy import (
     PolicySpec,
     distribution,
@@ -49,6 +41,7 @@ from poil.nets.policy import (
     normalize_action,
     normalize_obs,
 )
+from poil.types import Batch, DataStats, Metrics
 
 
 @dataclass(frozen=True)

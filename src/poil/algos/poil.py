@@ -42,15 +42,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from poil.algos.base import (
-    Algorithm,
-    Batch,
-    DataStats,
-    Metrics,
-    PolicyState,
-    init_policy_state,
-    policy_gradient_step,
-)
+from poil.algos.base import Algorithm, PolicyState, init_policy_state, policy_gradient_step
 from poil.losses import poil_loss
 from poil.nets.policy import (
     PolicySpec,
@@ -60,6 +52,7 @@ from poil.nets.policy import (
     normalize_action,
     sample_latent,
 )
+from poil.types import Batch, DataStats, Metrics
 
 
 @dataclass(frozen=True)

@@ -33,15 +33,7 @@ import jax.numpy as jnp
 from flax import struct
 from jax.scipy.special import log_ndtr
 
-from poil.algos.base import (
-    Algorithm,
-    Batch,
-    DataStats,
-    Metrics,
-    PolicyState,
-    init_policy_state,
-    policy_gradient_step,
-)
+from poil.algos.base import Algorithm, PolicyState, init_policy_state, policy_gradient_step
 from poil.losses import dpo_loss, nll_loss, orpo_loss, rrhf_loss, simpo_loss, slic_hf_loss
 from poil.nets.policy import (
     PolicySpec,
@@ -52,6 +44,7 @@ from poil.nets.policy import (
     normalize_action,
     sample_latent,
 )
+from poil.types import Batch, DataStats, Metrics
 
 Kind = Literal["simpo", "slic_hf", "rrhf", "orpo", "dpo"]
 

@@ -28,8 +28,9 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from poil.algos.base import ADAM, Algorithm, Batch, DataStats, Metrics, adam_step
+from poil.algos.base import Algorithm
 from poil.nets.mlp import MLP
+from poil.nets.optim import ADAM, adam_step
 from poil.nets.policy import (
     PolicySpec,
     distribution,
@@ -39,6 +40,7 @@ from poil.nets.policy import (
     normalize_obs,
     sample_latent,
 )
+from poil.types import Batch, DataStats, Metrics
 
 GP_WEIGHT = 10.0
 ORTHOGONAL_WEIGHT = 1e-4

@@ -30,8 +30,8 @@ import numpy as np
 from poil.data.dataset import DataError
 from poil.data.experts import ExpertPolicy, load_expert
 from poil.data.loaders import minari_root
+from poil.io import check_writable, file_sha256
 from poil.tasks import Task, env_spaces, get_task
-from poil.train.checkpoint import check_writable
 
 ActionMode = Literal["sample", "mean"]
 VERSIONED_PACKAGES = ("gymnasium", "gymnasium-robotics", "mujoco", "minari", "numpy", "poil")
@@ -295,8 +295,7 @@ WORKER_BATCH = 16
 
 
 def _collect_part(
-    expert_path: str,
-    expert_sha256: str,
+    expert: ExpertPolicy,
     task_name: str,
     indices: list[int],
     mode: ActionMode,
@@ -310,9 +309,11 @@ def _collect_part(
     import traceback
 
     try:
-        expert = load_expert(expert_path)
-        if expert.sha256 != expert_sha256:
-            raise DataError(f"{expert_path}: expert changed while collecting (sha256 differs)")
+        # The parent's expert, pickled: a format a higher layer registered needs no import here.
+        if not Path(expert.path).is_file():
+            raise DataError(f"{expert.path}: file not found")
+        if file_sha256(Path(expert.path)) != expert.sha256:
+            raise DataError(f"{expert.path}: expert changed while collecting (sha256 differs)")
 
         def send(buffers: list[Any]) -> None:
             queue.put(("episodes", [(b.seed - seed, b) for b in buffers]))
@@ -551,8 +552,7 @@ def _collect_parallel(
         ctx.Process(
             target=_collect_part,
             args=(
-                expert.path,
-                expert.sha256,
+                expert,
                 task.name,
                 list(range(k, episodes, workers)),
                 actions,

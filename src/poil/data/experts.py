@@ -17,8 +17,9 @@ Formats, detected from the keys (``np.load(..., allow_pickle=False)``):
   1e-8)``, tanh hidden layers, ``mean = (W_last h + b_last) * out_scale + out_shift``; stochastic
   ``clip(mean + exp(log_std) * N(0, I), -1, 1)`` as D4RL recorded it.
 
-A file with a top-level ``format`` string is dispatched on it through :data:`EXPERT_FORMATS`
-(e.g. ``"poil-actor/1"``, poil's own exported actor, once it is registered there).
+A file with a top-level ``format`` string is dispatched on it through :data:`EXPERT_FORMATS`:
+``"poil-actor/1"`` (:data:`POIL_ACTOR`, poil's exported actor) here, ``"poil-policy/1"`` once
+``poil.policy`` has registered it.
 
 Everything is computed in float64 numpy: the forward pass is tiny.
 """
@@ -26,7 +27,6 @@ Everything is computed in float64 numpy: the forward pass is tiny.
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import os
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -35,6 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from poil.data.dataset import DataError
+from poil.io import file_sha256
 
 TQC_LOG_STD_MIN, TQC_LOG_STD_MAX = -20.0, 2.0  # SB3's LOG_STD_MIN / LOG_STD_MAX
 DAPG_SCALE_EPS = 1e-8  # mjrl FCNetwork: (x - in_shift) / (in_scale + 1e-8)
@@ -142,14 +143,6 @@ class ExpertPolicy:
 
 
 # --------------------------------------------------------------------------------- loading
-
-
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 class _Reader:
@@ -271,9 +264,50 @@ def _load_dapg(path: Path, r: _Reader) -> ExpertPolicy:
     )
 
 
-# Files with a top-level "format" string dispatch here. poil's exported actor ("poil-actor/1")
-# is to be registered by the issue that adds the exporter: EXPERT_FORMATS["poil-actor/1"] = fn.
-EXPERT_FORMATS: dict[str, Callable[[Path, _Reader], ExpertPolicy]] = {}
+POIL_ACTOR = "poil-actor/1"
+"""poil's own actor file (``poil expert export``, :mod:`poil.expert.export` writes it): keys
+``format``, ``head`` ("tanh" | "gauss"), ``n_layers`` L, ``W0..W{L-1}`` (in, out) and ``b0..``,
+the last giving the Gaussian mean, ``W_logstd``/``b_logstd`` on the last hidden layer,
+``log_std_min``/``log_std_max``, ``obs_mean``, ``obs_std``, ``action_low``, ``action_high``."""
+
+
+def _load_poil_actor(path: Path, r: _Reader) -> ExpertPolicy:
+    layers = _layers(r, r.n_layers(), transpose=False)
+    obs_dim, act_dim = layers[0][0].shape[0], layers[-1][0].shape[1]
+    hidden = layers[-1][0].shape[0]
+    head = r.string("head", ("tanh", "gauss"))
+    low, high = r.array("action_low", (act_dim,)), r.array("action_high", (act_dim,))
+    squash = head == "tanh"
+    obs_std = r.array("obs_std", (obs_dim,))
+    if (obs_std <= 0).any():
+        raise DataError(f"{path}: field 'obs_std': expected positive values")
+    return ExpertPolicy(
+        path=str(path),
+        kind=POIL_ACTOR,
+        obs_dim=obs_dim,
+        act_dim=act_dim,
+        layers=layers,
+        activation=r.string("hidden_activation", ("relu",)),
+        in_shift=r.array("obs_mean", (obs_dim,)),
+        in_scale=obs_std,
+        # gauss: u lives in [-1, 1]-normalised units; map it affinely onto the bounds first
+        out_shift=np.zeros(act_dim) if squash else (high + low) / 2,
+        out_scale=np.ones(act_dim) if squash else (high - low) / 2,
+        action_low=low,
+        action_high=high,
+        squash=squash,
+        log_std_head=(r.array("W_logstd", (hidden, act_dim)), r.array("b_logstd", (act_dim,))),
+        log_std_bounds=(float(r.array("log_std_min", ())), float(r.array("log_std_max", ()))),
+        sha256=file_sha256(path),
+        variant="poil",
+    )
+
+
+# Files with a top-level "format" string dispatch here. Formats that need more than this layer
+# register themselves from theirs: "poil-policy/1" when ``poil.policy`` is imported.
+EXPERT_FORMATS: dict[str, Callable[[Path, _Reader], ExpertPolicy]] = {POIL_ACTOR: _load_poil_actor}
+PLUGIN_FORMATS = {"poil-policy/1": "poil.policy"}
+"""Formats registered by a higher layer, and the module that registers each."""
 
 
 def load_expert(path: str | os.PathLike) -> ExpertPolicy:
@@ -294,14 +328,16 @@ def load_expert(path: str | os.PathLike) -> ExpertPolicy:
         keys = set(z.files)
         if "format" in keys:
             fmt = str(_Reader(path, z, "?").raw("format"))
-            import poil.expert.export  # noqa: F401  (registers poil's own "poil-actor/1")
-            import poil.policy  # noqa: F401  (registers "poil-policy/1", `poil export`)
-
             loader = EXPERT_FORMATS.get(fmt)
+            if loader is None and fmt in PLUGIN_FORMATS:
+                raise DataError(
+                    f"{path}: a {fmt} file: `import {PLUGIN_FORMATS[fmt]}` first (it registers "
+                    "the format; `poil collect` does)"
+                )
             if loader is None:
                 raise DataError(
-                    f"{path}: field 'format': expected one of {sorted(EXPERT_FORMATS)} "
-                    f"(registered expert formats), got {fmt!r}"
+                    f"{path}: field 'format': expected one of "
+                    f"{sorted({*EXPERT_FORMATS, *PLUGIN_FORMATS})} (expert formats), got {fmt!r}"
                 )
             policy = loader(path, _Reader(path, z, fmt))
         elif {"in_shift", "in_scale", "log_std", "W0"} <= keys:
@@ -315,4 +351,4 @@ def load_expert(path: str | os.PathLike) -> ExpertPolicy:
                 "hidden_activation, output_activation) or the dapg format (W0.., b0.., in_shift, "
                 f"in_scale, out_shift, out_scale, log_std), got keys {sorted(keys)}"
             )
-    return dataclasses.replace(policy, sha256=_sha256(path))
+    return dataclasses.replace(policy, sha256=file_sha256(path))

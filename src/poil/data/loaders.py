@@ -383,7 +383,7 @@ def save_npz(ds: ExpertDataset, path: str | os.PathLike) -> None:
     arrays["format"] = np.array(NPZ_FORMAT)
     arrays["source"] = np.array(ds.source)
     arrays["selection"] = np.array(ds.selection)
-    from poil.train.checkpoint import atomic_write_bytes  # normal file permissions, fsync
+    from poil.io import atomic_write_bytes  # normal file permissions, fsync
 
     buf = io.BytesIO()
     np.savez(buf, **arrays)

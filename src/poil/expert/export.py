@@ -1,4 +1,5 @@
-"""poil's own expert format, ``poil-actor/1``: a trained policy as plain arrays (no pickles).
+"""Writing poil's own actor file, ``poil-actor/1`` (:func:`poil.data.experts.load_expert` reads it):
+a trained policy as plain arrays (no pickles).
 
 Keys: ``format`` = "poil-actor/1"; ``head`` ("tanh" | "gauss"); ``n_layers`` L;
 ``W0..W{L-1}`` (in, out) and ``b0..b{L-1}``, the last layer giving the Gaussian mean;
@@ -19,12 +20,9 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from poil.data.dataset import DataError
-from poil.data.experts import EXPERT_FORMATS, ExpertPolicy, _layers, _Reader, _sha256
+from poil.data.experts import POIL_ACTOR as FORMAT
+from poil.io import atomic_write_bytes
 from poil.nets.policy import PolicyParams, PolicySpec
-from poil.train.checkpoint import atomic_write_bytes
-
-FORMAT = "poil-actor/1"
 
 
 def export_actor(spec: PolicySpec, params: PolicyParams, path: str | Path) -> None:
@@ -58,38 +56,3 @@ def export_actor(spec: PolicySpec, params: PolicyParams, path: str | Path) -> No
     buf = io.BytesIO()
     np.savez(buf, **arrays)
     atomic_write_bytes(Path(path), buf.getvalue())
-
-
-def _load_poil_actor(path: Path, r: _Reader) -> ExpertPolicy:
-    layers = _layers(r, r.n_layers(), transpose=False)
-    obs_dim, act_dim = layers[0][0].shape[0], layers[-1][0].shape[1]
-    hidden = layers[-1][0].shape[0]
-    head = r.string("head", ("tanh", "gauss"))
-    low, high = r.array("action_low", (act_dim,)), r.array("action_high", (act_dim,))
-    squash = head == "tanh"
-    obs_std = r.array("obs_std", (obs_dim,))
-    if (obs_std <= 0).any():
-        raise DataError(f"{path}: field 'obs_std': expected positive values")
-    return ExpertPolicy(
-        path=str(path),
-        kind=FORMAT,
-        obs_dim=obs_dim,
-        act_dim=act_dim,
-        layers=layers,
-        activation=r.string("hidden_activation", ("relu",)),
-        in_shift=r.array("obs_mean", (obs_dim,)),
-        in_scale=obs_std,
-        # gauss: u lives in [-1, 1]-normalised units; map it affinely onto the bounds first
-        out_shift=np.zeros(act_dim) if squash else (high + low) / 2,
-        out_scale=np.ones(act_dim) if squash else (high - low) / 2,
-        action_low=low,
-        action_high=high,
-        squash=squash,
-        log_std_head=(r.array("W_logstd", (hidden, act_dim)), r.array("b_logstd", (act_dim,))),
-        log_std_bounds=(float(r.array("log_std_min", ())), float(r.array("log_std_max", ()))),
-        sha256=_sha256(path),
-        variant="poil",
-    )
-
-
-EXPERT_FORMATS[FORMAT] = _load_poil_actor

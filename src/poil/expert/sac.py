@@ -24,8 +24,8 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from poil.algos.base import ADAM, Batch, DataStats, Metrics, adam_step, soft_update, target_copy
 from poil.nets.mlp import MLP, apply_stacked, init_stacked
+from poil.nets.optim import ADAM, adam_step, soft_update, target_copy
 from poil.nets.policy import (
     PolicySpec,
     act,
@@ -35,6 +35,7 @@ from poil.nets.policy import (
     latent_to_action,
     sample_latent,
 )
+from poil.types import Batch, DataStats, Metrics
 
 
 @dataclass(frozen=True)

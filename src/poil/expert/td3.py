@@ -27,10 +27,11 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from poil.algos.base import ADAM, Batch, DataStats, Metrics, adam_step, soft_update, target_copy
 from poil.expert.sac import q_values
 from poil.nets.mlp import MLP, init_stacked
+from poil.nets.optim import ADAM, adam_step, soft_update, target_copy
 from poil.nets.policy import PolicySpec, distribution, init_policy, to_env_action
+from poil.types import Batch, DataStats, Metrics
 
 
 @dataclass(frozen=True)

@@ -27,19 +27,15 @@ import numpy as np
 from flax import struct
 
 from poil import plotting
-from poil.algos.base import DataStats
 from poil.evaluate.rollout import Evaluator
 from poil.expert import sac, td3
+from poil.io import atomic_write_text, csv_text
 from poil.nets.policy import PolicySpec
 from poil.provenance import provenance
 from poil.tasks import env_spaces, get_task
-from poil.train.checkpoint import (
-    atomic_write_text,
-    csv_text,
-    load_checkpoint,
-    save_checkpoint,
-)
+from poil.train.checkpoint import load_checkpoint, save_checkpoint
 from poil.train.loop import stack
+from poil.types import DataStats
 
 ALGOS: dict[str, ModuleType] = {"td3": td3, "sac": sac}
 
@@ -275,7 +271,7 @@ def export_run(
     from poil.expert.export import export_actor
 
     run_dir = Path(run_dir)
-    from poil.policy import LAST_FILE
+    from poil.data.policy_file import LAST_FILE
 
     record = run_dir / "config.json"
     if (run_dir / LAST_FILE).exists() or (

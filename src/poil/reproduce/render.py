@@ -17,11 +17,11 @@ from typing import Any
 
 import numpy as np
 
+from poil.io import atomic_write_text
 from poil.reproduce.aggregate import aggregates, compare, pairwise
 from poil.reproduce.experiments import HEAD_SEP, SCALES, get_experiment, paper_method
 from poil.reproduce.paper import paper_lookup, paper_task
 from poil.reproduce.store import read_store
-from poil.train.checkpoint import atomic_write_text
 
 
 def _row_col(layout: str, row: dict[str, Any]) -> tuple[tuple, str]:

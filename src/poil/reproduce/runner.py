@@ -23,6 +23,7 @@ from typing import Any
 from poil.data.collect import collect, is_complete
 from poil.data.loaders import minari_root
 from poil.devices import available_cores, claim_cores, configure_cpu
+from poil.io import atomic_write_text, try_lock
 from poil.provenance import provenance
 from poil.reproduce.experiments import (
     SCALES,
@@ -35,7 +36,6 @@ from poil.reproduce.experiments import (
 )
 from poil.reproduce.store import cell_for, group_rows, read_store, write_store
 from poil.tasks import get_task
-from poil.train.checkpoint import atomic_write_text, try_lock
 from poil.train.run import (
     RunLockedError,
     TrainConfig,

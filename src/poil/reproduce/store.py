@@ -14,8 +14,8 @@ from collections import defaultdict
 from pathlib import Path
 from typing import Any
 
+from poil.io import atomic_write_text
 from poil.reproduce.experiments import Cell, Experiment, Group
-from poil.train.checkpoint import atomic_write_text
 from poil.train.run import is_finished, read_summary
 
 COLUMNS = (

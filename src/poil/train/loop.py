@@ -40,8 +40,9 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from poil.algos.base import Algorithm, DataStats
-from poil.train.checkpoint import atomic_write_bytes
+from poil.algos.base import Algorithm
+from poil.io import atomic_write_bytes
+from poil.types import DataStats
 
 
 @struct.dataclass

@@ -25,26 +25,21 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from poil import policy as policy_files
 from poil.algos import get_algorithm
-from poil.algos.base import Algorithm, DataStats
+from poil.algos.base import Algorithm
+from poil.data import policy_file as policy_files
 from poil.data.dataset import ExpertDataset
 from poil.data.loaders import load_dataset
 from poil.evaluate.rollout import Evaluator, evaluation_steps
+from poil.io import atomic_write_text, csv_text, json_text, try_lock
 from poil.nets.policy import PolicySpec
 from poil.provenance import provenance
 from poil.tasks import Task, env_spaces, get_task
-from poil.train.checkpoint import (
-    atomic_write_text,
-    csv_text,
-    json_text,
-    load_checkpoint,
-    save_checkpoint,
-    try_lock,
-)
+from poil.train.checkpoint import load_checkpoint, save_checkpoint
 from poil.train.config import TrainConfig
 from poil.train.loop import Trainer
 from poil.train.sinks import Sinks, check_log
+from poil.types import DataStats
 from poil.validation import ConfigError, flag
 
 SUMMARY_FILE = "summary.json"

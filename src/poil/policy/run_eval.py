@@ -1,4 +1,5 @@
-"""Evaluate a run directory's latest checkpoint (``poil eval``)."""
+"""Evaluate a run directory's latest or best policies (``poil eval --run``): from its policy
+files, or, for a run made before poil kept them, from its dataset and checkpoint."""
 
 from __future__ import annotations
 
@@ -7,9 +8,12 @@ import sys
 from pathlib import Path
 from typing import Any, NamedTuple
 
+from poil.data.policy_file import LAST_FILE
 from poil.evaluate.rollout import Evaluator
+from poil.io import atomic_write_text, json_text
+from poil.policy import evaluate_policies, member_result
 from poil.tasks import get_task
-from poil.train.checkpoint import atomic_write_text, json_text, load_checkpoint
+from poil.train.checkpoint import load_checkpoint
 from poil.train.run import TrainConfig, prepare_data, trainer_for
 
 
@@ -48,8 +52,6 @@ def evaluate_run(
     """Roll out every member of the run's latest (or best) policies; writes
     ``eval_latest.json``. The run's ``policies.npz`` needs no dataset; a run made before poil
     kept it is rebuilt from its dataset and checkpoint."""
-    from poil.policy import LAST_FILE, evaluate_policies, member_result
-
     if (run_dir / LAST_FILE).exists() or which == "best":
         out = evaluate_policies(run_dir, episodes, eval_seed, which=which,
                                 deterministic=deterministic)  # fmt: skip

@@ -6,23 +6,11 @@ needs no dataset to be evaluated, loaded or exported. :func:`load_policy` reads 
 or an exported file; ``Policy.act`` takes numpy observations and returns numpy actions inside
 the action bounds (state normalisation, head and bounds are inside the policy).
 
-The ``poil-policy/1`` format (``np.load(path, allow_pickle=False)``, plain arrays only):
-
-* ``format`` = "poil-policy/1"; ``meta``: a JSON string with ``algo``, ``task``, ``env_id``,
-  ``obs_dim``, ``act_dim``, ``config`` (the run's ``TrainConfig``, which rebuilds the policy's
-  shape and options), ``members`` (each member's seed and hyper-parameters), ``which`` ("last"
-  or "best"), ``steps`` (each member's training step) and ``provenance``;
-* ``params/<path>``: every leaf of the policy parameters, nested dict keys joined by "/", with
-  a leading member axis (one row per member; an exported file holds one). For the Gaussian
-  heads these are ``params/net/Dense_i/{kernel,bias}`` (the last layer gives the mean and, with
-  ``log_std="state"``, the log-std), ``params/obs_mean``, ``params/obs_std``,
-  ``params/action_low``, ``params/action_high``; MCNN's memories travel as
-  ``params/memory_observations`` and ``params/memory_actions``.
+The file format is :mod:`poil.data.policy_file`.
 """
 
 from __future__ import annotations
 
-import io
 import json
 import warnings
 from dataclasses import dataclass, field
@@ -32,67 +20,7 @@ from typing import Any
 import numpy as np
 
 from poil.data.dataset import DataError
-from poil.train.checkpoint import atomic_write_bytes
-
-FORMAT = "poil-policy/1"
-LAST_FILE = "policies.npz"
-BEST_FILE = "policies_best.npz"
-
-
-def _flatten(tree: Any, prefix: str = "params") -> dict[str, np.ndarray]:
-    if isinstance(tree, dict):
-        out: dict[str, np.ndarray] = {}
-        for k, v in tree.items():
-            out.update(_flatten(v, f"{prefix}/{k}"))
-        return out
-    return {prefix: np.asarray(tree)}
-
-
-def _unflatten(arrays: dict[str, np.ndarray]) -> dict[str, Any]:
-    tree: dict[str, Any] = {}
-    for key, value in arrays.items():
-        parts = key.split("/")[1:]
-        node = tree
-        for p in parts[:-1]:
-            node = node.setdefault(p, {})
-        node[parts[-1]] = value
-    return tree
-
-
-def save_policies(path: str | Path, params: Any, meta: dict[str, Any]) -> None:
-    """Write stacked policy parameters (leading member axis) and ``meta`` atomically."""
-    from poil.train.checkpoint import json_text
-
-    arrays = _flatten(params)
-    arrays["format"] = np.asarray(FORMAT)
-    arrays["meta"] = np.asarray(json_text(meta))
-    buf = io.BytesIO()
-    np.savez(buf, **arrays)
-    atomic_write_bytes(Path(path), buf.getvalue())
-
-
-def read_policies(path: str | Path) -> tuple[dict[str, Any], dict[str, Any]]:
-    """(stacked params, meta) of a ``poil-policy/1`` file; a DataError names what is wrong."""
-    path = Path(path)
-    if not path.is_file():
-        raise DataError(f"{path}: file not found")
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            fmt = str(z["format"]) if "format" in z.files else None
-            if fmt != FORMAT:
-                raise DataError(f"{path}: field 'format': expected {FORMAT!r}, got {fmt!r}")
-            meta = json.loads(str(z["meta"]))
-            arrays = {k: z[k] for k in z.files if k.startswith("params/")}
-    except DataError:
-        raise
-    except Exception as e:  # a damaged zip, a pickled array, broken JSON
-        raise DataError(f"{path}: not a readable {FORMAT} file: {e}") from e
-    for key in ("algo", "task", "obs_dim", "act_dim", "config", "members"):
-        if key not in meta:
-            raise DataError(f"{path}: field 'meta': missing key {key!r}")
-    if not arrays:
-        raise DataError(f"{path}: no 'params/...' arrays")
-    return _unflatten(arrays), meta
+from poil.data.policy_file import BEST_FILE, FORMAT, LAST_FILE, read_policies, save_policies
 
 
 @dataclass
