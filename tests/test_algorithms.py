@@ -242,3 +242,27 @@ def _odice_value_step_by_three_gradients(cfg, hp, state, batch):
     c = (g_f @ g_b) / (g_f @ g_f)
     grad = unravel(g_v + g_f + (g_b - c * g_f))
     return adam_step(state.value, grad, ADAM.init(state.value), hp.lr)[0]
+
+
+def test_each_algorithms_command_line_fields_are_its_own():
+    """``poil.algos.fields`` (what ``poil train NAME`` offers, without JAX) holds exactly each
+    algorithm's hyper-parameters with its defaults, and only options it has, whose defaults
+    are its own; every field is a TrainConfig field."""
+    import dataclasses
+
+    from poil.algos.fields import FIELDS
+    from poil.train.config import TrainConfig
+
+    assert set(FIELDS) == set(REGISTRY)
+    config_fields = {f.name for f in dataclasses.fields(TrainConfig)}
+    for name, algo in REGISTRY.items():
+        declared = FIELDS[name]
+        hparams = {f.name: f.default for f in declared if f.traced}
+        defaults = algo.default_hparams()
+        assert hparams == {n: getattr(defaults, n) for n in algo.hparam_names}, name
+        options = {f.name: f.default for f in declared if not f.traced}
+        assert set(options) <= set(algo.option_names), name
+        own = {f.name: f.default for f in dataclasses.fields(algo.config_cls)}
+        assert options == {n: algo.config_defaults.get(n, own[n]) for n in options}, name
+        assert {f.name for f in declared} <= config_fields, name
+        assert len({f.flag for f in declared}) == len(declared), name

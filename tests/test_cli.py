@@ -131,3 +131,45 @@ def test_help_lists_the_algorithms_and_their_defaults(capsys):
             doc = text[start : start + 400]
             want = f"{value:g}" if field != "lr" or value != 3e-4 else "0.0003"
             assert want in doc, (name, field, value)
+
+
+def test_each_algorithm_has_a_command_of_its_own(demo_path, tmp_path, capsys):
+    """`poil train NAME` shows only that algorithm's fields, under names that say what they are,
+    with its defaults; it refuses another algorithm's field; and it makes the same TrainConfig
+    (the same run directory) as `poil train --algo NAME`."""
+    from poil.cli import TrainArgs, _parse
+
+    with pytest.raises(SystemExit):
+        main(["train", "mcnn", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "--distance-scale" in text and "--memory-frac" in text and "--lam" not in text
+    assert "--beta" not in text and "--negative-grad" not in text
+    with pytest.raises(SystemExit):
+        main(["train", "poil", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "--bc-weight [FLOAT [FLOAT ...]] lambda of Eq. 5" in text and "(default: 0.2)" in text
+    assert "--memory-frac" not in text
+    with pytest.raises(SystemExit) as err:
+        main(["train", "poil", "--dataset", str(demo_path), "--memory-frac", "0.2"])
+    assert err.value.code == 2 and "--memory-frac" in capsys.readouterr().err
+
+    common = ["--task", DEMO_TASK, "--dataset", str(demo_path), "--steps", "20"]
+    pairs = [
+        (["poil", "--bc-weight", "0", "1"], ["--algo", "poil", "--lam", "0", "1"]),
+        (["poil", "--beta", "0.2"], ["--algo", "poil"]),  # a default is left unset
+        (["mcnn", "--distance-scale", "0.5"], ["--algo", "mcnn", "--lam", "0.5"]),
+        (["odice", "--residual-weight", "0.3", "--backward-weight", "2"],
+         ["--algo", "odice", "--lam", "0.3", "--eta", "2"]),
+        (["poil", "--no-sigmoid", "--negative-grad", "detach"],
+         ["--algo", "poil", "--sigmoid", "False", "--negative-grad", "detach"]),
+        (["iq_learn", "--temperature", "0.1"], ["--algo", "iq_learn", "--alpha", "0.1"]),
+    ]  # fmt: skip
+    for own, flat in pairs:
+        mine = _parse(["train", *own, *common]).config()
+        theirs = _parse(["train", *flat, *common])
+        assert isinstance(theirs, TrainArgs)
+        assert mine == theirs.config() and mine.digest() == theirs.config().digest(), own
+    out = tmp_path / "run"
+    main(["train", "bc", *common, "--eval-every", "20", "--seeds", "1", "--no-progress",
+          "--out", str(out)])  # fmt: skip
+    assert json.loads((out / "config.json").read_text())["config"]["algo"] == "bc"

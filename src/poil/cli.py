@@ -13,13 +13,13 @@ from typing import Annotated, Literal
 
 import tyro
 
-from poil.train.config import TrainConfig
+from poil.train.config import RunSettings, TrainConfig
 from poil.validation import ConfigError, require_float, require_int, require_widths
 
 
 @dataclass(frozen=True)
-class TrainArgs(TrainConfig):
-    """Train on expert demonstrations; seeds x hyper-parameters train as one program."""
+class RunOutput:
+    """Where a training run goes and how it reports."""
 
     out: str | None = None
     """Run directory (default: runs/<algo>_<task>_<selection>_<config hash>)."""
@@ -31,9 +31,55 @@ class TrainArgs(TrainConfig):
     """Also send the scalars (metrics.jsonl is always written) to TensorBoard event files in the
     run directory, or to Weights & Biases (offline unless WANDB_MODE=online)."""
 
+
+@dataclass(frozen=True)
+class TrainArgs(RunOutput, TrainConfig):
+    """Train on expert demonstrations; seeds x hyper-parameters train as one program. This form
+    takes every algorithm's fields under their shared names (--lam is POIL's BC weight, O-DICE's
+    Lambda and MCNN's distance scale); `poil train NAME --help` shows one algorithm's own fields,
+    names and defaults (NAME: bc, bc_ent, bc_mse, dpo, iq_learn, mcnn, odice, orpo, poil, rrhf,
+    simpo, slic_hf, valuedice)."""
+
     def config(self) -> TrainConfig:
         names = {f.name for f in dataclasses.fields(TrainConfig)}
         return TrainConfig(**{k: v for k, v in dataclasses.asdict(self).items() if k in names})
+
+
+@dataclass(frozen=True)
+class AlgorithmTrainArgs(RunOutput, RunSettings):
+    """``poil train NAME``: the run's settings plus one algorithm's own fields (added by
+    :func:`algorithm_args`); the same ``TrainConfig`` as ``poil train --algo NAME``."""
+
+    def config(self) -> TrainConfig:
+        from poil.algos.fields import FIELDS
+
+        own = {}
+        for f in FIELDS[self.algo]:  # type: ignore[attr-defined]
+            value, default = getattr(self, f.flag), (f.default,) if f.traced else f.default
+            # The default stays unset, as in `--algo NAME`: one run directory for both forms.
+            own[f.name] = None if value == default else value
+        run = {f.name: getattr(self, f.name) for f in dataclasses.fields(RunSettings)}
+        return TrainConfig(algo=self.algo, **run, **own)  # type: ignore[attr-defined]
+
+    def validate(self) -> None:
+        self.config().validate()
+
+
+def algorithm_args(name: str) -> type[AlgorithmTrainArgs]:
+    """The arguments of ``poil train NAME``: :class:`AlgorithmTrainArgs` with the algorithm's
+    hyper-parameters (several values each: members of one program) and options."""
+    from poil.algos.fields import FIELDS
+
+    own = [
+        (f.flag, Annotated[tuple[float, ...] if f.traced else f.kind, tyro.conf.arg(help=f.help)],
+         dataclasses.field(default=(f.default,) if f.traced else f.default))
+        for f in FIELDS[name]
+    ]  # fmt: skip
+    doc = f"Train {name} on expert demonstrations; seeds x hyper-parameters train as one program."
+    return dataclasses.make_dataclass(
+        f"Train_{name}", own, bases=(AlgorithmTrainArgs,), frozen=True,
+        namespace={"algo": name, "__doc__": doc},
+    )  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -297,7 +343,7 @@ def format_summary(summary: dict) -> str:
     return "\n".join(lines)
 
 
-def run_train(args: TrainArgs) -> None:
+def run_train(args: TrainArgs | AlgorithmTrainArgs) -> None:
     from poil.train.run import train
 
     out = args.out if args.out is not None else str(args.config().default_run_dir())
@@ -521,9 +567,15 @@ def _parse(argv: list[str]):
     import io
     import os
 
+    from poil.algos.fields import FIELDS
+
     def cli():
         if argv[:1] == ["expert"]:
             return tyro.cli(ExpertCommands, args=argv[1:], prog="poil expert")
+        if argv[:1] == ["train"] and len(argv) > 1 and argv[1] in FIELDS:
+            cls = algorithm_args(argv[1])
+            return tyro.cli(cls, args=argv[2:], prog=f"poil train {argv[1]}",
+                            description=cls.__doc__)  # fmt: skip
         return tyro.cli(Commands, args=argv, description=__doc__)
 
     if os.environ.get(DEBUG_VAR):
@@ -570,7 +622,7 @@ def main(argv: list[str] | None = None) -> None:
     from poil.devices import configure_cpu
 
     configure_cpu()  # before any JAX array exists
-    if type(args).__name__ in COMPILING:
+    if type(args).__name__ in COMPILING or isinstance(args, RunOutput):
         from poil.compile_cache import enable_compile_cache
 
         enable_compile_cache()
@@ -596,7 +648,7 @@ def main(argv: list[str] | None = None) -> None:
     try:
         if hasattr(args, "validate"):
             args.validate()
-        handlers[type(args)](args)
+        handlers[TrainArgs if isinstance(args, RunOutput) else type(args)](args)
     except (
         DataError,
         UnknownTaskError,

@@ -1,28 +1,46 @@
-"""Registry of algorithms by name."""
+"""Registry of algorithms by name. The registry imports the algorithms (and JAX) on first use;
+:mod:`poil.algos.fields`, what the command line needs, stays light."""
 
 from __future__ import annotations
 
-from poil.algos import bc, iq_learn, mcnn, odice, poil, preference, valuedice
-from poil.algos.base import Algorithm
+from typing import TYPE_CHECKING, Any
 
-REGISTRY: dict[str, Algorithm] = {
-    a.name: a
-    for a in (
-        bc.BC,
-        bc.BC_MSE,
-        bc.BC_ENT,
-        poil.ALGORITHM,
-        odice.ALGORITHM,
-        iq_learn.ALGORITHM,
-        mcnn.ALGORITHM,
-        valuedice.ALGORITHM,
-        preference.SIMPO,
-        preference.SLIC_HF,
-        preference.RRHF,
-        preference.ORPO,
-        preference.DPO,
-    )
-}
+if TYPE_CHECKING:
+    from poil.algos.base import Algorithm
+
+_REGISTRY: dict[str, Algorithm] | None = None
+
+
+def _registry() -> dict[str, Algorithm]:
+    global _REGISTRY
+    if _REGISTRY is None:
+        from poil.algos import bc, iq_learn, mcnn, odice, poil, preference, valuedice
+
+        _REGISTRY = {
+            a.name: a
+            for a in (
+                bc.BC,
+                bc.BC_MSE,
+                bc.BC_ENT,
+                poil.ALGORITHM,
+                odice.ALGORITHM,
+                iq_learn.ALGORITHM,
+                mcnn.ALGORITHM,
+                valuedice.ALGORITHM,
+                preference.SIMPO,
+                preference.SLIC_HF,
+                preference.RRHF,
+                preference.ORPO,
+                preference.DPO,
+            )
+        }
+    return _REGISTRY
+
+
+def __getattr__(name: str) -> Any:
+    if name == "REGISTRY":
+        return _registry()
+    raise AttributeError(f"module 'poil.algos' has no attribute {name!r}")
 
 
 class UnknownAlgorithmError(ValueError):
@@ -30,8 +48,9 @@ class UnknownAlgorithmError(ValueError):
 
 
 def get_algorithm(name: str) -> Algorithm:
-    if name not in REGISTRY:
+    registry = _registry()
+    if name not in registry:
         raise UnknownAlgorithmError(
-            f"unknown algorithm {name!r}: expected one of {sorted(REGISTRY)}"
+            f"unknown algorithm {name!r}: expected one of {sorted(registry)}"
         )
-    return REGISTRY[name]
+    return registry[name]

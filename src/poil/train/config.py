@@ -34,12 +34,19 @@ _REQUIRED = ("head", "log_std")
 
 
 @dataclass(frozen=True)
-class TrainConfig:
-    """Everything that determines a run's numbers."""
+class AlgorithmChoice:
+    """Which algorithm trains (first on the command line: ``poil train --algo NAME``)."""
 
     algo: str = "poil"
     """Algorithm: poil, bc, bc_ent, bc_mse, dpo, iq_learn, mcnn, odice, orpo, rrhf, simpo,
     slic_hf or valuedice (README, "Algorithms")."""
+
+
+@dataclass(frozen=True)
+class RunSettings:
+    """What every algorithm's run has: the data, the training length and seeds, the policy
+    network, the evaluation protocol."""
+
     task: str = "hopper"
     """Task name (halfcheetah, hopper, walker2d, door, hammer, pen, relocate) or a gymnasium id."""
     dataset: str = ""
@@ -54,6 +61,42 @@ class TrainConfig:
     """Seeds per hyper-parameter setting (seed_offset .. seed_offset + seeds - 1)."""
     seed_offset: int = 0
     """First seed."""
+    head: Literal["gauss", "tanh"] = "gauss"
+    """Policy head: plain Gaussian clipped at the environment, or tanh-squashed Gaussian."""
+    hidden: tuple[int, ...] = (256, 256)
+    """Hidden layer widths of the policy MLP."""
+    normalize_obs: bool = True
+    """Normalise states with the demonstrations' mean and std (+1e-3); stored with the policy."""
+    tanh_eps: float = 1e-6
+    """tanh head: expert actions are clipped to +-(1 - eps) before atanh."""
+    log_std_min: float = -5.0
+    """Lower clamp of the policy's state-dependent log-std."""
+    log_std_max: float = 2.0
+    """Upper clamp of the policy's state-dependent log-std."""
+    log_std: Literal["state", "vector"] = "state"
+    """Policy log-std: an output of the network ('state') or one learned vector ('vector')."""
+    batch_size: int = 256
+    """Expert transitions per update, drawn with replacement on the device."""
+    chunk: int = 1000
+    """Updates per jitted call (the host logs, evaluates and checkpoints between chunks)."""
+    eval_every: int = 10_000
+    """Evaluate every this many steps (0: only the dense window and the last step)."""
+    eval_dense_every: int = 1_000
+    """Over the last `eval_dense_window` steps, evaluate this often."""
+    eval_dense_window: int = 10_000
+    """Length of the final stretch evaluated every `eval_dense_every` steps."""
+    eval_episodes: int = 10
+    """Episodes per member and evaluation (deterministic actions)."""
+    eval_seed: int = 10_000
+    """Evaluation episode e resets with seed eval_seed + e (apart from training seeds)."""
+
+
+@dataclass(frozen=True)
+class TrainConfig(RunSettings, AlgorithmChoice):
+    """Everything that determines a run's numbers: the run's settings, the algorithm and its
+    hyper-parameters and options, under field names the algorithms share (what each means
+    for each algorithm, with its own name: ``poil train NAME --help``, ``poil.algos.fields``)."""
+
     beta: tuple[float, ...] | None = None
     """beta of the preference losses (poil 0.2, dpo 0.2, orpo 1, rrhf 1, simpo 2, slic_hf 1);
     several values train as members of one program. None: the algorithm's default."""
@@ -95,34 +138,6 @@ class TrainConfig:
     """mcnn: L, the bound on the network's part of the action (default 1.0)."""
     memory_seed: int | None = None
     """mcnn: seed of the neural gas that builds the memories (default 0)."""
-    head: Literal["gauss", "tanh"] = "gauss"
-    """Policy head: plain Gaussian clipped at the environment, or tanh-squashed Gaussian."""
-    hidden: tuple[int, ...] = (256, 256)
-    """Hidden layer widths of the policy MLP."""
-    normalize_obs: bool = True
-    """Normalise states with the demonstrations' mean and std (+1e-3); stored with the policy."""
-    tanh_eps: float = 1e-6
-    """tanh head: expert actions are clipped to +-(1 - eps) before atanh."""
-    log_std_min: float = -5.0
-    """Lower clamp of the policy's state-dependent log-std."""
-    log_std_max: float = 2.0
-    """Upper clamp of the policy's state-dependent log-std."""
-    log_std: Literal["state", "vector"] = "state"
-    """Policy log-std: an output of the network ('state') or one learned vector ('vector')."""
-    batch_size: int = 256
-    """Expert transitions per update, drawn with replacement on the device."""
-    chunk: int = 1000
-    """Updates per jitted call (the host logs, evaluates and checkpoints between chunks)."""
-    eval_every: int = 10_000
-    """Evaluate every this many steps (0: only the dense window and the last step)."""
-    eval_dense_every: int = 1_000
-    """Over the last `eval_dense_window` steps, evaluate this often."""
-    eval_dense_window: int = 10_000
-    """Length of the final stretch evaluated every `eval_dense_every` steps."""
-    eval_episodes: int = 10
-    """Episodes per member and evaluation (deterministic actions)."""
-    eval_seed: int = 10_000
-    """Evaluation episode e resets with seed eval_seed + e (apart from training seeds)."""
 
     def validate(self) -> TrainConfig:
         """Every field in its range and among its choices (``ConfigError`` naming the first

@@ -27,6 +27,7 @@ import numpy as np
 
 from poil.algos import get_algorithm
 from poil.algos.base import Algorithm
+from poil.algos.fields import HPARAM_FIELDS, OPTION_FIELDS
 from poil.data import policy_file as policy_files
 from poil.data.dataset import ExpertDataset
 from poil.data.loaders import load_dataset
@@ -46,18 +47,6 @@ SUMMARY_FILE = "summary.json"
 """Written last: a run directory holding it has finished (``is_finished``, ``read_summary``)."""
 CHECKPOINT_EVERY_S = 300.0
 """Longest stretch of training between checkpoints (big groups run minutes per chunk)."""
-HPARAM_FIELDS = ("beta", "lam", "lr", "actor_lr", "margin", "alpha", "eta", "weight_decay")
-OPTION_FIELDS = (
-    "sigmoid",
-    "negative",
-    "negative_grad",
-    "ref_steps",
-    "box_halfwidth",
-    "q_bound",
-    "memory_frac",
-    "lipschitz",
-    "memory_seed",
-)
 
 
 class RunExistsError(RuntimeError):
