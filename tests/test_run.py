@@ -43,7 +43,7 @@ def test_interrupted_then_resumed_equals_uninterrupted(demo_path, tmp_path):
 
 
 def test_checkpoints_between_evaluations_by_wall_time(demo_path, tmp_path, monkeypatch):
-    import poil.train.run as run
+    import poil.train.run_dir as run  # RunDir.save writes the checkpoint
 
     cfg = tiny(demo_path, steps=80, eval_every=40)  # chunks end at 20, 40, 60, 80
     saved = []

@@ -33,8 +33,9 @@ from poil.io import atomic_write_text, csv_text
 from poil.nets.policy import PolicySpec
 from poil.provenance import provenance
 from poil.tasks import env_spaces, get_task
-from poil.train.checkpoint import load_checkpoint, save_checkpoint
+from poil.train.checkpoint import load_checkpoint
 from poil.train.loop import stack
+from poil.train.run_dir import RunDir
 from poil.types import DataStats
 
 ALGOS: dict[str, ModuleType] = {"td3": td3, "sac": sac}
@@ -144,40 +145,68 @@ def _setup(cfg: ExpertConfig):
     return task, spec, algo, acfg, hp, stats
 
 
+def _write_evaluations(
+    cfg: ExpertConfig,
+    out: Path,
+    task: Any,
+    spec: Any,
+    actor: Any,
+    eval_rows: list[dict[str, Any]],
+    metric_rows: list[dict[str, Any]],
+) -> None:
+    """After an evaluation: the best actor so far (``best_actor.npz``), the evaluations, the
+    metrics and the learning curve."""
+    from poil.expert.export import export_actor
+
+    if eval_rows[-1]["return_mean"] == max(r["return_mean"] for r in eval_rows):
+        export_actor(spec, actor, out / "best_actor.npz")
+    atomic_write_text(out / "eval.csv", csv_text(eval_rows))
+    atomic_write_text(out / "metrics.jsonl", "".join(json.dumps(r) + "\n" for r in metric_rows))
+    _curve_png(
+        out / "curve.png", eval_rows, f"{cfg.algo.upper()} on {task.env_id}, seed {cfg.seed}"
+    )
+
+
 def train_expert(
     cfg: ExpertConfig, out: str | Path, *, resume: bool = False, progress: bool = True
 ):
     """Run TD3 or SAC; returns the evaluation rows. Writes config.json, eval.csv, metrics.jsonl,
     curve.png, best_actor.npz and checkpoint.npz into ``out``."""
-    from tqdm.auto import tqdm
-
-    from poil.expert.export import export_actor
-    from poil.train.run import RunExistsError
-
     if cfg.buffer_size % cfg.update_every:
         raise ValueError("buffer_size must be a multiple of update_every")
-    out = Path(out)
-    task, spec, algo, acfg, hp, stats = _setup(cfg)
+    run = RunDir(out, "an expert run")
+    setup = _setup(cfg)
+    record = run.record()
+    same = (
+        None
+        if record is None
+        else record["config"] == json.loads(json.dumps(dataclasses.asdict(cfg)))
+    )
+    run.check(same, resume)
+    run.create()
+    with run.locked():
+        run.write_record({"config": dataclasses.asdict(cfg), "env_id": setup[0].env_id,
+                          **provenance()})  # fmt: skip
+        return _train_expert(cfg, run, progress, setup)
+
+
+def _train_expert(
+    cfg: ExpertConfig, run: RunDir, progress: bool, setup: tuple
+) -> list[dict[str, Any]]:
+    """``train_expert`` once the run directory is this process's (locked): ``setup`` is
+    :func:`_setup`'s (task, policy spec, algorithm, its config and hyper-parameters, stats)."""
+    from tqdm.auto import tqdm
+
+    task, spec, algo, acfg, hp, stats = setup
+    out = run.path
     obs_dim, act_dim = spec.obs_dim, spec.act_dim
     low, high = np.asarray(stats.action_low), np.asarray(stats.action_high)
-    config_path, ckpt_path = out / "config.json", out / "checkpoint.npz"
-    if config_path.exists():
-        saved = json.loads(config_path.read_text())["config"]
-        if saved != json.loads(json.dumps(dataclasses.asdict(cfg))):
-            raise RunExistsError(f"{out} holds an expert run with a different config")
-        if ckpt_path.exists() and not resume:
-            raise RunExistsError(f"{out} holds an unfinished run: pass --resume to continue it")
-    out.mkdir(parents=True, exist_ok=True)
-    if not config_path.exists():
-        record = {"config": dataclasses.asdict(cfg), "env_id": task.env_id, **provenance()}
-        atomic_write_text(config_path, json.dumps(record, indent=2))
-
     root = jax.random.PRNGKey(cfg.seed)
     state = algo.init(jax.random.fold_in(root, 0), acfg, hp, stats)
     buf = _empty_buffer(cfg.buffer_size, obs_dim, act_dim)
     step, episode, eval_rows, metric_rows = 0, 0, [], []
-    if ckpt_path.exists():
-        (state, buf), meta = load_checkpoint(ckpt_path, (state, buf))
+    if (restored := run.load((state, buf))) is not None:
+        (state, buf), meta = restored
         state, buf = jax.tree.map(jnp.asarray, (state, buf))
         step, episode = meta["step"], meta["episode"]
         eval_rows, metric_rows = meta["eval"], meta["metrics"]
@@ -227,25 +256,15 @@ def train_expert(
                 bar.update(cfg.update_every)
             if step % cfg.eval_every == 0 or step == cfg.steps:
                 result = evaluator(stack([state.actor]))
-                eval_rows.append(
-                    {
-                        "step": step,
-                        "return_mean": float(result.returns.mean()),
-                        "return_std": float(result.returns.std()),
-                        "length_mean": float(result.lengths.mean()),
-                        "wall_s": round(time.perf_counter() - t_block, 2),
-                    }
-                )
                 bar.set_description(f"return {result.returns.mean():.0f}")
-                best = max(r["return_mean"] for r in eval_rows)
-                if eval_rows[-1]["return_mean"] == best:
-                    export_actor(spec, state.actor, out / "best_actor.npz")
-                atomic_write_text(out / "eval.csv", csv_text(eval_rows))
-                atomic_write_text(
-                    out / "metrics.jsonl", "".join(json.dumps(r) + "\n" for r in metric_rows)
-                )
-                title = f"{cfg.algo.upper()} on {task.env_id}, seed {cfg.seed}"
-                _curve_png(out / "curve.png", eval_rows, title)
+                eval_rows.append({
+                    "step": step,
+                    "return_mean": float(result.returns.mean()),
+                    "return_std": float(result.returns.std()),
+                    "length_mean": float(result.lengths.mean()),
+                    "wall_s": round(time.perf_counter() - t_block, 2),
+                })  # fmt: skip
+                _write_evaluations(cfg, out, task, spec, state.actor, eval_rows, metric_rows)
             if step % cfg.checkpoint_every == 0 or step == cfg.steps:
                 meta = {
                     "step": step,
@@ -253,7 +272,7 @@ def train_expert(
                     "eval": eval_rows,
                     "metrics": metric_rows,
                 }
-                save_checkpoint(ckpt_path, (state, buf), meta)
+                run.save((state, buf), meta)
     finally:
         bar.close()
         env.close()

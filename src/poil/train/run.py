@@ -14,7 +14,6 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import json
-import os
 import sys
 import time
 from dataclasses import dataclass, field
@@ -32,13 +31,13 @@ from poil.data import policy_file as policy_files
 from poil.data.dataset import ExpertDataset
 from poil.data.loaders import load_dataset
 from poil.evaluate.rollout import Evaluator, evaluation_steps
-from poil.io import atomic_write_text, csv_text, json_text, try_lock
+from poil.io import atomic_write_text, csv_text, json_text
 from poil.nets.policy import PolicySpec
 from poil.provenance import provenance
 from poil.tasks import Task, env_spaces, get_task
-from poil.train.checkpoint import load_checkpoint, save_checkpoint
 from poil.train.config import TrainConfig
 from poil.train.loop import Trainer
+from poil.train.run_dir import RunDir, RunExistsError
 from poil.train.sinks import Sinks, check_log
 from poil.types import DataStats
 from poil.validation import ConfigError, flag
@@ -47,14 +46,6 @@ SUMMARY_FILE = "summary.json"
 """Written last: a run directory holding it has finished (``is_finished``, ``read_summary``)."""
 CHECKPOINT_EVERY_S = 300.0
 """Longest stretch of training between checkpoints (big groups run minutes per chunk)."""
-
-
-class RunExistsError(RuntimeError):
-    """The run directory already holds a run with a different config, or needs --resume."""
-
-
-class RunLockedError(RunExistsError):
-    """Another process is training in the run directory now."""
 
 
 @dataclass
@@ -293,87 +284,57 @@ def train(
     check_config(cfg)  # a bad argument fails before any data is read
     check_log(log)
     task = get_task(cfg.task)
-    run_dir = Path(out) if out is not None else cfg.default_run_dir()
-    config_path, ckpt_path = run_dir / "config.json", run_dir / "checkpoint.npz"
-    summary_path = run_dir / SUMMARY_FILE
-    if run_dir.exists() and not run_dir.is_dir():
-        raise ConfigError(f"--out {run_dir}: expected a run directory, found a file")
-
-    record = None
-    if config_path.exists():
-        record = json.loads(config_path.read_text())
-        saved = TrainConfig.from_json(record["config"])
-        if saved != cfg:
-            raise RunExistsError(
-                f"{run_dir} holds a run with a different config; use another --out"
-            )
-        if summary_path.exists():
-            return json.loads(summary_path.read_text())
-        if ckpt_path.exists() and not resume:
-            raise RunExistsError(f"{run_dir} holds an unfinished run: pass --resume to continue it")
+    run = RunDir(out if out is not None else cfg.default_run_dir())
+    record = run.record()
+    summary_path = run.path / SUMMARY_FILE
+    same = None if record is None else TrainConfig.from_json(record["config"]) == cfg
+    run.check(same, resume, finished=summary_path.exists())
+    if record is not None and summary_path.exists():
+        return json.loads(summary_path.read_text())
 
     data = prepare_data(cfg, task, record)  # read and checked before the run directory is made
-    try:
-        run_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise ConfigError(f"--out {run_dir}: cannot make the run directory ({e.strerror})") from e
-    if not os.access(run_dir, os.W_OK):
-        raise ConfigError(f"--out {run_dir}: the run directory is not writable")
+    run.create()
     if progress:
-        print(f"poil: run directory {run_dir}", file=sys.stderr)
-    lock = try_lock(run_dir / ".lock")
-    if lock is None:
-        raise RunLockedError(f"{run_dir} is being trained by another process")
-    try:
-        return _train(cfg, task, data, run_dir, progress, stop_after, checkpoint_every_s, log)
-    finally:
-        lock.close()
+        print(f"poil: run directory {run.path}", file=sys.stderr)
+    with run.locked():
+        return _train(cfg, task, data, run, progress, stop_after, checkpoint_every_s, log)
 
 
 def _train(
     cfg: TrainConfig,
     task: Task,
     data: ExpertDataset,
-    run_dir: Path,
+    run: RunDir,
     progress: bool,
     stop_after: int | None,
     checkpoint_every_s: float,
     log: str = "none",
 ) -> dict[str, Any] | None:
     """``train`` once the run directory is this process's (locked)."""
-    config_path, ckpt_path = run_dir / "config.json", run_dir / "checkpoint.npz"
-    summary_path = run_dir / SUMMARY_FILE
+    run_dir = run.path
     trainer, members, spec = trainer_for(cfg, data, task, run_dir)
-    algo_cfg = trainer.config
-
-    if not config_path.exists():
-        record = {
-            "config": cfg.to_json(),
-            "algo_config": repr(algo_cfg),
-            "members": [dataclasses.asdict(m) for m in members],
-            "env_id": task.env_id,
-            "max_episode_steps": task.max_episode_steps,
-            "reference_scores": {
-                "min": task.ref_min,
-                "max": task.ref_max,
-                "source": task.ref_source,
-            },
-            "data": {
-                "source": data.source,
-                "selection": data.selection,
-                "transitions": data.num_transitions,
-                "episodes": data.num_episodes,
-                "episode_returns": [float(r) for r in data.episode_returns()],
-                "sha256": data.digest(),
-            },
-            **provenance(),
-        }
-        atomic_write_text(config_path, json_text(record, indent=2))
+    run.write_record({
+        "config": cfg.to_json(),
+        "algo_config": repr(trainer.config),
+        "members": [dataclasses.asdict(m) for m in members],
+        "env_id": task.env_id,
+        "max_episode_steps": task.max_episode_steps,
+        "reference_scores": {"min": task.ref_min, "max": task.ref_max, "source": task.ref_source},
+        "data": {
+            "source": data.source,
+            "selection": data.selection,
+            "transitions": data.num_transitions,
+            "episodes": data.num_episodes,
+            "episode_returns": [float(r) for r in data.episode_returns()],
+            "sha256": data.digest(),
+        },
+        **provenance(),
+    })  # fmt: skip
 
     state = trainer.init()
     step, metrics_rows, eval_rows = 0, [], []
-    if ckpt_path.exists():
-        state, meta = load_checkpoint(ckpt_path, state)
+    if (restored := run.load(state)) is not None:
+        state, meta = restored
         step, metrics_rows, eval_rows = meta["step"], meta["metrics"], meta["eval"]
         state = jax.tree.map(jnp.asarray, state)
 
@@ -390,9 +351,7 @@ def _train(
 
     def save() -> None:
         nonlocal saved_step, saved_at
-        save_checkpoint(
-            ckpt_path, state, {"step": step, "metrics": metrics_rows, "eval": eval_rows}
-        )
+        run.save(state, {"step": step, "metrics": metrics_rows, "eval": eval_rows})
         policies.save(trainer.policy_params(state), step)
         atomic_write_text(
             run_dir / "metrics.jsonl", "".join(json_text(r) + "\n" for r in metrics_rows)
@@ -455,7 +414,7 @@ def _train(
         sinks.close()
 
     summary = {**summarize(cfg, task, members, eval_rows, metrics_rows), **provenance()}
-    atomic_write_text(summary_path, json_text(summary, indent=2))
+    atomic_write_text(run_dir / SUMMARY_FILE, json_text(summary, indent=2))
     return summary
 
 
