@@ -630,7 +630,7 @@ def main(argv: list[str] | None = None) -> None:
     from poil.data.dataset import DataError
     from poil.reproduce.experiments import UnknownExperimentError
     from poil.tasks import UnknownTaskError
-    from poil.train.run import RunExistsError
+    from poil.train.run_dir import RunExistsError
 
     handlers = {
         ExpertTrainArgs: run_expert_train,

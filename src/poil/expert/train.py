@@ -190,6 +190,18 @@ def train_expert(
         return _train_expert(cfg, run, progress, setup)
 
 
+def _start(cfg: ExpertConfig, run: RunDir, setup: tuple, root: jax.Array) -> tuple:
+    """(state, replay buffer, step, episode, evaluations, metrics): fresh, or the checkpoint's."""
+    _, spec, algo, acfg, hp, stats = setup
+    state = algo.init(jax.random.fold_in(root, 0), acfg, hp, stats)
+    buf = _empty_buffer(cfg.buffer_size, spec.obs_dim, spec.act_dim)
+    if (restored := run.load((state, buf))) is None:
+        return state, buf, 0, 0, [], []
+    (state, buf), meta = restored
+    state, buf = jax.tree.map(jnp.asarray, (state, buf))
+    return state, buf, meta["step"], meta["episode"], meta["eval"], meta["metrics"]
+
+
 def _train_expert(
     cfg: ExpertConfig, run: RunDir, progress: bool, setup: tuple
 ) -> list[dict[str, Any]]:
@@ -199,18 +211,9 @@ def _train_expert(
 
     task, spec, algo, acfg, hp, stats = setup
     out = run.path
-    obs_dim, act_dim = spec.obs_dim, spec.act_dim
     low, high = np.asarray(stats.action_low), np.asarray(stats.action_high)
     root = jax.random.PRNGKey(cfg.seed)
-    state = algo.init(jax.random.fold_in(root, 0), acfg, hp, stats)
-    buf = _empty_buffer(cfg.buffer_size, obs_dim, act_dim)
-    step, episode, eval_rows, metric_rows = 0, 0, [], []
-    if (restored := run.load((state, buf))) is not None:
-        (state, buf), meta = restored
-        state, buf = jax.tree.map(jnp.asarray, (state, buf))
-        step, episode = meta["step"], meta["episode"]
-        eval_rows, metric_rows = meta["eval"], meta["metrics"]
-
+    state, buf, step, episode, eval_rows, metric_rows = _start(cfg, run, setup, root)
     act_key = jax.random.fold_in(root, 1)
     explore = jax.jit(lambda p, o, k: algo.explore(acfg, p, o, k))
     insert_only = _make_block(algo, acfg, hp, cfg.batch_size, 0)
@@ -266,12 +269,8 @@ def _train_expert(
                 })  # fmt: skip
                 _write_evaluations(cfg, out, task, spec, state.actor, eval_rows, metric_rows)
             if step % cfg.checkpoint_every == 0 or step == cfg.steps:
-                meta = {
-                    "step": step,
-                    "episode": episode + 1,
-                    "eval": eval_rows,
-                    "metrics": metric_rows,
-                }
+                meta = {"step": step, "episode": episode + 1, "eval": eval_rows,
+                        "metrics": metric_rows}  # fmt: skip
                 run.save((state, buf), meta)
     finally:
         bar.close()

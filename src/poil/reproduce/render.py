@@ -19,7 +19,13 @@ import numpy as np
 
 from poil.io import atomic_write_text
 from poil.reproduce.aggregate import aggregates, compare, pairwise
-from poil.reproduce.experiments import HEAD_SEP, SCALES, get_experiment, paper_method
+from poil.reproduce.experiments import (
+    HEAD_SEP,
+    SCALES,
+    Experiment,
+    get_experiment,
+    paper_method,
+)
 from poil.reproduce.paper import paper_lookup, paper_task
 from poil.reproduce.store import read_store
 
@@ -60,6 +66,87 @@ def _fmt(mean: float, std: float | None) -> str:
     return f"{mean:.1f}" if std is None else f"{mean:.1f} ± {std:.1f}"
 
 
+def _layout(exp: Experiment) -> tuple[list[tuple], list[str], dict[str, bool]]:
+    """The table's row keys and columns in the experiment's cell order, and which columns are
+    a missing algorithm's."""
+    row_keys: list[tuple] = []
+    cols: list[str] = []
+    missing: dict[str, bool] = {}
+    for cell in exp.cells:
+        key, col = _row_col(exp.layout, {"task": cell.task, "selection": cell.selection,
+                                         "method": cell.method,
+                                         "hparams": json.dumps(dict(cell.hparams))})  # fmt: skip
+        if key not in row_keys:
+            row_keys.append(key)
+        if col not in cols:
+            cols.append(col)
+        missing[col] = missing.get(col, False) or cell.missing
+    if exp.layout == "reading":  # the readings of one slice together, in the experiment's order
+        tasks = list(dict.fromkeys(paper_task(k[0]) for k in row_keys))
+        row_keys.sort(key=lambda k: tasks.index(paper_task(k[0])))  # stable: readings in order
+    return row_keys, cols, missing
+
+
+def _header(exp: Experiment, scale: str, prov: dict[str, Any]) -> list[str]:
+    """The title, what the numbers are, the commands that made them, the compute and notes."""
+    sc = SCALES[scale]
+    entries = prov.get("groups", {}).values()
+    core_seconds = [g["wall_s"] * g.get("cpu_cores", 1) for g in entries if g.get("wall_s")]
+    untimed = len(entries) - len(core_seconds)
+    return [
+        f"## {exp.title} (paper §{exp.section})",
+        "",
+        f"Scale **{scale}**: {sc.steps} steps, {sc.seeds} seed(s), {sc.eval_episodes} episodes "
+        f"per evaluation; last-10 return, mean ± std over seeds; paper's number below ours. "
+        "Made with "
+        + (", ".join(f"`{c}`" for c in prov.get("commands", []))
+           or f"`poil reproduce {exp.name} --scale {scale}`")
+        + f"; compute {sum(core_seconds) / 3600:.2f} core-hours (training and evaluation time "
+        f"× cores, compilation and pauses left out, summed over {len(core_seconds)} finished "
+        "group(s)"
+        + (f"; {untimed} more without timing records" if untimed else "")
+        + ").",
+        *(f"Note: {n}" for n in exp.notes),
+    ]  # fmt: skip
+
+
+def _table_row(
+    key: tuple, cols: list[str], missing: dict[str, bool], agg: dict, paper: dict
+) -> tuple[str, list[dict[str, Any]]]:
+    """One markdown row (best bold, second underlined, the paper's number below ours) and its
+    CSV rows."""
+    ours = {c: agg.get((key, c)) for c in cols}
+    ranked = sorted((v["mean"], c) for c, v in ours.items() if v is not None)[::-1]
+    best = ranked[0][1] if ranked else None
+    second = ranked[1][1] if len(ranked) > 1 else None
+    cells, csv_rows = [], []
+    for c in cols:
+        v = ours[c]
+        if missing[c]:
+            text = "missing"
+        elif v is None:
+            text = "not run"
+        else:
+            text = _fmt(v["mean"], v["std"])
+            text = f"**{text}**" if c == best else (f"<u>{text}</u>" if c == second else text)
+        selection = key[1] if len(key) > 1 else "demos5000"
+        p = paper.get((paper_task(key[0]), selection, paper_method(c)))
+        if p is not None:
+            text += f"<br>paper {_fmt(*p)}"
+        cells.append(text)
+        csv_rows.append({
+            "task": key[0],
+            "row": "/".join(str(k) for k in key[1:]),
+            "column": c,
+            "mean": None if v is None else v["mean"],
+            "std": None if v is None else v["std"],
+            "seeds": None if v is None else v["seeds"],
+            "paper_mean": None if p is None else p[0],
+            "paper_std": None if p is None else p[1],
+        })  # fmt: skip
+    return "| " + " | ".join([*map(str, key), *cells]) + " |", csv_rows
+
+
 def render(experiment: str, scale: str, results: str | Path = "results") -> tuple[str, str]:
     """(markdown, csv) of the experiment at ``scale`` from ``results/<exp>/<scale>``."""
     exp = get_experiment(experiment)
@@ -69,85 +156,18 @@ def render(experiment: str, scale: str, results: str | Path = "results") -> tupl
     prov = json.loads(prov_path.read_text()) if prov_path.exists() else {}
     agg = aggregate(experiment, rows)
     paper = {} if exp.paper_numbers is None else paper_lookup(exp.paper_numbers or experiment)
-
-    row_keys: list[tuple] = []
-    cols: list[str] = []
-    methods: dict[str, bool] = {}
-    for cell in exp.cells:
-        key, col = _row_col(
-            exp.layout,
-            {
-                "task": cell.task,
-                "selection": cell.selection,
-                "method": cell.method,
-                "hparams": json.dumps(dict(cell.hparams)),
-            },
-        )
-        if key not in row_keys:
-            row_keys.append(key)
-        if col not in cols:
-            cols.append(col)
-        methods[col] = methods.get(col, False) or cell.missing
-    if exp.layout == "reading":  # the readings of one slice together, in the experiment's order
-        tasks = list(dict.fromkeys(paper_task(k[0]) for k in row_keys))
-        row_keys.sort(key=lambda k: tasks.index(paper_task(k[0])))  # stable: readings in order
-
-    sc = SCALES[scale]
-    entries = prov.get("groups", {}).values()
-    core_seconds = [g["wall_s"] * g.get("cpu_cores", 1) for g in entries if g.get("wall_s")]
-    untimed = len(entries) - len(core_seconds)
+    row_keys, cols, missing = _layout(exp)
     lines = [
-        f"## {exp.title} (paper §{exp.section})",
-        "",
-        f"Scale **{scale}**: {sc.steps} steps, {sc.seeds} seed(s), {sc.eval_episodes} episodes "
-        f"per evaluation; last-10 return, mean ± std over seeds; paper's number below ours. "
-        "Made with "
-        + (", ".join(f"`{c}`" for c in prov.get("commands", []))
-           or f"`poil reproduce {experiment} --scale {scale}`")
-        + f"; compute {sum(core_seconds) / 3600:.2f} core-hours (training and evaluation time "
-        f"× cores, compilation and pauses left out, summed over {len(core_seconds)} finished "
-        "group(s)"
-        + (f"; {untimed} more without timing records" if untimed else "")
-        + ").",
-        *(f"Note: {n}" for n in exp.notes),
+        *_header(exp, scale, prov),
         "",
         "| " + " | ".join([*_row_header(exp.layout)[: len(row_keys[0])], *cols]) + " |",
         "|" + "---|" * (len(row_keys[0]) + len(cols)),
-    ]  # fmt: skip
+    ]
     table_rows = []
     for key in row_keys:
-        ours = {c: agg.get((key, c)) for c in cols}
-        ranked = sorted((v["mean"], c) for c, v in ours.items() if v is not None)[::-1]
-        best = ranked[0][1] if ranked else None
-        second = ranked[1][1] if len(ranked) > 1 else None
-        cells = []
-        for c in cols:
-            v = ours[c]
-            if methods[c]:
-                text = "missing"
-            elif v is None:
-                text = "not run"
-            else:
-                text = _fmt(v["mean"], v["std"])
-                text = f"**{text}**" if c == best else (f"<u>{text}</u>" if c == second else text)
-            selection = key[1] if len(key) > 1 else "demos5000"
-            p = paper.get((paper_task(key[0]), selection, paper_method(c)))
-            if p is not None:
-                text += f"<br>paper {_fmt(*p)}"
-            cells.append(text)
-            table_rows.append(
-                {
-                    "task": key[0],
-                    "row": "/".join(str(k) for k in key[1:]),
-                    "column": c,
-                    "mean": None if v is None else v["mean"],
-                    "std": None if v is None else v["std"],
-                    "seeds": None if v is None else v["seeds"],
-                    "paper_mean": None if p is None else p[0],
-                    "paper_std": None if p is None else p[1],
-                }
-            )
-        lines.append("| " + " | ".join([*map(str, key), *cells]) + " |")
+        line, csv_rows = _table_row(key, cols, missing, agg, paper)
+        lines.append(line)
+        table_rows += csv_rows
     if exp.reference and any(r["metric"] == "last10_score" for r in rows):
         lines += ["", *aggregate_lines(exp.reference, rows)]
     if exp.layout == "reading" and rows:

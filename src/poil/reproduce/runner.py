@@ -17,6 +17,7 @@ import json
 import shutil
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -36,13 +37,8 @@ from poil.reproduce.experiments import (
 )
 from poil.reproduce.store import cell_for, group_rows, read_store, write_store
 from poil.tasks import get_task
-from poil.train.run import (
-    RunLockedError,
-    TrainConfig,
-    read_summary,
-    train,
-    wall_seconds,
-)
+from poil.train.run import TrainConfig, read_summary, train, wall_seconds
+from poil.train.run_dir import RunLockedError
 
 
 def group_id(group: Group) -> str:
@@ -215,6 +211,55 @@ def select(
     ]
 
 
+def _run_local(
+    todo: list[Group], dirs: list[str], sc: Scale, experts: Path, root: Path | None,
+    finished: Callable[[int, float], None], progress: bool,
+) -> None:  # fmt: skip
+    """Train ``todo`` here, one group after the other. Several processes may work through one
+    queue (one per core): a group another process is training is left to it, and a group whose
+    data another process is collecting waits until the groups whose data is free have run."""
+    elsewhere = []
+
+    def attempt(i: int, wait: bool) -> bool:
+        dataset = ensure_data(todo[i].cells[0], sc, experts, root, wait=wait)
+        if dataset is None:
+            return False
+        if progress:
+            print(f"[{i + 1}/{len(todo)}] {todo[i].key}", flush=True)
+        try:
+            finished(i, run_group(todo[i], sc, dataset, dirs[i]))
+        except RunLockedError:
+            elsewhere.append(todo[i].key)
+        return True
+
+    for i in [i for i in range(len(todo)) if not attempt(i, wait=False)]:
+        attempt(i, wait=True)
+    if elsewhere and progress:
+        print(f"left to the processes training them: {elsewhere}", flush=True)
+
+
+def _run_ray(
+    todo: list[Group], dirs: list[str], sc: Scale, experts: Path, root: Path | None,
+    finished: Callable[[int, float], None], address: str | None, task_cpus: int, pin: bool,
+) -> None:  # fmt: skip
+    """Train ``todo`` as Ray tasks, the data collected here first (once per dataset)."""
+    import ray
+
+    datasets = collect_all([g.cells[0] for g in todo], sc, experts, root)
+    if not ray.is_initialized():
+        ray.init(address=address, include_dashboard=False, log_to_driver=False)
+    # A fresh worker process per group (max_calls=1): JAX's device count, XLA's threads and
+    # the core pinning are all fixed when a process first starts JAX.
+    task = ray.remote(num_cpus=task_cpus, max_calls=1)(run_group)
+    pending = {
+        task.remote(g, sc, datasets[i], dirs[i], task_cpus, pin): i for i, g in enumerate(todo)
+    }
+    while pending:
+        done, _ = ray.wait(list(pending), num_returns=1)
+        for ref in done:
+            finished(pending.pop(ref), ray.get(ref))
+
+
 def reproduce(
     experiment: str,
     scale: str = "smoke",
@@ -286,43 +331,9 @@ def reproduce(
             print(f"done {todo[i].key} ({wall:.0f} s)", flush=True)
 
     if executor == "local":
-        # Several processes may work through one queue (one per core): a group another
-        # process is training is left to it, and a group whose data another process is
-        # collecting waits until the groups whose data is free have run.
-        elsewhere = []
-
-        def attempt(i: int, wait: bool) -> bool:
-            dataset = ensure_data(todo[i].cells[0], sc, Path(experts), root, wait=wait)
-            if dataset is None:
-                return False
-            if progress:
-                print(f"[{i + 1}/{len(todo)}] {todo[i].key}", flush=True)
-            try:
-                finished(i, run_group(todo[i], sc, dataset, dirs[i]))
-            except RunLockedError:
-                elsewhere.append(todo[i].key)
-            return True
-
-        for i in [i for i in range(len(todo)) if not attempt(i, wait=False)]:
-            attempt(i, wait=True)
-        if elsewhere and progress:
-            print(f"left to the processes training them: {elsewhere}", flush=True)
+        _run_local(todo, dirs, sc, Path(experts), root, finished, progress)
     else:
-        import ray
-
-        datasets = collect_all([g.cells[0] for g in todo], sc, Path(experts), root)
-        if not ray.is_initialized():
-            ray.init(address=address, include_dashboard=False, log_to_driver=False)
-        # A fresh worker process per group (max_calls=1): JAX's device count, XLA's threads and
-        # the core pinning are all fixed when a process first starts JAX.
-        task = ray.remote(num_cpus=task_cpus, max_calls=1)(run_group)
-        pending = {
-            task.remote(g, sc, datasets[i], dirs[i], task_cpus, pin): i for i, g in enumerate(todo)
-        }
-        while pending:
-            done, _ = ray.wait(list(pending), num_returns=1)
-            for ref in done:
-                finished(pending.pop(ref), ray.get(ref))
+        _run_ray(todo, dirs, sc, Path(experts), root, finished, address, task_cpus, pin)
     return out / "results.csv"
 
 

@@ -300,20 +300,20 @@ def train(
         return _train(cfg, task, data, run, progress, stop_after, checkpoint_every_s, log)
 
 
-def _train(
-    cfg: TrainConfig,
-    task: Task,
-    data: ExpertDataset,
-    run: RunDir,
-    progress: bool,
-    stop_after: int | None,
-    checkpoint_every_s: float,
-    log: str = "none",
-) -> dict[str, Any] | None:
-    """``train`` once the run directory is this process's (locked)."""
-    run_dir = run.path
-    trainer, members, spec = trainer_for(cfg, data, task, run_dir)
-    run.write_record({
+def _report_evaluation(sinks: Sinks, task: Task, step: int, result: Any) -> None:
+    """Each member's mean return, normalised score and length to the scalar sinks."""
+    for m in range(result.returns.shape[0]):
+        mean_return = float(result.returns[m].mean())
+        score = task.normalized_score(mean_return)
+        sinks.evaluation(step, m, mean_return, None if score is None else float(score),
+                         float(result.lengths[m].mean()))  # fmt: skip
+
+
+def _run_record(
+    cfg: TrainConfig, trainer: Trainer, members: list[Member], task: Task, data: ExpertDataset
+) -> dict[str, Any]:
+    """What ``config.json`` records: the config, the members, the task and the data."""
+    return {
         "config": cfg.to_json(),
         "algo_config": repr(trainer.config),
         "members": [dataclasses.asdict(m) for m in members],
@@ -329,15 +329,51 @@ def _train(
             "sha256": data.digest(),
         },
         **provenance(),
-    })  # fmt: skip
+    }  # fmt: skip
 
+
+def _start(trainer: Trainer, run: RunDir) -> tuple[Any, int, list, list]:
+    """(state, step, metrics rows, evaluation rows): fresh, or the run's checkpoint."""
     state = trainer.init()
-    step, metrics_rows, eval_rows = 0, [], []
-    if (restored := run.load(state)) is not None:
-        state, meta = restored
-        step, metrics_rows, eval_rows = meta["step"], meta["metrics"], meta["eval"]
-        state = jax.tree.map(jnp.asarray, state)
+    if (restored := run.load(state)) is None:
+        return state, 0, [], []
+    state, meta = restored
+    return jax.tree.map(jnp.asarray, state), meta["step"], meta["metrics"], meta["eval"]
 
+
+def _run_chunk(
+    trainer: Trainer, state: Any, steps: int, bar: Any, first: bool, progress: bool, n: int
+) -> tuple[Any, dict[str, Any], float]:
+    """One jitted call of ``steps`` updates: (state, metrics, seconds). The first compiles,
+    and the progress bar says so."""
+    if first and progress:
+        bar.write(_compiling_line(n), file=sys.stderr)
+    t0 = time.perf_counter()
+    state, metrics = trainer.run(state, steps)
+    dt = time.perf_counter() - t0
+    if first and progress:
+        bar.write(f"poil: first chunk, compilation included: {dt:.1f} s", file=sys.stderr)
+    bar.set_postfix_str(f"{steps / dt:,.0f} steps/s/member", refresh=False)
+    bar.update(steps)
+    return state, metrics, dt
+
+
+def _train(
+    cfg: TrainConfig,
+    task: Task,
+    data: ExpertDataset,
+    run: RunDir,
+    progress: bool,
+    stop_after: int | None,
+    checkpoint_every_s: float,
+    log: str = "none",
+) -> dict[str, Any] | None:
+    """``train`` once the run directory is this process's (locked)."""
+    run_dir = run.path
+    trainer, members, spec = trainer_for(cfg, data, task, run_dir)
+    run.write_record(_run_record(cfg, trainer, members, task, data))
+
+    state, step, metrics_rows, eval_rows = _start(trainer, run)
     evals = evaluation_steps(cfg.steps, cfg.eval_every, cfg.eval_dense_every, cfg.eval_dense_window)
     boundaries = sorted(set(evals) | set(range(cfg.chunk, cfg.steps + 1, cfg.chunk)) | {cfg.steps})
     evaluator = Evaluator(
@@ -367,39 +403,24 @@ def _train(
                 if saved_step != step:
                     save()
                 return None
-            first = not compiled
-            if first and progress:
-                bar.write(_compiling_line(len(members)), file=sys.stderr)
-            t0 = time.perf_counter()
-            state, chunk_metrics = trainer.run(state, end - step)
-            dt = time.perf_counter() - t0
-            if first and progress:
-                bar.write(f"poil: first chunk, compilation included: {dt:.1f} s", file=sys.stderr)
+            state, chunk_metrics, dt = _run_chunk(trainer, state, end - step, bar,
+                                                  not compiled, progress, len(members))  # fmt: skip
             compiled = True
             for m in range(len(members)):
-                row = {
-                    "step": end,
-                    "member": m,
-                    **{k: float(v[m]) for k, v in chunk_metrics.items()},
-                }
+                row = {"step": end, "member": m}
+                row.update({k: float(v[m]) for k, v in chunk_metrics.items()})
                 metrics_rows.append(row)
                 sinks.metrics(row)
-            bar.set_postfix_str(f"{(end - step) / dt:,.0f} steps/s/member", refresh=False)
-            bar.update(end - step)
             step = end
             timing = {"step": step, "train_s": round(dt, 4)}
             if step in evals:
                 t0 = time.perf_counter()
-                result = evaluator(trainer.policy_params(state))
+                params = trainer.policy_params(state)
+                result = evaluator(params)
                 timing["eval_s"] = round(time.perf_counter() - t0, 4)
                 eval_rows.extend(_eval_rows(task, members, step, result))
-                for m in range(len(members)):
-                    mean_return = float(result.returns[m].mean())
-                    score = task.normalized_score(mean_return)
-                    sinks.evaluation(step, m, mean_return,
-                                     None if score is None else float(score),
-                                     float(result.lengths[m].mean()))  # fmt: skip
-                policies.evaluated(trainer.policy_params(state), result.returns.mean(axis=1))
+                _report_evaluation(sinks, task, step, result)
+                policies.evaluated(params, result.returns.mean(axis=1))
                 bar.set_description(f"return {result.returns.mean():.0f}")
                 save()
             elif time.monotonic() - saved_at >= checkpoint_every_s:
