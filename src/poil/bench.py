@@ -107,9 +107,9 @@ def train_throughput(
     members: int, chunk: int = 1000, repeats: int = 2, warmup: int = 1, **shape: Any
 ) -> dict[str, float]:
     """Steady-state steps/s (mean of ``repeats`` chunks after compilation and ``warmup``
-    untimed chunks), and the compile time apart. The first chunk after compilation runs
-    3-5% slower than the ones after it (measured: 27 members 574 member-steps/s, then 591-600);
-    a 100k-step run is a hundred chunks, so the steady state is its rate."""
+    untimed chunks), and the compile time apart. The first chunk after compilation runs a few
+    per cent slower than the ones after it (benchmarks/RESULTS.md); a 100k-step run is a
+    hundred chunks, so the steady state is its rate."""
     trainer = synthetic_trainer(members, **shape)
     state = trainer.init()
     t0 = time.perf_counter()

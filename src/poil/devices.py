@@ -56,8 +56,8 @@ def claim_cores(count: int, lock_dir: str | Path | None = None) -> list[int] | N
     """Pin this process to ``count`` cores no other poil process on the machine holds.
 
     For processes that share a machine, one group each (Ray workers): unpinned, two processes
-    of XLA's multi-threaded CPU backend ran a Hopper chunk of 3 members in 15.6 s per 1000
-    updates against 8.7 s for two processes pinned one per core (benchmarks/RESULTS.md).
+    of XLA's multi-threaded CPU backend contend for the cores and both run far slower than two
+    pinned one per core (measured: docs/reproducing.md, "The Ray executor").
     Cores are claimed with advisory locks ``poil-core-<i>.lock`` in ``lock_dir`` (default: the
     temporary directory), held until the process exits. Pinned to one core, XLA's intra-op
     thread pool is turned off as well (it only contends there); both must happen before JAX

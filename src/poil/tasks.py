@@ -49,6 +49,11 @@ class Task:
             env = PenDropTermination(env)
         return env
 
+    @property
+    def reference_scores(self) -> dict[str, Any]:
+        """What every record says of the normalisation: ``min``, ``max`` and ``source``."""
+        return {"min": self.ref_min, "max": self.ref_max, "source": self.ref_source}
+
     def normalized_score(self, ret: float | np.ndarray) -> float | np.ndarray | None:
         """100 * (R - min) / (max - min), or None when the task has no reference scores."""
         if self.ref_min is None or self.ref_max is None:

@@ -7,8 +7,9 @@
 * ``bc_ent``: -log pi(a_E|s) - alpha * H(pi(.|s)), with the entropy estimated by -log pi(a|s) of
   one reparameterised sample (exact in expectation for both heads). A reviewer argued that POIL
   amounts to BC plus entropy regularisation: with a reparameterised negative, POIL's gradient
-  through log pi(a|s) is an entropy gradient scaled by the sigmoid weight
-  (``../shared/notes/baselines.md`` section 0), so this is the baseline that tests it.
+  through log pi(a|s) is an entropy gradient scaled by the sigmoid weight (the reparameterised
+  sample's pathwise gradient of -log pi(a|s) is the entropy's), so this is the baseline that
+  tests it.
 """
 
 from __future__ import annotations

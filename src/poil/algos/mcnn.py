@@ -1,7 +1,7 @@
 """MCNN + MLP: memory-consistent neural networks (Sridhar et al., ICLR 2024), the BC form.
 
 Follows ``kaustubhsridhar/MCNN`` (``offlinerlkit/modules/actor_module.py`` MemActor, ``algo-name
-mem_bc``; ``../shared/notes/baselines.md`` section 4). Memories are built once from the expert
+mem_bc``). Memories are built once from the expert
 observations (``poil.algos.memories``: growing neural gas with M = memory_frac * N nodes, each
 snapped to its nearest data point), and every row's nearest memory (s_m, a_m) is precomputed by L2
 distance on raw observations. The policy is

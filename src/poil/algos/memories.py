@@ -1,6 +1,6 @@
 """Memories for MCNN: a growing neural gas over expert observations, snapped to the data.
 
-MCNN (Sridhar et al., ICLR 2024; ``../shared/notes/baselines.md`` section 4.1) builds its memories
+MCNN (Sridhar et al., ICLR 2024) builds its memories
 with neupy 0.6.5's ``GrowingNeuralGas`` (``mems_obs/neural_gas_helpers.py``): one epoch over the
 shuffled raw observations, ``n_start_nodes = max_nodes = M`` nodes started at data points drawn
 with replacement, and neupy's defaults otherwise. Per sample x, with Euclidean distances:

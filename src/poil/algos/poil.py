@@ -15,22 +15,12 @@ Switches for the paper's ablations (Section 4.3.1):
   then contributes only zero-mean noise (score-function identity), so the choice matters most for
   the ablation rows; both are kept so the difference is measured.
 
-What was measured before choosing defaults (one Hopper-v5 demonstration, traj 1 of
-``poil collect --actions mean`` from ``../shared/experts/mujoco/hopper.npz``, return 3727;
-beta 0.2, lambda 0, 100k steps, 3 seeds, normalised states; last-10 return, mean +- std):
-
-* gauss head (plain Gaussian, clipped at the environment): POIL 3560.6 +- 138.3,
-  BC 3679.1 +- 43.8 on the same head;
-* tanh head (eps 1e-6): POIL 539.4 +- 103.9, BC 1732.6 +- 140.6 (the paper's BC row is
-  1548-1850, its POIL row 3066-3501).
-
-28-61% of the expert's action dimensions sit exactly at +-1: under the tanh head log pi(a_E|s) is
-then governed by eps and the sampled negative's tanh correction pulls the mean inwards, which
-breaks POIL far more than BC. Hence ``gauss`` is the default head. With the gauss head POIL drives
-the log-std to its upper clamp (the preference margin log pi(a_E|s) - log pi(a|s) grows as the
-policy widens) while the mean still fits the expert; the deterministic action uses the mean. The
-prototype in ``../shared/notes/poil-probes.md`` found the same ordering (tanh 280-580 for every
-POIL variant; gauss 3668 +- 80).
+Why ``gauss`` is the default head: under the tanh head an expert action dimension exactly at +-1
+makes log pi(a_E|s) a matter of eps, and the sampled negative's tanh correction pulls the mean
+inwards, which breaks POIL far more than BC; with the gauss head POIL drives the log-std to its
+upper clamp (the preference margin grows as the policy widens) while the mean still fits the
+expert, and the deterministic action uses the mean. The measurements behind this, and the other
+readings of the paper: ``docs/REPORT.md``.
 """
 
 from __future__ import annotations

@@ -5,7 +5,7 @@ a ~ pi(.|s) (reparameterised, as in POIL: ``negative`` and ``negative_grad`` wor
 a response's log-probability -> log pi(a|s), summed over action dimensions. Where a method
 normalises by length, the analogue used here is the number of action dimensions d (the
 per-dimension average, as the per-token average). ``lp_E``/``lp_A`` below are log pi(a_E|s) and
-log pi(a|s). (``../shared/notes/baselines.md`` section 9 has the original forms.)
+log pi(a|s); each method's original form is in the paper cited beside it.
 
 * ``simpo`` (Meng et al. 2024): -log sigma(beta (lp_E - lp_A) / d - margin).
 * ``slic_hf`` (Zhao et al. 2023, reference-free calibration form):

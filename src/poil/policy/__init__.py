@@ -258,7 +258,7 @@ def evaluate_policies(
             {**m, "step": steps[i], **member_result(the_task, result, i)}
             for i, m in enumerate(members)
         ],
-        "reference_scores": the_task.ref_source,
+        "reference_scores": the_task.reference_scores,
     }
 
 
@@ -277,7 +277,7 @@ def member_result(task: Any, result: Any, i: int) -> dict[str, Any]:
 def format_evaluation(out: dict[str, Any]) -> str:
     """The evaluation as the table ``poil train`` prints: one row per hyper-parameter setting,
     mean ± std over its seeds of each seed's mean return (and score)."""
-    source = out.get("reference_scores")
+    source = (out.get("reference_scores") or {}).get("source")
     lines = [
         f"{out['algo']} on {out['task']} ({out['env_id']}), {out['which']} policies, "
         f"{out['episodes']} episode(s) per member from seed {out['eval_seed']}"

@@ -74,7 +74,7 @@ def evaluate_run(
             {"seed": m.seed, "hparams": m.hparams, **member_result(task, result, i)}
             for i, m in enumerate(members)
         ],
-        "reference_scores": task.ref_source,
+        "reference_scores": task.reference_scores,
     }
     return _write_latest(run_dir, out)
 

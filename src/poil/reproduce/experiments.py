@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from poil.algos import REGISTRY
+from poil.train.config import selection_label
 
 
 @dataclass(frozen=True)
@@ -51,7 +52,7 @@ class Cell:
 
     @property
     def selection(self) -> str:
-        return f"traj{self.traj}" if self.traj else (f"demos{self.demos}" if self.demos else "all")
+        return selection_label(self.traj, self.demos)
 
     @property
     def missing(self) -> bool:
@@ -293,7 +294,7 @@ def _table1_heads() -> Experiment:
     methods = [m for m in TABLE1_METHODS if m[1] in ("bc", "poil")]
     cells = _single_demo_cells("table1_heads", methods, heads=("gauss", "tanh"))
     title = "Table 1 with both policy heads: BC and POIL (beta 0.2)"
-    notes = ("Beyond the paper: the head decides the BC-versus-POIL gap (shared/notes).",)
+    notes = ("Beyond the paper: the head decides the BC-versus-POIL gap (docs/REPORT.md).",)
     return Experiment(
         "table1_heads",
         "4.1",
@@ -650,7 +651,6 @@ def groups(cells: tuple[Cell, ...] | list[Cell]) -> list[Group]:
 
 def _key_text(key: tuple, hparams: tuple = ()) -> str:
     algo, task, data, traj, demos, options, head = key
-    sel = f"traj{traj}" if traj else (f"demos{demos}" if demos else "all")
-    parts = [algo, task, data.dataset_id.split("/")[-1], sel, head]
+    parts = [algo, task, data.dataset_id.split("/")[-1], selection_label(traj, demos), head]
     parts += [f"{k}={v}" for k, v in options] + [f"{k}={v}" for k, v in hparams]
     return json.dumps(parts, ensure_ascii=True)

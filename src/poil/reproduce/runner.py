@@ -451,7 +451,7 @@ def refresh_results(
             "wall_s": None if wall is None else round(wall, 1),
             "cpu_cores": read_summary(run_dir).get("cpu_cores", 1),
             "env_id": task.env_id,
-            "reference_scores": task.ref_source,
+            "reference_scores": task.reference_scores,
             "dataset": record["config"]["dataset"],
             "poil_commit": record.get("poil_commit"),  # the code that trained it
         }

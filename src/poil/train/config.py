@@ -33,6 +33,12 @@ _CHOICES = {
 _REQUIRED = ("head", "log_std")
 
 
+def selection_label(traj: int | None, demos: int | None) -> str:
+    """The name of a data selection in run directories, summaries and results stores:
+    ``traj1`` (the K-th trajectory), ``demos5000`` (the first N) or ``all``."""
+    return f"traj{traj}" if traj else (f"demos{demos}" if demos else "all")
+
+
 @dataclass(frozen=True)
 class AlgorithmChoice:
     """Which algorithm trains (first on the command line: ``poil train --algo NAME``)."""
@@ -193,5 +199,5 @@ class TrainConfig(RunSettings, AlgorithmChoice):
         return hashlib.sha256(json.dumps(self.to_json(), sort_keys=True).encode()).hexdigest()[:8]
 
     def default_run_dir(self, root: str | Path = "runs") -> Path:
-        sel = f"traj{self.traj}" if self.traj else (f"demos{self.demos}" if self.demos else "all")
+        sel = selection_label(self.traj, self.demos)
         return Path(root) / f"{self.algo}_{self.task}_{sel}_{self.digest()}"

@@ -35,7 +35,7 @@ from poil.io import atomic_write_text, csv_text, json_text
 from poil.nets.policy import PolicySpec
 from poil.provenance import provenance
 from poil.tasks import Task, env_spaces, get_task
-from poil.train.config import TrainConfig
+from poil.train.config import TrainConfig, selection_label
 from poil.train.loop import Trainer
 from poil.train.run_dir import RunDir, RunExistsError
 from poil.train.sinks import Sinks, check_log
@@ -222,7 +222,7 @@ def summarize(
                 "algo": cfg.algo,
                 "task": cfg.task,
                 "dataset": cfg.dataset,
-                "selection": _selection(cfg),
+                "selection": selection_label(cfg.traj, cfg.demos),
                 "seed": member.seed,
                 "hparams": member.hparams,
                 "last10_return": last10,
@@ -249,18 +249,12 @@ def summarize(
         "algo": cfg.algo,
         "task": cfg.task,
         "env_id": task.env_id,
-        "reference_scores": {"min": task.ref_min, "max": task.ref_max, "source": task.ref_source},
+        "reference_scores": task.reference_scores,
         "headline": "last10_return: mean over the last 10 evaluations of the mean episode return",
         "std": "population std (ddof=0) over seeds",
         "members": per_member,
         "groups": groups,
     }
-
-
-def _selection(cfg: TrainConfig) -> str:
-    if cfg.traj:
-        return f"traj={cfg.traj}"
-    return f"demos={cfg.demos}" if cfg.demos else "all"
 
 
 def train(
@@ -319,7 +313,7 @@ def _run_record(
         "members": [dataclasses.asdict(m) for m in members],
         "env_id": task.env_id,
         "max_episode_steps": task.max_episode_steps,
-        "reference_scores": {"min": task.ref_min, "max": task.ref_max, "source": task.ref_source},
+        "reference_scores": task.reference_scores,
         "data": {
             "source": data.source,
             "selection": data.selection,
