@@ -13,8 +13,9 @@ from typing import Annotated, Literal
 
 import tyro
 
+from poil.expert.config import ExpertConfig
 from poil.train.config import RunSettings, TrainConfig
-from poil.validation import ConfigError, require_float, require_int, require_widths
+from poil.validation import ConfigError, require_int
 
 
 @dataclass(frozen=True)
@@ -194,41 +195,19 @@ class BenchArgs:
 
 
 @dataclass(frozen=True)
-class ExpertTrainArgs:
+class ExpertTrainArgs(ExpertConfig):
     """Train an expert with TD3 or SAC (poil.expert.td3 / .sac) for any task; resumable."""
 
-    out: str
+    out: str = dataclasses.field(kw_only=True)
     """Run directory (config.json, eval.csv, curve.png, best_actor.npz, checkpoint.npz)."""
-    task: str = "hopper"
-    """Task name or gymnasium id."""
-    algo: Literal["td3", "sac"] = "td3"
-    """td3: cheaper updates, the faster route on a CPU; sac: the stochastic-actor alternative."""
-    steps: int = 1_000_000
-    """Environment steps (one update per step after 5000 random ones)."""
-    seed: int = 0
-    """Seed of the network initialisation, exploration and episode resets."""
-    hidden: tuple[int, ...] = (256, 256)
-    """Actor and critic hidden widths."""
-    batch_size: int = 100
-    """Replay batch per update (TD3 paper: 100)."""
-    lr: float = 1e-3
-    """Adam learning rate of the actor and the critics (TD3 paper: 1e-3)."""
-    start_steps: int = 5_000
-    """Uniform random actions before this step; updates start after it."""
-    eval_every: int = 10_000
-    """Deterministic evaluation (10 episodes) every this many steps."""
     resume: bool = False
     """Continue the run in --out from its last checkpoint."""
     progress: bool = True
     """Show a progress bar."""
 
-    def validate(self) -> None:
-        for name in ("steps", "batch_size", "eval_every"):
-            require_int(name, getattr(self, name), 1)
-        for name in ("seed", "start_steps"):
-            require_int(name, getattr(self, name), 0)
-        require_widths("hidden", self.hidden)
-        require_float("lr", self.lr, 0.0, low_open=True)
+    def config(self) -> ExpertConfig:
+        names = {f.name for f in dataclasses.fields(ExpertConfig)}
+        return ExpertConfig(**{k: v for k, v in dataclasses.asdict(self).items() if k in names})
 
 
 @dataclass(frozen=True)
@@ -441,20 +420,9 @@ def run_bench(args: BenchArgs) -> None:
 
 
 def run_expert_train(args: ExpertTrainArgs) -> None:
-    from poil.expert.train import ExpertConfig, train_expert
+    from poil.expert.train import train_expert
 
-    cfg = ExpertConfig(
-        task=args.task,
-        algo=args.algo,
-        steps=args.steps,
-        seed=args.seed,
-        hidden=tuple(args.hidden),
-        batch_size=args.batch_size,
-        lr=args.lr,
-        start_steps=args.start_steps,
-        eval_every=args.eval_every,
-    )
-    rows = train_expert(cfg, args.out, resume=args.resume, progress=args.progress)
+    rows = train_expert(args.config(), args.out, resume=args.resume, progress=args.progress)
     print(json.dumps(rows[-1] if rows else {}))
 
 

@@ -166,6 +166,100 @@ class _Lane:
         )
 
 
+def _progress_bar(task_name: str, total: int, progress: bool, position: int) -> Any:
+    """The tqdm bar of one rollout: a worker's (``position`` > 0) is labelled and not left."""
+    from tqdm.auto import tqdm
+
+    return tqdm(
+        total=total,
+        desc=f"collect {task_name}" + (f" [{position}]" if position else ""),
+        unit="ep",
+        disable=not progress,
+        position=position,
+        leave=position == 0,
+    )
+
+
+def _start_lanes(
+    lanes: list[_Lane],
+    todo: Iterator[int],
+    obs: np.ndarray,
+    seed: int,
+    extra: dict[str, np.ndarray],
+) -> list[_Lane]:
+    """Start the first episodes of ``todo``, one per lane; returns the lanes that got one (their
+    first observations in the rows of ``obs``)."""
+    live: list[_Lane] = []
+    for lane in lanes:
+        if (i := next(todo, None)) is not None:
+            obs[len(live)] = lane.start(i, seed, extra)
+            live.append(lane)
+    return live
+
+
+def _expert_actions(
+    expert: ExpertPolicy,
+    mode: ActionMode,
+    obs: np.ndarray,
+    live: list[_Lane],
+    noise: np.ndarray,
+    space: Any,
+) -> tuple[np.ndarray, list[dict[str, np.ndarray]]]:
+    """One batched expert call for the live lanes (``obs``, a row each): their clipped actions
+    and, when sampling, each lane's Gaussian to record (empty for ``"mean"``)."""
+    n = len(live)
+    if mode == "sample":
+        pre, log_std = expert.gaussian(obs)
+        for j, lane in enumerate(live):
+            lane.rng.standard_normal(out=noise[j])
+        actions = expert.to_action(pre + np.exp(log_std) * noise[:n])
+        means = (expert.to_action(pre) if expert.squash else pre).astype(np.float32)
+        log_stds = log_std.astype(np.float32)
+        gaussians = [{"action_mean": means[j], "action_log_std": log_stds[j]} for j in range(n)]
+    else:
+        actions = expert.mean_action(obs)
+        gaussians = [{} for _ in range(n)]
+    return np.clip(actions.astype(space.dtype), space.low, space.high), gaussians
+
+
+def _step_lanes(
+    live: list[_Lane],
+    actions: np.ndarray,
+    gaussians: list[dict[str, np.ndarray]],
+    obs: np.ndarray,
+    todo: Iterator[int],
+    done: dict[int, Any],
+    seed: int,
+    extra: dict[str, np.ndarray],
+    bar: Any,
+) -> list[_Lane]:
+    """Step each live lane once; a finished episode goes to ``done`` and its lane starts the next
+    index of ``todo``. Returns the lanes still live, their observations in the rows of ``obs``."""
+    still: list[_Lane] = []
+    for j, lane in enumerate(live):
+        if not lane.step(actions[j], gaussians[j]):
+            obs[len(still)] = lane.obs
+            still.append(lane)
+            continue
+        done[lane.index] = lane.buffer(seed)
+        bar.update(1)
+        if (i := next(todo, None)) is not None:
+            obs[len(still)] = lane.start(i, seed, extra)
+            still.append(lane)
+    return still
+
+
+def _release_in_order(
+    order: list[int], next_out: int, done: dict[int, Any], ready: list[Any]
+) -> int:
+    """Move the finished episodes of ``done`` that follow the last released one onto ``ready``,
+    in episode order; returns the position in ``order`` of the next one to release."""
+    while next_out < len(order) and order[next_out] in done:
+        ready.append(done.pop(order[next_out]))
+        next_out += 1
+    return next_out
+
+
 def _rollout(
     task: Task,
     expert: ExpertPolicy,
@@ -186,8 +280,6 @@ def _rollout(
     them; an environment whose episode ended starts the next index. Episode ``i`` resets with
     ``seed + i`` and draws its noise from ``default_rng([seed, i])`` alone, so the data is the
     same whatever ``envs`` is (and whatever the split into workers)."""
-    from tqdm.auto import tqdm
-
     order = [int(i) for i in indices]
     extra = (
         {k: np.zeros(expert.act_dim, np.float32) for k in SAMPLE_INFO_KEYS}
@@ -199,56 +291,17 @@ def _rollout(
     space = lanes[0].env.action_space
     obs = np.zeros((count, expert.obs_dim))  # each live lane's current observation, a row
     noise = np.zeros((count, expert.act_dim))
-    bar = tqdm(
-        total=len(order),
-        desc=f"collect {task.name}" + (f" [{position}]" if position else ""),
-        unit="ep",
-        disable=not progress,
-        position=position,
-        leave=position == 0,
-    )
+    bar = _progress_bar(task.name, len(order), progress, position)
     todo = iter(order)
     done: dict[int, Any] = {}  # finished, waiting for the episodes before them
     ready: list[Any] = []  # in episode order, not yet written
     next_out = 0
     try:
-        live = []
-        for lane in lanes:
-            if (i := next(todo, None)) is not None:
-                obs[len(live)] = lane.start(i, seed, extra)
-                live.append(lane)
+        live = _start_lanes(lanes, todo, obs, seed, extra)
         while live:
-            n = len(live)
-            if mode == "sample":
-                pre, log_std = expert.gaussian(obs[:n])
-                for j, lane in enumerate(live):
-                    lane.rng.standard_normal(out=noise[j])
-                actions = expert.to_action(pre + np.exp(log_std) * noise[:n])
-                means = (expert.to_action(pre) if expert.squash else pre).astype(np.float32)
-                log_stds = log_std.astype(np.float32)
-            else:
-                actions = expert.mean_action(obs[:n])
-            actions = np.clip(actions.astype(space.dtype), space.low, space.high)
-            still = []
-            for j, lane in enumerate(live):
-                gaussian = (
-                    {"action_mean": means[j], "action_log_std": log_stds[j]}
-                    if mode == "sample"
-                    else {}
-                )
-                if not lane.step(actions[j], gaussian):
-                    obs[len(still)] = lane.obs
-                    still.append(lane)
-                    continue
-                done[lane.index] = lane.buffer(seed)
-                bar.update(1)
-                if (i := next(todo, None)) is not None:
-                    obs[len(still)] = lane.start(i, seed, extra)
-                    still.append(lane)
-            live = still
-            while next_out < len(order) and order[next_out] in done:  # episode order
-                ready.append(done.pop(order[next_out]))
-                next_out += 1
+            actions, gaussians = _expert_actions(expert, mode, obs[: len(live)], live, noise, space)
+            live = _step_lanes(live, actions, gaussians, obs, todo, done, seed, extra, bar)
+            next_out = _release_in_order(order, next_out, done, ready)
             if len(ready) >= (flush or FLUSH_EPISODES) or (ready and next_out == len(order)):
                 write(ready)
                 ready = []
@@ -350,6 +403,134 @@ def is_complete(target: Path, episodes: int | None = None) -> bool:
     return "poil" in meta and (episodes is None or meta.get("total_episodes") == episodes)
 
 
+def _check_collect_args(actions: str, episodes: int, seed: int) -> None:
+    """Refuse a bad ``actions``, ``episodes`` or ``seed`` before any work."""
+    if actions not in ("sample", "mean"):
+        raise DataError(f"collect: actions: expected 'sample' or 'mean', got {actions!r}")
+    if episodes < 1:
+        raise DataError(f"collect: episodes: expected >= 1, got {episodes}")
+    if seed < 0:
+        raise DataError(f"collect: seed: expected >= 0 (numpy and env seeds), got {seed}")
+
+
+def _load_matching_expert(expert_path: str, task: Task) -> ExpertPolicy:
+    """The expert at ``expert_path``, refused unless its dims are the task's."""
+    expert = load_expert(expert_path)
+    obs_dim, act_dim, _, _ = env_spaces(task)
+    if (expert.obs_dim, expert.act_dim) != (obs_dim, act_dim):
+        raise DataError(
+            f"{expert_path}: expert dims: expected obs_dim {obs_dim} / act_dim {act_dim} for "
+            f"task {task.name} ({task.env_id}), got obs_dim {expert.obs_dim} / act_dim "
+            f"{expert.act_dim}"
+        )
+    return expert
+
+
+def _prepare_target(dataset_id: str, root: str | None, overwrite: bool) -> tuple[Path, Path]:
+    """Check the id and the root, clear what a former collection left at the dataset's folder;
+    returns the (absolute) root and the dataset's folder in it."""
+    _check_dataset_id(dataset_id)
+    base = minari_root(root).absolute()  # minari joins a relative root twice
+    target = base / dataset_id
+    if target.exists():
+        if not overwrite and is_complete(target):
+            raise DataError(
+                f"{dataset_id}: dataset already exists at {target}; pass overwrite=True "
+                "(or choose another id)"
+            )
+        shutil.rmtree(target)  # replaced, or a collection a kill cut off (never finished)
+    check_writable(base, "--root")  # before the rollouts, not after them
+    base.mkdir(parents=True, exist_ok=True)
+    return base, target
+
+
+def _collect_command(
+    expert_path: str,
+    task_name: str,
+    episodes: int,
+    actions: ActionMode,
+    seed: int,
+    dataset_id: str,
+    root: str | None,
+) -> str:
+    """The ``poil collect`` command line that makes this dataset, shell-quoted."""
+    return " ".join(
+        ["poil", "collect", "--expert", shlex.quote(str(expert_path)), "--task", task_name]
+        + ["--episodes", str(episodes), "--actions", actions, "--seed", str(seed)]
+        + ["--out", shlex.quote(dataset_id)]
+        + (["--root", shlex.quote(str(root))] if root is not None else [])
+    )
+
+
+def _dataset_description(
+    task: Task,
+    expert: ExpertPolicy,
+    expert_path: str,
+    episodes: int,
+    actions: ActionMode,
+    seed: int,
+    command: str,
+    versions: dict[str, str],
+) -> str:
+    """The dataset's minari ``description``: task, expert, action mode, seeding, command and
+    versions."""
+    how = (
+        "actions sampled from the expert's Gaussian and clipped to the action bounds; "
+        "infos/action_mean and infos/action_log_std hold the Gaussian"
+        if actions == "sample"
+        else "deterministic (mean) expert actions"
+    )
+    pen = ", ends when the pen drops (D4RL pen-v0)" if task.terminate_on_pen_drop else ""
+    return (
+        f"{episodes} expert episodes of task {task.name} ({task.env_id}, max_episode_steps "
+        f"{task.max_episode_steps}{pen}), expert {expert.variant} file {expert_path} "
+        f"(sha256 {expert.sha256}), {how}. Episode i: env.reset(seed={seed} + i), noise "
+        f"numpy.random.default_rng([{seed}, i]). Command: {command}. Versions: "
+        + ", ".join(f"{k} {v}" for k, v in versions.items())
+    )
+
+
+def _poil_metadata(
+    task: Task,
+    expert: ExpertPolicy,
+    expert_path: str,
+    episodes: int,
+    actions: ActionMode,
+    seed: int,
+    command: str,
+    versions: dict[str, str],
+) -> dict[str, Any]:
+    """The metadata written last, after every episode: the "poil" provenance and the task's
+    reference scores."""
+    extra: dict[str, Any] = {
+        "poil": {
+            "expert_path": str(Path(expert_path).resolve()),
+            "expert_sha256": expert.sha256,
+            "expert_kind": expert.kind,
+            "expert_variant": expert.variant,
+            "task": task.name,
+            "env_id": task.env_id,
+            "max_episode_steps": task.max_episode_steps,
+            "terminate_on_pen_drop": task.terminate_on_pen_drop,
+            "actions": actions,
+            "seed": seed,
+            "episodes": episodes,
+            "command": command,
+            "versions": versions,
+        }
+    }
+    if task.ref_min is not None and task.ref_max is not None:
+        # Set after creation, not through create_dataset(ref_*=...): given ref_max_score,
+        # minari gym.make()s the env from its spec, which cannot recreate pen's
+        # PenDropTermination wrapper. Same keys, so minari.get_normalized_score works.
+        extra.update(
+            ref_min_score=float(task.ref_min),
+            ref_max_score=float(task.ref_max),
+            ref_score_source=task.ref_source,
+        )
+    return extra
+
+
 def collect(
     expert_path: str,
     task_name: str,
@@ -373,59 +554,18 @@ def collect(
     """
     import minari
 
-    if actions not in ("sample", "mean"):
-        raise DataError(f"collect: actions: expected 'sample' or 'mean', got {actions!r}")
-    if episodes < 1:
-        raise DataError(f"collect: episodes: expected >= 1, got {episodes}")
-    if seed < 0:
-        raise DataError(f"collect: seed: expected >= 0 (numpy and env seeds), got {seed}")
+    _check_collect_args(actions, episodes, seed)
     workers = max(1, min(int(workers), episodes))
     task = get_task(task_name)
-    expert = load_expert(expert_path)
-    obs_dim, act_dim, _, _ = env_spaces(task)
-    if (expert.obs_dim, expert.act_dim) != (obs_dim, act_dim):
-        raise DataError(
-            f"{expert_path}: expert dims: expected obs_dim {obs_dim} / act_dim {act_dim} for "
-            f"task {task.name} ({task.env_id}), got obs_dim {expert.obs_dim} / act_dim "
-            f"{expert.act_dim}"
-        )
-    _check_dataset_id(dataset_id)
-    base = minari_root(root).absolute()  # minari joins a relative root twice
-    target = base / dataset_id
-    if target.exists():
-        if not overwrite and is_complete(target):
-            raise DataError(
-                f"{dataset_id}: dataset already exists at {target}; pass overwrite=True "
-                "(or choose another id)"
-            )
-        shutil.rmtree(target)  # replaced, or a collection a kill cut off (never finished)
-    check_writable(base, "--root")  # before the rollouts, not after them
-    base.mkdir(parents=True, exist_ok=True)
+    expert = _load_matching_expert(expert_path, task)
+    base, target = _prepare_target(dataset_id, root, overwrite)
 
     versions = _versions()
-    command = " ".join(
-        ["poil", "collect", "--expert", shlex.quote(str(expert_path)), "--task", task_name]
-        + ["--episodes", str(episodes), "--actions", actions, "--seed", str(seed)]
-        + ["--out", shlex.quote(dataset_id)]
-        + (["--root", shlex.quote(str(root))] if root is not None else [])
-    )
-    how = (
-        "actions sampled from the expert's Gaussian and clipped to the action bounds; "
-        "infos/action_mean and infos/action_log_std hold the Gaussian"
-        if actions == "sample"
-        else "deterministic (mean) expert actions"
-    )
-    pen = ", ends when the pen drops (D4RL pen-v0)" if task.terminate_on_pen_drop else ""
-    description = (
-        f"{episodes} expert episodes of task {task.name} ({task.env_id}, max_episode_steps "
-        f"{task.max_episode_steps}{pen}), expert {expert.variant} file {expert_path} "
-        f"(sha256 {expert.sha256}), {how}. Episode i: env.reset(seed={seed} + i), noise "
-        f"numpy.random.default_rng([{seed}, i]). Command: {command}. Versions: "
-        + ", ".join(f"{k} {v}" for k, v in versions.items())
-    )
+    command = _collect_command(expert_path, task_name, episodes, actions, seed, dataset_id, root)
+    provenance = (task, expert, expert_path, episodes, actions, seed, command, versions)
     create_kwargs: dict[str, Any] = dict(
         algorithm_name=f"expert rollout ({expert.variant}, actions={actions})",
-        description=description,
+        description=_dataset_description(*provenance),
         requirements=[f"{p}=={versions[p]}" for p in REQUIRED_PACKAGES],
     )
 
@@ -438,33 +578,7 @@ def collect(
                 _collect_parallel(task, expert, episodes, actions, seed, write, workers, progress)
             write.finish()
             dataset = minari.load_dataset(dataset_id)
-            extra: dict[str, Any] = {
-                "poil": {
-                    "expert_path": str(Path(expert_path).resolve()),
-                    "expert_sha256": expert.sha256,
-                    "expert_kind": expert.kind,
-                    "expert_variant": expert.variant,
-                    "task": task.name,
-                    "env_id": task.env_id,
-                    "max_episode_steps": task.max_episode_steps,
-                    "terminate_on_pen_drop": task.terminate_on_pen_drop,
-                    "actions": actions,
-                    "seed": seed,
-                    "episodes": episodes,
-                    "command": command,
-                    "versions": versions,
-                }
-            }
-            if task.ref_min is not None and task.ref_max is not None:
-                # Set after creation, not through create_dataset(ref_*=...): given ref_max_score,
-                # minari gym.make()s the env from its spec, which cannot recreate pen's
-                # PenDropTermination wrapper. Same keys, so minari.get_normalized_score works.
-                extra.update(
-                    ref_min_score=float(task.ref_min),
-                    ref_max_score=float(task.ref_max),
-                    ref_score_source=task.ref_source,
-                )
-            dataset.storage.update_metadata(extra)
+            dataset.storage.update_metadata(_poil_metadata(*provenance))
     except BaseException:
         shutil.rmtree(target, ignore_errors=True)  # never leave a half-written dataset
         raise

@@ -72,6 +72,89 @@ def _flags(source: str, name: str, x: object, n: int) -> np.ndarray:
     return arr.astype(bool)
 
 
+def _check_transitions(
+    source: str,
+    observations: object,
+    actions: object,
+    next_observations: object,
+    rewards: object,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Observations, actions, next observations and rewards as arrays, their dtypes, shapes and
+    values (finite) checked."""
+    obs = _floating(source, "observations", observations, "shape (N, obs_dim) float")
+    if obs.ndim != 2 or obs.shape[0] == 0 or obs.shape[1] == 0:
+        raise _fail(source, "observations", "shape (N, obs_dim) float, N >= 1", f"{obs.shape}")
+    n = obs.shape[0]
+    act = _floating(source, "actions", actions, f"shape ({n}, act_dim) float")
+    if act.ndim != 2 or act.shape[0] != n or act.shape[1] == 0:
+        raise _fail(source, "actions", f"shape ({n}, act_dim) float", f"{act.shape}")
+    nxt = _floating(source, "next_observations", next_observations, f"shape {obs.shape} float")
+    if nxt.shape != obs.shape:
+        raise _fail(source, "next_observations", f"shape {obs.shape} float", f"{nxt.shape}")
+    rew = _numeric(source, "rewards", rewards, f"shape ({n},) float")
+    if rew.shape != (n,):
+        raise _fail(source, "rewards", f"shape ({n},) float", f"{rew.shape}")
+    for name, arr in (
+        ("observations", obs),
+        ("actions", act),
+        ("next_observations", nxt),
+        ("rewards", rew),
+    ):
+        _check_finite(source, name, arr)
+    return obs, act, nxt, rew
+
+
+def _check_episode_starts(source: str, episode_starts: object, n: int) -> np.ndarray:
+    """The episode starts as int64, checked: strictly increasing from 0, all below ``n``."""
+    starts = _numeric(source, "episode_starts", episode_starts, "shape (E,) int")
+    if starts.ndim != 1 or starts.size == 0 or starts.dtype.kind not in "iu":
+        raise _fail(
+            source, "episode_starts", "shape (E,) int, E >= 1", f"{starts.shape} {starts.dtype}"
+        )
+    starts = starts.astype(np.int64)
+    if starts[0] != 0 or (np.diff(starts) <= 0).any() or starts[-1] >= n:
+        raise _fail(
+            source,
+            "episode_starts",
+            f"strictly increasing indices starting at 0 and below N={n}",
+            f"{starts[:5].tolist()}{'...' if starts.size > 5 else ''} (E={starts.size})",
+        )
+    return starts
+
+
+def _check_episode_boundaries(
+    source: str, starts: np.ndarray, n: int, term: np.ndarray, trunc: np.ndarray
+) -> None:
+    """Refuse a termination or truncation flag anywhere but on an episode's last transition."""
+    # An episode may only end (terminate or be truncated) on its last transition; a flag inside
+    # an episode means the boundaries and the flags disagree.
+    last = np.zeros(n, dtype=bool)
+    last[np.append(starts[1:] - 1, n - 1)] = True
+    for name, flag in (("terminations", term), ("truncations", trunc)):
+        inside = flag & ~last
+        if inside.any():
+            row = int(np.flatnonzero(inside)[0])
+            ep = int(np.searchsorted(starts, row, side="right") - 1)
+            raise _fail(
+                source,
+                name,
+                "True only on the last transition of an episode",
+                f"True in row {row}, inside episode {ep} (rows {starts[ep]}..)",
+            )
+
+
+def _check_infos(source: str, infos: dict[str, object] | None, n: int) -> dict[str, np.ndarray]:
+    """The infos as numeric arrays, one row per transition."""
+    out: dict[str, np.ndarray] = {}
+    for key, value in (infos or {}).items():
+        name = f"infos/{key}"
+        arr = _numeric(source, name, value, f"shape ({n}, ...) numeric")
+        if arr.ndim == 0 or arr.shape[0] != n:
+            raise _fail(source, name, f"shape ({n}, ...) numeric", f"{arr.shape}")
+        out[key] = arr
+    return out
+
+
 def validate_arrays(
     source: str,
     observations: object,
@@ -89,65 +172,15 @@ def validate_arrays(
     starts int64. Raises :class:`DataError` for a wrong dtype or shape, NaN/inf (naming the first
     bad row), malformed episode starts, or a termination/truncation flag inside an episode.
     """
-    obs = _floating(source, "observations", observations, "shape (N, obs_dim) float")
-    if obs.ndim != 2 or obs.shape[0] == 0 or obs.shape[1] == 0:
-        raise _fail(source, "observations", "shape (N, obs_dim) float, N >= 1", f"{obs.shape}")
-    n, obs_dim = obs.shape
-    act = _floating(source, "actions", actions, f"shape ({n}, act_dim) float")
-    if act.ndim != 2 or act.shape[0] != n or act.shape[1] == 0:
-        raise _fail(source, "actions", f"shape ({n}, act_dim) float", f"{act.shape}")
-    nxt = _floating(source, "next_observations", next_observations, f"shape {obs.shape} float")
-    if nxt.shape != obs.shape:
-        raise _fail(source, "next_observations", f"shape {obs.shape} float", f"{nxt.shape}")
-    rew = _numeric(source, "rewards", rewards, f"shape ({n},) float")
-    if rew.shape != (n,):
-        raise _fail(source, "rewards", f"shape ({n},) float", f"{rew.shape}")
-    for name, arr in (
-        ("observations", obs),
-        ("actions", act),
-        ("next_observations", nxt),
-        ("rewards", rew),
-    ):
-        _check_finite(source, name, arr)
+    obs, act, nxt, rew = _check_transitions(
+        source, observations, actions, next_observations, rewards
+    )
+    n = obs.shape[0]
     term = _flags(source, "terminations", terminations, n)
     trunc = _flags(source, "truncations", truncations, n)
-
-    starts = _numeric(source, "episode_starts", episode_starts, "shape (E,) int")
-    if starts.ndim != 1 or starts.size == 0 or starts.dtype.kind not in "iu":
-        raise _fail(
-            source, "episode_starts", "shape (E,) int, E >= 1", f"{starts.shape} {starts.dtype}"
-        )
-    starts = starts.astype(np.int64)
-    if starts[0] != 0 or (np.diff(starts) <= 0).any() or starts[-1] >= n:
-        raise _fail(
-            source,
-            "episode_starts",
-            f"strictly increasing indices starting at 0 and below N={n}",
-            f"{starts[:5].tolist()}{'...' if starts.size > 5 else ''} (E={starts.size})",
-        )
-    # An episode may only end (terminate or be truncated) on its last transition; a flag inside
-    # an episode means the boundaries and the flags disagree.
-    last = np.zeros(n, dtype=bool)
-    last[np.append(starts[1:] - 1, n - 1)] = True
-    for name, flag in (("terminations", term), ("truncations", trunc)):
-        inside = flag & ~last
-        if inside.any():
-            row = int(np.flatnonzero(inside)[0])
-            ep = int(np.searchsorted(starts, row, side="right") - 1)
-            raise _fail(
-                source,
-                name,
-                "True only on the last transition of an episode",
-                f"True in row {row}, inside episode {ep} (rows {starts[ep]}..)",
-            )
-
-    out_infos: dict[str, np.ndarray] = {}
-    for key, value in (infos or {}).items():
-        name = f"infos/{key}"
-        arr = _numeric(source, name, value, f"shape ({n}, ...) numeric")
-        if arr.ndim == 0 or arr.shape[0] != n:
-            raise _fail(source, name, f"shape ({n}, ...) numeric", f"{arr.shape}")
-        out_infos[key] = arr
+    starts = _check_episode_starts(source, episode_starts, n)
+    _check_episode_boundaries(source, starts, n, term, trunc)
+    out_infos = _check_infos(source, infos, n)
     return dict(
         observations=obs.astype(np.float32, copy=False),
         actions=act.astype(np.float32, copy=False),

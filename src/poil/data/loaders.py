@@ -13,6 +13,7 @@ import os
 import zipfile
 import zlib
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -127,32 +128,24 @@ def _check_minari_files(source: str, data_path: Path) -> None:
         raise DataError(f"{source}: {data_path / 'main_data.hdf5'}: file not found")
 
 
-def load_minari(id_or_path: str | os.PathLike, root: str | None = None) -> ExpertDataset:
-    """Read a local Minari dataset, by id (in the local root) or by the dataset's directory.
-
-    Minari episodes store T+1 observations (the last is the observation after the final step);
-    they are flattened to T transitions with ``next_observations = observations[1:]``. Infos that
-    are per-step arrays in every episode are kept (see :func:`_step_infos`); others are dropped.
-    """
-    from minari import MinariDataset  # deferred: importing minari costs about a second
-
-    spec = str(id_or_path)
+def _minari_data_path(spec: str, root: str | None) -> Path:
+    """The ``data/`` folder of Minari dataset ``spec``: a dataset directory, else an id in the
+    local root (see :func:`minari_root`)."""
     path = Path(spec).expanduser()
     if path.is_dir():
-        source, data_path = spec, path / "data"
+        data_path = path / "data"
         if not data_path.is_dir():
             raise DataError(f"{spec}: directory: expected a Minari dataset holding data/")
-    else:
-        base = minari_root(root)
-        source, data_path = spec, base / spec / "data"
-        if not data_path.is_dir():
-            raise _not_local(spec, base)
-    _check_minari_files(source, data_path)
-    try:
-        ds = MinariDataset(data_path)
-    except Exception as e:  # minari raises ValueError/KeyError/OSError for broken folders
-        raise DataError(f"{source}: Minari dataset at {data_path}: could not be read: {e}") from e
+        return data_path
+    base = minari_root(root)
+    data_path = base / spec / "data"
+    if not data_path.is_dir():
+        raise _not_local(spec, base)
+    return data_path
 
+
+def _check_box_spaces(source: str, ds: Any) -> None:
+    """Refuse a dataset whose observation or action space is not a 1-D Box."""
     import gymnasium as gym
 
     for name, space in (("observations", ds.observation_space), ("actions", ds.action_space)):
@@ -162,61 +155,89 @@ def load_minari(id_or_path: str | os.PathLike, root: str | None = None) -> Exper
                 "(dict/image spaces are not supported)"
             )
 
-    obs, act, nxt, rew, term, trunc, lengths = [], [], [], [], [], [], []
-    infos: list[dict[str, np.ndarray]] = []
+
+def _minari_episodes(source: str, data_path: Path, ds: Any) -> list[Any]:
+    """All episodes of ``ds``, refused when they cannot be read or there are none."""
     try:
         episodes = list(ds.iterate_episodes())
     except Exception as e:
         raise DataError(f"{source}: Minari episodes at {data_path}: could not be read: {e}") from e
     if not episodes:
         raise DataError(f"{source}: episodes: expected at least one episode, got 0")
-    for ep in episodes:
-        o = np.asarray(ep.observations)
-        t = len(ep.rewards)
-        if o.ndim != 2 or o.shape[0] != t + 1:
-            raise DataError(
-                f"{source}: episode {ep.id}: field 'observations': expected shape "
-                f"({t + 1}, obs_dim) (T+1 rows for T={t} steps), got {o.shape}"
-            )
-        obs.append(o[:-1])
-        nxt.append(o[1:])
-        act.append(np.asarray(ep.actions))
-        rew.append(np.asarray(ep.rewards))
-        term.append(np.asarray(ep.terminations, dtype=bool))
-        tr = np.asarray(ep.truncations, dtype=bool).copy()
-        # Every episode ends: one that is neither terminated nor truncated at its last step was
-        # cut off (minari's own collector marks these as truncated too).
-        if t and not (tr[-1] or term[-1][-1]):
-            tr[-1] = True
-        trunc.append(tr)
-        lengths.append(t)
-        infos.append(_step_infos(_flatten_infos(ep.infos), t))
-    keep = [ln > 0 for ln in lengths]
-    if not any(keep):
-        raise DataError(f"{source}: episodes: expected at least one step, got only empty episodes")
+    return episodes
 
-    def cat(parts: list[np.ndarray]) -> np.ndarray:
-        return np.concatenate([p for p, k in zip(parts, keep, strict=True) if k])
 
-    # Keep only info keys that are per-step, with one trailing shape, in every episode.
-    kept_infos = [i for i, k in zip(infos, keep, strict=True) if k]
-    first = kept_infos[0]
+def _episode_transitions(
+    source: str, ep: Any
+) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """One Minari episode as T transitions (its T+1 observations split into observations and
+    next observations), and its per-step infos."""
+    o = np.asarray(ep.observations)
+    t = len(ep.rewards)
+    if o.ndim != 2 or o.shape[0] != t + 1:
+        raise DataError(
+            f"{source}: episode {ep.id}: field 'observations': expected shape "
+            f"({t + 1}, obs_dim) (T+1 rows for T={t} steps), got {o.shape}"
+        )
+    act = np.asarray(ep.actions)
+    rew = np.asarray(ep.rewards)
+    term = np.asarray(ep.terminations, dtype=bool)
+    tr = np.asarray(ep.truncations, dtype=bool).copy()
+    # Every episode ends: one that is neither terminated nor truncated at its last step was
+    # cut off (minari's own collector marks these as truncated too).
+    if t and not (tr[-1] or term[-1]):
+        tr[-1] = True
+    fields = dict(
+        observations=o[:-1],
+        actions=act,
+        next_observations=o[1:],
+        rewards=rew,
+        terminations=term,
+        truncations=tr,
+    )
+    return fields, _step_infos(_flatten_infos(ep.infos), t)
+
+
+def _common_infos(infos: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
+    """The info keys that are per-step, with one trailing shape, in every episode, concatenated
+    over the episodes (sorted by key)."""
+    first = infos[0]
     common = {
         key
         for key in first
-        if all(key in i and i[key].shape[1:] == first[key].shape[1:] for i in kept_infos)
+        if all(key in i and i[key].shape[1:] == first[key].shape[1:] for i in infos)
     }
-    lens = np.array([ln for ln in lengths if ln > 0], dtype=np.int64)
+    return {k: np.concatenate([i[k] for i in infos]) for k in sorted(common)}
+
+
+def load_minari(id_or_path: str | os.PathLike, root: str | None = None) -> ExpertDataset:
+    """Read a local Minari dataset, by id (in the local root) or by the dataset's directory.
+
+    Minari episodes store T+1 observations (the last is the observation after the final step);
+    they are flattened to T transitions with ``next_observations = observations[1:]``. Infos that
+    are per-step arrays in every episode are kept (see :func:`_step_infos`); others are dropped.
+    """
+    from minari import MinariDataset  # deferred: importing minari costs about a second
+
+    source = str(id_or_path)
+    data_path = _minari_data_path(source, root)
+    _check_minari_files(source, data_path)
+    try:
+        ds = MinariDataset(data_path)
+    except Exception as e:  # minari raises ValueError/KeyError/OSError for broken folders
+        raise DataError(f"{source}: Minari dataset at {data_path}: could not be read: {e}") from e
+    _check_box_spaces(source, ds)
+
+    episodes = [_episode_transitions(source, ep) for ep in _minari_episodes(source, data_path, ds)]
+    kept = [(fields, infos) for fields, infos in episodes if len(fields["rewards"]) > 0]
+    if not kept:
+        raise DataError(f"{source}: episodes: expected at least one step, got only empty episodes")
+    lens = np.array([len(fields["rewards"]) for fields, _ in kept], dtype=np.int64)
     return ExpertDataset(
-        observations=cat(obs),
-        actions=cat(act),
-        next_observations=cat(nxt),
-        rewards=cat(rew),
-        terminations=cat(term),
-        truncations=cat(trunc),
+        **{name: np.concatenate([fields[name] for fields, _ in kept]) for name in kept[0][0]},
         episode_starts=np.concatenate([[0], np.cumsum(lens)[:-1]]),
         source=source,
-        infos={k: np.concatenate([i[k] for i in kept_infos]) for k in sorted(common)},
+        infos=_common_infos([infos for _, infos in kept]),
     )
 
 
@@ -263,22 +284,33 @@ def _h5_infos(f, path: Path, n: int) -> dict[str, np.ndarray]:
     return out
 
 
-def load_d4rl_hdf5(path: str | os.PathLike) -> ExpertDataset:
-    """Read a flat D4RL-layout HDF5 file.
+def _check_d4rl_shapes(path: Path, raw: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Check the shapes of the D4RL fields; returns them with (N, 1) per-step columns as (N,)."""
+    out = dict(raw)
+    obs = out["observations"]
+    if obs.ndim != 2 or obs.shape[0] == 0:
+        raise DataError(
+            f"{path}: field 'observations': expected shape (N, obs_dim), got {obs.shape}"
+        )
+    n = obs.shape[0]
+    act = out["actions"]
+    if act.ndim != 2 or act.shape[0] != n:
+        raise DataError(f"{path}: field 'actions': expected shape ({n}, act_dim), got {act.shape}")
+    for key in ("rewards", "terminals", "timeouts"):
+        # Some D4RL writers store (N, 1); anything else is wrong.
+        if out[key].shape == (n, 1):
+            out[key] = out[key][:, 0]
+        if out[key].shape != (n,):
+            got = out[key].shape
+            raise DataError(f"{path}: field {key!r}: expected shape ({n},), got {got}")
+    return out
 
-    Keys: ``observations``, ``actions``, ``rewards``, ``terminals``, ``timeouts``, optional
-    ``next_observations`` and optional per-step ``infos/*`` (``metadata/*`` is ignored). An
-    episode ends where ``terminals | timeouts``; a trailing partial episode counts as truncated.
 
-    Without ``next_observations``, the next observation is ``observations[i+1]`` within an episode.
-    The last transition of an episode that ended by timeout (or trailing) then has no valid next
-    observation and is **dropped**, as ``d4rl.qlearning_dataset`` does; the transition before it
-    becomes the episode's last and is marked truncated. A terminal last step keeps its own
-    observation as next observation (it is masked by the termination anyway).
-    """
+def _read_hdf5_fields(path: Path) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """The D4RL fields of the HDF5 file at ``path`` (``next_observations`` only when the file
+    has it), shape-checked, and its per-step ``infos/*``."""
     import h5py
 
-    path = Path(path)
     if not path.is_file():
         raise DataError(f"{path}: file not found")
     try:
@@ -292,55 +324,45 @@ def load_d4rl_hdf5(path: str | os.PathLike) -> ExpertDataset:
                 "pass the Minari dataset directory (the folder above data/) instead"
             )
         raw = {k: _h5_numeric(f, path, k) for k in _D4RL_REQUIRED}
-        has_next = "next_observations" in f
-        if has_next:
+        if "next_observations" in f:
             raw["next_observations"] = _h5_numeric(f, path, "next_observations")
-        obs = raw["observations"]
-        if obs.ndim != 2 or obs.shape[0] == 0:
-            raise DataError(
-                f"{path}: field 'observations': expected shape (N, obs_dim), got {obs.shape}"
-            )
-        n = obs.shape[0]
-        act = raw["actions"]
-        if act.ndim != 2 or act.shape[0] != n:
-            raise DataError(
-                f"{path}: field 'actions': expected shape ({n}, act_dim), got {act.shape}"
-            )
-        for key in ("rewards", "terminals", "timeouts"):
-            # Some D4RL writers store (N, 1); anything else is wrong.
-            if raw[key].shape == (n, 1):
-                raw[key] = raw[key][:, 0]
-            if raw[key].shape != (n,):
-                got = raw[key].shape
-                raise DataError(f"{path}: field {key!r}: expected shape ({n},), got {got}")
-        infos = _h5_infos(f, path, n)
+        raw = _check_d4rl_shapes(path, raw)
+        infos = _h5_infos(f, path, raw["observations"].shape[0])
+    return raw, infos
 
-    src = str(path)
-    terminals = _flags(src, "terminals", raw["terminals"], n)
-    # A step flagged both terminal and timeout is a termination (nothing to bootstrap from).
-    truncs = _flags(src, "timeouts", raw["timeouts"], n) & ~terminals
-    truncs[-1] |= not terminals[-1]  # a trailing partial episode ends by truncation
-    ends = terminals | truncs
+
+def _next_observations(
+    path: Path,
+    obs: np.ndarray,
+    stored: np.ndarray | None,
+    ends: np.ndarray,
+    truncs: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The next observations, the transitions to keep, and the truncation flags then: the file's
+    own next observations (``stored``) keep every transition; without them, the last transition
+    of a truncated episode has no valid next observation and is dropped (see
+    :func:`load_d4rl_hdf5`)."""
+    if stored is not None:
+        if stored.shape != obs.shape:
+            raise DataError(
+                f"{path}: field 'next_observations': expected shape {obs.shape}, got {stored.shape}"
+            )
+        return stored, np.ones(obs.shape[0], dtype=bool), truncs
     end_idx = np.flatnonzero(ends)
+    next_obs = np.empty_like(obs)
+    next_obs[:-1] = obs[1:]
+    next_obs[end_idx] = obs[end_idx]  # terminal: own obs (masked); truncated: dropped below
+    keep = ~truncs
+    # The transition before a dropped one is now the last of its episode: it is truncated.
+    prev = np.flatnonzero(truncs) - 1
+    prev = prev[(prev >= 0) & ~ends[np.maximum(prev, 0)]]
+    truncs = truncs.copy()
+    truncs[prev] = True
+    return next_obs, keep, truncs
 
-    if has_next:
-        keep = np.ones(n, dtype=bool)
-        next_obs = raw["next_observations"]
-        if next_obs.shape != obs.shape:
-            raise DataError(
-                f"{path}: field 'next_observations': expected shape {obs.shape}, got "
-                f"{next_obs.shape}"
-            )
-    else:
-        next_obs = np.empty_like(obs)
-        next_obs[:-1] = obs[1:]
-        next_obs[end_idx] = obs[end_idx]  # terminal: own obs (masked); truncated: dropped below
-        keep = ~truncs
-        # The transition before a dropped one is now the last of its episode: it is truncated.
-        prev = np.flatnonzero(truncs) - 1
-        prev = prev[(prev >= 0) & ~ends[np.maximum(prev, 0)]]
-        truncs[prev] = True
 
+def _kept_episode_starts(path: Path, ends: np.ndarray, keep: np.ndarray) -> np.ndarray:
+    """The episode starts among the kept transitions; refused when none is kept."""
     episode_id = np.cumsum(np.concatenate([[0], ends[:-1]]))
     kept_ids = episode_id[keep]
     if kept_ids.size == 0:
@@ -348,7 +370,35 @@ def load_d4rl_hdf5(path: str | os.PathLike) -> ExpertDataset:
             f"{path}: transitions: expected at least one transition with a valid next "
             "observation, got none (every episode is one timeout step long)"
         )
-    new_starts = np.flatnonzero(np.concatenate([[True], kept_ids[1:] != kept_ids[:-1]]))
+    return np.flatnonzero(np.concatenate([[True], kept_ids[1:] != kept_ids[:-1]]))
+
+
+def load_d4rl_hdf5(path: str | os.PathLike) -> ExpertDataset:
+    """Read a flat D4RL-layout HDF5 file.
+
+    Keys: ``observations``, ``actions``, ``rewards``, ``terminals``, ``timeouts``, optional
+    ``next_observations`` and optional per-step ``infos/*`` (``metadata/*`` is ignored). An
+    episode ends where ``terminals | timeouts``; a trailing partial episode counts as truncated.
+
+    Without ``next_observations``, the next observation is ``observations[i+1]`` within an episode.
+    The last transition of an episode that ended by timeout (or trailing) then has no valid next
+    observation and is **dropped**, as ``d4rl.qlearning_dataset`` does; the transition before it
+    becomes the episode's last and is marked truncated. A terminal last step keeps its own
+    observation as next observation (it is masked by the termination anyway).
+    """
+    path = Path(path)
+    raw, infos = _read_hdf5_fields(path)
+    obs = raw["observations"]
+    n = obs.shape[0]
+    src = str(path)
+    terminals = _flags(src, "terminals", raw["terminals"], n)
+    # A step flagged both terminal and timeout is a termination (nothing to bootstrap from).
+    truncs = _flags(src, "timeouts", raw["timeouts"], n) & ~terminals
+    truncs[-1] |= not terminals[-1]  # a trailing partial episode ends by truncation
+    ends = terminals | truncs
+    stored = raw.get("next_observations")
+    next_obs, keep, truncs = _next_observations(path, obs, stored, ends, truncs)
+    starts = _kept_episode_starts(path, ends, keep)
     return ExpertDataset(
         observations=obs[keep],
         actions=raw["actions"][keep],
@@ -356,7 +406,7 @@ def load_d4rl_hdf5(path: str | os.PathLike) -> ExpertDataset:
         rewards=raw["rewards"][keep],
         terminations=terminals[keep],
         truncations=truncs[keep],
-        episode_starts=new_starts,
+        episode_starts=starts,
         source=src,
         infos={k: v[keep] for k, v in infos.items()},
     )

@@ -16,7 +16,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import time
-from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
 from typing import Any, Literal
@@ -29,6 +28,7 @@ from flax import struct
 from poil import plotting
 from poil.evaluate.rollout import Evaluator
 from poil.expert import sac, td3
+from poil.expert.config import ExpertConfig
 from poil.io import atomic_write_text, csv_text
 from poil.nets.policy import PolicySpec
 from poil.provenance import provenance
@@ -39,35 +39,6 @@ from poil.train.run_dir import RunDir
 from poil.types import DataStats
 
 ALGOS: dict[str, ModuleType] = {"td3": td3, "sac": sac}
-
-
-@dataclass(frozen=True)
-class ExpertConfig:
-    """An online RL run."""
-
-    task: str = "hopper"
-    """Task name or gymnasium id."""
-    algo: Literal["td3", "sac"] = "td3"
-    """td3 (poil.expert.td3: cheaper updates) or sac (poil.expert.sac)."""
-    steps: int = 1_000_000
-    """Environment steps (one update per step after warm-up)."""
-    seed: int = 0
-    hidden: tuple[int, ...] = (256, 256)
-    """Actor and critic hidden widths."""
-    batch_size: int = 100
-    """TD3 paper's batch (Fujimoto et al. 2018): 2.1x cheaper per update here than 256."""
-    buffer_size: int = 1_000_000
-    start_steps: int = 5_000
-    """Uniform random actions before this step."""
-    update_every: int = 50
-    gamma: float = 0.99
-    tau: float = 0.005
-    lr: float = 1e-3
-    """TD3 paper's learning rate (the Hopper expert's recipe; 3e-4 was slower, see README)."""
-    eval_every: int = 10_000
-    eval_episodes: int = 10
-    eval_seed: int = 10_000
-    checkpoint_every: int = 50_000
 
 
 @struct.dataclass
@@ -172,8 +143,7 @@ def train_expert(
 ):
     """Run TD3 or SAC; returns the evaluation rows. Writes config.json, eval.csv, metrics.jsonl,
     curve.png, best_actor.npz and checkpoint.npz into ``out``."""
-    if cfg.buffer_size % cfg.update_every:
-        raise ValueError("buffer_size must be a multiple of update_every")
+    cfg.validate()
     run = RunDir(out, "an expert run")
     setup = _setup(cfg)
     record = run.record()
