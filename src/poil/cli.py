@@ -383,33 +383,18 @@ def run_collect(args: CollectArgs) -> None:
     import poil.policy  # noqa: F401  (registers "poil-policy/1": a trained policy as the expert)
     from poil.data.collect import collect, collect_npz
 
+    how = {
+        "episodes": args.episodes,
+        "actions": args.actions,
+        "seed": args.seed,
+        "workers": args.workers,
+        "progress": args.progress,
+        "overwrite": args.overwrite,
+    }
     if args.out.endswith(".npz"):
-        print(
-            collect_npz(
-                args.expert,
-                args.task,
-                args.out,
-                episodes=args.episodes,
-                actions=args.actions,
-                seed=args.seed,
-                workers=args.workers,
-                progress=args.progress,
-                overwrite=args.overwrite,
-            )
-        )
+        print(collect_npz(args.expert, args.task, args.out, **how))
         return
-    path = collect(
-        args.expert,
-        args.task,
-        episodes=args.episodes,
-        actions=args.actions,
-        seed=args.seed,
-        dataset_id=args.out,
-        root=args.root,
-        workers=args.workers,
-        progress=args.progress,
-        overwrite=args.overwrite,
-    )
+    path = collect(args.expert, args.task, dataset_id=args.out, root=args.root, **how)
     print(path)
 
 

@@ -22,6 +22,7 @@ import shutil
 import tempfile
 import warnings
 from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
@@ -462,73 +463,70 @@ def _collect_command(
     )
 
 
-def _dataset_description(
-    task: Task,
-    expert: ExpertPolicy,
-    expert_path: str,
-    episodes: int,
-    actions: ActionMode,
-    seed: int,
-    command: str,
-    versions: dict[str, str],
-) -> str:
-    """The dataset's minari ``description``: task, expert, action mode, seeding, command and
-    versions."""
-    how = (
-        "actions sampled from the expert's Gaussian and clipped to the action bounds; "
-        "infos/action_mean and infos/action_log_std hold the Gaussian"
-        if actions == "sample"
-        else "deterministic (mean) expert actions"
-    )
-    pen = ", ends when the pen drops (D4RL pen-v0)" if task.terminate_on_pen_drop else ""
-    return (
-        f"{episodes} expert episodes of task {task.name} ({task.env_id}, max_episode_steps "
-        f"{task.max_episode_steps}{pen}), expert {expert.variant} file {expert_path} "
-        f"(sha256 {expert.sha256}), {how}. Episode i: env.reset(seed={seed} + i), noise "
-        f"numpy.random.default_rng([{seed}, i]). Command: {command}. Versions: "
-        + ", ".join(f"{k} {v}" for k, v in versions.items())
-    )
+@dataclass(frozen=True)
+class _Provenance:
+    """How a collected dataset was made: what its description and its metadata say."""
 
+    task: Task
+    expert: ExpertPolicy
+    expert_path: str
+    episodes: int
+    actions: ActionMode
+    seed: int
+    command: str
+    versions: dict[str, str]
 
-def _poil_metadata(
-    task: Task,
-    expert: ExpertPolicy,
-    expert_path: str,
-    episodes: int,
-    actions: ActionMode,
-    seed: int,
-    command: str,
-    versions: dict[str, str],
-) -> dict[str, Any]:
-    """The metadata written last, after every episode: the "poil" provenance and the task's
-    reference scores."""
-    extra: dict[str, Any] = {
-        "poil": {
-            "expert_path": str(Path(expert_path).resolve()),
-            "expert_sha256": expert.sha256,
-            "expert_kind": expert.kind,
-            "expert_variant": expert.variant,
-            "task": task.name,
-            "env_id": task.env_id,
-            "max_episode_steps": task.max_episode_steps,
-            "terminate_on_pen_drop": task.terminate_on_pen_drop,
-            "actions": actions,
-            "seed": seed,
-            "episodes": episodes,
-            "command": command,
-            "versions": versions,
-        }
-    }
-    if task.ref_min is not None and task.ref_max is not None:
-        # Set after creation, not through create_dataset(ref_*=...): given ref_max_score,
-        # minari gym.make()s the env from its spec, which cannot recreate pen's
-        # PenDropTermination wrapper. Same keys, so minari.get_normalized_score works.
-        extra.update(
-            ref_min_score=float(task.ref_min),
-            ref_max_score=float(task.ref_max),
-            ref_score_source=task.ref_source,
+    def description(self) -> str:
+        """The dataset's minari ``description``: task, expert, action mode, seeding, command
+        and versions."""
+        task, expert, seed = self.task, self.expert, self.seed
+        how = (
+            "actions sampled from the expert's Gaussian and clipped to the action bounds; "
+            "infos/action_mean and infos/action_log_std hold the Gaussian"
+            if self.actions == "sample"
+            else "deterministic (mean) expert actions"
         )
-    return extra
+        pen = ", ends when the pen drops (D4RL pen-v0)" if task.terminate_on_pen_drop else ""
+        return (
+            f"{self.episodes} expert episodes of task {task.name} ({task.env_id}, "
+            f"max_episode_steps {task.max_episode_steps}{pen}), expert {expert.variant} file "
+            f"{self.expert_path} (sha256 {expert.sha256}), {how}. Episode i: "
+            f"env.reset(seed={seed} + i), noise numpy.random.default_rng([{seed}, i]). "
+            f"Command: {self.command}. Versions: "
+            + ", ".join(f"{k} {v}" for k, v in self.versions.items())
+        )
+
+    def metadata(self) -> dict[str, Any]:
+        """The metadata written last, after every episode: the "poil" provenance and the
+        task's reference scores."""
+        task, expert = self.task, self.expert
+        extra: dict[str, Any] = {
+            "poil": {
+                "expert_path": str(Path(self.expert_path).resolve()),
+                "expert_sha256": expert.sha256,
+                "expert_kind": expert.kind,
+                "expert_variant": expert.variant,
+                "task": task.name,
+                "env_id": task.env_id,
+                "max_episode_steps": task.max_episode_steps,
+                "terminate_on_pen_drop": task.terminate_on_pen_drop,
+                "actions": self.actions,
+                "seed": self.seed,
+                "episodes": self.episodes,
+                "command": self.command,
+                "versions": self.versions,
+            }
+        }
+        if task.ref_min is not None and task.ref_max is not None:
+            # Set after creation, not through create_dataset(ref_*=...): given ref_max_score,
+            # minari gym.make()s the env from its spec, which cannot recreate pen's
+            # PenDropTermination wrapper. Same keys, so minari.get_normalized_score works.
+            extra.update(
+                ref_min_score=float(task.ref_min),
+                ref_max_score=float(task.ref_max),
+                ref_score_source=task.ref_source,
+            )
+        return extra
 
 
 def collect(
@@ -562,10 +560,10 @@ def collect(
 
     versions = _versions()
     command = _collect_command(expert_path, task_name, episodes, actions, seed, dataset_id, root)
-    provenance = (task, expert, expert_path, episodes, actions, seed, command, versions)
+    provenance = _Provenance(task, expert, expert_path, episodes, actions, seed, command, versions)
     create_kwargs: dict[str, Any] = dict(
         algorithm_name=f"expert rollout ({expert.variant}, actions={actions})",
-        description=_dataset_description(*provenance),
+        description=provenance.description(),
         requirements=[f"{p}=={versions[p]}" for p in REQUIRED_PACKAGES],
     )
 
@@ -578,7 +576,7 @@ def collect(
                 _collect_parallel(task, expert, episodes, actions, seed, write, workers, progress)
             write.finish()
             dataset = minari.load_dataset(dataset_id)
-            dataset.storage.update_metadata(_poil_metadata(*provenance))
+            dataset.storage.update_metadata(provenance.metadata())
     except BaseException:
         shutil.rmtree(target, ignore_errors=True)  # never leave a half-written dataset
         raise
