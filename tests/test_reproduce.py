@@ -852,3 +852,26 @@ def test_provenance_holds_no_machine_path():
         paths = [e.get(k, "") for e in prov["groups"].values() for k in ("run_dir", "dataset")]
         for value in words + paths:
             assert not value.startswith("/"), (prov_path, value)
+
+
+def test_a_kept_groups_provenance_takes_todays_form(tiny, monkeypatch):
+    """A store written by older code named only the reference scores' source; rebuilt after
+    its run directories are gone, its entries hold the task's min, max and source, and its
+    rows are kept."""
+    import poil.reproduce.runner as runner
+    from poil.tasks import get_task
+
+    args = {k: str(v) for k, v in tiny.items()}
+    store = reproduce("tiny", "smoke", progress=False, **args)
+    rows = read_store(store)
+    prov_path = store.parent / "provenance.json"
+    prov = json.loads(prov_path.read_text())
+    for entry in prov["groups"].values():
+        entry["reference_scores"] = "D4RL reference scores"
+    prov_path.write_text(json.dumps(prov))
+    shutil.rmtree(tiny["work"])
+    monkeypatch.setattr(runner, "run_group", lambda *a, **k: pytest.fail("trained again"))
+    assert read_store(reproduce("tiny", "smoke", progress=False, **args)) == rows
+    groups = json.loads(prov_path.read_text())["groups"]
+    task = get_task(ex.get_experiment("tiny").cells[0].task)
+    assert groups and all(g["reference_scores"] == task.reference_scores for g in groups.values())

@@ -400,6 +400,14 @@ def scale_settings(scale: str) -> dict[str, Any]:
     return json.loads(json.dumps(vars(SCALES[scale])))
 
 
+def _current_entry(entry: dict[str, Any], group: Group) -> dict[str, Any]:
+    """A kept provenance entry in today's form: older code recorded only the reference
+    scores' source (a string), today's records hold the task's min, max and source."""
+    if isinstance(entry.get("reference_scores"), str):
+        return {**entry, "reference_scores": get_task(group.cells[0].task).reference_scores}
+    return entry
+
+
 def refresh_results(
     exp: Experiment, scale: str, work: Path, out: Path, command: str | None = None
 ) -> set[str]:
@@ -437,10 +445,10 @@ def refresh_results(
             kept = rows_of(group, old_rows) if same_group else []
             if kept:
                 rows.extend(kept)
-                entries[group.key] = old_entries[group.key]
+                entries[group.key] = _current_entry(old_entries[group.key], group)
             elif borrowed := borrowed_rows(exp, scale, group, run_dir, out.parent.parent):
                 rows.extend(borrowed[0])
-                entries[group.key] = borrowed[1]
+                entries[group.key] = _current_entry(borrowed[1], group)
             continue
         rows.extend(finished_rows)
         record = json.loads((run_dir / "config.json").read_text())
