@@ -12,8 +12,9 @@ Everything is measured in one process tree, at the same time, so ratios are mean
   one policy call per step) and bare stepping;
 * collection (``poil collect``): environment steps/s of one worker and of two, to a Minari
   dataset and to ``.npz``, against bare ``env.step`` replaying the very same episodes (same
-  resets, same actions, so the same physics work): door from ``../shared/experts`` when it is
-  there, else Hopper from the embedded expert;
+  resets, same actions, so the same physics work), each from imported modules and counting the
+  making of its environments: door from ``../shared/experts`` when it is there, else Hopper
+  from the embedded expert;
 * start-up: ``poil --help`` wall time, and two identical small ``poil train`` runs with one
   fresh compilation cache (time to the first line on screen, first chunk with compilation,
   wall time, peak RSS of each);
@@ -229,36 +230,60 @@ def _collect_source(experts: Path | None) -> tuple[str, str, int]:
     return "hopper", str(expert_path("hopper")), 40  # 40k steps
 
 
-def collect_throughput(experts: Path | None, workers: int = 2) -> dict[str, Any]:
-    """``poil collect`` against bare ``env.step`` on the same episodes (module docstring)."""
+def _bare_steps(task_name: str, episodes: list[Any]) -> float:
+    """Seconds of bare ``env.step`` replaying ``episodes`` (same resets, same actions), the
+    environment's making included."""
+    from poil.tasks import get_task
+
+    t0 = time.perf_counter()
+    env = get_task(task_name).make_env()
+    for i, ep in enumerate(episodes):
+        env.reset(seed=i)
+        for a in ep.actions:
+            env.step(a)
+    env.close()
+    return time.perf_counter() - t0
+
+
+def collect_throughput(
+    experts: Path | None, workers: int = 2, repeats: int = 3, episodes: int | None = None
+) -> dict[str, Any]:
+    """``poil collect`` against bare ``env.step`` on the same episodes (module docstring). One
+    worker and the bare loop run ``repeats`` times in alternation and the ratio is the median
+    of the pairs': on a shared machine the speed of a core drifts by several per cent from
+    one minute to the next, and neighbours in time see the same drift. ``episodes``: fewer
+    than the figure's (tests)."""
     import minari
 
     from poil.data.collect import collect, collect_npz
     from poil.tasks import get_task
 
-    task_name, expert, episodes = _collect_source(experts)
-    kw = dict(episodes=episodes, actions="sample", seed=0, progress=False)
+    task_name, expert, default_episodes = _collect_source(experts)
+    kw = dict(episodes=episodes or default_episodes, actions="sample", seed=0, progress=False)
+    # Both sides start with the modules imported (a process pays that once: start-up below)
+    # and count the making of their own environments.
+    get_task(task_name).make_env().close()
     with tempfile.TemporaryDirectory() as tmp:
-        rates, paths = {}, {}
-        for name, n in (("one", 1), ("two", workers)):
+
+        def timed_collect(name: str, n: int) -> tuple[float, str]:
             t0 = time.perf_counter()
-            paths[name] = collect(expert, task_name, dataset_id=f"bench/{name}-v0", root=tmp,
-                                  **kw, workers=n)  # fmt: skip
-            rates[name] = time.perf_counter() - t0
+            path = collect(expert, task_name, dataset_id=f"bench/{name}-v0", root=tmp, **kw,
+                           workers=n, overwrite=True)  # fmt: skip
+            return time.perf_counter() - t0, path
+
+        one_s, path = timed_collect("one", 1)
+        data = list(minari.MinariDataset(Path(path) / "data").iterate_episodes())
+        steps = sum(len(e.rewards) for e in data)
+        pairs = [(one_s, _bare_steps(task_name, data))]
+        for _ in range(repeats - 1):
+            pairs.append((timed_collect("one", 1)[0], _bare_steps(task_name, data)))
+        two_s, _ = timed_collect("two", workers)
         t0 = time.perf_counter()
         collect_npz(expert, task_name, Path(tmp) / "one.npz", **kw)
         npz_s = time.perf_counter() - t0
-        episodes_data = list(minari.MinariDataset(Path(paths["one"]) / "data").iterate_episodes())
-        steps = sum(len(e.rewards) for e in episodes_data)
-        env = get_task(task_name).make_env()
-        t0 = time.perf_counter()
-        for i, ep in enumerate(episodes_data):
-            env.reset(seed=i)
-            for a in ep.actions:
-                env.step(a)
-        bare = steps / (time.perf_counter() - t0)
-        env.close()
-    one, two = steps / rates["one"], steps / rates["two"]
+    ratios = sorted(bare_s / one_s for one_s, bare_s in pairs)
+    one_s, bare_s = sorted(pairs, key=lambda p: p[1] / p[0])[len(pairs) // 2]
+    one, bare, two = steps / one_s, steps / bare_s, steps / two_s
     return {
         "collect_task": task_name,
         "collect_steps": steps,
@@ -266,9 +291,10 @@ def collect_throughput(experts: Path | None, workers: int = 2) -> dict[str, Any]
         "collect_npz_steps_per_s": steps / npz_s,
         f"collect_{workers}_workers_steps_per_s": two,
         "collect_bare_env_steps_per_s": bare,
-        "collect_vs_bare": one / bare,
+        "collect_vs_bare": ratios[len(ratios) // 2],
+        "collect_vs_bare_each": ratios,
         f"collect_{workers}_workers_vs_bare_per_core": two / workers / bare,
-        "collect_minari_vs_npz": (steps / rates["one"]) / (steps / npz_s),
+        "collect_minari_vs_npz": one / (steps / npz_s),
     }
 
 
