@@ -816,7 +816,8 @@ def test_the_readings_table_puts_each_slices_readings_together(tmp_path):
     assert [x.split(" | ")[2] for x in lines] == [r.name for r in ex.READINGS]
     assert lines[0].startswith("| hopper | traj1 | R0 | **3000.0 ± 0.0**<br>paper 1548.3")
     assert "500.0 ± 0.0" in lines[1] and "paper 3501.7" in lines[1]  # Table 1's POIL λ=0
-    assert lines[-1].startswith("| hopper-v4 | traj1 | H4 | **1500.0 ± 0.0**<br>paper 1548.3")
+    h4 = lines[[r.name for r in ex.READINGS].index("H4")]
+    assert h4.startswith("| hopper-v4 | traj1 | H4 | **1500.0 ± 0.0**<br>paper 1548.3")
     assert "| task | data | reading | BC | POIL λ=1 | POIL λ=0 | POIL w/o sigmoid |" in markdown
     summary = {x.split(" | ")[0][2:]: x for x in markdown.splitlines() if x.startswith("| H")}
     summary["R0"] = next(x for x in markdown.splitlines() if x.startswith("| R0 | "))

@@ -377,6 +377,7 @@ _TQC = (
     ("walker2d", MUJOCO_TQC["walker2d"]),
 )
 _TANH_DETACH = {"head": "tanh", "negative": _opt(negative_grad="detach")}
+_V4 = tuple((f"{t}-v4", dataclasses.replace(MUJOCO[t], task=f"{t}-v4")) for t in MUJOCO)
 READINGS = (
     Reading("R0", "gauss head, reparameterised negative (poil's default)"),
     Reading("H1", "tanh head, detached negative (PyTorch's dist.sample())", **_TANH_DETACH),
@@ -393,8 +394,9 @@ READINGS = (
     Reading("H3", "stochastic demonstrations: the GAIL-era experts' sampled actions, clipped",
             mujoco=tuple((t, _berkeley(t, "sample")) for t in MUJOCO), adroit=False),
     Reading("H4", "the v4 model files: data, training and evaluation on *-v4",
-            mujoco=tuple((f"{t}-v4", dataclasses.replace(MUJOCO[t], task=f"{t}-v4"))
-                         for t in MUJOCO), adroit=False),
+            mujoco=_V4, adroit=False),
+    # Added after the screen: H1 gives the ordering and the collapse, H4 Walker2d's levels.
+    Reading("H1+H4", "H1 on the v4 model files", mujoco=_V4, adroit=False, **_TANH_DETACH),
 )  # fmt: skip
 READING_VARIANTS = (
     ("POIL w/o sigmoid", _opt(sigmoid=False)),
