@@ -18,6 +18,11 @@ from poil.train.config import RunSettings, TrainConfig
 from poil.validation import ConfigError, require_int
 
 
+def fields_of(obj: object, cls: type) -> dict:
+    """``obj``'s values of the dataclass ``cls``'s fields (``obj`` an instance of a subclass)."""
+    return {f.name: getattr(obj, f.name) for f in dataclasses.fields(cls)}
+
+
 @dataclass(frozen=True)
 class RunOutput:
     """Where a training run goes and how it reports."""
@@ -42,8 +47,7 @@ class TrainArgs(RunOutput, TrainConfig):
     simpo, slic_hf, valuedice)."""
 
     def config(self) -> TrainConfig:
-        names = {f.name for f in dataclasses.fields(TrainConfig)}
-        return TrainConfig(**{k: v for k, v in dataclasses.asdict(self).items() if k in names})
+        return TrainConfig(**fields_of(self, TrainConfig))
 
 
 @dataclass(frozen=True)
@@ -59,8 +63,7 @@ class AlgorithmTrainArgs(RunOutput, RunSettings):
             value, default = getattr(self, f.flag), (f.default,) if f.traced else f.default
             # The default stays unset, as in `--algo NAME`: one run directory for both forms.
             own[f.name] = None if value == default else value
-        run = {f.name: getattr(self, f.name) for f in dataclasses.fields(RunSettings)}
-        return TrainConfig(algo=self.algo, **run, **own)  # type: ignore[attr-defined]
+        return TrainConfig(algo=self.algo, **fields_of(self, RunSettings), **own)  # type: ignore[attr-defined]
 
     def validate(self) -> None:
         self.config().validate()
@@ -206,8 +209,7 @@ class ExpertTrainArgs(ExpertConfig):
     """Show a progress bar."""
 
     def config(self) -> ExpertConfig:
-        names = {f.name for f in dataclasses.fields(ExpertConfig)}
-        return ExpertConfig(**{k: v for k, v in dataclasses.asdict(self).items() if k in names})
+        return ExpertConfig(**fields_of(self, ExpertConfig))
 
 
 @dataclass(frozen=True)
@@ -562,7 +564,7 @@ def _one_line(boxed: str) -> str:
     return boxed.strip().splitlines()[-1] if boxed.strip() else "the arguments do not parse"
 
 
-COMPILING = ("TrainArgs", "EvalArgs", "ExportArgs", "ReproduceArgs")
+COMPILING = (RunOutput, EvalArgs, ExportArgs, ReproduceArgs)
 """Commands that compile XLA programs: they get the persistent compilation cache."""
 
 
@@ -575,7 +577,7 @@ def main(argv: list[str] | None = None) -> None:
     from poil.devices import configure_cpu
 
     configure_cpu()  # before any JAX array exists
-    if type(args).__name__ in COMPILING or isinstance(args, RunOutput):
+    if isinstance(args, COMPILING):
         from poil.compile_cache import enable_compile_cache
 
         enable_compile_cache()

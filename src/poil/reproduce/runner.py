@@ -440,9 +440,7 @@ def refresh_results(
         finished_rows = group_rows(exp, scale, group, run_dir)
         if not finished_rows:
             # The same group only: its run directory's name hashes its key and its grid.
-            old = old_entries.get(group.key, {})
-            same_group = Path(old.get("run_dir", "")).name == run_dir.name
-            kept = rows_of(group, old_rows) if same_group else []
+            kept = rows_of(group, old_rows) if holds(old_entries.get(group.key), run_dir) else []
             if kept:
                 rows.extend(kept)
                 entries[group.key] = _current_entry(old_entries[group.key], group)
@@ -469,6 +467,24 @@ def refresh_results(
     return set(entries)
 
 
+def stored_groups(results: str | Path, scale: str) -> dict[str, dict[str, Any]]:
+    """Every store's groups at ``scale`` trained under this scale's settings: experiment ->
+    group key -> provenance entry."""
+    settings = scale_settings(scale)
+    out = {}
+    for prov_path in sorted(Path(results).glob(f"*/{scale}/provenance.json")):
+        prov = json.loads(prov_path.read_text())
+        if prov.get("scale_settings") == settings:
+            out[prov_path.parent.parent.name] = prov.get("groups", {})
+    return out
+
+
+def holds(entry: dict[str, Any] | None, run_dir: Path) -> bool:
+    """A provenance entry stands for the group of ``run_dir``: the same key with another grid
+    trains in another run directory, whose name hashes both."""
+    return entry is not None and Path(entry.get("run_dir", "")).name == run_dir.name
+
+
 def borrowed_rows(
     exp: Experiment, scale: str, group: Group, run_dir: Path, results: Path
 ) -> tuple[list[dict[str, Any]], dict[str, Any]] | None:
@@ -476,18 +492,9 @@ def borrowed_rows(
     run directory name, trained with the same scale settings), relabelled as ``exp``'s cells:
     Table 1's Gaussian-head runs stand in ``table1_heads`` too after their run directories are
     gone. None if no store under ``results`` has the group."""
-    settings = scale_settings(scale)
-    for prov_path in sorted(Path(results).glob(f"*/{scale}/provenance.json")):
-        other_name = prov_path.parent.parent.name
-        if other_name == exp.name:
-            continue
-        prov = json.loads(prov_path.read_text())
-        entry = prov.get("groups", {}).get(group.key)
-        if (
-            entry is None
-            or prov.get("scale_settings") != settings
-            or Path(entry.get("run_dir", "")).name != run_dir.name
-        ):
+    for other_name, stored in stored_groups(results, scale).items():
+        entry = stored.get(group.key)
+        if other_name == exp.name or not holds(entry, run_dir):
             continue
         try:
             other = get_experiment(other_name)
@@ -497,7 +504,7 @@ def borrowed_rows(
         if twin is None:
             continue
         rows = []
-        for row in rows_of(twin, read_store(prov_path.parent / "results.csv")):
+        for row in rows_of(twin, read_store(Path(results) / other_name / scale / "results.csv")):
             cell = cell_for(group, json.loads(row["hparams"]))
             if cell is not None:
                 rows.append({**row, "experiment": exp.name, "method": cell.method})

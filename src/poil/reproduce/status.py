@@ -12,10 +12,10 @@ import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Literal
 
 from poil.reproduce.experiments import SCALES, Group, get_experiment, groups
-from poil.reproduce.runner import group_dir, group_id, scale_settings
+from poil.reproduce.runner import group_dir, group_id, holds, stored_groups
 from poil.train.run import is_finished, wall_seconds
 
 State = Literal["done", "started", "queued"]
@@ -56,15 +56,6 @@ def _last_step(run_dir: Path) -> int:
     return step
 
 
-def _stored_groups(results: Path, experiment: str, scale: str) -> dict[str, Any]:
-    """The groups the experiment's store holds under this scale's settings (provenance)."""
-    path = results / experiment / scale / "provenance.json"
-    if not path.exists():
-        return {}
-    prov = json.loads(path.read_text())
-    return prov.get("groups", {}) if prov.get("scale_settings") == scale_settings(scale) else {}
-
-
 def experiment_status(
     experiment: str,
     scale: str,
@@ -80,23 +71,14 @@ def experiment_status(
         raise ValueError(f"scale: expected one of {sorted(SCALES)}, got {scale!r}")
     sc = SCALES[scale]
     now = time.time() if now is None else now
-    stored = _stored_groups(Path(results), experiment, scale)
-    elsewhere: dict[str, list[dict[str, Any]]] = {}
-    for path in sorted(Path(results).glob(f"*/{scale}/provenance.json")):
-        if path.parent.parent.name != experiment:
-            for key, e in _stored_groups(Path(results), path.parent.parent.name, scale).items():
-                elsewhere.setdefault(key, []).append(e)
+    stores = stored_groups(results, scale)
+    own = stores.pop(experiment, {})  # first, then the others (``poil reproduce`` adopts theirs)
     out = []
     for group in groups(exp.cells):
         run_dir = group_dir(Path(work), scale, group)
         members = members_of(group, sc.seeds)
-        # The same key with another grid is not this group's rows; another experiment's
-        # store holding the same group counts too (``poil reproduce`` adopts its rows).
-        entry = next(
-            (e for e in (stored.get(group.key), *elsewhere.get(group.key, ()))
-             if e is not None and Path(e.get("run_dir", "")).name == run_dir.name),
-            None,
-        )  # fmt: skip
+        candidates = (own.get(group.key), *(g.get(group.key) for g in stores.values()))
+        entry = next((e for e in candidates if holds(e, run_dir)), None)
         if entry is not None or is_finished(run_dir):
             if entry is not None and entry.get("wall_s") is not None:
                 core_s = entry["wall_s"] * entry.get("cpu_cores", 1)
