@@ -27,14 +27,21 @@ def test_step_flops_of_a_value_based_algorithm_counts_its_critics():
     assert out["member_steps_per_s"] > 0
 
 
-def test_collection_is_timed_against_bare_stepping_in_alternating_pairs():
-    from poil.bench import collect_throughput
+def test_collection_is_timed_against_bare_stepping_in_alternating_pairs(monkeypatch):
+    import poil.bench as bench
 
-    out = collect_throughput(None, workers=2, repeats=3, episodes=2)
+    bare_times = iter([4.0, 2.0, 3.0])  # the bare side's seconds, pair by pair
+    real_bare = bench._bare_steps
+    monkeypatch.setattr(bench, "_bare_steps", lambda *a: (real_bare(*a), next(bare_times))[1])
+    out = bench.collect_throughput(None, workers=2, repeats=3, episodes=2)
     assert out["collect_task"] == "hopper" and out["collect_steps"] > 0
+    assert out["collect_repeats"] == 3
     each = out["collect_vs_bare_each"]
-    assert len(each) == 3 and each == sorted(each) and out["collect_vs_bare"] == each[1]
-    assert out["collect_steps_per_s"] > 0 and out["collect_bare_env_steps_per_s"] > 0
+    assert len(each) == 3 and each == sorted(each) and out["collect_vs_bare_median"] == each[1]
+    # Best against best: the bare side's best is its 2.0 s, whatever pair it came in.
+    steps = out["collect_steps"]
+    assert out["collect_bare_env_steps_per_s"] == pytest.approx(steps / 2.0)
     assert out["collect_steps_per_s"] / out["collect_bare_env_steps_per_s"] == (
         pytest.approx(out["collect_vs_bare"])
     )
+    assert out["collect_steps_per_s"] > 0

@@ -224,10 +224,10 @@ def _collect_source(experts: Path | None) -> tuple[str, str, int]:
     """(task, expert file, episodes) that the collection figures use."""
     door = None if experts is None else Path(experts) / "adroit" / "door.npz"
     if door is not None and door.is_file():
-        return "door", str(door), 200  # 40k steps
+        return "door", str(door), 100  # 20k steps
     from poil.embedded import expert_path
 
-    return "hopper", str(expert_path("hopper")), 40  # 40k steps
+    return "hopper", str(expert_path("hopper")), 20  # 20k steps
 
 
 def _bare_steps(task_name: str, episodes: list[Any]) -> float:
@@ -246,13 +246,14 @@ def _bare_steps(task_name: str, episodes: list[Any]) -> float:
 
 
 def collect_throughput(
-    experts: Path | None, workers: int = 2, repeats: int = 3, episodes: int | None = None
+    experts: Path | None, workers: int = 2, repeats: int = 5, episodes: int | None = None
 ) -> dict[str, Any]:
     """``poil collect`` against bare ``env.step`` on the same episodes (module docstring). One
-    worker and the bare loop run ``repeats`` times in alternation and the ratio is the median
-    of the pairs': on a shared machine the speed of a core drifts by several per cent from
-    one minute to the next, and neighbours in time see the same drift. ``episodes``: fewer
-    than the figure's (tests)."""
+    worker and the bare loop run ``repeats`` times in alternation; the ratio is best time
+    against best time, as ``timeit`` reports: on a shared machine a core's speed drifts by up
+    to a fifth from one run to the next, interference only ever adds time, and each side gets
+    the same number of tries. The median of the pairs' ratios is reported beside it.
+    ``episodes``: fewer than the figure's (tests)."""
     import minari
 
     from poil.data.collect import collect, collect_npz
@@ -282,17 +283,19 @@ def collect_throughput(
         collect_npz(expert, task_name, Path(tmp) / "one.npz", **kw)
         npz_s = time.perf_counter() - t0
     ratios = sorted(bare_s / one_s for one_s, bare_s in pairs)
-    one_s, bare_s = sorted(pairs, key=lambda p: p[1] / p[0])[len(pairs) // 2]
+    one_s, bare_s = min(p[0] for p in pairs), min(p[1] for p in pairs)
     one, bare, two = steps / one_s, steps / bare_s, steps / two_s
     return {
         "collect_task": task_name,
         "collect_steps": steps,
+        "collect_repeats": repeats,
         "collect_steps_per_s": one,
         "collect_npz_steps_per_s": steps / npz_s,
         f"collect_{workers}_workers_steps_per_s": two,
         "collect_bare_env_steps_per_s": bare,
-        "collect_vs_bare": ratios[len(ratios) // 2],
+        "collect_vs_bare": one / bare,
         "collect_vs_bare_each": ratios,
+        "collect_vs_bare_median": ratios[len(ratios) // 2],
         f"collect_{workers}_workers_vs_bare_per_core": two / workers / bare,
         "collect_minari_vs_npz": one / (steps / npz_s),
     }

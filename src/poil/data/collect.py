@@ -75,9 +75,10 @@ def _quiet_minari() -> Iterator[None]:
 
 
 ENVS_PER_WORKER = 8
-"""Episodes a worker steps together: one expert call per step for all of them. More gain
-little: on Adroit their MjData then crowd the caches (16 interleaved door environments step
-6% slower than one)."""
+"""Episodes a worker steps together: one expert call per step for all of them (door: 59 us for
+8 rows against 38 for one). Interleaved, they step no slower than one environment; each costs
+its making (about 30 ms for door), which a long collection amortises
+(``benchmarks/collect_overhead.py``)."""
 FLUSH_EPISODES = 256
 """Finished episodes held in memory before they are written (in episode order)."""
 
@@ -132,9 +133,9 @@ class _Lane:
         self.actions = grown(self.actions, self.horizon)
         self.infos = {k: grown(v, self.horizon + 1) for k, v in self.infos.items()}
 
-    def step(self, action: np.ndarray, gaussian: dict[str, np.ndarray]) -> bool:
-        """One environment step (the new observation in ``self.obs``); True when the episode
-        ended."""
+    def step(self, action: np.ndarray, gaussians: dict[str, np.ndarray], row: int) -> bool:
+        """One environment step (the new observation in ``self.obs``), recording row ``row`` of
+        each of ``gaussians``; True when the episode ended."""
         if self.t == self.horizon:
             self._grow()
         obs, reward, terminated, truncated, info = self.env.step(action)
@@ -142,8 +143,8 @@ class _Lane:
         for k, dtype, shape in self.env_keys:
             if k in info:
                 self.infos[k][t] = np.asarray(info[k], dtype=dtype).reshape(shape)
-        for k, v in gaussian.items():
-            self.infos[k][t] = v
+        for k, v in gaussians.items():
+            self.infos[k][t] = v[row]
         self.obs = obs
         self.observations[t] = obs
         self.actions[t - 1] = action
@@ -205,28 +206,31 @@ def _expert_actions(
     live: list[_Lane],
     noise: np.ndarray,
     space: Any,
-) -> tuple[np.ndarray, list[dict[str, np.ndarray]]]:
+) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """One batched expert call for the live lanes (``obs``, a row each): their clipped actions
-    and, when sampling, each lane's Gaussian to record (empty for ``"mean"``)."""
+    and, when sampling, the Gaussians to record, a row per lane (none for ``"mean"``)."""
     n = len(live)
+    gaussians: dict[str, np.ndarray] = {}
     if mode == "sample":
         pre, log_std = expert.gaussian(obs)
         for j, lane in enumerate(live):
             lane.rng.standard_normal(out=noise[j])
         actions = expert.to_action(pre + np.exp(log_std) * noise[:n])
-        means = (expert.to_action(pre) if expert.squash else pre).astype(np.float32)
-        log_stds = log_std.astype(np.float32)
-        gaussians = [{"action_mean": means[j], "action_log_std": log_stds[j]} for j in range(n)]
+        means = expert.to_action(pre) if expert.squash else pre
+        gaussians = {
+            "action_mean": means.astype(np.float32),
+            "action_log_std": log_std.astype(np.float32),
+        }
     else:
         actions = expert.mean_action(obs)
-        gaussians = [{} for _ in range(n)]
-    return np.clip(actions.astype(space.dtype), space.low, space.high), gaussians
+    # np.clip's values (NaN included) at a third of its cost per call on one row.
+    return np.minimum(np.maximum(actions.astype(space.dtype), space.low), space.high), gaussians
 
 
 def _step_lanes(
     live: list[_Lane],
     actions: np.ndarray,
-    gaussians: list[dict[str, np.ndarray]],
+    gaussians: dict[str, np.ndarray],
     obs: np.ndarray,
     todo: Iterator[int],
     done: dict[int, Any],
@@ -238,7 +242,7 @@ def _step_lanes(
     index of ``todo``. Returns the lanes still live, their observations in the rows of ``obs``."""
     still: list[_Lane] = []
     for j, lane in enumerate(live):
-        if not lane.step(actions[j], gaussians[j]):
+        if not lane.step(actions[j], gaussians, j):
             obs[len(still)] = lane.obs
             still.append(lane)
             continue

@@ -79,7 +79,8 @@ class ExpertPolicy:
         """(pre-squash mean, log_std, was_1d), both (B, act_dim) float64."""
         x = np.asarray(obs, dtype=np.float64)
         one = x.ndim == 1
-        x = np.atleast_2d(x)
+        if one:
+            x = x[None]
         if x.ndim != 2 or x.shape[1] != self.obs_dim:
             raise DataError(
                 f"{self.path}: observation: expected shape (B, {self.obs_dim}), got {x.shape}"
@@ -94,14 +95,14 @@ class ExpertPolicy:
             Wls, bls = self.log_std_head
             log_std = np.clip(h @ Wls + bls, *self.log_std_bounds)
         elif self.log_std is not None:
-            log_std = np.broadcast_to(self.log_std, mean.shape).copy()
+            log_std = np.repeat(self.log_std[None], len(mean), axis=0)
         else:
             log_std = np.full(mean.shape, -np.inf)  # deterministic-only policy
         return mean, log_std, one
 
     def gaussian(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(pre-squash mean, log_std), each (B, act_dim) float64, for a batch of observations."""
-        mean, log_std, _ = self._forward(np.atleast_2d(obs))
+        mean, log_std, _ = self._forward(obs)
         return mean, log_std
 
     def to_action(self, u: np.ndarray) -> np.ndarray:
@@ -112,8 +113,9 @@ class ExpertPolicy:
             a = self.action_low + 0.5 * (y + 1.0) * (self.action_high - self.action_low)
         else:
             a = u
-        # For tanh this only guards against float rounding at the bounds.
-        return np.clip(a, self.action_low, self.action_high)
+        # For tanh this only guards against float rounding at the bounds. np.clip's values, at
+        # a third of its cost per call on one row (collection calls this every step).
+        return np.minimum(np.maximum(a, self.action_low), self.action_high)
 
     def mean_action(self, obs: np.ndarray) -> np.ndarray:
         """The deterministic action for a batch (B, obs_dim) -> (B, act_dim) float64.

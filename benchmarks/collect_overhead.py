@@ -1,0 +1,145 @@
+"""Where ``poil collect``'s time goes beside the simulator, each part measured on its own.
+
+    python benchmarks/collect_overhead.py --expert ../shared/experts/adroit/door.npz --task door
+
+Prints, for one worker (pin it with ``taskset -c 1`` on a quiet machine):
+
+* ``share``: the fraction of a collection's wall time spent inside ``env.step`` and
+  ``env.reset`` (a timing wrapper around every environment it makes), for 1 and 8
+  environments per worker: a same-run figure, blind to the minute-to-minute drift of a shared
+  core's speed that moves whole-run timings by up to a fifth;
+* ``interleaved``: replaying the same episodes through 1, 2, 4 and 8 environments stepped in
+  turn, best of ``--repeats`` against one environment (the cost of interleaving, their making
+  included);
+* ``writer_ms_per_episode``: minari's writing of those episodes;
+* ``expert_us``: one sampled expert call for 1 and 8 rows.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+import time
+from pathlib import Path
+from unittest import mock
+
+import gymnasium as gym
+import numpy as np
+
+
+class _Clock(gym.Wrapper):
+    """Adds the seconds spent in ``step`` and ``reset`` to ``spent[0]``."""
+
+    def __init__(self, env: gym.Env, spent: list[float]) -> None:
+        super().__init__(env)
+        self.spent = spent
+
+    def step(self, action):
+        t0 = time.perf_counter()
+        out = self.env.step(action)
+        self.spent[0] += time.perf_counter() - t0
+        return out
+
+    def reset(self, **kwargs):
+        t0 = time.perf_counter()
+        out = self.env.reset(**kwargs)
+        self.spent[0] += time.perf_counter() - t0
+        return out
+
+
+def share_in_env(expert: str, task_name: str, episodes: int, envs: int) -> float:
+    """Fraction of one worker's ``collect`` wall time spent inside the environments."""
+    from poil.data import collect as collect_module
+    from poil.tasks import Task
+
+    spent = [0.0]
+    make = Task.make_env
+    with (
+        mock.patch.object(Task, "make_env", lambda self, **kw: _Clock(make(self, **kw), spent)),
+        mock.patch.object(collect_module, "ENVS_PER_WORKER", envs),
+        tempfile.TemporaryDirectory() as tmp,
+    ):
+        t0 = time.perf_counter()
+        collect_module.collect(expert, task_name, episodes=episodes, actions="sample", seed=0,
+                               dataset_id="bench/share-v0", root=tmp, progress=False)  # fmt: skip
+        return spent[0] / (time.perf_counter() - t0)
+
+
+def interleaved(task_name: str, actions: list[np.ndarray], counts: tuple[int, ...],
+                repeats: int) -> dict[int, float]:  # fmt: skip
+    """Best replay time of ``actions`` (one array per episode) through each count of
+    environments stepped in turn, against one environment's."""
+    from poil.tasks import get_task
+
+    task = get_task(task_name)
+
+    def replay(n: int) -> float:
+        t0 = time.perf_counter()
+        envs = [task.make_env() for _ in range(n)]
+        for k in range(0, len(actions), n):
+            group = actions[k : k + n]
+            for j in range(len(group)):
+                envs[j].reset(seed=k + j)
+            for t in range(max(len(a) for a in group)):
+                for j, a in enumerate(group):
+                    if t < len(a):
+                        envs[j].step(a[t])
+        return time.perf_counter() - t0
+
+    best = {n: min(replay(n) for _ in range(repeats)) for n in counts}
+    return {n: best[n] / best[1] for n in counts}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--expert", required=True)
+    parser.add_argument("--task", required=True)
+    parser.add_argument("--episodes", type=int, default=60)
+    parser.add_argument("--repeats", type=int, default=5)
+    args = parser.parse_args()
+
+    from poil.data import collect as collect_module
+    from poil.data.experts import load_expert
+    from poil.tasks import get_task
+
+    task = get_task(args.task)
+    task.make_env().close()  # imports and registration, paid once
+    expert = load_expert(args.expert)
+    buffers: list = []
+    collect_module._rollout(task, expert, range(args.episodes), "sample", 0, buffers.extend,
+                            False)  # fmt: skip
+    with tempfile.TemporaryDirectory() as tmp, collect_module._minari_datasets_path(Path(tmp)):
+        write = collect_module._Writer("bench/writer-v0", task, dict(algorithm_name="bench"))
+        write(buffers[:1])  # creation apart
+        t0 = time.perf_counter()
+        write(buffers[1:])
+        writer_ms = (time.perf_counter() - t0) / (len(buffers) - 1) * 1e3
+
+    def expert_us(rows: int, calls: int = 3000) -> float:
+        obs, noise = np.zeros((rows, expert.obs_dim)), np.zeros((rows, expert.act_dim))
+        lanes = [collect_module._Lane(None, 1) for _ in range(rows)]
+        for j, lane in enumerate(lanes):
+            lane.rng = np.random.default_rng([0, j])
+        space = task.make_env().action_space
+        t0 = time.perf_counter()
+        for _ in range(calls):
+            collect_module._expert_actions(expert, "sample", obs, lanes, noise, space)
+        return (time.perf_counter() - t0) / calls * 1e6
+
+    out = {
+        "task": args.task,
+        "episodes": args.episodes,
+        "steps": int(sum(len(b.rewards) for b in buffers)),
+        "share": {n: share_in_env(args.expert, args.task, args.episodes, n) for n in (1, 8)},
+        "interleaved": interleaved(
+            args.task, [b.actions for b in buffers], (1, 2, 4, 8), args.repeats
+        ),  # fmt: skip
+        "writer_ms_per_episode": writer_ms,
+        "expert_us": {n: expert_us(n) for n in (1, 8)},
+    }
+    print(json.dumps(out, indent=1))
+
+
+if __name__ == "__main__":
+    main()
