@@ -1,5 +1,10 @@
 """The benchmark's measurements are sane (no timing targets here: those live in `poil bench`)."""
 
+import json
+import subprocess
+import sys
+from pathlib import Path
+
 import pytest
 
 from poil.bench import BATCH, OBS, step_flops, train_throughput
@@ -45,3 +50,16 @@ def test_collection_is_timed_against_bare_stepping_in_alternating_pairs(monkeypa
         pytest.approx(out["collect_vs_bare"])
     )
     assert out["collect_steps_per_s"] > 0
+
+
+def test_collect_overhead_script_measures_each_part():
+    from poil.embedded import expert_path
+
+    script = Path(__file__).resolve().parents[1] / "benchmarks" / "collect_overhead.py"
+    args = [sys.executable, str(script), "--expert", str(expert_path("hopper")), "--task",
+            "hopper", "--episodes", "2", "--repeats", "1"]  # fmt: skip
+    out = json.loads(subprocess.run(args, capture_output=True, text=True, check=True).stdout)
+    assert out["task"] == "hopper" and out["steps"] > 0
+    assert all(0 < s <= 1 for s in out["share"].values())
+    assert out["interleaved"]["1"] == 1.0 and set(out["interleaved"]) == {"1", "2", "4", "8"}
+    assert out["writer_ms_per_episode"] > 0 and out["expert_us"]["8"] > 0
