@@ -5,7 +5,7 @@
 Prints, for one worker (pin it with ``taskset -c 1`` on a quiet machine):
 
 * ``share``: the fraction of a collection's wall time spent inside ``env.step`` and
-  ``env.reset`` (a timing wrapper around every environment it makes), for 1 and 8
+  ``env.reset`` (``poil.bench.env_clock``, a timing wrapper on every environment), for 1 and 8
   environments per worker: a same-run figure, blind to the minute-to-minute drift of a shared
   core's speed that moves whole-run timings by up to a fifth;
 * ``interleaved``: replaying the same episodes through 1, 2, 4 and 8 environments stepped in
@@ -24,39 +24,16 @@ import time
 from pathlib import Path
 from unittest import mock
 
-import gymnasium as gym
 import numpy as np
-
-
-class _Clock(gym.Wrapper):
-    """Adds the seconds spent in ``step`` and ``reset`` to ``spent[0]``."""
-
-    def __init__(self, env: gym.Env, spent: list[float]) -> None:
-        super().__init__(env)
-        self.spent = spent
-
-    def step(self, action):
-        t0 = time.perf_counter()
-        out = self.env.step(action)
-        self.spent[0] += time.perf_counter() - t0
-        return out
-
-    def reset(self, **kwargs):
-        t0 = time.perf_counter()
-        out = self.env.reset(**kwargs)
-        self.spent[0] += time.perf_counter() - t0
-        return out
 
 
 def share_in_env(expert: str, task_name: str, episodes: int, envs: int) -> float:
     """Fraction of one worker's ``collect`` wall time spent inside the environments."""
+    from poil.bench import env_clock
     from poil.data import collect as collect_module
-    from poil.tasks import Task
 
-    spent = [0.0]
-    make = Task.make_env
     with (
-        mock.patch.object(Task, "make_env", lambda self, **kw: _Clock(make(self, **kw), spent)),
+        env_clock() as spent,
         mock.patch.object(collect_module, "ENVS_PER_WORKER", envs),
         tempfile.TemporaryDirectory() as tmp,
     ):

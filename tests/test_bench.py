@@ -49,7 +49,7 @@ def test_collection_is_timed_against_bare_stepping_in_alternating_pairs(monkeypa
     assert out["collect_steps_per_s"] / out["collect_bare_env_steps_per_s"] == (
         pytest.approx(out["collect_vs_bare"])
     )
-    assert out["collect_steps_per_s"] > 0
+    assert out["collect_steps_per_s"] > 0 and 0 < out["collect_env_share"] < 1
 
 
 def test_collect_overhead_script_measures_each_part():
