@@ -76,8 +76,8 @@ def _quiet_minari() -> Iterator[None]:
 
 ENVS_PER_WORKER = 8
 """Episodes a worker steps together: one expert call per step for all of them (door: 59 us for
-8 rows against 38 for one). Interleaved, they step no slower than one environment; each costs
-its making (about 30 ms for door), which a long collection amortises
+8 rows against 38 for one). Interleaved, they step about 2% slower than one environment, and
+each costs its making (about 30 ms for door), which a long collection amortises
 (``benchmarks/collect_overhead.py``)."""
 FLUSH_EPISODES = 256
 """Finished episodes held in memory before they are written (in episode order)."""
