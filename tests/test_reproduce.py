@@ -650,6 +650,7 @@ def test_status_reports_each_group_without_touching_the_runs(tiny, capsys):
 
     from poil.reproduce.runner import ensure_data
     from poil.reproduce.status import (
+        estimate_rates,
         experiment_status,
         member_step_rates,
         remaining_core_s,
@@ -681,6 +682,16 @@ def test_status_reports_each_group_without_touching_the_runs(tiny, capsys):
     assert [s.state for s in done] == ["done", "queued"]
     rates = member_step_rates(done)
     assert rates[("bc", "hopper")] == pytest.approx(done[0].core_s / (2 * 40))
+    assert rates[("bc", "hopper", 2)] == rates[("bc", "hopper")]  # one width measured
+    # A width measured only at another scale lends its rate; one measured here does not.
+    wide = replace(done[0], members=8, core_s=done[0].core_s)
+    lent = estimate_rates([], [wide])
+    assert lent == {("bc", "hopper", 8): pytest.approx(done[0].core_s / (8 * 40))}
+    assert estimate_rates([done[0]], [done[0]]) == rates
+    # A group of a measured width goes by that width's rate before its task's.
+    queued = replace(done[0], state="queued", step=0)
+    by_width = {("bc", "hopper", 2): 1.0, ("bc", "hopper"): 9.0}
+    assert remaining_core_s([queued], by_width) == (80.0, 0)
     assert remaining_core_s(done, rates) == (0.0, 1)  # no POIL group measured yet
     assert member_step_rates(done + done) == rates  # a group two experiments share counts once
     # A BC group half-way would need half the measured BC time per member-step.

@@ -456,8 +456,8 @@ def run_plot(args: PlotArgs) -> None:
 def run_status(args: StatusArgs) -> None:
     from poil.reproduce.experiments import SCALES, get_experiment
     from poil.reproduce.status import (
+        estimate_rates,
         experiment_status,
-        member_step_rates,
         render_status,
         scale_statuses,
     )
@@ -473,14 +473,14 @@ def run_status(args: StatusArgs) -> None:
         get_experiment(experiment)
         pairs.append((experiment, scale))
     measured: dict[str, list] = {}  # scale -> the groups of every store at that scale
+    every_scale = scale_statuses("*", args.work, args.results)
     for i, (experiment, scale) in enumerate(pairs):
         statuses = experiment_status(experiment, scale, args.work, args.results)
         if scale not in measured:
             measured[scale] = scale_statuses(scale, args.work, args.results)
-        # Every store at this scale measures time per member-step, not only this experiment's.
-        text = render_status(
-            experiment, scale, statuses, member_step_rates(statuses + measured[scale])
-        )
+        # Every store measures time per member-step, not only this experiment's.
+        rates = estimate_rates(statuses + measured[scale], every_scale)
+        text = render_status(experiment, scale, statuses, rates)
         if args.brief:
             print(text.splitlines()[0])
         else:

@@ -99,34 +99,56 @@ def experiment_status(
     return out
 
 
-def member_step_rates(statuses: list[GroupStatus]) -> dict[tuple[str, str], float]:
-    """Core-seconds per member-step of the done groups with timing, by (algorithm, task) and
-    by (algorithm, "") over every task; a group listed twice (two experiments share it) counts
-    once."""
-    sums: dict[tuple[str, str], list[float]] = {}
+def member_step_rates(statuses: list[GroupStatus]) -> dict[tuple, float]:
+    """Core-seconds per member-step of the done groups with timing, by (algorithm, task,
+    members), by (algorithm, task) and by (algorithm, "") over every task; a group listed twice
+    (two experiments share it) counts once. The width matters: a member-step costs less in a
+    wide group (one program steps every member; ``results/fig2/reduced``'s 105-member groups
+    ran at about half the time per member-step of six-member ones)."""
+    sums: dict[tuple, list[float]] = {}
     seen: set[str] = set()
     for s in statuses:
         if s.state == "done" and s.core_s and group_id(s.group) not in seen:
             seen.add(group_id(s.group))
             work = s.members * s.total
-            for key in ((s.algo, s.group.cells[0].task), (s.algo, "")):
+            task = s.group.cells[0].task
+            for key in ((s.algo, task, s.members), (s.algo, task), (s.algo, "")):
                 acc = sums.setdefault(key, [0.0, 0.0])
                 acc[0] += s.core_s
                 acc[1] += work
     return {k: c / w for k, (c, w) in sums.items()}
 
 
-def remaining_core_s(
-    statuses: list[GroupStatus], rates: dict[tuple[str, str], float]
-) -> tuple[float, int]:
+def estimate_rates(
+    same_scale: list[GroupStatus], every_scale: list[GroupStatus]
+) -> dict[tuple, float]:
+    """The rates a scale's remaining time is estimated with: its own finished groups'
+    (:func:`member_step_rates`), and for a width that no finished group of an algorithm has at
+    this scale, that width's (algorithm, task, members) rate from another scale. The width
+    matters more than the scale there: a member-step cost about half as much in
+    ``results/fig2/reduced``'s 105-member groups as in six-member ones."""
+    own = member_step_rates(same_scale)
+    here = {(s.algo, s.members) for s in same_scale if s.state == "done" and s.core_s}
+    lent = {
+        k: v
+        for k, v in member_step_rates(every_scale).items()
+        if len(k) == 3 and (k[0], k[2]) not in here
+    }
+    return lent | own
+
+
+def remaining_core_s(statuses: list[GroupStatus], rates: dict[tuple, float]) -> tuple[float, int]:
     """Estimated core-seconds the unfinished groups still need (their remaining member-steps at
-    the measured rate of the same algorithm and task, else of the algorithm), and how many
-    unfinished groups have no rate to go by."""
+    the measured rate of the same algorithm, task and width, else of the same algorithm and
+    task, else of the algorithm), and how many unfinished groups have no rate to go by."""
     total, unknown = 0.0, 0
     for s in statuses:
         if s.state == "done":
             continue
-        rate = rates.get((s.algo, s.group.cells[0].task), rates.get((s.algo, "")))
+        task = s.group.cells[0].task
+        rate = rates.get((s.algo, task, s.members))
+        if rate is None:
+            rate = rates.get((s.algo, task), rates.get((s.algo, "")))
         if rate is None:
             unknown += 1
         else:
@@ -135,12 +157,12 @@ def remaining_core_s(
 
 
 def scale_statuses(scale: str, work: str | Path, results: str | Path) -> list[GroupStatus]:
-    """The groups of every experiment with a store at ``scale``: the measured times the
-    estimate of one experiment's remaining time can draw on."""
+    """The groups of every experiment with a store at ``scale`` (``"*"``: at every scale): the
+    measured times the estimate of one experiment's remaining time can draw on."""
     out = []
     for prov in sorted(Path(results).glob(f"*/{scale}/provenance.json")):
         try:
-            out += experiment_status(prov.parent.parent.name, scale, work, results)
+            out += experiment_status(prov.parent.parent.name, prov.parent.name, work, results)
         except ValueError:  # a store of an experiment this version no longer has
             continue
     return out
