@@ -4,10 +4,6 @@
 
 Prints, for one worker (pin it with ``taskset -c 1`` on a quiet machine):
 
-* ``share``: the fraction of a collection's wall time spent inside ``env.step`` and
-  ``env.reset`` (``poil.bench.env_clock``, a timing wrapper on every environment), for 1 and 8
-  environments per worker: a same-run figure, blind to the minute-to-minute drift of a shared
-  core's speed that moves whole-run timings by up to a fifth;
 * ``interleaved``: replaying the same episodes through 1, 2, 4 and 8 environments stepped in
   turn, best of ``--repeats`` against one environment (the cost of interleaving, their making
   included);
@@ -22,25 +18,8 @@ import json
 import tempfile
 import time
 from pathlib import Path
-from unittest import mock
 
 import numpy as np
-
-
-def share_in_env(expert: str, task_name: str, episodes: int, envs: int) -> float:
-    """Fraction of one worker's ``collect`` wall time spent inside the environments."""
-    from poil.bench import env_clock
-    from poil.data import collect as collect_module
-
-    with (
-        env_clock() as spent,
-        mock.patch.object(collect_module, "ENVS_PER_WORKER", envs),
-        tempfile.TemporaryDirectory() as tmp,
-    ):
-        t0 = time.perf_counter()
-        collect_module.collect(expert, task_name, episodes=episodes, actions="sample", seed=0,
-                               dataset_id="bench/share-v0", root=tmp, progress=False)  # fmt: skip
-        return spent[0] / (time.perf_counter() - t0)
 
 
 def interleaved(task_name: str, actions: list[np.ndarray], counts: tuple[int, ...],
@@ -108,7 +87,6 @@ def main() -> None:
         "task": args.task,
         "episodes": args.episodes,
         "steps": int(sum(len(b.rewards) for b in buffers)),
-        "share": {n: share_in_env(args.expert, args.task, args.episodes, n) for n in (1, 8)},
         "interleaved": interleaved(
             args.task, [b.actions for b in buffers], (1, 2, 4, 8), args.repeats
         ),  # fmt: skip

@@ -49,7 +49,7 @@ def test_collection_is_timed_against_bare_stepping_in_alternating_pairs(monkeypa
     assert out["collect_steps_per_s"] / out["collect_bare_env_steps_per_s"] == (
         pytest.approx(out["collect_vs_bare"])
     )
-    assert out["collect_steps_per_s"] > 0 and 0 < out["collect_env_share"] < 1
+    assert out["collect_steps_per_s"] > 0
 
 
 def test_collect_overhead_script_measures_each_part():
@@ -60,6 +60,5 @@ def test_collect_overhead_script_measures_each_part():
             "hopper", "--episodes", "2", "--repeats", "1"]  # fmt: skip
     out = json.loads(subprocess.run(args, capture_output=True, text=True, check=True).stdout)
     assert out["task"] == "hopper" and out["steps"] > 0
-    assert all(0 < s <= 1 for s in out["share"].values())
     assert out["interleaved"]["1"] == 1.0 and set(out["interleaved"]) == {"1", "2", "4", "8"}
     assert out["writer_ms_per_episode"] > 0 and out["expert_us"]["8"] > 0

@@ -13,9 +13,9 @@ Everything is measured in one process tree, at the same time, so ratios are mean
 * collection (``poil collect``): environment steps/s of one worker and of two, to a Minari
   dataset and to ``.npz``, against bare ``env.step`` replaying the very same episodes (same
   resets, same actions, so the same physics work), each from imported modules and counting the
-  making of its environments, and the share of one worker's wall time spent inside
-  ``env.step`` (the same-run figure): door from ``../shared/experts`` when it is there, else
-  Hopper from the embedded expert;
+  making of its environments (Adroit's collection steps its environments as one batch,
+  ``poil.adroit_batch``, with the numbers ``env.step`` gives): door from
+  ``../shared/experts`` when it is there, else Hopper from the embedded expert;
 * start-up: ``poil --help`` wall time, and two identical small ``poil train`` runs with one
   fresh compilation cache (time to the first line on screen, first chunk with compilation,
   wall time, peak RSS of each);
@@ -27,7 +27,6 @@ Everything is measured in one process tree, at the same time, so ratios are mean
 
 from __future__ import annotations
 
-import contextlib
 import json
 import os
 import resource
@@ -35,10 +34,8 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
-from unittest import mock
 
 import jax
 import jax.numpy as jnp
@@ -249,47 +246,14 @@ def _bare_steps(task_name: str, episodes: list[Any]) -> float:
     return time.perf_counter() - t0
 
 
-@contextlib.contextmanager
-def env_clock() -> Iterator[list[float]]:
-    """Within the block, every environment a task makes adds the seconds spent in its ``step``
-    and ``reset`` to the yielded ``[seconds]``: how much of a collection's own wall time is
-    the simulator's, a same-run figure that the drift of a shared core's speed leaves alone."""
-    import gymnasium as gym
-
-    from poil.tasks import Task
-
-    spent = [0.0]
-
-    class Clocked(gym.Wrapper):
-        def step(self, action):
-            t0 = time.perf_counter()
-            out = self.env.step(action)
-            spent[0] += time.perf_counter() - t0
-            return out
-
-        def reset(self, **kwargs):
-            t0 = time.perf_counter()
-            out = self.env.reset(**kwargs)
-            spent[0] += time.perf_counter() - t0
-            return out
-
-    make = Task.make_env
-    with mock.patch.object(Task, "make_env", lambda task, **kw: Clocked(make(task, **kw))):
-        yield spent
-
-
 def collect_throughput(
     experts: Path | None, workers: int = 2, repeats: int = 3, episodes: int | None = None
 ) -> dict[str, Any]:
-    """``poil collect`` against bare ``env.step`` on the same episodes (module docstring).
-
-    Two figures, since on a shared machine a core's speed drifts by up to a fifth from one
-    run to the next: ``collect_env_share``, the fraction of one worker's collection spent
-    inside ``env.step``/``env.reset`` (:func:`env_clock`; the median over ``repeats`` runs),
-    which is its throughput against the environments' own in the same run; and whole runs of
-    one worker and of the bare loop in ``repeats`` alternating pairs, best time against best
-    time as ``timeit`` reports (interference only ever adds time), the pairs' ratios and their
-    median beside it. ``episodes``: fewer than the figure's (tests)."""
+    """``poil collect`` against bare ``env.step`` on the same episodes (module docstring):
+    whole runs of one worker and of the bare loop in ``repeats`` alternating pairs, best time
+    against best time as ``timeit`` reports (on a shared machine a core's speed drifts by up to
+    a fifth from one run to the next, and interference only ever adds time), the pairs' ratios
+    and their median beside it. ``episodes``: fewer than the figure's (tests)."""
     import minari
 
     from poil.data.collect import collect, collect_npz
@@ -301,17 +265,12 @@ def collect_throughput(
     # and count the making of their own environments.
     get_task(task_name).make_env().close()
     with tempfile.TemporaryDirectory() as tmp:
-        shares: list[float] = []
 
         def timed_collect(name: str, n: int) -> tuple[float, str]:
-            with env_clock() as in_env:
-                t0 = time.perf_counter()
-                path = collect(expert, task_name, dataset_id=f"bench/{name}-v0", root=tmp,
-                               **kw, workers=n, overwrite=True)  # fmt: skip
-                seconds = time.perf_counter() - t0
-            if n == 1:
-                shares.append(in_env[0] / seconds)
-            return seconds, path
+            t0 = time.perf_counter()
+            path = collect(expert, task_name, dataset_id=f"bench/{name}-v0", root=tmp, **kw,
+                           workers=n, overwrite=True)  # fmt: skip
+            return time.perf_counter() - t0, path
 
         one_s, path = timed_collect("one", 1)
         data = list(minari.MinariDataset(Path(path) / "data").iterate_episodes())
@@ -319,7 +278,7 @@ def collect_throughput(
         pairs = [(one_s, _bare_steps(task_name, data))]
         for _ in range(repeats - 1):
             pairs.append((timed_collect("one", 1)[0], _bare_steps(task_name, data)))
-        two_s, _ = timed_collect("two", workers)  # spawned workers: not clocked
+        two_s, _ = timed_collect("two", workers)
         t0 = time.perf_counter()
         collect_npz(expert, task_name, Path(tmp) / "one.npz", **kw)
         npz_s = time.perf_counter() - t0
@@ -334,7 +293,6 @@ def collect_throughput(
         "collect_npz_steps_per_s": steps / npz_s,
         f"collect_{workers}_workers_steps_per_s": two,
         "collect_bare_env_steps_per_s": bare,
-        "collect_env_share": sorted(shares)[len(shares) // 2],
         "collect_vs_bare": one / bare,
         "collect_vs_bare_each": ratios,
         "collect_vs_bare_median": ratios[len(ratios) // 2],

@@ -28,6 +28,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from poil.adroit_batch import AdroitBatch, adroit_kind
 from poil.data.dataset import DataError
 from poil.data.experts import ExpertPolicy, load_expert
 from poil.data.loaders import minari_root
@@ -88,16 +89,21 @@ class _Lane:
     minari's DataCollector would record (observations from the reset on, actions, rewards,
     terminations, truncations, infos)."""
 
-    def __init__(self, env, horizon: int) -> None:
+    def __init__(self, env, horizon: int, batch: AdroitBatch | None = None, slot: int = 0) -> None:
+        """``batch``: the :class:`AdroitBatch` that steps ``env`` (its environment ``slot``)."""
         self.env = env
         self.horizon = max(1, horizon)
         self.index = -1
+        self.batch, self.slot = batch, slot
 
     def start(self, index: int, seed: int, extra: dict[str, np.ndarray]) -> np.ndarray:
         """Reset for episode ``index``; returns its first observation."""
         self.index = index
         self.rng = np.random.default_rng([seed, index])
-        obs, info = self.env.reset(seed=seed + index)
+        if self.batch is not None:
+            obs, info = self.batch.reset_one(self.slot, seed + index)
+        else:
+            obs, info = self.env.reset(seed=seed + index)
         # The info structure of the whole episode: the reset info's numeric keys, then the
         # expert's Gaussian when sampling; zeros on the reset row (as poil's callback wrote).
         template = {
@@ -134,11 +140,25 @@ class _Lane:
         self.infos = {k: grown(v, self.horizon + 1) for k, v in self.infos.items()}
 
     def step(self, action: np.ndarray, gaussians: dict[str, np.ndarray], row: int) -> bool:
-        """One environment step (the new observation in ``self.obs``), recording row ``row`` of
+        """One ``env.step`` (the new observation in ``self.obs``), recording row ``row`` of
         each of ``gaussians``; True when the episode ended."""
+        return self.record(action, gaussians, row, *self.env.step(action))
+
+    def record(
+        self,
+        action: np.ndarray,
+        gaussians: dict[str, np.ndarray],
+        row: int,
+        obs: np.ndarray,
+        reward: Any,
+        terminated: bool,
+        truncated: bool,
+        info: dict[str, Any],
+    ) -> bool:
+        """Record one step's outcome (from ``env.step`` or the batch); True when the episode
+        ended."""
         if self.t == self.horizon:
             self._grow()
-        obs, reward, terminated, truncated, info = self.env.step(action)
         t = self.t = self.t + 1
         for k, dtype, shape in self.env_keys:
             if k in info:
@@ -241,8 +261,20 @@ def _step_lanes(
     """Step each live lane once; a finished episode goes to ``done`` and its lane starts the next
     index of ``todo``. Returns the lanes still live, their observations in the rows of ``obs``."""
     still: list[_Lane] = []
+    batch = live[0].batch
+    if batch is not None:  # live lanes are in slot order, as the batch returns its rows
+        active = np.zeros(len(batch.envs), bool)
+        active[[lane.slot for lane in live]] = True
+        full = np.zeros((len(batch.envs), *actions.shape[1:]), actions.dtype)
+        full[active] = actions
+        outcome = batch.step(full, active)
     for j, lane in enumerate(live):
-        if not lane.step(actions[j], gaussians, j):
+        if batch is not None:
+            o, r, term, trunc = (part[j] for part in outcome)
+            ended = lane.record(actions[j], gaussians, j, o, r, bool(term), bool(trunc), {})
+        else:
+            ended = lane.step(actions[j], gaussians, j)
+        if not ended:
             obs[len(still)] = lane.obs
             still.append(lane)
             continue
@@ -292,7 +324,10 @@ def _rollout(
         else {}
     )
     count = max(1, min(envs or ENVS_PER_WORKER, len(order)))
-    lanes = [_Lane(task.make_env(), task.max_episode_steps) for _ in range(count)]
+    made = [task.make_env() for _ in range(count)]
+    # Adroit: stepped as one batch, the same numbers as env.step (poil.adroit_batch).
+    batch = AdroitBatch(made) if adroit_kind(made[0]) else None
+    lanes = [_Lane(env, task.max_episode_steps, batch, j) for j, env in enumerate(made)]
     space = lanes[0].env.action_space
     obs = np.zeros((count, expert.obs_dim))  # each live lane's current observation, a row
     noise = np.zeros((count, expert.act_dim))

@@ -6,8 +6,9 @@ are deterministic by default. An environment whose episode has ended is not step
 autoreset), so two episodes are never mixed.
 
 Locomotion environments (HalfCheetah, Hopper, Walker2d v5) are stepped as one batch on every
-core (``poil.evaluate.mujoco_batch``), with the numbers ``env.step`` gives; ``batched=False``
-forces the one-``env.step``-at-a-time path.
+core (``poil.evaluate.mujoco_batch``), Adroit's as one batch on one (``poil.adroit_batch``),
+both with the numbers ``env.step`` gives; ``batched=False`` forces the
+one-``env.step``-at-a-time path.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from typing import Any
 import jax
 import numpy as np
 
+from poil.adroit_batch import AdroitBatch, adroit_kind
 from poil.evaluate.mujoco_batch import MujocoBatch, batch_kind
 from poil.nets.policy import PolicySpec, act
 from poil.tasks import Task
@@ -51,7 +53,11 @@ class Evaluator:
         self.members, self.episodes, self.eval_seed = members, episodes, eval_seed
         self.deterministic = deterministic
         self.envs = [task.make_env() for _ in range(members * episodes)]
-        self._batch = MujocoBatch(self.envs) if batched and batch_kind(self.envs[0]) else None
+        self._batch: MujocoBatch | AdroitBatch | None = None
+        if batched and batch_kind(self.envs[0]):
+            self._batch = MujocoBatch(self.envs)
+        elif batched and adroit_kind(self.envs[0]):
+            self._batch = AdroitBatch(self.envs)
         if policy is None:
             policy = partial(act, spec, deterministic=deterministic)
         # params carry a member axis; observations are (members, episodes, obs_dim).
