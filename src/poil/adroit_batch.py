@@ -22,26 +22,17 @@ from collections.abc import Sequence
 import gymnasium as gym
 import mujoco
 import numpy as np
-from gymnasium_robotics.utils.rotations import quat2euler
 
-from poil.tasks import PEN_DROP_HEIGHT
+from poil.tasks import PEN_DROP_HEIGHT, PenDropTermination, time_limit, wrapper_chain
 
 _MODULE = "gymnasium_robotics.envs.adroit_hand.adroit_"
 KINDS = {f"{_MODULE}{k}": k for k in ("door", "hammer", "pen", "relocate")}
 WRAPPERS = ("TimeLimit", "OrderEnforcing", "PassiveEnvChecker", "PenDropTermination")
 
 
-def _wrappers(env: gym.Env) -> tuple[list[gym.Wrapper], gym.Env]:
-    wrappers = []
-    while isinstance(env, gym.Wrapper):
-        wrappers.append(env)
-        env = env.env
-    return wrappers, env
-
-
 def adroit_kind(env: gym.Env) -> str | None:
     """The Adroit task of ``env`` if :class:`AdroitBatch` can step it, else None."""
-    wrappers, base = _wrappers(env)
+    wrappers, base = wrapper_chain(env)
     if any(type(w).__name__ not in WRAPPERS for w in wrappers):
         return None
     kind = KINDS.get(type(base).__module__)
@@ -67,10 +58,8 @@ class AdroitBatch:
         self.kind = kinds.pop()
         self.envs = list(envs)
         self.bases = [env.unwrapped for env in envs]
-        wrappers = _wrappers(envs[0])[0]
-        limits = [w for w in wrappers if isinstance(w, gym.wrappers.TimeLimit)]
-        self.max_steps = int(limits[0]._max_episode_steps) if limits else None
-        self.pen_drop = any(type(w).__name__ == "PenDropTermination" for w in wrappers)
+        self.max_steps = time_limit(envs[0])
+        self.pen_drop = any(isinstance(w, PenDropTermination) for w in wrapper_chain(envs[0])[0])
         base = self.bases[0]
         n, model = len(envs), base.model
         self.frame_skip = int(base.frame_skip)
@@ -152,6 +141,8 @@ class AdroitBatch:
         return obs, reward
 
     def _hammer(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        from gymnasium_robotics.utils.rotations import quat2euler  # 0.1 s: Adroit only
+
         b = self.bases[0]
         qpos, qvel, sites = self.qpos[idx], self.qvel[idx], self.site_xpos[idx]
         hammer = self.xpos[idx, b.obj_body_id]

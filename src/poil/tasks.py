@@ -65,6 +65,21 @@ class Task:
         )
 
 
+def wrapper_chain(env: gym.Env) -> tuple[list[gym.Wrapper], gym.Env]:
+    """The wrappers around ``env``, outermost first, and the environment inside them."""
+    wrappers = []
+    while isinstance(env, gym.Wrapper):
+        wrappers.append(env)
+        env = env.env
+    return wrappers, env
+
+
+def time_limit(env: gym.Env) -> int | None:
+    """The ``max_episode_steps`` of ``env``'s TimeLimit wrapper, None without one."""
+    limits = [w for w in wrapper_chain(env)[0] if isinstance(w, gym.wrappers.TimeLimit)]
+    return int(limits[0]._max_episode_steps) if limits else None
+
+
 class PenDropTermination(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """Ends a pen episode when the pen drops, as D4RL's ``pen-v0`` did.
 

@@ -24,6 +24,7 @@ import mujoco
 import numpy as np
 
 from poil.devices import available_cores
+from poil.tasks import time_limit, wrapper_chain
 
 KINDS = {
     "gymnasium.envs.mujoco.half_cheetah_v5": "halfcheetah",
@@ -33,26 +34,12 @@ KINDS = {
 PASSIVE_WRAPPERS = ("TimeLimit", "OrderEnforcing", "PassiveEnvChecker")
 
 
-def _wrappers(env: gym.Env) -> tuple[list[gym.Wrapper], gym.Env]:
-    """The wrappers around ``env``, outermost first, and the environment inside them."""
-    wrappers = []
-    while isinstance(env, gym.Wrapper):
-        wrappers.append(env)
-        env = env.env
-    return wrappers, env
-
-
 def batch_kind(env: gym.Env) -> str | None:
     """The locomotion kind of ``env`` if it can be stepped by :class:`MujocoBatch`, else None."""
-    wrappers, base = _wrappers(env)
+    wrappers, base = wrapper_chain(env)
     if any(type(w).__name__ not in PASSIVE_WRAPPERS for w in wrappers):
         return None
     return KINDS.get(type(base).__module__)
-
-
-def _time_limit(env: gym.Env) -> int | None:
-    limits = [w for w in _wrappers(env)[0] if isinstance(w, gym.wrappers.TimeLimit)]
-    return int(limits[0]._max_episode_steps) if limits else None
 
 
 class MujocoBatch:
@@ -67,7 +54,7 @@ class MujocoBatch:
         self.bases = [env.unwrapped for env in envs]
         base = self.bases[0]
         self.frame_skip, self.dt = int(base.frame_skip), float(base.dt)
-        self.max_steps = _time_limit(envs[0])
+        self.max_steps = time_limit(envs[0])
         n = len(envs)
         self.qpos = np.zeros((n, base.model.nq))
         self.qvel = np.zeros((n, base.model.nv))
