@@ -17,13 +17,13 @@ TASKS = ["door", "hammer", "pen", "relocate"]
 EXPERTS = Path(__file__).resolve().parents[2] / "shared" / "experts" / "adroit"
 
 
-def _compare(task_name: str, act, n: int = 3, perturb=None) -> int:
+def _compare(task_name: str, act, n: int = 3, perturb=None, threads: int = 1) -> int:
     """Step ``n`` environments through the batch and ``n`` through ``env.step`` with the same
     actions (``act(j, obs)``) until every episode ends; returns how many terminated."""
     task = get_task(task_name)
     batched = [task.make_env() for _ in range(n)]
     plain = [task.make_env() for _ in range(n)]
-    batch = AdroitBatch(batched)
+    batch = AdroitBatch(batched, threads=threads)
     seeds = [11 + j for j in range(n)]
     obs = batch.reset(seeds)
     ref = np.stack([env.reset(seed=s)[0] for env, s in zip(plain, seeds, strict=True)])
@@ -47,14 +47,17 @@ def _compare(task_name: str, act, n: int = 3, perturb=None) -> int:
             if term_ref or trunc_ref:
                 active[j] = False
                 terminated += int(term_ref)
+    batch.close()
     return terminated
 
 
 @pytest.mark.parametrize("task_name", TASKS)
-def test_batch_matches_env_step_with_random_actions(task_name):
+@pytest.mark.parametrize("threads", [1, 2])
+def test_batch_matches_env_step_with_random_actions(task_name, threads):
     rng = np.random.default_rng(0)
     dim = get_task(task_name).make_env().action_space.shape[0]
-    terminated = _compare(task_name, lambda j, obs: rng.uniform(-1.3, 1.3, dim))
+    terminated = _compare(task_name, lambda j, obs: rng.uniform(-1.3, 1.3, dim), n=4,
+                          threads=threads)  # fmt: skip
     if task_name == "pen":
         assert terminated > 0  # random actions drop the pen: PenDropTermination's branch
 

@@ -8,8 +8,9 @@ act_mean + clip(a, -1, 1) * act_rng``, ``mj_step(model, data, nstep=frame_skip)`
 at once with the environments' own formulas, in the same operations and dtypes; each norm and
 dot product is still one ``ndarray.dot`` per environment, the call ``np.linalg.norm`` makes, so
 the values are the same to the last bit. Resets go through ``env.reset``, so start states are
-gymnasium-robotics'. ``tests/test_adroit_batch.py`` checks observations, rewards, terminations
-and truncations against ``env.step`` for every task.
+gymnasium-robotics'. With ``threads`` > 1 the environments' physics runs on a thread pool
+(MuJoCo releases the GIL inside ``mj_step``). ``tests/test_adroit_batch.py`` checks
+observations, rewards, terminations and truncations against ``env.step`` for every task.
 
 Supported: ``AdroitHand{Door,Hammer,Pen,Relocate}-v1`` with dense rewards, wrapped only by
 gymnasium's TimeLimit, OrderEnforcing and PassiveEnvChecker and poil's PenDropTermination.
@@ -18,11 +19,13 @@ gymnasium's TimeLimit, OrderEnforcing and PassiveEnvChecker and poil's PenDropTe
 from __future__ import annotations
 
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 
 import gymnasium as gym
 import mujoco
 import numpy as np
 
+from poil.devices import available_cores
 from poil.tasks import PEN_DROP_HEIGHT, PenDropTermination, time_limit, wrapper_chain
 
 _MODULE = "gymnasium_robotics.envs.adroit_hand.adroit_"
@@ -51,7 +54,8 @@ def _row_dots(x: np.ndarray, y: np.ndarray) -> np.ndarray:
 class AdroitBatch:
     """Steps ``envs`` (all of one Adroit task) as a batch; see the module docstring."""
 
-    def __init__(self, envs: Sequence[gym.Env]) -> None:
+    def __init__(self, envs: Sequence[gym.Env], threads: int | None = None) -> None:
+        """``threads``: for the physics (default: the cores this process may use)."""
         kinds = {adroit_kind(env) for env in envs}
         if len(kinds) != 1 or None in kinds:
             raise ValueError(f"AdroitBatch needs environments of one Adroit task, got {kinds}")
@@ -72,6 +76,9 @@ class AdroitBatch:
         self.steps = np.zeros(n, np.int64)
         if self.kind == "hammer":
             self.nail_sensor = base._model_names.sensor_name2id["S_nail"]
+        threads = available_cores() if threads is None else threads
+        self.threads = max(1, min(threads, n))
+        self._pool = ThreadPoolExecutor(self.threads) if self.threads > 1 else None
 
     def _gather(self, j: int) -> None:
         data = self.bases[j].data
@@ -100,12 +107,11 @@ class AdroitBatch:
         idx = np.flatnonzero(active)
         base = self.bases[0]
         ctrl = base.act_mean + np.clip(np.asarray(actions)[idx], -1.0, 1.0) * base.act_rng
-        for j, c in zip(idx, ctrl, strict=True):
-            b = self.bases[j]
-            b.data.ctrl[:] = c
-            mujoco.mj_step(b.model, b.data, nstep=self.frame_skip)
-            mujoco.mj_rnePostConstraint(b.model, b.data)
-            self._gather(j)
+        if self._pool is None or len(idx) < 2 * self.threads:
+            self._simulate(idx, ctrl)
+        else:
+            parts = np.array_split(np.arange(len(idx)), self.threads)
+            list(self._pool.map(lambda p: self._simulate(idx[p], ctrl[p]), parts))
         self.steps[idx] += 1
         obs, reward = getattr(self, f"_{self.kind}")(idx)
         terminated = np.zeros(len(idx), bool)
@@ -117,8 +123,18 @@ class AdroitBatch:
             truncated = self.steps[idx] >= self.max_steps
         return obs, reward, terminated, truncated
 
+    def _simulate(self, idx: np.ndarray, ctrl: np.ndarray) -> None:
+        for j, c in zip(idx, ctrl, strict=True):
+            b = self.bases[j]
+            b.data.ctrl[:] = c
+            mujoco.mj_step(b.model, b.data, nstep=self.frame_skip)
+            mujoco.mj_rnePostConstraint(b.model, b.data)
+            self._gather(j)
+
     def close(self) -> None:
-        """Nothing to release (no threads; the environments are the caller's)."""
+        """Stop the thread pool (the environments are the caller's)."""
+        if self._pool is not None:
+            self._pool.shutdown()
 
     # The four tasks' _get_obs and step, row-wise: the same operations in the same order.
 

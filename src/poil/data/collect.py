@@ -326,7 +326,7 @@ def _rollout(
     count = max(1, min(envs or ENVS_PER_WORKER, len(order)))
     made = [task.make_env() for _ in range(count)]
     # Adroit: stepped as one batch, the same numbers as env.step (poil.adroit_batch).
-    batch = AdroitBatch(made) if adroit_kind(made[0]) else None
+    batch = AdroitBatch(made, threads=1) if adroit_kind(made[0]) else None  # a worker: a core
     lanes = [_Lane(env, task.max_episode_steps, batch, j) for j, env in enumerate(made)]
     space = lanes[0].env.action_space
     obs = np.zeros((count, expert.obs_dim))  # each live lane's current observation, a row
