@@ -19,13 +19,12 @@ gymnasium's TimeLimit, OrderEnforcing and PassiveEnvChecker and poil's PenDropTe
 from __future__ import annotations
 
 from collections.abc import Sequence
-from concurrent.futures import ThreadPoolExecutor
 
 import gymnasium as gym
 import mujoco
 import numpy as np
 
-from poil.devices import available_cores
+from poil.devices import CorePool
 from poil.tasks import PEN_DROP_HEIGHT, PenDropTermination, time_limit, wrapper_chain
 
 _MODULE = "gymnasium_robotics.envs.adroit_hand.adroit_"
@@ -76,9 +75,8 @@ class AdroitBatch:
         self.steps = np.zeros(n, np.int64)
         if self.kind == "hammer":
             self.nail_sensor = base._model_names.sensor_name2id["S_nail"]
-        threads = available_cores() if threads is None else threads
-        self.threads = max(1, min(threads, n))
-        self._pool = ThreadPoolExecutor(self.threads) if self.threads > 1 else None
+        self._pool = CorePool(n, threads)
+        self.threads = self._pool.threads
 
     def _gather(self, j: int) -> None:
         data = self.bases[j].data
@@ -107,11 +105,7 @@ class AdroitBatch:
         idx = np.flatnonzero(active)
         base = self.bases[0]
         ctrl = base.act_mean + np.clip(np.asarray(actions)[idx], -1.0, 1.0) * base.act_rng
-        if self._pool is None or len(idx) < 2 * self.threads:
-            self._simulate(idx, ctrl)
-        else:
-            parts = np.array_split(np.arange(len(idx)), self.threads)
-            list(self._pool.map(lambda p: self._simulate(idx[p], ctrl[p]), parts))
+        self._pool.run(lambda p: self._simulate(idx[p], ctrl[p]), len(idx))
         self.steps[idx] += 1
         obs, reward = getattr(self, f"_{self.kind}")(idx)
         terminated = np.zeros(len(idx), bool)
@@ -133,8 +127,7 @@ class AdroitBatch:
 
     def close(self) -> None:
         """Stop the thread pool (the environments are the caller's)."""
-        if self._pool is not None:
-            self._pool.shutdown()
+        self._pool.close()
 
     # The four tasks' _get_obs and step, row-wise: the same operations in the same order.
 

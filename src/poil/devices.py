@@ -14,7 +14,12 @@ from __future__ import annotations
 import os
 import tempfile
 import warnings
+from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # numpy is not imported at start-up
+    import numpy as np
 
 ENV_VAR = "POIL_CPU_DEVICES"
 
@@ -90,3 +95,29 @@ def claim_cores(count: int, lock_dir: str | Path | None = None) -> list[int] | N
     _claimed.extend(cores)
     _lock_files.extend(files)
     return cores
+
+
+class CorePool:
+    """Independent work over ``items`` positions split across threads (default: the cores this
+    process may use), for calls that release the GIL (MuJoCo's ``mj_step``); inline when one
+    thread, or fewer than two positions per thread, would do."""
+
+    def __init__(self, items: int, threads: int | None = None) -> None:
+        from concurrent.futures import ThreadPoolExecutor
+
+        threads = available_cores() if threads is None else threads
+        self.threads = max(1, min(threads, items))
+        self._pool = ThreadPoolExecutor(self.threads) if self.threads > 1 else None
+
+    def run(self, work: Callable[[np.ndarray], None], count: int) -> None:
+        """``work(positions)`` over positions ``0 .. count - 1``, a share per thread."""
+        import numpy as np
+
+        if self._pool is None or count < 2 * self.threads:
+            work(np.arange(count))
+        else:
+            list(self._pool.map(work, np.array_split(np.arange(count), self.threads)))
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown()

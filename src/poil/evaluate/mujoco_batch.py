@@ -17,13 +17,12 @@ and the evaluator steps it through ``env.step``.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from concurrent.futures import ThreadPoolExecutor
 
 import gymnasium as gym
 import mujoco
 import numpy as np
 
-from poil.devices import available_cores
+from poil.devices import CorePool
 from poil.tasks import time_limit, wrapper_chain
 
 KINDS = {
@@ -59,9 +58,8 @@ class MujocoBatch:
         self.qpos = np.zeros((n, base.model.nq))
         self.qvel = np.zeros((n, base.model.nv))
         self.steps = np.zeros(n, np.int64)
-        threads = available_cores() if threads is None else threads
-        self.threads = max(1, min(threads, n))
-        self._pool = ThreadPoolExecutor(self.threads) if self.threads > 1 else None
+        self._pool = CorePool(n, threads)
+        self.threads = self._pool.threads
 
     def reset(self, seeds: Sequence[int]) -> np.ndarray:
         """Reset every environment with its seed (through ``env.reset``); their observations."""
@@ -88,11 +86,7 @@ class MujocoBatch:
         idx = np.flatnonzero(active)
         actions = np.asarray(actions)[idx]
         x_before = self.qpos[idx, 0].copy()
-        if self._pool is None or len(idx) < 2 * self.threads:
-            self._simulate(idx, actions)
-        else:
-            parts = np.array_split(np.arange(len(idx)), self.threads)
-            list(self._pool.map(lambda p: self._simulate(idx[p], actions[p]), parts))
+        self._pool.run(lambda p: self._simulate(idx[p], actions[p]), len(idx))
         self.steps[idx] += 1
         base = self.bases[0]
         x_velocity = (self.qpos[idx, 0] - x_before) / self.dt
@@ -134,5 +128,4 @@ class MujocoBatch:
         return np.concatenate([position, velocity], axis=1)
 
     def close(self) -> None:
-        if self._pool is not None:
-            self._pool.shutdown()
+        self._pool.close()
