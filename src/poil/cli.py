@@ -1,5 +1,5 @@
-"""The ``poil`` command: train, eval, export, collect, bench, reproduce, status, table, plot;
-and ``poil expert train | export`` for experts of your own (``poil expert --help``)."""
+"""The ``poil`` command: train, eval, export, collect, bench, reproduce, status, table, compare,
+plot; and ``poil expert train | export`` for experts of your own (``poil expert --help``)."""
 
 from __future__ import annotations
 
@@ -294,6 +294,25 @@ class TableArgs(ExperimentArgs):
 
 
 @dataclass(frozen=True)
+class CompareArgs:
+    """Compare one method with methods of other results stores: IQM [95% CI] of each and
+    P(A > B), over the task slices both have (e.g. `poil compare "table1_reading:full:POIL
+    λ=0 · H1" table1:full`)."""
+
+    a: Annotated[str, tyro.conf.Positional]
+    """The method compared, EXPERIMENT:SCALE:METHOD (the method as its store's table names it)."""
+    b: Annotated[tuple[str, ...], tyro.conf.Positional]
+    """What it is compared with: EXPERIMENT:SCALE:METHOD, or EXPERIMENT:SCALE for every method
+    of that store."""
+    metric: Literal["last10_score", "last10_return"] = "last10_score"
+    """The per-seed headline compared: normalised score (across tasks) or raw return."""
+    results: str = "results"
+    """Where the experiments' results stores are."""
+    json: bool = False
+    """Print the comparisons as JSON instead of a markdown table."""
+
+
+@dataclass(frozen=True)
 class PlotArgs(ExperimentArgs):
     """Plot an experiment's results store: learning curves, Figure 2, aggregate intervals."""
 
@@ -493,6 +512,18 @@ def run_table(args: TableArgs) -> None:
     print(write_table(args.experiment, args.scale, args.results).read_text())
 
 
+def run_compare(args: CompareArgs) -> None:
+    from poil.reproduce.compare_stores import compare_lines, compare_stores
+
+    entries = compare_stores(args.a, list(args.b), args.results, args.metric)
+    if args.json:
+        import json
+
+        print(json.dumps(entries, indent=1, ensure_ascii=False))
+    else:
+        print("\n".join(compare_lines(entries, args.metric)))
+
+
 ExpertCommands = (
     Annotated[ExpertTrainArgs, tyro.conf.subcommand("train")]
     | Annotated[ExpertExportArgs, tyro.conf.subcommand("export")]
@@ -507,6 +538,7 @@ Commands = (
     | Annotated[ReproduceArgs, tyro.conf.subcommand("reproduce")]
     | Annotated[StatusArgs, tyro.conf.subcommand("status")]
     | Annotated[TableArgs, tyro.conf.subcommand("table")]
+    | Annotated[CompareArgs, tyro.conf.subcommand("compare")]
     | Annotated[PlotArgs, tyro.conf.subcommand("plot")]
 )
 
@@ -598,6 +630,7 @@ def main(argv: list[str] | None = None) -> None:
         ReproduceArgs: run_reproduce,
         StatusArgs: run_status,
         TableArgs: run_table,
+        CompareArgs: run_compare,
         PlotArgs: run_plot,
     }
     try:

@@ -35,6 +35,12 @@ def stratified_bootstrap_ci(
     return point, float(np.quantile(draws, a)), float(np.quantile(draws, 1.0 - a))
 
 
+def format_ci(point_lo_hi: tuple[float, float, float] | list[float]) -> str:
+    """(point, low, high) as "point [low, high]", one decimal (the tables' form)."""
+    point, lo, hi = point_lo_hi
+    return f"{point:.1f} [{lo:.1f}, {hi:.1f}]"
+
+
 def probability_of_improvement(x: list[np.ndarray], y: list[np.ndarray]) -> float:
     """P(X > Y), averaged over tasks: per task the Mann-Whitney probability over seed pairs
     (ties count one half)."""

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from poil.io import atomic_write_text
-from poil.reproduce.aggregate import aggregates, compare, pairwise
+from poil.reproduce.aggregate import aggregates, compare, format_ci, pairwise
 from poil.reproduce.experiments import (
     HEAD_SEP,
     SCALES,
@@ -181,11 +181,6 @@ def render(experiment: str, scale: str, results: str | Path = "results") -> tupl
     return "\n".join(lines) + "\n", buf.getvalue()
 
 
-def _ci(point_lo_hi: tuple[float, float, float] | list[float]) -> str:
-    point, lo, hi = point_lo_hi
-    return f"{point:.1f} [{lo:.1f}, {hi:.1f}]"
-
-
 def aggregate_lines(reference: str, rows: list[dict[str, Any]]) -> list[str]:
     return [*_all_methods_lines(reference, rows), "", *pairwise_lines(reference, rows)]
 
@@ -203,8 +198,8 @@ def pairwise_lines(reference: str, rows: list[dict[str, Any]]) -> list[str]:
     ]
     for method, e in pairs.items():
         lines.append(
-            f"| {method} | {len(e['slices'])} | {_ci(e['iqm'])} | {_ci(e['reference_iqm'])} | "
-            f"{e['p_reference_better']:.2f} |"
+            f"| {method} | {len(e['slices'])} | {format_ci(e['iqm'])} | "
+            f"{format_ci(e['reference_iqm'])} | {e['p_reference_better']:.2f} |"
         )
     return lines
 
@@ -222,8 +217,8 @@ def comparison_lines(pairs: tuple[tuple[str, str], ...], rows: list[dict[str, An
             lines.append(f"| {a} | {b} | 0 | — | — | — |")
         else:
             lines.append(
-                f"| {a} | {b} | {len(e['slices'])} | {_ci(e['reference_iqm'])} | "
-                f"{_ci(e['iqm'])} | {e['p_reference_better']:.2f} |"
+                f"| {a} | {b} | {len(e['slices'])} | {format_ci(e['reference_iqm'])} | "
+                f"{format_ci(e['iqm'])} | {e['p_reference_better']:.2f} |"
             )
     return lines
 
@@ -261,7 +256,7 @@ def readings_lines(
             head = "| 0 | — | — | — "
         else:
             head = (
-                f"| {len(e['slices'])} | {_ci(e['iqm'])} | {_ci(e['reference_iqm'])} | "
+                f"| {len(e['slices'])} | {format_ci(e['iqm'])} | {format_ci(e['reference_iqm'])} | "
                 f"{e['p_reference_better']:.2f} "
             )
         distances = [
@@ -305,7 +300,7 @@ def _all_methods_lines(reference: str, rows: list[dict[str, Any]]) -> list[str]:
     for method, e in agg["methods"].items():
         p = e.get("p_reference_better")
         lines.append(
-            f"| {method} | {_ci([e['iqm'], *e['ci95']])} | "
+            f"| {method} | {format_ci([e['iqm'], *e['ci95']])} | "
             + ("—" if p is None else f"{p:.2f}")
             + " |"
         )
