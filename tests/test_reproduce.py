@@ -902,13 +902,16 @@ def test_provenance_holds_no_machine_path():
     assert portable_command("poil reproduce t --work /w/runs --data-root /d --results r") == (
         "poil reproduce t --results r"
     )
+    assert portable_command("poil reproduce t --experts ../shared/experts") == (
+        "poil reproduce t --experts EXPERTS_DIR"  # the reader's own, wherever ours was
+    )
     results = Path(__file__).resolve().parents[1] / "results"
     for prov_path in results.glob("*/*/provenance.json"):
         prov = json.loads(prov_path.read_text())
         words = [w for c in prov["commands"] for w in shlex.split(c)]
         paths = [e.get(k, "") for e in prov["groups"].values() for k in ("run_dir", "dataset")]
         for value in words + paths:
-            assert not value.startswith("/"), (prov_path, value)
+            assert not value.startswith(("/", "..")), (prov_path, value)
 
 
 def test_a_kept_groups_provenance_takes_todays_form(tiny, monkeypatch):

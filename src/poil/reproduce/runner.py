@@ -361,9 +361,15 @@ def portable_path(path: str) -> str:
     return path
 
 
+EXPERTS_ROLE = "EXPERTS_DIR"
+"""How a command names its experts directory: the reader's own (docs/experts.md), wherever the
+run's was."""
+
+
 def portable_command(command: str) -> str:
     """A command anyone can rerun: ``--work`` and ``--data-root`` given as absolute paths are
-    dropped (the defaults, or the reader's own), other absolute paths made portable."""
+    dropped (the defaults, or the reader's own), ``--experts`` is named by its role, other
+    absolute paths made portable."""
     import shlex
 
     words, out, i = shlex.split(command), [], 0
@@ -374,6 +380,10 @@ def portable_command(command: str) -> str:
             and i + 1 < len(words)
             and Path(words[i + 1]).is_absolute()
         ):
+            i += 2
+            continue
+        if w == "--experts" and i + 1 < len(words):
+            out += [w, EXPERTS_ROLE]
             i += 2
             continue
         out.append(portable_path(w) if w.startswith("/") else w)
