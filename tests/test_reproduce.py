@@ -211,6 +211,9 @@ def test_table_rendering_against_a_hand_made_store(tmp_path):
     assert "<u>2000.0 ± 0.0</u>" in line  # second, underlined
     assert "1100.0 ± 100.0<br>paper 1548.3 ± 108.7" in line
     assert "not run" in line  # IQ-Learn, O-DICE, POIL λ=1 have no rows
+    distance = next(x for x in markdown.splitlines() if x.startswith("Distance to the paper"))
+    assert "BC 0.29 (1)" in distance  # |1100 - 1548.3| / 1548.3, columns without rows left out
+    assert "POIL λ=1" not in distance
     table = list(csv.DictReader(text.splitlines()))
     bc = next(
         r for r in table if r["task"] == "hopper" and r["row"] == "traj1" and r["column"] == "BC"

@@ -110,6 +110,13 @@ def _header(exp: Experiment, scale: str, prov: dict[str, Any]) -> list[str]:
     ]  # fmt: skip
 
 
+def paper_number(key: tuple, col: str, paper: dict) -> tuple[float, float | None] | None:
+    """The paper's (mean, std) for our cell (row key, column), None where it has none (a
+    row keyed by task alone is Adroit's 5000-demonstration slice)."""
+    selection = key[1] if len(key) > 1 else "demos5000"
+    return paper.get((paper_task(key[0]), selection, paper_method(col)))
+
+
 def _table_row(
     key: tuple, cols: list[str], missing: dict[str, bool], agg: dict, paper: dict
 ) -> tuple[str, list[dict[str, Any]]]:
@@ -129,9 +136,7 @@ def _table_row(
         else:
             text = _fmt(v["mean"], v["std"])
             text = f"**{text}**" if c == best else (f"<u>{text}</u>" if c == second else text)
-        selection = key[1] if len(key) > 1 else "demos5000"
-        p = paper.get((paper_task(key[0]), selection, paper_method(c)))
-        if p is not None:
+        if (p := paper_number(key, c, paper)) is not None:
             text += f"<br>paper {_fmt(*p)}"
         cells.append(text)
         csv_rows.append({
@@ -168,6 +173,8 @@ def render(experiment: str, scale: str, results: str | Path = "results") -> tupl
         line, csv_rows = _table_row(key, cols, missing, agg, paper)
         lines.append(line)
         table_rows += csv_rows
+    if distances := distance_lines(cols, agg, paper):
+        lines += ["", *distances]
     if exp.reference and any(r["metric"] == "last10_score" for r in rows):
         lines += ["", *aggregate_lines(exp.reference, rows)]
     if exp.layout == "reading" and rows:
@@ -223,6 +230,35 @@ def comparison_lines(pairs: tuple[tuple[str, str], ...], rows: list[dict[str, An
     return lines
 
 
+def _paper_distance(key: tuple, col: str, v: dict[str, Any], paper: dict) -> float | None:
+    """|ours - paper| / |paper| of one cell (mean over seeds), None where the paper has no
+    (non-zero) number for it."""
+    p = paper_number(key, col, paper)
+    if p is None or p[0] == 0:
+        return None
+    return abs(v["mean"] - p[0]) / abs(p[0])
+
+
+def distance_lines(cols: list[str], agg: dict[tuple, dict[str, Any]], paper: dict) -> list[str]:
+    """Per column: the mean absolute relative distance of our cells from the paper's numbers,
+    over the cells that have both (how near a column comes to the paper's levels)."""
+    per_col: dict[str, list[float]] = defaultdict(list)
+    for (key, col), v in agg.items():
+        if (d := _paper_distance(key, col, v, paper)) is not None:
+            per_col[col].append(d)
+    if not per_col:
+        return []
+    shown = ", ".join(
+        f"{c} {np.mean(per_col[c]):.2f} ({len(per_col[c])})" for c in cols if per_col.get(c)
+    )
+    every = [d for c in cols for d in per_col.get(c, [])]
+    return [
+        "Distance to the paper (mean |ours − paper| / |paper| of the last-10 return over the "
+        f"cells with a paper number; cells): {shown}; all columns {np.mean(every):.2f} "
+        f"({len(every)})."
+    ]
+
+
 COLLAPSE_SCORE = 10.0
 """A normalised score below this is a collapse: the paper's "w/o both" scores 0.1 on door and
 5.3 on pen (-52.7 and 253.3), a random policy 0."""
@@ -260,10 +296,9 @@ def readings_lines(
                 f"{e['p_reference_better']:.2f} "
             )
         distances = [
-            abs(v["mean"] - p[0]) / abs(p[0])
+            d
             for (key, col), v in agg.items()
-            if key[2] == r.name
-            and (p := paper.get((paper_task(key[0]), key[1], paper_method(col)))) is not None
+            if key[2] == r.name and (d := _paper_distance(key, col, v, paper)) is not None
         ]
         distance = f"{np.mean(distances):.2f} ({len(distances)})" if distances else "—"
         collapse = []
