@@ -844,7 +844,15 @@ def test_the_chosen_reading_at_full_scale_shares_the_runs_it_can():
     assert len(mcnn) == 12 and {g.cells[0].head for g in mcnn} == {"gauss"}
     assert set(g.key for g in mcnn) <= set(keyed("table4"))  # MCNN as the paper ran it
     assert len(f2) == 3 and all(len(g.cells) == 35 for g in f2.values())
-    for e in ("table1_reading", "table3_reading", "table4_reading", "fig2_reading"):
+    # H1 on the v4 files, Walker2d only: its three slices, BC and POIL, on walker2d-v4's data
+    v4 = ex.get_experiment("table1_reading_v4").cells
+    assert {(c.task, c.data.task, c.traj) for c in v4} == {
+        ("walker2d-v4", "walker2d-v4", t) for t in (1, 2, 3)
+    }
+    assert {c.method for c in v4} == {f"{m} · H1+H4" for m in ("BC", "POIL λ=1", "POIL λ=0")}
+    assert all(c.head == "tanh" for c in v4)
+    for e in ("table1_reading", "table1_reading_v4", "table3_reading", "table4_reading",
+              "fig2_reading"):  # fmt: skip
         for g in ex.groups(ex.get_experiment(e).cells):
             train_config(g, ex.SCALES["smoke"], "d")
 

@@ -474,23 +474,29 @@ the highest P(POIL lambda=0 > BC), the only one whose 'w/o both' collapses on do
 smallest distance to the paper); the ``*_reading`` experiments run it at full scale."""
 
 
-def _table1_reading() -> Experiment:
-    """Table 1's nine slices (traj 1 of every task first) under the chosen reading, BC beside
-    POIL."""
-    r = READING_BY_NAME[CHOSEN_READING]
+def _table1_reading(
+    name: str = "table1_reading",
+    reading: str = CHOSEN_READING,
+    tasks: tuple[str, ...] = tuple(MUJOCO),
+    note: str = "the readings study's choice",
+) -> Experiment:
+    """Table 1's slices (traj 1 of every task first) of ``tasks`` under a reading (by default
+    the chosen one, on all nine), BC beside POIL."""
+    r = READING_BY_NAME[reading]
+    data = dict(r.mujoco)
     cells = tuple(
-        Cell("table1_reading", with_head(m, r.name), a, task, MUJOCO[task], traj=traj,
+        Cell(name, with_head(m, r.name), a, task, data[task], traj=traj,
              hparams=hp, options=opt, head=r.head)
         for traj in (1, 2, 3)
-        for task in MUJOCO
+        for task in tasks
         for m, a, hp, opt in _reading_methods(r, 0.2)
     )  # fmt: skip
     return Experiment(
-        "table1_reading",
+        name,
         "4.1",
         f"Single demonstration, MuJoCo (beta 0.2), under reading {r.name}",
         cells,
-        notes=(f"{r.name}: {r.summary} (the readings study's choice).",),
+        notes=(f"{r.name}: {r.summary} ({note}).",),
         reference=with_head("POIL λ=0", r.name),
         comparisons=tuple(
             (with_head(m, r.name), with_head("BC", r.name)) for m in ("POIL λ=0", "POIL λ=1")
@@ -588,6 +594,14 @@ EXPERIMENTS: dict[str, Experiment] = {
         _table1_tqc(),
         _readings(),
         _table1_reading(),
+        # Added: Walker2d is the one task whose v4 files change the screen's numbers (H4,
+        # H1+H4), and the one where H1 stays furthest from the paper at full scale.
+        _table1_reading(
+            "table1_reading_v4",
+            "H1+H4",
+            ("walker2d-v4",),
+            "Walker2d, the one task whose v4 files changed the screen's numbers",
+        ),
         _table3_reading(),
         _table4_reading(),
         _figure2_reading(),
