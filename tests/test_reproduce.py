@@ -344,8 +344,11 @@ def test_compare_crosses_stores_without_pooling_a_method_name_they_share(tmp_pat
     lines = compare_lines(entries)
     assert "| table1:full:BC | 1 | 35.0 [30.0, 40.0] | 20.0 [20.0, 20.0] | 1.00 |" in lines
     assert any(x.startswith("Note: table1:full:BC read other datasets") for x in lines)
-    main(["compare", a, "table1:full:BC", "--results", str(tmp_path), "--json"])
+    figure = tmp_path / "figures" / "a_vs_bc.png"
+    main(["compare", a, "table1:full:BC", "--results", str(tmp_path), "--json",
+          "--plot", str(figure)])  # fmt: skip
     assert json.loads(capsys.readouterr().out)[0]["p_a_better"] == 1.0
+    assert figure.stat().st_size > 0 and figure.with_suffix(".svg").is_file()
     for bad, message in (
         (["table1_reading:full", "table1:full"], "is not EXPERIMENT:SCALE:METHOD"),
         ([a, "table1:huge"], "scale 'huge'"),

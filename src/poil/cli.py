@@ -310,6 +310,8 @@ class CompareArgs:
     """Where the experiments' results stores are."""
     json: bool = False
     """Print the comparisons as JSON instead of a markdown table."""
+    plot: str | None = None
+    """Also draw the intervals (A's beside each B's) to this path, as PNG and SVG."""
 
 
 @dataclass(frozen=True)
@@ -516,6 +518,10 @@ def run_compare(args: CompareArgs) -> None:
     from poil.reproduce.compare_stores import compare_lines, compare_stores
 
     entries = compare_stores(args.a, list(args.b), args.results, args.metric)
+    if args.plot is not None:
+        from poil.reproduce.plot import comparison_plot
+
+        comparison_plot(entries, Path(args.plot), args.metric)
     if args.json:
         import json
 

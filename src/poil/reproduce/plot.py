@@ -113,16 +113,49 @@ def _intervals(plt, reference: str, rows: list[dict[str, Any]], out: Path) -> li
     if not agg:  # no task slice has every method yet
         return []
     methods = list(agg)
-    fig, ax = plt.subplots(figsize=(5.5, 0.45 * len(methods) + 1.2))
+    fig, ax = _intervals_axes(plt, len(methods))
     for i, m in enumerate(methods):
-        lo, hi = agg[m]["ci95"]
-        ax.plot([lo, hi], [i, i], lw=6, alpha=0.4)
-        ax.plot([agg[m]["iqm"]], [i], "k|", ms=12)
+        _interval(ax, i, agg[m]["iqm"], *agg[m]["ci95"])
     ax.set_yticks(range(len(methods)), methods)
-    ax.set(xlabel="IQM of normalised score (95% stratified-bootstrap CI)")
-    ax.grid(alpha=0.3, axis="x")
     fig.tight_layout()
     return plotting.save(fig, out / "aggregates", SUFFIXES)
+
+
+def _intervals_axes(plt, rows: int, of: str = "normalised score") -> tuple[Any, Any]:
+    fig, ax = plt.subplots(figsize=(6.5, 0.45 * rows + 1.2))
+    ax.set(xlabel=f"IQM of {of} (95% stratified-bootstrap CI)")
+    ax.grid(alpha=0.3, axis="x")
+    return fig, ax
+
+
+def _interval(ax, y: float, point: float, lo: float, hi: float, **style: Any) -> None:
+    """One method's IQM (a tick) and 95% interval (a bar) at height ``y``."""
+    ax.plot([lo, hi], [y, y], lw=style.pop("lw", 6), alpha=style.pop("alpha", 0.4), **style)
+    ax.plot([point], [y], "k|", ms=12)
+
+
+def comparison_plot(
+    entries: list[dict[str, Any]], path: Path, metric: str = "last10_score"
+) -> list[Path]:
+    """``poil compare``'s entries: per B, its interval and, just above it in grey, A's over the
+    same slices, labelled with P(A > B); PNG and SVG at ``path`` (its suffix replaced)."""
+    shown = [e for e in entries if e["slices"]]
+    if not shown:
+        raise ValueError("compare: no method shares a task slice with A, nothing to plot")
+    plt = plotting.pyplot()
+    of = "normalised score" if metric == "last10_score" else "return"
+    fig, ax = _intervals_axes(plt, len(shown), of)
+    fig.set_size_inches(10, fig.get_size_inches()[1] + 0.3)
+    for i, e in enumerate(shown):
+        _interval(ax, i, *e["b_iqm"], color=f"C{(0, 1, 2, 3, 4, 5, 6, 8, 9)[i % 9]}")  # no grey
+        _interval(ax, i - 0.25, *e["a_iqm"], color="0.5", lw=3)
+    labels = [f"{e['b']}  (P(A > B) = {e['p_a_better']:.2f})" for e in shown]
+    ax.set_yticks(range(len(shown)), labels, fontsize=8)
+    ax.invert_yaxis()  # the order they were named in, top down
+    ax.set_title(f"A (grey, over each B's slices): {shown[0]['a']}", fontsize=9)
+    fig.tight_layout()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    return plotting.save(fig, Path(path), SUFFIXES)
 
 
 def write_plots(experiment: str, scale: str, results: str | Path = "results") -> list[Path]:
