@@ -397,6 +397,12 @@ READINGS = (
             mujoco=_V4, adroit=False),
     # Added after the screen: H1 gives the ordering and the collapse, H4 Walker2d's levels.
     Reading("H1+H4", "H1 on the v4 model files", mujoco=_V4, adroit=False, **_TANH_DETACH),
+    # Added after H1's full-scale door runs: BC and POIL fail there (16% of the demonstrations'
+    # action components sit at +-1, which atanh(1 - 1e-6) = 7.25 puts far out), and a probe
+    # of BC on door with a wider margin learned (docs/REPORT.md). PyTorch code that scores given
+    # actions under a tanh policy commonly clamps them to +-0.999 before atanh.
+    Reading("H1ε", "H1 with actions clamped to ±0.999 before atanh (tanh_eps 1e-3)",
+            policy=_opt(tanh_eps=1e-3), **_TANH_DETACH),
 )  # fmt: skip
 READING_VARIANTS = (
     ("POIL w/o sigmoid", _opt(sigmoid=False)),
