@@ -511,27 +511,31 @@ def _table1_reading(
     )
 
 
-def _table3_reading() -> Experiment:
-    """Table 3's five columns on its four tasks under the chosen reading."""
-    r = READING_BY_NAME[CHOSEN_READING]
+def _table3_reading(
+    name: str = "table3_reading",
+    reading: str = CHOSEN_READING,
+    note: str = "the readings study's choice",
+) -> Experiment:
+    """Table 3's five columns on its four tasks under a reading (by default the chosen one)."""
+    r = READING_BY_NAME[reading]
     variants = _reading_methods(r, 1.0, lams=(0.0,)) + [
         (m, "poil", _hp(beta=1.0, lam=0.0, **dict(r.hparams)), _poil_options(r, o))
         for m, o in READING_VARIANTS
     ]
     variants = [(m.replace("POIL λ=0", "POIL"), a, hp, o) for m, a, hp, o in variants]
     cells = tuple(
-        Cell("table3_reading", with_head(m, r.name), a, task, ADROIT[task], demos=5000,
+        Cell(name, with_head(m, r.name), a, task, ADROIT[task], demos=5000,
              hparams=hp, options=o, head=r.head)
         for task in ("door", "pen", "hammer", "relocate")
         for m, a, hp, o in variants
     )  # fmt: skip
     return Experiment(
-        "table3_reading",
+        name,
         "4.3.1",
         f"Component analysis on Adroit (POIL λ=0, beta 1), under reading {r.name}",
         cells,
         "task",
-        (f"{r.name}: {r.summary} (the readings study's choice).",),
+        (f"{r.name}: {r.summary} ({note}).",),
         reference=with_head("POIL", r.name),
         comparisons=((with_head("POIL", r.name), with_head("BC", r.name)),),
         paper_numbers="table3",
@@ -609,6 +613,10 @@ EXPERIMENTS: dict[str, Experiment] = {
             "Walker2d, the one task whose v4 files changed the screen's numbers",
         ),
         _table3_reading(),
+        # H1, the screen's first choice, at full scale: Table 1 complete and Table 3 begun
+        # before H1ε was screened; kept under their own names.
+        _table1_reading("table1_reading_h1", "H1", note="the screen's choice before H1ε"),
+        _table3_reading("table3_reading_h1", "H1", note="the screen's choice before H1ε"),
         _table4_reading(),
         _figure2_reading(),
     )
