@@ -40,8 +40,6 @@ queue() {  # the experiments in order; "$@": the executor's options
   "${poil[@]}" reproduce table2 --scale full "${common[@]}"
   "${poil[@]}" reproduce table4_reading --scale full "${common[@]}"
   "${poil[@]}" reproduce fig2_reading --scale full "${common[@]}"
-  # H1 on the v4 files for Walker2d, the one task they change (the screen's H1+H4)
-  "${poil[@]}" reproduce table1_reading_v4 --scale full "${common[@]}"
   "${poil[@]}" reproduce table1 --scale full --methods BC "POIL λ=1" MCNN "${common[@]}"
   "${poil[@]}" reproduce table2 --scale reduced "${common[@]}"
   "${poil[@]}" reproduce table4 --scale reduced "${common[@]}"

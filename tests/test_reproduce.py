@@ -821,41 +821,43 @@ def test_the_readings_study():
 
 
 def test_the_chosen_reading_at_full_scale_shares_the_runs_it_can():
-    """The *_reading experiments run CHOSEN_READING (tanh + detach) on Tables 1, 3, 4 and
-    Figure 2; a group another experiment already has (table1_heads' tanh BC, table3's tanh
-    columns, readings' traj-1 groups) trains once, and every option is a TrainConfig field."""
+    """The *_reading experiments run CHOSEN_READING (tanh + detach + the ±0.999 clamp) on
+    Tables 1, 3, 4 and Figure 2; H1's full-scale runs keep their own names (*_reading_h1) and
+    share the groups other experiments have (table1_heads' tanh BC, table3's tanh columns); a
+    group trains once, and every option is a TrainConfig field."""
 
     def keyed(name: str) -> dict:
         return {g.key: g for g in ex.groups(ex.get_experiment(name).cells)}
 
     t1, t3, t4, f2 = (keyed(f"{n}_reading") for n in ("table1", "table3", "table4", "fig2"))
-    assert ex.CHOSEN_READING == "H1"
+    assert ex.CHOSEN_READING == "H1ε"
     assert len(ex.get_experiment("table1_reading").cells) == 3 * 3 * 3  # tasks x traj x method
     first = ex.get_experiment("table1_reading").cells[:9]
     assert {c.traj for c in first} == {1}  # traj 1 of every task first: the screen's slices
-    assert all(c.head == "tanh" for g in (*t1.values(), *t3.values()) for c in g.cells)
-    poil = [c for g in t1.values() for c in g.cells if c.algo == "poil"]
-    assert {dict(c.options)["negative_grad"] for c in poil} == {"detach"}
-    bc_tanh = {k for k, g in keyed("table1_heads").items() if g.cells[0].algo == "bc"} & set(t1)
-    assert len(bc_tanh) == 9
-    assert len(set(t3) & set(keyed("table3"))) == 4 * 4  # all but 'w/o sigmoid' (no detach)
+    chosen = [c for g in (*t1.values(), *t3.values(), *f2.values()) for c in g.cells]
+    assert {c.head for c in chosen} == {"tanh"}
+    assert {dict(c.options)["tanh_eps"] for c in chosen} == {1e-3}
+    sampled = [c for c in chosen if c.algo == "poil" and dict(c.options).get("negative") is None]
+    assert sampled and {dict(c.options)["negative_grad"] for c in sampled} == {"detach"}
     assert {c.method for g in t3.values() for c in g.cells} == {
-        f"{m} · H1" for m in ("BC", "POIL", "POIL w/o sigmoid", "POIL w/o stochastic",
-                              "POIL w/o both")
+        f"{m} · H1ε" for m in ("BC", "POIL", "POIL w/o sigmoid", "POIL w/o stochastic",
+                               "POIL w/o both")
     }  # fmt: skip
+    # The screen's traj-1 and door / pen groups are the same programs at another scale only.
+    assert not set(t1) & set(keyed("table1_heads"))
+    h1, h3 = keyed("table1_reading_h1"), keyed("table3_reading_h1")
+    bc_tanh = {k for k, g in keyed("table1_heads").items() if g.cells[0].algo == "bc"} & set(h1)
+    assert len(bc_tanh) == 9
+    assert len(set(h3) & set(keyed("table3"))) == 4 * 4  # all but 'w/o sigmoid' (no detach)
+    assert {c.method for g in h1.values() for c in g.cells} == {
+        f"{m} · H1" for m in ("BC", "POIL λ=1", "POIL λ=0")
+    }
     mcnn = [g for g in t4.values() if g.cells[0].algo == "mcnn"]
     assert len(mcnn) == 12 and {g.cells[0].head for g in mcnn} == {"gauss"}
     assert set(g.key for g in mcnn) <= set(keyed("table4"))  # MCNN as the paper ran it
     assert len(f2) == 3 and all(len(g.cells) == 35 for g in f2.values())
-    # H1 on the v4 files, Walker2d only: its three slices, BC and POIL, on walker2d-v4's data
-    v4 = ex.get_experiment("table1_reading_v4").cells
-    assert {(c.task, c.data.task, c.traj) for c in v4} == {
-        ("walker2d-v4", "walker2d-v4", t) for t in (1, 2, 3)
-    }
-    assert {c.method for c in v4} == {f"{m} · H1+H4" for m in ("BC", "POIL λ=1", "POIL λ=0")}
-    assert all(c.head == "tanh" for c in v4)
-    for e in ("table1_reading", "table1_reading_v4", "table3_reading", "table4_reading",
-              "fig2_reading"):  # fmt: skip
+    for e in ("table1_reading", "table3_reading", "table4_reading", "fig2_reading",
+              "table1_reading_h1", "table3_reading_h1"):  # fmt: skip
         for g in ex.groups(ex.get_experiment(e).cells):
             train_config(g, ex.SCALES["smoke"], "d")
 

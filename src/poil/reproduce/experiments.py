@@ -474,10 +474,13 @@ def _readings() -> Experiment:
 
 
 READING_BY_NAME = {r.name: r for r in READINGS}
-CHOSEN_READING = "H1"
-"""The reading nearest the paper's pattern in the reduced screen (``results/readings/reduced``:
-the highest P(POIL lambda=0 > BC), the only one whose 'w/o both' collapses on door and pen, the
-smallest distance to the paper); the ``*_reading`` experiments run it at full scale."""
+CHOSEN_READING = "H1ε"
+"""The reading nearest the paper's pattern in the reduced screen (``results/readings/reduced``,
+docs/REPORT.md): H1 (tanh head, detached negative) was chosen first, for the highest P(POIL
+lambda=0 > BC) and the only 'w/o both' that collapses on door and pen; its full-scale door runs
+then failed for BC and POIL alike, which H1ε (the same with actions clamped to +-0.999 before
+atanh) mends while keeping the collapse. The ``*_reading`` experiments run it at full scale;
+H1's runs are ``*_reading_h1``."""
 
 
 def _table1_reading(
@@ -604,14 +607,6 @@ EXPERIMENTS: dict[str, Experiment] = {
         _table1_tqc(),
         _readings(),
         _table1_reading(),
-        # Added: Walker2d is the one task whose v4 files change the screen's numbers (H4,
-        # H1+H4), and the one where H1 stays furthest from the paper at full scale.
-        _table1_reading(
-            "table1_reading_v4",
-            "H1+H4",
-            ("walker2d-v4",),
-            "Walker2d, the one task whose v4 files changed the screen's numbers",
-        ),
         _table3_reading(),
         # H1, the screen's first choice, at full scale: Table 1 complete and Table 3 begun
         # before H1ε was screened; kept under their own names.
