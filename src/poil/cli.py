@@ -298,7 +298,7 @@ class TableArgs(ExperimentArgs):
 @dataclass(frozen=True)
 class CompareArgs:
     """Compare one method with methods of other results stores: IQM [95% CI] of each and
-    P(A > B), over the task slices both have (e.g. `poil compare "table1_reading:full:POIL
+    P(A > B), over the task slices both have (e.g. `poil compare "table1_reading_h1:full:POIL
     λ=0 · H1" table1:full`)."""
 
     a: Annotated[str, tyro.conf.Positional]
