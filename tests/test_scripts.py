@@ -96,3 +96,52 @@ def test_the_paper_queue_reports_where_each_experiment_stands(tmp_path):
     expected = list(dict.fromkeys((e, s) for e, s, _ in _queue_calls()))
     assert [tuple(line.split(":")[0].split(" at scale ")) for line in out] == expected
     assert all(" groups done " in line for line in out) and not work.exists()
+
+
+def test_the_claims_script_decides_each_claim_from_the_stores(tmp_path):
+    from poil.reproduce.experiments import CHOSEN_READING as R
+    from poil.reproduce.store import write_store
+
+    def rows(experiment, method, task, values, metric="last10_score", sel="traj1", hp="{}"):
+        return [
+            {"experiment": experiment, "scale": "full", "method": method, "task": task,
+             "dataset": "d", "selection": sel, "seed": i, "hparams": hp, "step": 100000,
+             "metric": metric, "value": v}
+            for i, v in enumerate(values)
+        ]  # fmt: skip
+
+    stores = {
+        "table1": rows("table1", "BC", "hopper", [50.0, 60.0]),
+        "table1_reading": rows("table1_reading", f"POIL λ=0 · {R}", "hopper", [70.0, 80.0])
+        + rows("table1_reading", f"BC · {R}", "hopper", [10.0, 90.0]),
+        "table3_reading": rows("table3_reading", f"POIL w/o both · {R}", "door", [0.1, 0.3])
+        + rows("table3_reading", f"POIL w/o both · {R}", "pen", [40.0, 50.0]),
+        "fig2_reading": [
+            r
+            for lam, v in ((0.0, 3000.0), (1.0, 2000.0))
+            for r in rows(
+                "fig2_reading",
+                f"β=0.2 λ={lam:g} · {R}",
+                "hopper",
+                [v],
+                metric="last10_return",
+                hp=json.dumps({"beta": 0.2, "lam": lam}),
+            )
+        ],  # fmt: skip
+    }
+    for experiment, store in stores.items():
+        write_store(tmp_path / experiment / "full" / "results.csv", store)
+    out = subprocess.run(
+        [sys.executable, str(SCRIPTS / "claims.py"), "--results", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    assert (
+        f"| table1_reading:full:BC · {R} | 1 | 75.0 [70.0, 80.0] | 50.0 [10.0, 90.0] | 0.50 |"
+        in out
+    )
+    assert "| table1:full:BC | 1 | 75.0 [70.0, 80.0] | 55.0 [50.0, 60.0] | 1.00 |" in out
+    assert "door 0.2, pen 45.0: collapses on 1 of 2 tasks" in out
+    assert "hopper 1 of 1 β" in out  # λ = 0 the best λ at the one β
+    assert "pending: compare: no results store" in out  # Table 2 and 4 have no store here

@@ -1,0 +1,107 @@
+"""The paper's claims against the results stores: for each, the comparison that decides it.
+
+    python scripts/claims.py [--results results]
+
+Each claim prints `poil compare`'s table (IQM [95% CI] of A and B over the slices both have,
+P(A > B)), or its own summary (Table 3's "w/o both" per task, Figure 2's best λ per β); a claim
+whose store is missing or shares no slice yet says "pending". The chosen reading is
+``CHOSEN_READING``; R0 (the Gaussian head) is printed beside it where the stores have it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+from collections import defaultdict
+from pathlib import Path
+
+from poil.reproduce.compare_stores import compare_lines, compare_stores
+from poil.reproduce.experiments import CHOSEN_READING as R
+from poil.reproduce.render import COLLAPSE_SCORE
+from poil.reproduce.store import read_store
+
+COMPARISONS = (
+    ("Table 1 (§4.1), chosen reading: POIL λ=0 against BC on the same head",
+     f"table1_reading:full:POIL λ=0 · {R}", [f"table1_reading:full:BC · {R}"]),
+    ("Table 1 (§4.1), chosen reading: POIL λ=0 against the baselines (Gaussian head)",
+     f"table1_reading:full:POIL λ=0 · {R}", ["table1:full"]),
+    ("Table 1 (§4.1), R0: POIL λ=0 against BC", "table1:full:POIL λ=0", ["table1:full:BC"]),
+    ("Table 2 (§4.2), chosen reading: POIL against the baselines on Adroit",
+     f"table3_reading:full:POIL · {R}", ["table2:full"]),
+    ("Table 2 (§4.2), R0: POIL λ=0 against the baselines", "table2:full:POIL λ=0",
+     ["table2:full"]),
+    ("Table 3 (§4.3.1), chosen reading: POIL against BC and its ablations",
+     f"table3_reading:full:POIL · {R}", ["table3_reading:full"]),
+    ("Table 4 (§4.3.3), chosen reading: POIL against MCNN+MLP over every number of "
+     "demonstrations", f"table4_reading:full:POIL · {R}", ["table4_reading:full:MCNN+MLP"]),
+)  # fmt: skip
+
+
+def comparison(title: str, a: str, b: list[str], results: Path) -> list[str]:
+    try:
+        entries = compare_stores(a, b, results)
+    except (FileNotFoundError, ValueError) as e:
+        return [f"### {title}", "", f"pending: {e}"]
+    if not any(e["slices"] for e in entries):
+        return [f"### {title}", "", "pending: no slice in common yet"]
+    return [f"### {title}", "", *compare_lines(entries)]
+
+
+def _rows(results: Path, experiment: str) -> list[dict] | None:
+    path = results / experiment / "full" / "results.csv"
+    return read_store(path) if path.is_file() else None
+
+
+def collapse_lines(results: Path) -> list[str]:
+    """Table 3's "w/o both" under the chosen reading: its normalised score per task."""
+    title = (
+        f'### Table 3 (§4.3.1), chosen reading: "w/o both" collapses (score < {COLLAPSE_SCORE:g})'
+    )
+    rows = _rows(results, "table3_reading")
+    method = f"POIL w/o both · {R}"
+    scores: dict[str, list[float]] = defaultdict(list)
+    for r in rows or []:
+        if r["method"] == method and r["metric"] == "last10_score":
+            scores[r["task"]].append(r["value"])
+    if not scores:
+        return [title, "", "pending: no run of it yet"]
+    cells = [f"{t} {statistics.fmean(v):.1f}" for t, v in sorted(scores.items())]
+    collapsed = sum(statistics.fmean(v) < COLLAPSE_SCORE for v in scores.values())
+    return [title, "", f"{', '.join(cells)}: collapses on {collapsed} of {len(scores)} tasks"]
+
+
+def figure2_lines(results: Path) -> list[str]:
+    """Figure 2 under the chosen reading: how often λ = 0 is the best λ at a β, per task."""
+    title = "### Figure 2 (§4.3.2), chosen reading: λ = 0 the best λ at each β"
+    rows = _rows(results, "fig2_reading")
+    means: dict[tuple[str, float], dict[float, list[float]]] = defaultdict(
+        lambda: defaultdict(list)
+    )
+    for r in rows or []:
+        if r["metric"] == "last10_return":
+            hp = json.loads(r["hparams"])
+            means[(r["task"], hp["beta"])][hp["lam"]].append(r["value"])
+    if not means:
+        return [title, "", "pending: no run of it yet"]
+    best: dict[str, list[bool]] = defaultdict(list)
+    for (task, _), by_lam in means.items():
+        top = max(by_lam, key=lambda lam: statistics.fmean(by_lam[lam]))
+        best[task].append(top == 0.0)
+    cells = [f"{t} {sum(v)} of {len(v)} β" for t, v in sorted(best.items())]
+    return [title, "", ", ".join(cells)]
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__)
+    p.add_argument("--results", type=Path, default=Path("results"))
+    results = p.parse_args().results
+    lines = [f"Chosen reading: {R}.", ""]
+    for title, a, b in COMPARISONS:
+        lines += [*comparison(title, a, b, results), ""]
+    lines += [*collapse_lines(results), "", *figure2_lines(results)]
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
