@@ -19,7 +19,7 @@ from pathlib import Path
 from poil.reproduce.compare_stores import compare_lines, compare_stores
 from poil.reproduce.experiments import CHOSEN_READING as R
 from poil.reproduce.render import COLLAPSE_SCORE
-from poil.reproduce.store import read_store
+from poil.reproduce.store import read_store, store_path
 
 COMPARISONS = (
     ("Table 1 (§4.1), chosen reading: POIL λ=0 against BC on the same head",
@@ -49,7 +49,7 @@ def comparison(title: str, a: str, b: list[str], results: Path) -> list[str]:
 
 
 def _rows(results: Path, experiment: str) -> list[dict] | None:
-    path = results / experiment / "full" / "results.csv"
+    path = store_path(results, experiment, "full")
     return read_store(path) if path.is_file() else None
 
 

@@ -15,7 +15,7 @@ from typing import Any
 
 from poil.reproduce.aggregate import compare, format_ci
 from poil.reproduce.experiments import SCALES, get_experiment
-from poil.reproduce.store import read_store
+from poil.reproduce.store import read_store, store_path
 
 METRICS = ("last10_score", "last10_return")
 
@@ -47,7 +47,7 @@ def parse_ref(spec: str, *, whole_store: bool) -> MethodRef:
 
 
 def _store_rows(ref: MethodRef, results: Path) -> list[dict[str, Any]]:
-    path = results / ref.experiment / ref.scale / "results.csv"
+    path = store_path(results, ref.experiment, ref.scale)
     if not path.is_file():
         raise FileNotFoundError(
             f"compare: no results store {path} for {ref.experiment}:{ref.scale} "
@@ -65,7 +65,7 @@ def _relabelled(ref: MethodRef, rows: list[dict[str, Any]], results: Path) -> li
     mine = [r for r in rows if r["method"] == ref.method]
     if not mine:
         raise ValueError(
-            f"compare: {results / ref.experiment / ref.scale / 'results.csv'} has no method "
+            f"compare: {store_path(results, ref.experiment, ref.scale)} has no method "
             f"{ref.method!r}: it has {_methods(rows)}"
         )
     return [{**r, "method": ref.label} for r in mine]

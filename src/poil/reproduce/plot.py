@@ -121,8 +121,10 @@ def _intervals(plt, reference: str, rows: list[dict[str, Any]], out: Path) -> li
     return plotting.save(fig, out / "aggregates", SUFFIXES)
 
 
-def _intervals_axes(plt, rows: int, of: str = "normalised score") -> tuple[Any, Any]:
-    fig, ax = plt.subplots(figsize=(6.5, 0.45 * rows + 1.2))
+def _intervals_axes(
+    plt, rows: int, of: str = "normalised score", width: float = 6.5, extra: float = 0.0
+) -> tuple[Any, Any]:
+    fig, ax = plt.subplots(figsize=(width, 0.45 * rows + 1.2 + extra))
     ax.set(xlabel=f"IQM of {of} (95% stratified-bootstrap CI)")
     ax.grid(alpha=0.3, axis="x")
     return fig, ax
@@ -144,8 +146,7 @@ def comparison_plot(
         raise ValueError("compare: no method shares a task slice with A, nothing to plot")
     plt = plotting.pyplot()
     of = "normalised score" if metric == "last10_score" else "return"
-    fig, ax = _intervals_axes(plt, len(shown), of)
-    fig.set_size_inches(10, fig.get_size_inches()[1] + 0.3)
+    fig, ax = _intervals_axes(plt, len(shown), of, width=10, extra=0.3)  # room for labels
     for i, e in enumerate(shown):
         _interval(ax, i, *e["b_iqm"], color=f"C{(0, 1, 2, 3, 4, 5, 6, 8, 9)[i % 9]}")  # no grey
         _interval(ax, i - 0.25, *e["a_iqm"], color="0.5", lw=3)

@@ -89,6 +89,11 @@ def group_rows(exp: Experiment, scale: str, group: Group, run_dir: Path) -> list
     return rows
 
 
+def store_path(results: str | Path, experiment: str, scale: str) -> Path:
+    """Where an experiment's store lives: ``results/<experiment>/<scale>/results.csv``."""
+    return Path(results) / experiment / scale / "results.csv"
+
+
 def write_store(path: Path, rows: list[dict[str, Any]]) -> None:
     buf = io.StringIO()
     writer = csv.DictWriter(buf, fieldnames=COLUMNS)
