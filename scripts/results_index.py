@@ -18,6 +18,7 @@ from pathlib import Path
 
 from poil.reproduce.experiments import EXPERIMENTS
 from poil.reproduce.status import experiment_status
+from poil.reproduce.store import STORE_FILE
 
 BEGIN = "<!-- index: made by scripts/results_index.py, do not edit by hand -->"
 END = "<!-- end of index -->"
@@ -29,7 +30,7 @@ def store_row(store: Path, work: str) -> str:
     prov = json.loads((store / "provenance.json").read_text())
     groups = prov.get("groups", {}).values()
     core_s = sum(g["wall_s"] * g.get("cpu_cores", 1) for g in groups if g.get("wall_s"))
-    with open(store / "results.csv", newline="") as f:
+    with open(store / STORE_FILE, newline="") as f:
         methods = {r["method"] for r in csv.DictReader(f)}
     statuses = experiment_status(experiment, scale, work=work, results=store.parent.parent)
     done = sum(s.state == "done" for s in statuses)
@@ -46,7 +47,7 @@ def index(results: Path, work: str) -> str:
     stores = sorted(
         p.parent
         for p in results.glob("*/*/provenance.json")
-        if p.parent.parent.name in EXPERIMENTS and (p.parent / "results.csv").exists()
+        if p.parent.parent.name in EXPERIMENTS and (p.parent / STORE_FILE).exists()
     )
     lines = [
         "| experiment | scale | what | methods | groups done | complete? | table | core-hours |",

@@ -15,7 +15,7 @@ import numpy as np
 from poil import plotting
 from poil.reproduce.aggregate import aggregates
 from poil.reproduce.experiments import Cell, Experiment, get_experiment
-from poil.reproduce.store import read_store
+from poil.reproduce.store import read_store, store_dir, store_path
 
 SUFFIXES = (".png", ".svg")
 
@@ -162,8 +162,8 @@ def comparison_plot(
 def write_plots(experiment: str, scale: str, results: str | Path = "results") -> list[Path]:
     plt = plotting.pyplot()
     exp = get_experiment(experiment)
-    out = Path(results) / experiment / scale
-    rows = read_store(out / "results.csv")
+    out = store_dir(results, experiment, scale)
+    rows = read_store(store_path(results, experiment, scale))
     paths = _learning_curves(plt, exp, rows, out)
     if exp.layout == "beta_lambda":
         paths += _figure2(plt, exp, rows, out)

@@ -27,7 +27,7 @@ from poil.reproduce.experiments import (
     paper_method,
 )
 from poil.reproduce.paper import paper_lookup, paper_task
-from poil.reproduce.store import read_store
+from poil.reproduce.store import read_store, store_dir, store_path
 
 
 def _row_col(layout: str, row: dict[str, Any]) -> tuple[tuple, str]:
@@ -155,8 +155,9 @@ def _table_row(
 def render(experiment: str, scale: str, results: str | Path = "results") -> tuple[str, str]:
     """(markdown, csv) of the experiment at ``scale`` from ``results/<exp>/<scale>``."""
     exp = get_experiment(experiment)
-    out = Path(results) / experiment / scale
-    rows = read_store(out / "results.csv") if (out / "results.csv").exists() else []
+    out = store_dir(results, experiment, scale)
+    path = store_path(results, experiment, scale)
+    rows = read_store(path) if path.exists() else []
     prov_path = out / "provenance.json"
     prov = json.loads(prov_path.read_text()) if prov_path.exists() else {}
     agg = aggregate(experiment, rows)
@@ -344,7 +345,7 @@ def _all_methods_lines(reference: str, rows: list[dict[str, Any]]) -> list[str]:
 
 def write_table(experiment: str, scale: str, results: str | Path = "results") -> Path:
     markdown, text = render(experiment, scale, results)
-    out = Path(results) / experiment / scale
+    out = store_dir(results, experiment, scale)
     atomic_write_text(out / "table.md", markdown)
     atomic_write_text(out / "table.csv", text)
     return out / "table.md"

@@ -35,7 +35,15 @@ from poil.reproduce.experiments import (
     get_experiment,
     groups,
 )
-from poil.reproduce.store import cell_for, group_rows, read_store, write_store
+from poil.reproduce.store import (
+    STORE_FILE,
+    cell_for,
+    group_rows,
+    read_store,
+    store_dir,
+    store_path,
+    write_store,
+)
 from poil.tasks import get_task
 from poil.train.run import TrainConfig, read_summary, train, wall_seconds
 from poil.train.run_dir import RunLockedError
@@ -296,7 +304,7 @@ def reproduce(
     if executor not in ("local", "ray"):
         raise ValueError(f"executor: expected 'local' or 'ray', got {executor!r}")
     sc = SCALES[scale]
-    out = Path(results) / experiment / scale
+    out = store_dir(results, experiment, scale)
     todo = select(groups(exp.cells), exp.name, only_tasks, only_methods)
     root = None if data_root is None else Path(data_root)
 
@@ -334,7 +342,7 @@ def reproduce(
         _run_local(todo, dirs, sc, Path(experts), root, finished, progress)
     else:
         _run_ray(todo, dirs, sc, Path(experts), root, finished, address, task_cpus, pin)
-    return out / "results.csv"
+    return store_path(results, experiment, scale)
 
 
 WORK_ROLE, DATA_ROLE = "<work>", "<data-root>"
@@ -433,8 +441,8 @@ def refresh_results(
     settings = scale_settings(scale)
     same_settings = prov.get("scale_settings") == settings
     old_entries: dict[str, Any] = prov.get("groups", {}) if same_settings else {}
-    store_path = out / "results.csv"
-    old_rows = read_store(store_path) if old_entries and store_path.exists() else []
+    csv_path = out / STORE_FILE
+    old_rows = read_store(csv_path) if old_entries and csv_path.exists() else []
     prov.update(experiment=exp.name, scale=scale)
     prov.update(
         provenance(), section=exp.section, title=exp.title, scale_settings=vars(SCALES[scale])
@@ -472,7 +480,7 @@ def refresh_results(
             "poil_commit": record.get("poil_commit"),  # the code that trained it
         }
     prov["groups"] = entries
-    write_store(store_path, rows)
+    write_store(csv_path, rows)
     atomic_write_text(prov_path, json.dumps(portable_provenance(prov), indent=2))
     return set(entries)
 
@@ -514,7 +522,7 @@ def borrowed_rows(
         if twin is None:
             continue
         rows = []
-        for row in rows_of(twin, read_store(Path(results) / other_name / scale / "results.csv")):
+        for row in rows_of(twin, read_store(store_path(results, other_name, scale))):
             cell = cell_for(group, json.loads(row["hparams"]))
             if cell is not None:
                 rows.append({**row, "experiment": exp.name, "method": cell.method})

@@ -89,9 +89,18 @@ def group_rows(exp: Experiment, scale: str, group: Group, run_dir: Path) -> list
     return rows
 
 
+STORE_FILE = "results.csv"
+
+
+def store_dir(results: str | Path, experiment: str, scale: str) -> Path:
+    """The folder of an experiment's store, its provenance, tables and plots:
+    ``results/<experiment>/<scale>``."""
+    return Path(results) / experiment / scale
+
+
 def store_path(results: str | Path, experiment: str, scale: str) -> Path:
     """Where an experiment's store lives: ``results/<experiment>/<scale>/results.csv``."""
-    return Path(results) / experiment / scale / "results.csv"
+    return store_dir(results, experiment, scale) / STORE_FILE
 
 
 def write_store(path: Path, rows: list[dict[str, Any]]) -> None:
