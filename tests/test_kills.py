@@ -4,10 +4,12 @@ results store has no lost or duplicated row (issue "Guard rails", 5)."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import shutil
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -23,19 +25,42 @@ HERE = Path(__file__).parent
 POIL = [sys.executable, "-m", "poil.cli"]
 
 
-def kill_and_finish(cmd: list[str], rng: np.random.Generator, kills: int, span: tuple) -> int:
+def newest_checkpoint(root: Path) -> int:
+    """The newest modification time (ns) of a checkpoint under ``root``; 0 while there is none."""
+    times = [0]
+    for path in root.rglob("checkpoint.npz"):
+        with contextlib.suppress(FileNotFoundError):  # replaced between listing and stat
+            times.append(path.stat().st_mtime_ns)
+    return max(times)
+
+
+def kill_and_finish(
+    cmd: list[str], rng: np.random.Generator, kills: int, span: tuple, watch: Path | None = None
+) -> int:
     """Start ``cmd`` again and again, each time killing it after a random delay in ``span``
     seconds, until ``kills`` kills were made (a start that finishes before its kill counts
-    none); then once more to the end. Returns the number of kills made."""
+    none); then once more to the end. Returns the number of kills made.
+
+    With ``watch`` (a folder the command checkpoints into), a start that writes a checkpoint is
+    killed within a random 0.1 s after its first one instead, if that comes sooner: each start
+    then makes little progress whatever the machine's speed, so the run cannot finish before
+    its ``kills`` kills (a fixed delay lets a fast machine finish it in one start)."""
     made = 0
     for _ in range(4 * kills):
         if made == kills:
             break
+        delay, after = float(rng.uniform(*span)), float(rng.uniform(0.0, 0.1))
+        before = 0 if watch is None else newest_checkpoint(watch)
         proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                                 cwd=HERE)  # fmt: skip
-        try:
-            proc.wait(timeout=float(rng.uniform(*span)))
-        except subprocess.TimeoutExpired:
+        kill_at = time.monotonic() + delay
+        progressed = False
+        while proc.poll() is None and time.monotonic() < kill_at:
+            if watch is not None and not progressed and newest_checkpoint(watch) != before:
+                progressed = True
+                kill_at = min(kill_at, time.monotonic() + after)
+            time.sleep(0.01)
+        if proc.poll() is None:
             proc.kill()
             proc.wait()
             made += 1
@@ -53,12 +78,12 @@ def demo_path(tmp_path_factory):
 def test_train_killed_eight_times_resumes_to_the_uninterrupted_run(demo_path, tmp_path):
     def args(out):
         a = train_args(demo_path, out, "--resume")
-        a[a.index("--steps") + 1] = "400"
+        a[a.index("--steps") + 1] = "800"
         return a
 
     subprocess.run([*POIL, *args(tmp_path / "full")], check=True, capture_output=True)
     kills = kill_and_finish([*POIL, *args(tmp_path / "cut")], np.random.default_rng(8), 8,
-                            (1.5, 6.0))  # fmt: skip
+                            (1.5, 6.0), watch=tmp_path / "cut")  # fmt: skip
     assert kills == 8
     for name in ("eval.csv", "metrics.jsonl", "summary.json"):
         full, cut = (tmp_path / d / name for d in ("full", "cut"))
@@ -104,7 +129,8 @@ def test_reproduce_killed_six_times_keeps_every_row_once(tmp_path):
                 "--data-root", str(tmp_path / "minari")]  # fmt: skip
 
     subprocess.run(cmd("full"), check=True, capture_output=True, cwd=HERE)
-    assert kill_and_finish(cmd("cut"), np.random.default_rng(7), 6, (1.5, 7.0)) == 6
+    kills = kill_and_finish(cmd("cut"), np.random.default_rng(7), 6, (1.5, 7.0), tmp_path / "cut")
+    assert kills == 6
 
     def rows(name):
         with open(tmp_path / name / "results" / "tiny" / "smoke" / "results.csv") as f:
