@@ -100,7 +100,7 @@ def test_the_paper_queue_reports_where_each_experiment_stands(tmp_path):
 
 def test_the_claims_script_decides_each_claim_from_the_stores(tmp_path):
     from poil.reproduce.experiments import CHOSEN_READING as R
-    from poil.reproduce.store import write_store
+    from poil.reproduce.store import store_path, write_store
 
     def rows(experiment, method, task, values, metric="last10_score", sel="traj1", hp="{}"):
         return [
@@ -130,7 +130,7 @@ def test_the_claims_script_decides_each_claim_from_the_stores(tmp_path):
         ],  # fmt: skip
     }
     for experiment, store in stores.items():
-        write_store(tmp_path / experiment / "full" / "results.csv", store)
+        write_store(store_path(tmp_path, experiment, "full"), store)
     out = subprocess.run(
         [sys.executable, str(SCRIPTS / "claims.py"), "--results", str(tmp_path)],
         capture_output=True,
