@@ -33,6 +33,8 @@ queue() {  # the experiments in order; "$@": the executor's options
     --methods "BC · R0" "BC · H1" "POIL λ=1 · R0" "POIL λ=1 · H1" "POIL λ=0 · R0" \
     "POIL λ=0 · H1" "${common[@]}"
   "${poil[@]}" reproduce readings --scale reduced "${common[@]}"
+  # Whether Table 3's mean negative carries a gradient (reduced: 4 new groups, the rest shared)
+  "${poil[@]}" reproduce table3_negative --scale reduced "${common[@]}"
   # Then the chosen reading (CHOSEN_READING in experiments.py) at full scale: Table 1 and
   # Table 3, Table 2, then Table 4 and Figure 2 under the reading
   "${poil[@]}" reproduce table1_reading --scale full "${common[@]}"
@@ -55,6 +57,7 @@ queue() {  # the experiments in order; "$@": the executor's options
   # The rest of the beyond-paper settings, at the reduced scale first
   "${poil[@]}" reproduce table1_prefs --scale reduced "${common[@]}"
   "${poil[@]}" reproduce table1_tqc --scale reduced "${common[@]}"
+  "${poil[@]}" reproduce table3_negative --scale full "${common[@]}"
 }
 
 status_of() {  # stands in for poil under --status: notes "reproduce EXP --scale S ..." once

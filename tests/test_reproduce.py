@@ -862,6 +862,30 @@ def test_the_chosen_reading_at_full_scale_shares_the_runs_it_can():
             train_config(g, ex.SCALES["smoke"], "d")
 
 
+def test_table3_negative_adds_only_the_detached_mean_rows():
+    """table3_negative's new programs are the two mean-negative rows under stop-gradient; its
+    other columns are table3_reading's groups at full scale and the screen's at reduced."""
+    e = ex.get_experiment("table3_negative")
+    keyed = {g.key: g for g in ex.groups(e.cells)}
+    known = {
+        g.key for n in ("readings", "table3_reading") for g in ex.groups(ex.get_experiment(n).cells)
+    }
+    new = [g.cells[0] for k, g in keyed.items() if k not in known]
+    assert len(keyed) == 2 * 7 and len(new) == 2 * 2
+    assert {c.method for c in new} == {f"{m} · H1ε" for m, _ in ex.MEAN_DETACHED_VARIANTS}
+    assert all(dict(c.options)["negative_grad"] == "detach" for c in new)
+    assert all(dict(c.options)["negative"] == "mean" for c in new)
+    # the differentiable mean rows keep their gradient (no negative_grad): table3_reading's
+    cells = {(c.method, c.task): c for c in e.cells}
+    assert "negative_grad" not in dict(cells[("POIL w/o both · H1ε", "pen")].options)
+    assert e.comparisons[0] == (
+        "POIL w/o stochastic, μ detached · H1ε",
+        "POIL w/o stochastic · H1ε",
+    )
+    for g in keyed.values():
+        train_config(g, ex.SCALES["smoke"], "d")
+
+
 def test_the_readings_table_puts_each_slices_readings_together(tmp_path):
     from poil.tasks import get_task
 

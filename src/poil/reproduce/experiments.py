@@ -413,11 +413,13 @@ READING_VARIANTS = (
 
 
 def _poil_options(r: Reading, extra: tuple = ()) -> tuple:
-    """POIL's options under a reading: its policy, its negative, then the variant's own."""
-    opts = {**dict(r.policy), **dict(r.negative), **dict(extra)}
-    if opts.get("negative") == "mean":  # the mean negative has no sample to detach
+    """POIL's options under a reading: its policy, its negative, then the variant's own (the
+    reading's ``negative_grad`` is about the sample, so a mean negative keeps its gradient
+    unless the variant itself detaches it)."""
+    opts = {**dict(r.policy), **dict(r.negative)}
+    if dict(extra).get("negative") == "mean":
         opts.pop("negative_grad", None)
-    return _opt(**opts)
+    return _opt(**{**opts, **dict(extra)})
 
 
 def _reading_methods(r: Reading, beta: float, lams: tuple[float, ...] = (1.0, 0.0)) -> list:
@@ -545,6 +547,46 @@ def _table3_reading(
     )
 
 
+MEAN_DETACHED_VARIANTS = (
+    ("POIL w/o stochastic, μ detached", _opt(negative="mean", negative_grad="detach")),
+    ("POIL w/o both, μ detached", _opt(negative="mean", negative_grad="detach", sigmoid=False)),
+)
+"""Table 3's two mean-negative rows with the mean under stop-gradient (beyond the paper: code
+that computes the negative the way it evaluates the policy, under ``torch.no_grad()``)."""
+
+
+def _table3_negative() -> Experiment:
+    """Whether the mean negative of 'w/o stochastic' and 'w/o both' carries a gradient, under
+    the chosen reading on door and pen: Table 3's columns beside the two rows again with the
+    mean detached. Only the detached rows are new programs; the rest are table3_reading's
+    (full scale) and the readings screen's (reduced) groups."""
+    r = READING_BY_NAME[CHOSEN_READING]
+    base = {c.method: c for c in _table3_reading().cells if c.task == "door"}
+    poil = _hp(beta=1.0, lam=0.0, **dict(r.hparams))
+    detached = [(m, "poil", poil, _poil_options(r, o)) for m, o in MEAN_DETACHED_VARIANTS]
+    methods = [(c.method, c.algo, c.hparams, c.options) for c in base.values()]
+    methods += [(with_head(m, r.name), a, hp, o) for m, a, hp, o in detached]
+    cells = tuple(
+        Cell("table3_negative", m, a, task, ADROIT[task], demos=5000, hparams=hp, options=o,
+             head=r.head)
+        for task in ("door", "pen")
+        for m, a, hp, o in methods
+    )  # fmt: skip
+    return Experiment(
+        "table3_negative",
+        "4.3.1",
+        f"Table 3's mean negative with and without its gradient (door, pen), reading {r.name}",
+        cells,
+        "task",
+        (f"{r.name}: {r.summary} (the readings study's choice).",
+         "The 'μ detached' rows (the mean negative under stop-gradient) are beyond the paper."),
+        reference=with_head("POIL", r.name),
+        comparisons=tuple((with_head(m, r.name), with_head(m.split(",")[0], r.name))
+                          for m, _ in MEAN_DETACHED_VARIANTS),
+        paper_numbers="table3",
+    )  # fmt: skip
+
+
 def _table4_reading() -> Experiment:
     """Table 4 (door, pen over the number of demonstrations) under the chosen reading: POIL and
     BC under it, MCNN+MLP as the paper ran it (its own defaults)."""
@@ -614,6 +656,7 @@ EXPERIMENTS: dict[str, Experiment] = {
         _table3_reading("table3_reading_h1", "H1", note="the screen's choice before H1ε"),
         _table4_reading(),
         _figure2_reading(),
+        _table3_negative(),
     )
 }
 
