@@ -173,3 +173,20 @@ def test_each_algorithm_has_a_command_of_its_own(demo_path, tmp_path, capsys):
     main(["train", "bc", *common, "--eval-every", "20", "--seeds", "1", "--no-progress",
           "--out", str(out)])  # fmt: skip
     assert json.loads((out / "config.json").read_text())["config"]["algo"] == "bc"
+
+
+def test_the_cli_choices_are_those_of_the_modules_behind_them():
+    """The CLI spells some choices as Literals of its own (it imports the heavy modules only when
+    a command runs); they must stay the choices those modules accept."""
+    import typing
+
+    import poil.cli as cli
+    from poil.reproduce.compare_stores import METRICS
+    from poil.reproduce.experiments import SCALES
+
+    def choices(cls: type, field: str) -> tuple:
+        return typing.get_args(typing.get_type_hints(cls, vars(cli))[field])
+
+    assert choices(cli.CompareArgs, "metric") == METRICS
+    assert set(choices(cli.ExperimentArgs, "scale")) == set(SCALES)
+    assert set(choices(cli.StatusArgs, "scale")) == set(SCALES)
