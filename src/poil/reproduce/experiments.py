@@ -558,8 +558,9 @@ that computes the negative the way it evaluates the policy, under ``torch.no_gra
 def _table3_negative() -> Experiment:
     """Whether the mean negative of 'w/o stochastic' and 'w/o both' carries a gradient, under
     the chosen reading on door and pen: Table 3's columns beside the two rows again with the
-    mean detached. Only the detached rows are new programs; the rest are table3_reading's
-    (full scale) and the readings screen's (reduced) groups."""
+    mean detached. Only the detached rows are new programs at full scale (the rest are
+    table3_reading's groups); at reduced scale POIL is new too (the screen trains its λ 0 and
+    1 as one program), BC and the other rows are the screen's."""
     r = READING_BY_NAME[CHOSEN_READING]
     base = {c.method: c for c in _table3_reading().cells if c.task == "door"}
     poil = _hp(beta=1.0, lam=0.0, **dict(r.hparams))
