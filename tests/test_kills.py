@@ -10,6 +10,7 @@ import shutil
 import subprocess
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -34,38 +35,50 @@ def newest_checkpoint(root: Path) -> int:
     return max(times)
 
 
+@dataclass
+class Kills:
+    made: int = 0
+    """Starts killed before they finished."""
+    mid_run: int = 0
+    """Of those, the ones killed after writing a checkpoint (not in start-up)."""
+
+
 def kill_and_finish(
     cmd: list[str], rng: np.random.Generator, kills: int, span: tuple, watch: Path | None = None
-) -> int:
+) -> Kills:
     """Start ``cmd`` again and again, each time killing it after a random delay in ``span``
     seconds, until ``kills`` kills were made (a start that finishes before its kill counts
-    none); then once more to the end. Returns the number of kills made.
+    none); then once more to the end.
 
-    With ``watch`` (a folder the command checkpoints into), a start that writes a checkpoint is
-    killed within a random 0.1 s after its first one instead, if that comes sooner: each start
-    then makes little progress whatever the machine's speed, so the run cannot finish before
-    its ``kills`` kills (a fixed delay lets a fast machine finish it in one start)."""
-    made = 0
+    With ``watch`` (a folder the command checkpoints into), three starts in four (drawn from
+    ``rng``) are instead killed within a random 0.1 s after their first new checkpoint, however
+    long start-up takes on this machine (up to a minute): those kills land mid-run, and each
+    start makes little progress, so the run cannot finish before its ``kills`` kills. The rest
+    keep the delay, which mostly lands in start-up."""
+    out = Kills()
     for _ in range(4 * kills):
-        if made == kills:
+        if out.made == kills:
             break
         delay, after = float(rng.uniform(*span)), float(rng.uniform(0.0, 0.1))
+        mid_run = watch is not None and bool(rng.random() < 0.75)
         before = 0 if watch is None else newest_checkpoint(watch)
         proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                                 cwd=HERE)  # fmt: skip
-        kill_at = time.monotonic() + delay
+        kill_at = time.monotonic() + (60.0 if mid_run else delay)
         progressed = False
         while proc.poll() is None and time.monotonic() < kill_at:
             if watch is not None and not progressed and newest_checkpoint(watch) != before:
                 progressed = True
-                kill_at = min(kill_at, time.monotonic() + after)
+                if mid_run:
+                    kill_at = time.monotonic() + after
             time.sleep(0.01)
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-            made += 1
+            out.made += 1
+            out.mid_run += progressed
     subprocess.run(cmd, check=True, capture_output=True, cwd=HERE)
-    return made
+    return out
 
 
 @pytest.fixture(scope="module")
@@ -84,7 +97,7 @@ def test_train_killed_eight_times_resumes_to_the_uninterrupted_run(demo_path, tm
     subprocess.run([*POIL, *args(tmp_path / "full")], check=True, capture_output=True)
     kills = kill_and_finish([*POIL, *args(tmp_path / "cut")], np.random.default_rng(8), 8,
                             (1.5, 6.0), watch=tmp_path / "cut")  # fmt: skip
-    assert kills == 8
+    assert kills.made == 8 and kills.mid_run >= 6  # rng 8 draws 6 mid-run starts of 8
     for name in ("eval.csv", "metrics.jsonl", "summary.json"):
         full, cut = (tmp_path / d / name for d in ("full", "cut"))
         if name == "summary.json":  # provenance (timestamps aside) and numbers
@@ -105,7 +118,7 @@ def test_collect_killed_six_times_gives_the_uninterrupted_dataset(tmp_path):
                 "--root", str(root)]  # fmt: skip
 
     subprocess.run(cmd(tmp_path / "full"), check=True, capture_output=True)
-    assert kill_and_finish(cmd(tmp_path / "cut"), np.random.default_rng(6), 6, (1.0, 5.0)) == 6
+    assert kill_and_finish(cmd(tmp_path / "cut"), np.random.default_rng(6), 6, (1.0, 5.0)).made == 6
     one, two = (minari.MinariDataset(tmp_path / d / "test" / "k-v0" / "data") for d in
                 ("full", "cut"))  # fmt: skip
     assert one.total_episodes == two.total_episodes == 400
@@ -130,7 +143,7 @@ def test_reproduce_killed_six_times_keeps_every_row_once(tmp_path):
 
     subprocess.run(cmd("full"), check=True, capture_output=True, cwd=HERE)
     kills = kill_and_finish(cmd("cut"), np.random.default_rng(7), 6, (1.5, 7.0), tmp_path / "cut")
-    assert kills == 6
+    assert kills.made == 6 and kills.mid_run >= 2  # rng 7 draws 2 mid-run starts of 6
 
     def rows(name):
         with open(tmp_path / name / "results" / "tiny" / "smoke" / "results.csv") as f:
