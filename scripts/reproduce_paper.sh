@@ -33,7 +33,8 @@ queue() {  # the experiments in order; "$@": the executor's options
     --methods "BC · R0" "BC · H1" "POIL λ=1 · R0" "POIL λ=1 · H1" "POIL λ=0 · R0" \
     "POIL λ=0 · H1" "${common[@]}"
   "${poil[@]}" reproduce readings --scale reduced "${common[@]}"
-  # Whether Table 3's mean negative carries a gradient (reduced: 4 new groups, the rest shared)
+  # Whether Table 3's mean negative carries a gradient (reduced: 6 groups of its own, the rest
+  # the screen's)
   "${poil[@]}" reproduce table3_negative --scale reduced "${common[@]}"
   # Then the chosen reading (CHOSEN_READING in experiments.py) at full scale: Table 1 and
   # Table 3, Table 2, then Table 4 and Figure 2 under the reading
