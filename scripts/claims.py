@@ -3,9 +3,10 @@
     python scripts/claims.py [--results results]
 
 Each claim prints `poil compare`'s table (IQM [95% CI] of A and B over the slices both have,
-P(A > B)), or its own summary (Table 3's "w/o both" per task, Figure 2's best λ per β); a claim
-whose store is missing or shares no slice yet says "pending". The chosen reading is
-``CHOSEN_READING``; R0 (the Gaussian head) is printed beside it where the stores have it.
+P(A > B)), or its own summary (Table 3's "w/o both" per task, Figure 2's best λ per β, the
+training cost per method); a claim whose store is missing or shares no slice yet says
+"pending". The chosen reading is ``CHOSEN_READING``; R0 (the Gaussian head) is printed beside
+it where the stores have it.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from pathlib import Path
 from poil.reproduce.compare_stores import compare_lines, compare_stores
 from poil.reproduce.experiments import CHOSEN_READING as R
 from poil.reproduce.render import COLLAPSE_SCORE
+from poil.reproduce.status import experiment_status, member_step_rates
 from poil.reproduce.store import read_store, store_path
 
 COMPARISONS = (
@@ -92,14 +94,48 @@ def figure2_lines(results: Path) -> list[str]:
     return [title, "", ", ".join(cells)]
 
 
+COST_STORES = ("table1", "table3")
+"""Where the cost per method is measured: Table 1's six methods (POIL's lambdas as one program
+of six members, the others three) and Table 3's BC beside POIL at three members each."""
+
+
+def cost_lines(results: Path, work: Path) -> list[str]:
+    """'Enhances computational efficiency' (§1): core-milliseconds per member-step of each
+    algorithm over a store's finished groups (training and evaluation, compilation left out;
+    the rate ``poil status`` estimates with), and the ratio to BC's."""
+    lines = ["### Computational cost (§1): core-ms per member-step, training and evaluation", ""]
+    for experiment in COST_STORES:
+        statuses = [
+            s for s in experiment_status(experiment, "full", work, results)
+            if s.state == "done" and s.core_s
+        ]  # fmt: skip
+        rates = {k[0]: v for k, v in member_step_rates(statuses).items() if k[1:] == ("",)}
+        if not rates:
+            lines.append(f"{experiment}:full: pending (no finished group with its time)")
+            continue
+        width = {s.algo: s.members for s in statuses}
+        bc = rates.get("bc")
+        cells = [
+            f"{algo} {rate * 1e3:.2f} ({width[algo]} members"
+            + (f", {rate / bc:.2f}× BC)" if bc else ")")
+            for algo, rate in sorted(rates.items(), key=lambda kv: kv[1])
+        ]
+        lines.append(f"{experiment}:full, {len(statuses)} groups: " + "; ".join(cells))
+    return lines
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--results", type=Path, default=Path("results"))
-    results = p.parse_args().results
+    p.add_argument("--work", type=Path, default=Path("runs/reproduce"),
+                   help="run directories of groups finished but not yet stored")  # fmt: skip
+    args = p.parse_args()
+    results = args.results
     lines = [f"Chosen reading: {R}.", ""]
     for title, a, b in COMPARISONS:
         lines += [*comparison(title, a, b, results), ""]
-    lines += [*collapse_lines(results), "", *figure2_lines(results)]
+    lines += [*collapse_lines(results), "", *figure2_lines(results), ""]
+    lines += cost_lines(results, args.work)
     print("\n".join(lines))
 
 

@@ -131,12 +131,21 @@ def test_the_claims_script_decides_each_claim_from_the_stores(tmp_path):
     }
     for experiment, store in stores.items():
         write_store(store_path(tmp_path, experiment, "full"), store)
-    out = subprocess.run(
-        [sys.executable, str(SCRIPTS / "claims.py"), "--results", str(tmp_path)],
-        capture_output=True,
-        text=True,
-        check=True,
-    ).stdout
+    # Table 1's provenance: BC and O-DICE on hopper traj 1 done, 3 members x 100k steps each
+    from poil.reproduce import experiments as ex
+    from poil.reproduce.runner import group_dir, scale_settings
+
+    hopper = {g.cells[0].algo: g for g in ex.groups(ex.get_experiment("table1").cells)
+              if g.cells[0].task == "hopper" and g.cells[0].traj == 1}  # fmt: skip
+    entries = {hopper[a].key: {"run_dir": str(group_dir(tmp_path / "w", "full", hopper[a])),
+                               "wall_s": wall, "cpu_cores": 1}
+               for a, wall in (("bc", 1200.0), ("odice", 7200.0))}  # fmt: skip
+    (tmp_path / "table1" / "full" / "provenance.json").write_text(
+        json.dumps({"scale_settings": scale_settings("full"), "groups": entries})
+    )
+    claims = [sys.executable, str(SCRIPTS / "claims.py"), "--results", str(tmp_path),
+              "--work", str(tmp_path / "w")]  # fmt: skip
+    out = subprocess.run(claims, capture_output=True, text=True, check=True).stdout
     assert (
         f"| table1_reading:full:BC · {R} | 1 | 75.0 [70.0, 80.0] | 50.0 [10.0, 90.0] | 0.50 |"
         in out
@@ -145,3 +154,9 @@ def test_the_claims_script_decides_each_claim_from_the_stores(tmp_path):
     assert "door 0.2, pen 45.0: collapses on 1 of 2 tasks" in out
     assert "hopper 1 of 1 β" in out  # λ = 0 the best λ at the one β
     assert "pending: compare: no results store" in out  # Table 2 and 4 have no store here
+    # 1200 core-s over 3 x 100k member-steps is 4 ms; O-DICE's 7200 is six times that
+    assert (
+        "table1:full, 2 groups: bc 4.00 (3 members, 1.00× BC); odice 24.00 (3 members, 6.00× BC)"
+        in out
+    )
+    assert "table3:full: pending" in out
