@@ -704,6 +704,7 @@ def test_status_reports_each_group_without_touching_the_runs(tiny, capsys):
         estimate_rates,
         experiment_status,
         member_step_rates,
+        queue_line,
         remaining_core_s,
         render_status,
     )
@@ -743,6 +744,16 @@ def test_status_reports_each_group_without_touching_the_runs(tiny, capsys):
     queued = replace(done[0], state="queued", step=0)
     by_width = {("bc", "hopper", 2): 1.0, ("bc", "hopper"): 9.0}
     assert remaining_core_s([queued], by_width) == (80.0, 0)
+    hour = {("bc", "hopper", 2): 3600.0 / 80}  # the queued group's 80 member-steps: one hour
+    twice = queue_line([("smoke", [queued], hour), ("smoke", [queued], hour)])
+    assert (
+        twice
+        == "All 2 experiments: 1 groups left (shared ones counted once); about 1.0 core-hours left."
+    )
+    assert "2 groups left" in queue_line([("smoke", [queued], hour), ("full", [queued], hour)])
+    assert queue_line([("smoke", [done[0]], hour)]).endswith(
+        "0 groups left (shared ones counted once); nothing left."
+    )
     assert remaining_core_s(done, rates) == (0.0, 1)  # no POIL group measured yet
     assert member_step_rates(done + done) == rates  # a group two experiments share counts once
     # A BC group half-way would need half the measured BC time per member-step.
@@ -767,6 +778,15 @@ def test_status_reports_each_group_without_touching_the_runs(tiny, capsys):
     main(["status", "tiny", "tiny:smoke", "--scale", "full", "--brief", *where])
     brief = capsys.readouterr().out.splitlines()
     assert brief[0].startswith("tiny at scale full: 0 of 2 groups done") and brief[1] == full[0]
+    # then one line over both: full's two groups and smoke's POIL, none with a measured rate
+    # (full's BC is three members wide, smoke's two)
+    assert brief[2] == (
+        "All 2 experiments: 3 groups left (shared ones counted once); no estimate of the time left."
+    )
+    main(["status", "tiny", "tiny", "--brief", *where])  # the same groups twice count once
+    assert capsys.readouterr().out.splitlines()[2].startswith("All 2 experiments: 1 groups left")
+    main(["status", "tiny", "--brief", *where])  # one experiment: its line only
+    assert len(capsys.readouterr().out.splitlines()) == 1
     with pytest.raises(SystemExit):
         main(["status", "tiny", "tiny:huge", *where])
     out, err = capsys.readouterr()

@@ -84,7 +84,8 @@ def test_the_paper_queue_names_known_experiments_scales_and_methods():
 
 
 def test_the_paper_queue_reports_where_each_experiment_stands(tmp_path):
-    """--status: one `poil status` line per experiment and scale of the queue, nothing run."""
+    """--status: one `poil status` line per experiment and scale of the queue, then one over
+    all of them; nothing run."""
     work = tmp_path / "work"
     out = subprocess.run(
         [str(SCRIPTS / "reproduce_paper.sh"), "--status"],
@@ -94,8 +95,10 @@ def test_the_paper_queue_reports_where_each_experiment_stands(tmp_path):
         check=True,
     ).stdout.splitlines()
     expected = list(dict.fromkeys((e, s) for e, s, _ in _queue_calls()))
-    assert [tuple(line.split(":")[0].split(" at scale ")) for line in out] == expected
-    assert all(" groups done " in line for line in out) and not work.exists()
+    *lines, total = out
+    assert [tuple(line.split(":")[0].split(" at scale ")) for line in lines] == expected
+    assert all(" groups done " in line for line in lines) and not work.exists()
+    assert total.startswith(f"All {len(expected)} experiments: ")  # and the whole queue's line
 
 
 def test_the_claims_script_decides_each_claim_from_the_stores(tmp_path):

@@ -482,6 +482,7 @@ def run_status(args: StatusArgs) -> None:
     from poil.reproduce.status import (
         estimate_rates,
         experiment_status,
+        queue_line,
         render_status,
         scale_statuses,
     )
@@ -498,17 +499,21 @@ def run_status(args: StatusArgs) -> None:
         pairs.append((experiment, scale))
     measured: dict[str, list] = {}  # scale -> the groups of every store at that scale
     every_scale = scale_statuses("*", args.work, args.results)
+    parts = []
     for i, (experiment, scale) in enumerate(pairs):
         statuses = experiment_status(experiment, scale, args.work, args.results)
         if scale not in measured:
             measured[scale] = scale_statuses(scale, args.work, args.results)
         # Every store measures time per member-step, not only this experiment's.
         rates = estimate_rates(statuses + measured[scale], every_scale)
+        parts.append((scale, statuses, rates))
         text = render_status(experiment, scale, statuses, rates)
         if args.brief:
             print(text.splitlines()[0])
         else:
             print(("\n" if i else "") + text, end="")
+    if len(pairs) > 1:
+        print(("" if args.brief else "\n") + queue_line(parts))
 
 
 def run_table(args: TableArgs) -> None:

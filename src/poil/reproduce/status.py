@@ -156,6 +156,30 @@ def remaining_core_s(statuses: list[GroupStatus], rates: dict[tuple, float]) -> 
     return total, unknown
 
 
+def queue_line(parts: list[tuple[str, list[GroupStatus], dict[tuple, float]]]) -> str:
+    """One line over several experiments, each given as (scale, its statuses, its rates): the
+    groups not done, a group two of them share at one scale counted once, and the estimated
+    core-hours they need (what `scripts/reproduce_paper.sh --status` ends with)."""
+    seen: set[tuple[str, str]] = set()
+    left, core_s, unknown = 0, 0.0, 0
+    for scale, statuses, rates in parts:
+        fresh = []
+        for s in statuses:
+            key = (scale, group_id(s.group))
+            if s.state != "done" and key not in seen:
+                seen.add(key)
+                fresh.append(s)
+        more_s, more_unknown = remaining_core_s(fresh, rates)
+        left, core_s, unknown = left + len(fresh), core_s + more_s, unknown + more_unknown
+    head = f"All {len(parts)} experiments: {left} groups left (shared ones counted once)"
+    if not left:
+        return head + "; nothing left."
+    if unknown == left:
+        return head + "; no estimate of the time left."
+    extra = f" besides {unknown} group(s) of an algorithm with no finished group" if unknown else ""
+    return head + f"; about {core_s / 3600:.1f} core-hours left{extra}."
+
+
 def scale_statuses(scale: str, work: str | Path, results: str | Path) -> list[GroupStatus]:
     """The groups of every experiment with a store at ``scale`` (``"*"``: at every scale): the
     measured times the estimate of one experiment's remaining time can draw on."""
