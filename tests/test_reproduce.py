@@ -793,6 +793,26 @@ def test_status_reports_each_group_without_touching_the_runs(tiny, capsys):
     assert out == "" and "scale 'huge' in 'tiny:huge'" in err  # checked before printing
 
 
+def test_table_refresh_drops_rows_of_cells_the_experiment_no_longer_has(tiny, capsys):
+    """`poil table --refresh` rebuilds the store from the run directories, training nothing:
+    rows of a method the experiment no longer has go (as after a CHOSEN_READING switch), the
+    finished groups' rows stay, also once their run directories are gone."""
+    from poil.cli import main
+
+    args = {k: str(v) for k, v in tiny.items()}
+    store = reproduce("tiny", "smoke", progress=False, only_methods=("BC",), **args)
+    rows = read_store(store)
+    write_store(store, rows + [{**r, "method": "Gone"} for r in rows])
+    table = ["table", "tiny", "--scale", "smoke", "--results", args["results"]]
+    main([*table, "--refresh", "--work", args["work"]])
+    assert sorted(map(_key, read_store(store))) == sorted(map(_key, rows))
+    assert "| BC |" in capsys.readouterr().out  # then the table, as without --refresh
+    shutil.rmtree(tiny["work"])
+    main([*table, "--refresh", "--work", args["work"]])
+    assert sorted(map(_key, read_store(store))) == sorted(map(_key, rows))
+    assert not tiny["work"].exists()  # nothing trained
+
+
 def test_cells_that_set_a_hyper_parameter_others_leave_default_group_apart():
     data = ex.MUJOCO["hopper"]
 

@@ -295,6 +295,12 @@ class StatusArgs:
 class TableArgs(ExperimentArgs):
     """Render an experiment's results store as markdown (paper layout, paper's numbers) + CSV."""
 
+    refresh: bool = False
+    """First rebuild the store from the run directories, training nothing: it then holds the
+    experiment's finished groups only (rows of cells it no longer has are dropped)."""
+    work: str = "runs/reproduce"
+    """The run directories `poil reproduce --work` used (read with --refresh)."""
+
 
 @dataclass(frozen=True)
 class CompareArgs:
@@ -519,6 +525,10 @@ def run_status(args: StatusArgs) -> None:
 def run_table(args: TableArgs) -> None:
     from poil.reproduce.render import write_table
 
+    if args.refresh:
+        from poil.reproduce.runner import refresh_store
+
+        refresh_store(args.experiment, args.scale, args.work, args.results)
     print(write_table(args.experiment, args.scale, args.results).read_text())
 
 

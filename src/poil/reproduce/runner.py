@@ -304,7 +304,6 @@ def reproduce(
     if executor not in ("local", "ray"):
         raise ValueError(f"executor: expected 'local' or 'ray', got {executor!r}")
     sc = SCALES[scale]
-    out = store_dir(results, experiment, scale)
     todo = select(groups(exp.cells), exp.name, only_tasks, only_methods)
     root = None if data_root is None else Path(data_root)
 
@@ -313,19 +312,7 @@ def reproduce(
         that a run of some methods keeps the others' rows, and two processes working on one
         experiment (a lock orders them) each write everything either has finished. Returns
         the keys of the groups the store holds."""
-        out.mkdir(parents=True, exist_ok=True)
-        lock = try_lock(out / ".lock", wait=True)
-        try:
-            stored = refresh_results(exp, scale, Path(work), out, command)
-            if render_each:
-                from poil.reproduce.plot import write_plots
-                from poil.reproduce.render import write_table
-
-                write_table(experiment, scale, results)
-                write_plots(experiment, scale, results)
-        finally:
-            lock.close()
-        return stored
+        return refresh_store(experiment, scale, work, results, command, render=render_each)
 
     stored = refresh()
     # Groups that finished before are in the store now: only the others run (and refresh it),
@@ -483,6 +470,37 @@ def refresh_results(
     write_store(csv_path, rows)
     atomic_write_text(prov_path, json.dumps(portable_provenance(prov), indent=2))
     return set(entries)
+
+
+def refresh_store(
+    experiment: str,
+    scale: str,
+    work: str | Path = "runs/reproduce",
+    results: str | Path = "results",
+    command: str | None = None,
+    *,
+    render: bool = False,
+) -> set[str]:
+    """:func:`refresh_results` under the store's lock (``poil reproduce`` after each group, and
+    ``poil table --refresh`` without training): the store then holds exactly the experiment's
+    finished groups, and drops rows of cells the experiment no longer has (after a change of
+    ``CHOSEN_READING``). ``render``: rewrite the table and the plots too, under the same lock.
+    Returns the keys of the groups the store holds."""
+    exp = get_experiment(experiment)
+    out = store_dir(results, experiment, scale)
+    out.mkdir(parents=True, exist_ok=True)
+    lock = try_lock(out / ".lock", wait=True)
+    try:
+        stored = refresh_results(exp, scale, Path(work), out, command)
+        if render:
+            from poil.reproduce.plot import write_plots
+            from poil.reproduce.render import write_table
+
+            write_table(experiment, scale, results)
+            write_plots(experiment, scale, results)
+    finally:
+        lock.close()
+    return stored
 
 
 def stored_groups(results: str | Path, scale: str) -> dict[str, dict[str, Any]]:
