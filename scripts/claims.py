@@ -4,9 +4,9 @@
 
 Each claim prints `poil compare`'s table (IQM [95% CI] of A and B over the slices both have,
 P(A > B)), or its own summary (Table 3's "w/o both" per task, Figure 2's best λ per β, the
-training cost per method); a claim whose store is missing or shares no slice yet says
-"pending". The chosen reading is ``CHOSEN_READING``; R0 (the Gaussian head) is printed beside
-it where the stores have it.
+seeds' spread and the training cost per method); a claim whose store is missing or shares no
+slice yet says "pending". The chosen reading is ``CHOSEN_READING``; R0 (the Gaussian head) is
+printed beside it where the stores have it.
 """
 
 from __future__ import annotations
@@ -94,6 +94,33 @@ def figure2_lines(results: Path) -> list[str]:
     return [title, "", ", ".join(cells)]
 
 
+STABILITY_STORES = ("table1", "table1_reading")
+
+
+def stability_lines(results: Path) -> list[str]:
+    """'Enhances ... stability' (abstract): each method's spread over seeds, the seeds'
+    population std of the last-10 return over its mean's magnitude, median over the slices
+    (Table 1 at full scale, under R0 and under the chosen reading)."""
+    lines = ["### Stability (abstract): seeds' std / |mean| of the last-10 return, median over "
+             "slices", ""]  # fmt: skip
+    for experiment in STABILITY_STORES:
+        values: dict[tuple[str, str, str], list[float]] = defaultdict(list)
+        for r in _rows(results, experiment) or []:
+            if r["metric"] == "last10_return":
+                values[(r["method"], r["task"], r["selection"])].append(r["value"])
+        spread: dict[str, list[float]] = defaultdict(list)
+        for (method, _, _), v in values.items():
+            if len(v) > 1 and statistics.fmean(v):
+                spread[method].append(statistics.pstdev(v) / abs(statistics.fmean(v)))
+        if not spread:
+            lines.append(f"{experiment}:full: pending")
+            continue
+        order = sorted(spread.items(), key=lambda kv: statistics.median(kv[1]))
+        cells = [f"{m} {statistics.median(c):.3f} ({len(c)} slices)" for m, c in order]
+        lines.append(f"{experiment}:full: " + "; ".join(cells))
+    return lines
+
+
 COST_STORES = ("table1", "table3")
 """Where the cost per method is measured: Table 1's six methods (POIL's lambdas as one program
 of six members, the others three) and Table 3's BC beside POIL at three members each."""
@@ -135,7 +162,7 @@ def main() -> None:
     for title, a, b in COMPARISONS:
         lines += [*comparison(title, a, b, results), ""]
     lines += [*collapse_lines(results), "", *figure2_lines(results), ""]
-    lines += cost_lines(results, args.work)
+    lines += [*stability_lines(results), "", *cost_lines(results, args.work)]
     print("\n".join(lines))
 
 

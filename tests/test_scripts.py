@@ -114,7 +114,8 @@ def test_the_claims_script_decides_each_claim_from_the_stores(tmp_path):
         ]  # fmt: skip
 
     stores = {
-        "table1": rows("table1", "BC", "hopper", [50.0, 60.0]),
+        "table1": rows("table1", "BC", "hopper", [50.0, 60.0])
+        + rows("table1", "BC", "hopper", [90.0, 110.0], metric="last10_return"),
         "table1_reading": rows("table1_reading", f"POIL λ=0 · {R}", "hopper", [70.0, 80.0])
         + rows("table1_reading", f"BC · {R}", "hopper", [10.0, 90.0]),
         "table3_reading": rows("table3_reading", f"POIL w/o both · {R}", "door", [0.1, 0.3])
@@ -163,3 +164,5 @@ def test_the_claims_script_decides_each_claim_from_the_stores(tmp_path):
         in out
     )
     assert "table3:full: pending" in out
+    assert "table1:full: BC 0.100 (1 slices)" in out  # seeds' std 10 over mean 100
+    assert "table1_reading:full: pending" in out  # its store has no return rows here
