@@ -403,6 +403,11 @@ READINGS = (
     # actions under a tanh policy commonly clamps them to +-0.999 before atanh.
     Reading("H1ε", "H1 with actions clamped to ±0.999 before atanh (tanh_eps 1e-3)",
             policy=_opt(tanh_eps=1e-3), **_TANH_DETACH),
+    # Added after H1ε's full-scale Table 1: Walker2d is its slice furthest from the paper, and
+    # the v4 files lifted POIL there under H1 (H1+H4); HalfCheetah-v4 and Hopper-v4 gave v5's
+    # numbers to the first decimal under R0 and H1, so Walker2d only.
+    Reading("H1ε+H4", "H1ε on Walker2d-v4", mujoco=_V4[2:], adroit=False,
+            policy=_opt(tanh_eps=1e-3), **_TANH_DETACH),
 )  # fmt: skip
 READING_VARIANTS = (
     ("POIL w/o sigmoid", _opt(sigmoid=False)),
