@@ -952,10 +952,11 @@ def test_the_readings_table_puts_each_slices_readings_together(tmp_path):
     write_store(tmp_path / "readings" / "reduced" / "results.csv", rows)
     markdown, _ = render("readings", "reduced", tmp_path)
     lines = [x for x in markdown.splitlines() if x.startswith("| hopper")]
-    assert [x.split(" | ")[2] for x in lines] == [r.name for r in ex.READINGS]
+    on_hopper = [r.name for r in ex.READINGS if any(t.startswith("hopper") for t, _ in r.mujoco)]
+    assert [x.split(" | ")[2] for x in lines] == on_hopper  # H1ε+H4 has Walker2d only
     assert lines[0].startswith("| hopper | traj1 | R0 | **3000.0 ± 0.0**<br>paper 1548.3")
     assert "500.0 ± 0.0" in lines[1] and "paper 3501.7" in lines[1]  # Table 1's POIL λ=0
-    h4 = lines[[r.name for r in ex.READINGS].index("H4")]
+    h4 = lines[on_hopper.index("H4")]
     assert h4.startswith("| hopper-v4 | traj1 | H4 | **1500.0 ± 0.0**<br>paper 1548.3")
     assert "| task | data | reading | BC | POIL λ=1 | POIL λ=0 | POIL w/o sigmoid |" in markdown
     summary = {x.split(" | ")[0][2:]: x for x in markdown.splitlines() if x.startswith("| H")}
