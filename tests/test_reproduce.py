@@ -363,6 +363,16 @@ def test_compare_crosses_stores_without_pooling_a_method_name_they_share(tmp_pat
         assert out == "" and message in err, (bad, err)
 
 
+def test_the_learning_curves_legend_keeps_inside_the_figure():
+    from poil.reproduce.plot import legend_columns
+
+    long = [f"POIL w/o stochastic, μ detached · H1ε {i}" for i in range(7)]  # 40 characters
+    assert legend_columns(long, 8.4) == 3  # two panels: three long names a row, not six
+    assert legend_columns(long, 2.0) == 1
+    assert legend_columns(["BC"] * 9, 12.6) == 6  # short names: six a row at most
+    assert legend_columns(["BC", "MCNN"], 12.6) == 2
+
+
 def test_plots_are_written(tmp_path):
     from poil.reproduce.plot import write_plots
 

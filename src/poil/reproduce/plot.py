@@ -43,6 +43,13 @@ def panel_order(exp: Experiment, keys: Iterable[tuple[str, str]]) -> list[tuple[
     return in_cell_order(exp, keys, lambda c: (c.task, c.selection))
 
 
+def legend_columns(labels: list[str], width_in: float, fontsize: float = 7.0) -> int:
+    """How many legend entries fit side by side in a figure ``width_in`` inches wide: each
+    takes its marker (about 0.45 in) and its longest label at about 0.55 em per character."""
+    entry = 0.45 + 0.55 * fontsize / 72 * max(len(x) for x in labels)
+    return max(1, min(len(labels), 6, int(width_in / entry)))
+
+
 def _learning_curves(plt, exp: Experiment, rows: list[dict[str, Any]], out: Path) -> list[Path]:
     curves: dict[tuple, dict[str, dict[int, list[float]]]] = defaultdict(
         lambda: defaultdict(lambda: defaultdict(list))
@@ -75,9 +82,12 @@ def _learning_curves(plt, exp: Experiment, rows: list[dict[str, Any]], out: Path
     for ax in axes.ravel()[len(panels) :]:
         ax.set_visible(False)
     handles = [plt.Line2D([], [], color=colors[m], marker="o", ms=3, label=m) for m in methods]
-    fig.legend(handles=handles, loc="lower center", ncol=min(len(methods), 6), fontsize=7)
+    ncol = legend_columns(methods, fig.get_figwidth())
+    fig.legend(handles=handles, loc="lower center", ncol=ncol, fontsize=7)
     fig.suptitle(f"{exp.name}: mean over seeds, band = std, markers = evaluations", fontsize=9)
-    fig.tight_layout(rect=(0, 0.06 + 0.03 * ((len(methods) - 1) // 6), 1, 1))
+    legend_rows = int(np.ceil(len(methods) / ncol))
+    legend_in = 0.1 + 0.16 * legend_rows  # the legend's height, in inches
+    fig.tight_layout(rect=(0, min(0.5, legend_in / fig.get_figheight()), 1, 1))
     return plotting.save(fig, out / "learning_curves", SUFFIXES)
 
 
