@@ -140,7 +140,10 @@ def cost_lines(results: Path, work: Path) -> list[str]:
         if not rates:
             lines.append(f"{experiment}:full: pending (no finished group with its time)")
             continue
-        width = {s.algo: s.members for s in statuses}
+        widths: dict[str, set[int]] = defaultdict(set)
+        for s in statuses:
+            widths[s.algo].add(s.members)
+        width = {a: "/".join(map(str, sorted(w))) for a, w in widths.items()}
         bc = rates.get("bc")
         cells = [
             f"{algo} {rate * 1e3:.2f} ({width[algo]} members"
