@@ -52,9 +52,10 @@ def kill_and_finish(
 
     With ``watch`` (a folder the command checkpoints into), three starts in four (drawn from
     ``rng``) are instead killed within a random 0.1 s after their first new checkpoint, however
-    long start-up takes on this machine (up to a minute): those kills land mid-run, and each
-    start makes little progress, so the run cannot finish before its ``kills`` kills. The rest
-    keep the delay, which mostly lands in start-up."""
+    long start-up takes on this machine (up to a minute): those kills land mid-run. The rest
+    keep the delay, which mostly lands in start-up, or the same 0.1 s after a first checkpoint
+    if that comes sooner. Each start then makes little progress, so the run cannot finish before
+    its ``kills`` kills, however fast the machine."""
     out = Kills()
     for _ in range(4 * kills):
         if out.made == kills:
@@ -69,8 +70,7 @@ def kill_and_finish(
         while proc.poll() is None and time.monotonic() < kill_at:
             if watch is not None and not progressed and newest_checkpoint(watch) != before:
                 progressed = True
-                if mid_run:
-                    kill_at = time.monotonic() + after
+                kill_at = min(kill_at, time.monotonic() + after)  # delayed starts too
             time.sleep(0.01)
         if proc.poll() is None:
             proc.kill()
