@@ -19,7 +19,7 @@ from pathlib import Path
 
 from poil.reproduce.compare_stores import compare_lines, compare_stores
 from poil.reproduce.experiments import CHOSEN_READING as R
-from poil.reproduce.render import COLLAPSE_SCORE
+from poil.reproduce.render import COLLAPSE_SCORE, aggregate
 from poil.reproduce.status import experiment_status, member_step_rates
 from poil.reproduce.store import read_store, store_path
 
@@ -104,14 +104,10 @@ def stability_lines(results: Path) -> list[str]:
     lines = ["### Stability (abstract): seeds' std / |mean| of the last-10 return, median over "
              "slices", ""]  # fmt: skip
     for experiment in STABILITY_STORES:
-        values: dict[tuple[str, str, str], list[float]] = defaultdict(list)
-        for r in _rows(results, experiment) or []:
-            if r["metric"] == "last10_return":
-                values[(r["method"], r["task"], r["selection"])].append(r["value"])
         spread: dict[str, list[float]] = defaultdict(list)
-        for (method, _, _), v in values.items():
-            if len(v) > 1 and statistics.fmean(v):
-                spread[method].append(statistics.pstdev(v) / abs(statistics.fmean(v)))
+        for (_, method), cell in aggregate(experiment, _rows(results, experiment) or []).items():
+            if cell["seeds"] > 1 and cell["mean"]:  # the tables' mean ± std of each cell
+                spread[method].append(cell["std"] / abs(cell["mean"]))
         if not spread:
             lines.append(f"{experiment}:full: pending")
             continue
