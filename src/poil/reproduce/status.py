@@ -172,12 +172,18 @@ def queue_line(parts: list[tuple[str, list[GroupStatus], dict[tuple, float]]]) -
         more_s, more_unknown = remaining_core_s(fresh, rates)
         left, core_s, unknown = left + len(fresh), core_s + more_s, unknown + more_unknown
     head = f"All {len(parts)} experiments: {left} groups left (shared ones counted once)"
-    if not left:
-        return head + "; nothing left."
-    if unknown == left:
-        return head + "; no estimate of the time left."
+    return f"{head}; {estimate_text(left, core_s, unknown)}."
+
+
+def estimate_text(unfinished: int, core_s: float, unknown: int) -> str:
+    """What is left, in words: nothing, no estimate (no unfinished group has a rate), or the
+    core-hours, with the groups that have no rate to go by."""
+    if not unfinished:
+        return "nothing left"
+    if unknown == unfinished:
+        return "no estimate of the time left"
     extra = f" besides {unknown} group(s) of an algorithm with no finished group" if unknown else ""
-    return head + f"; about {core_s / 3600:.1f} core-hours left{extra}."
+    return f"about {core_s / 3600:.1f} core-hours left{extra}"
 
 
 def scale_statuses(scale: str, work: str | Path, results: str | Path) -> list[GroupStatus]:
@@ -209,14 +215,10 @@ def render_status(
     rates = member_step_rates(statuses) if rates is None else rates
     left, unknown = remaining_core_s(statuses, rates)
     unfinished = len(statuses) - count["done"]
-    if not unfinished:
-        estimate = "nothing left"
-    elif unknown == unfinished:
-        estimate = "no estimate of the time left (no finished group of their algorithms)"
-    else:
-        estimate = f"about {left / 3600:.1f} core-hours left"
-        if unknown:
-            estimate += f" besides {unknown} group(s) of an algorithm with no finished group"
+    estimate = estimate_text(unfinished, left, unknown)
+    if unfinished and unknown == unfinished:
+        estimate += " (no finished group of their algorithms)"
+    elif unfinished:
         estimate += " (from finished groups' time per member-step)"
     missing = get_experiment(experiment).missing_methods
     lines = [
