@@ -35,6 +35,11 @@ COMPARISONS = (
      ["table2:full"]),
     ("Table 3 (§4.3.1), chosen reading: POIL against BC and its ablations",
      f"table3_reading:full:POIL · {R}", ["table3_reading:full"]),
+    # Swamy et al. (2025, Theorem 2.4): linear POIL ("w/o sigmoid") converges to BC's gradient.
+    ("§4.3.1 and Swamy et al., chosen reading: linear POIL (w/o sigmoid) against BC",
+     f"table3_reading:full:POIL w/o sigmoid · {R}", [f"table3_reading:full:BC · {R}"]),
+    ("§4.3.1 and Swamy et al., R0: linear POIL (w/o sigmoid) against BC",
+     "table3:full:POIL w/o sigmoid · gauss", ["table3:full:BC · gauss"]),
     ("Table 4 (§4.3.3), chosen reading: POIL against MCNN+MLP over every number of "
      "demonstrations", f"table4_reading:full:POIL · {R}", ["table4_reading:full:MCNN+MLP"]),
 )  # fmt: skip
