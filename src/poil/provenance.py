@@ -65,5 +65,5 @@ def provenance() -> dict:
         "poil_commit": git_commit(),
         "devices": [str(d) for d in jax.local_devices()],
         "cpu_cores": available_cores(),
-        "xla_flags": os.environ.get("XLA_FLAGS", ""),
+        "xla_flags": " ".join(os.environ.get("XLA_FLAGS", "").split()),
     }
