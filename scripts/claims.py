@@ -78,25 +78,54 @@ def collapse_lines(results: Path) -> list[str]:
     return [title, "", f"{', '.join(cells)}: collapses on {collapsed} of {len(scores)} tasks"]
 
 
+FIGURE2_STORES = (("fig2_reading", "full"), ("fig2", "reduced"))  # the chosen reading; R0
+
+
 def figure2_lines(results: Path) -> list[str]:
-    """Figure 2 under the chosen reading: how often λ = 0 is the best λ at a β, per task."""
-    title = "### Figure 2 (§4.3.2), chosen reading: λ = 0 the best λ at each β"
-    rows = _rows(results, "fig2_reading")
-    means: dict[tuple[str, float], dict[float, list[float]]] = defaultdict(
-        lambda: defaultdict(list)
-    )
-    for r in rows or []:
-        if r["metric"] == "last10_return":
-            hp = json.loads(r["hparams"])
-            means[(r["task"], hp["beta"])][hp["lam"]].append(r["value"])
-    if not means:
-        return [title, "", "pending: no run of it yet"]
-    best: dict[str, list[bool]] = defaultdict(list)
-    for (task, _), by_lam in means.items():
-        top = max(by_lam, key=lambda lam: statistics.fmean(by_lam[lam]))
-        best[task].append(top == 0.0)
-    cells = [f"{t} {sum(v)} of {len(v)} β" for t, v in sorted(best.items())]
-    return [title, "", ", ".join(cells)]
+    """Figure 2's four statements (§4.3.2), per task, from each seed-mean last-10 return:
+    λ = 0 the best λ at a β, λ = 3 below λ = 0, β = 0.2 the best β at a λ, and the rank of
+    (β = 0.2, λ = 0) among the grid's cells."""
+    lines = ["### Figure 2 (§4.3.2): λ = 0 best at each β, λ = 3 worse, β = 0.2 best at each λ", ""]
+    for experiment, scale in FIGURE2_STORES:
+        path = store_path(results, experiment, scale)
+        means: dict[str, dict[tuple[float, float], list[float]]] = defaultdict(
+            lambda: defaultdict(list)
+        )
+        for r in read_store(path) if path.is_file() else []:
+            if r["metric"] == "last10_return":
+                hp = json.loads(r["hparams"])
+                means[r["task"]][(hp["beta"], hp["lam"])].append(r["value"])
+        if not means:
+            lines.append(f"{experiment}:{scale}: pending: no run of it yet")
+            continue
+        cells = [f"{task} {_figure2_cell(by_cell)}" for task, by_cell in sorted(means.items())]
+        lines.append(f"{experiment}:{scale}: " + "; ".join(cells))
+    return lines
+
+
+def _figure2_cell(by_cell: dict[tuple[float, float], list[float]]) -> str:
+    mean = {k: statistics.fmean(v) for k, v in by_cell.items()}
+    betas, lams = sorted({b for b, _ in mean}), sorted({lam for _, lam in mean})
+
+    def best_lam(b: float) -> float:
+        return max((lam for bb, lam in mean if bb == b), key=lambda lam: mean[(b, lam)])
+
+    def best_beta(lam: float) -> float:
+        return max((b for b, ll in mean if ll == lam), key=lambda b: mean[(b, lam)])
+
+    lam0_best = sum(best_lam(b) == 0.0 for b in betas)
+    lam3_worse = [
+        mean[(b, 3.0)] < mean[(b, 0.0)] for b in betas if {(b, 0.0), (b, 3.0)} <= set(mean)
+    ]
+    beta02_best = sum(best_beta(lam) == 0.2 for lam in lams)
+    parts = [f"λ=0 best at {lam0_best} of {len(betas)} β"]
+    if lam3_worse:
+        parts.append(f"λ=3 below λ=0 at {sum(lam3_worse)} of {len(lam3_worse)} β")
+    parts.append(f"β=0.2 best at {beta02_best} of {len(lams)} λ")
+    if (0.2, 0.0) in mean:
+        rank = 1 + sum(v > mean[(0.2, 0.0)] for v in mean.values())
+        parts.append(f"(β=0.2, λ=0) ranks {rank} of {len(mean)}")
+    return ", ".join(parts)
 
 
 STABILITY_STORES = ("table1", "table1_reading")

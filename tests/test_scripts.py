@@ -122,14 +122,19 @@ def test_the_claims_script_decides_each_claim_from_the_stores(tmp_path):
         + rows("table3_reading", f"POIL w/o both · {R}", "pen", [40.0, 50.0]),
         "fig2_reading": [
             r
-            for lam, v in ((0.0, 3000.0), (1.0, 2000.0))
+            for beta, lam, v in (
+                (0.2, 0.0, 3000.0),
+                (0.2, 3.0, 1000.0),
+                (1.0, 0.0, 2000.0),
+                (1.0, 3.0, 2500.0),
+            )
             for r in rows(
                 "fig2_reading",
-                f"β=0.2 λ={lam:g} · {R}",
+                f"β={beta:g} λ={lam:g} · {R}",
                 "hopper",
                 [v],
                 metric="last10_return",
-                hp=json.dumps({"beta": 0.2, "lam": lam}),
+                hp=json.dumps({"beta": beta, "lam": lam}),
             )
         ],  # fmt: skip
     }
@@ -156,7 +161,12 @@ def test_the_claims_script_decides_each_claim_from_the_stores(tmp_path):
     )
     assert "| table1:full:BC | 1 | 75.0 [70.0, 80.0] | 55.0 [50.0, 60.0] | 1.00 |" in out
     assert "door 0.2, pen 45.0: collapses on 1 of 2 tasks" in out
-    assert "hopper 1 of 1 β" in out  # λ = 0 the best λ at the one β
+    # λ = 0 beats λ = 3 at β = 0.2 only; β = 0.2 beats β = 1 at λ = 0 only; (0.2, 0) tops the grid
+    assert (
+        "fig2_reading:full: hopper λ=0 best at 1 of 2 β, λ=3 below λ=0 at 1 of 2 β, β=0.2 best at "
+        "1 of 2 λ, (β=0.2, λ=0) ranks 1 of 4" in out
+    )
+    assert "fig2:reduced: pending: no run of it yet" in out
     assert "pending: compare: no results store" in out  # Table 2 and 4 have no store here
     # 1200 core-s over 3 x 100k member-steps is 4 ms; O-DICE's 7200 is six times that
     assert (
