@@ -78,6 +78,38 @@ def collapse_lines(results: Path) -> list[str]:
     return [title, "", f"{', '.join(cells)}: collapses on {collapsed} of {len(scores)} tasks"]
 
 
+TABLE4_STORES = (
+    ("table4_reading", "full", f"POIL · {R}", ("MCNN+MLP", f"BC · {R}")),
+    ("table4", "reduced", "POIL", ("MCNN+MLP",)),  # R0
+)
+
+
+def table4_lines(results: Path) -> list[str]:
+    """Table 4's "at every number of demonstrations" (§4.3.3): per task, the rows (numbers of
+    demonstrations) where POIL's seed-mean last-10 return is above each other method's."""
+    lines = ["### Table 4 (§4.3.3): POIL above MCNN+MLP at each number of demonstrations", ""]
+    for experiment, scale, poil, others in TABLE4_STORES:
+        path = store_path(results, experiment, scale)
+        means: dict[tuple[str, str, str], list[float]] = defaultdict(list)
+        for r in read_store(path) if path.is_file() else []:
+            if r["metric"] == "last10_return":
+                means[(r["method"], r["task"], r["selection"])].append(r["value"])
+        if not means:
+            lines.append(f"{experiment}:{scale}: pending: no run of it yet")
+            continue
+        cells = []
+        for other in others:
+            for task in sorted({t for _, t, _ in means}):
+                rows = [(means[(poil, task, sel)], means[(other, task, sel)])
+                        for m, t, sel in means if m == poil and t == task
+                        and (other, task, sel) in means]  # fmt: skip
+                above = sum(statistics.fmean(a) > statistics.fmean(b) for a, b in rows)
+                cells.append(f"{task} above {other} at {above} of {len(rows)}" if rows
+                             else f"{task} against {other} pending")  # fmt: skip
+        lines.append(f"{experiment}:{scale}: {poil}: " + "; ".join(cells))
+    return lines
+
+
 FIGURE2_STORES = (("fig2_reading", "full"), ("fig2", "reduced"))  # the chosen reading; R0
 
 
@@ -194,7 +226,8 @@ def main() -> None:
     lines = [f"Chosen reading: {R}.", ""]
     for title, a, b in COMPARISONS:
         lines += [*comparison(title, a, b, results), ""]
-    lines += [*collapse_lines(results), "", *figure2_lines(results), ""]
+    lines += [*collapse_lines(results), "", *table4_lines(results), ""]
+    lines += [*figure2_lines(results), ""]
     lines += [*stability_lines(results), "", *cost_lines(results, args.work)]
     print("\n".join(lines))
 

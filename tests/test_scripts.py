@@ -120,6 +120,17 @@ def test_the_claims_script_decides_each_claim_from_the_stores(tmp_path):
         + rows("table1_reading", f"BC · {R}", "hopper", [10.0, 90.0]),
         "table3_reading": rows("table3_reading", f"POIL w/o both · {R}", "door", [0.1, 0.3])
         + rows("table3_reading", f"POIL w/o both · {R}", "pen", [40.0, 50.0]),
+        # door from 100 and 500 demonstrations: POIL above MCNN+MLP at 100 only; no BC run
+        "table4_reading": [
+            r
+            for method, sel, v in (
+                (f"POIL · {R}", "demos100", 3000.0),
+                ("MCNN+MLP", "demos100", 2900.0),
+                (f"POIL · {R}", "demos500", 3000.0),
+                ("MCNN+MLP", "demos500", 3010.0),
+            )
+            for r in rows("table4_reading", method, "door", [v], metric="last10_return", sel=sel)
+        ],  # fmt: skip
         "fig2_reading": [
             r
             for beta, lam, v in (
@@ -167,6 +178,11 @@ def test_the_claims_script_decides_each_claim_from_the_stores(tmp_path):
         "1 of 2 λ, (β=0.2, λ=0) ranks 1 of 4" in out
     )
     assert "fig2:reduced: pending: no run of it yet" in out
+    assert (
+        f"table4_reading:full: POIL · {R}: door above MCNN+MLP at 1 of 2; door against BC · {R} "
+        "pending" in out
+    )
+    assert "table4:reduced: pending: no run of it yet" in out
     assert "pending: compare: no results store" in out  # Table 2 and 4 have no store here
     # 1200 core-s over 3 x 100k member-steps is 4 ms; O-DICE's 7200 is six times that
     assert (
