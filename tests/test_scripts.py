@@ -192,3 +192,27 @@ def test_the_claims_script_decides_each_claim_from_the_stores(tmp_path):
     assert "table3:full: pending" in out
     assert "table1:full: BC 0.100 (1 slices)" in out  # seeds' std 10 over mean 100
     assert "table1_reading:full: pending" in out  # its store has no return rows here
+
+
+def test_curves_prints_each_methods_seed_mean_return_at_the_steps_asked(tmp_path):
+    from poil.reproduce.store import store_path, write_store
+
+    rows = [
+        {"experiment": "table1", "scale": "full", "method": m, "task": t, "dataset": "d",
+         "selection": "traj1", "seed": seed, "hparams": "{}", "step": step, "metric": metric,
+         "value": v + seed}
+        for m, t in (("BC", "hopper"), ("MCNN", "walker2d"))
+        for seed in (0, 2)
+        for step, v in ((1000, 100.0), (2000, 300.0), (3000, 200.0))
+        for metric in ("return", "score")
+    ]  # fmt: skip
+    write_store(store_path(tmp_path, "table1", "full"), rows)
+    cmd = [sys.executable, str(SCRIPTS / "curves.py"), "table1:full", "--task", "hopper",
+           "--steps", "1000", "3000", "5000", "--results", str(tmp_path)]  # fmt: skip
+    out = subprocess.run(cmd, capture_output=True, text=True, check=True).stdout
+    # seeds 0 and 2 add 0 and 2: means 101, 201; the maximum 301 at step 2000; no step 5000
+    assert "| hopper | BC | traj1 | 101.0 | 201.0 | — | 301.0 (2000) |" in out
+    assert "walker2d" not in out
+    missing = subprocess.run(cmd[:3] + ["--results", str(tmp_path / "none")],
+                             capture_output=True, text=True)  # fmt: skip
+    assert missing.returncode == 2 and "no results store" in missing.stderr
