@@ -3,10 +3,11 @@
     python scripts/claims.py [--results results]
 
 Each claim prints `poil compare`'s table (IQM [95% CI] of A and B over the slices both have,
-P(A > B)), or its own summary (Table 3's "w/o both" per task, Figure 2's best λ per β, the
-seeds' spread and the training cost per method); a claim whose store is missing or shares no
-slice yet says "pending". The chosen reading is ``CHOSEN_READING``; R0 (the Gaussian head) is
-printed beside it where the stores have it.
+P(A > B)), or its own summary (Table 3's "w/o both" per task, Table 4's rows where POIL leads,
+Figure 2's best λ per β and best β per λ, the seeds' spread and the training cost per
+method); a claim whose store is missing or shares no slice yet says "pending". The chosen
+reading is ``CHOSEN_READING``; R0 (the Gaussian head) is printed beside it where the stores
+have it.
 """
 
 from __future__ import annotations
@@ -55,8 +56,8 @@ def comparison(title: str, a: str, b: list[str], results: Path) -> list[str]:
     return [f"### {title}", "", *compare_lines(entries)]
 
 
-def _rows(results: Path, experiment: str) -> list[dict] | None:
-    path = store_path(results, experiment, "full")
+def _rows(results: Path, experiment: str, scale: str = "full") -> list[dict] | None:
+    path = store_path(results, experiment, scale)
     return read_store(path) if path.is_file() else None
 
 
@@ -89,9 +90,8 @@ def table4_lines(results: Path) -> list[str]:
     demonstrations) where POIL's seed-mean last-10 return is above each other method's."""
     lines = ["### Table 4 (§4.3.3): POIL above MCNN+MLP at each number of demonstrations", ""]
     for experiment, scale, poil, others in TABLE4_STORES:
-        path = store_path(results, experiment, scale)
         means: dict[tuple[str, str, str], list[float]] = defaultdict(list)
-        for r in read_store(path) if path.is_file() else []:
+        for r in _rows(results, experiment, scale) or []:
             if r["metric"] == "last10_return":
                 means[(r["method"], r["task"], r["selection"])].append(r["value"])
         if not means:
@@ -119,11 +119,10 @@ def figure2_lines(results: Path) -> list[str]:
     (β = 0.2, λ = 0) among the grid's cells."""
     lines = ["### Figure 2 (§4.3.2): λ = 0 best at each β, λ = 3 worse, β = 0.2 best at each λ", ""]
     for experiment, scale in FIGURE2_STORES:
-        path = store_path(results, experiment, scale)
         means: dict[str, dict[tuple[float, float], list[float]]] = defaultdict(
             lambda: defaultdict(list)
         )
-        for r in read_store(path) if path.is_file() else []:
+        for r in _rows(results, experiment, scale) or []:
             if r["metric"] == "last10_return":
                 hp = json.loads(r["hparams"])
                 means[r["task"]][(hp["beta"], hp["lam"])].append(r["value"])
