@@ -13,7 +13,6 @@ have it.
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 from collections import defaultdict
 from pathlib import Path
@@ -90,20 +89,18 @@ def table4_lines(results: Path) -> list[str]:
     demonstrations) where POIL's seed-mean last-10 return is above each other method's."""
     lines = ["### Table 4 (§4.3.3): POIL above MCNN+MLP at each number of demonstrations", ""]
     for experiment, scale, poil, others in TABLE4_STORES:
-        means: dict[tuple[str, str, str], list[float]] = defaultdict(list)
-        for r in _rows(results, experiment, scale) or []:
-            if r["metric"] == "last10_return":
-                means[(r["method"], r["task"], r["selection"])].append(r["value"])
-        if not means:
+        # the tables' seed-mean of each (task, demonstrations) row and method
+        mean = {k: c["mean"] for k, c in aggregate(experiment, _rows(results, experiment, scale)
+                                                   or []).items()}  # fmt: skip
+        if not mean:
             lines.append(f"{experiment}:{scale}: pending: no run of it yet")
             continue
         cells = []
         for other in others:
-            for task in sorted({t for _, t, _ in means}):
-                rows = [(means[(poil, task, sel)], means[(other, task, sel)])
-                        for m, t, sel in means if m == poil and t == task
-                        and (other, task, sel) in means]  # fmt: skip
-                above = sum(statistics.fmean(a) > statistics.fmean(b) for a, b in rows)
+            for task in sorted({key[0] for key, _ in mean}):
+                rows = [(mean[(key, poil)], mean[(key, other)]) for key, m in mean
+                        if m == poil and key[0] == task and (key, other) in mean]  # fmt: skip
+                above = sum(a > b for a, b in rows)
                 cells.append(f"{task} above {other} at {above} of {len(rows)}" if rows
                              else f"{task} against {other} pending")  # fmt: skip
         lines.append(f"{experiment}:{scale}: {poil}: " + "; ".join(cells))
@@ -119,13 +116,11 @@ def figure2_lines(results: Path) -> list[str]:
     (β = 0.2, λ = 0) among the grid's cells."""
     lines = ["### Figure 2 (§4.3.2): λ = 0 best at each β, λ = 3 worse, β = 0.2 best at each λ", ""]
     for experiment, scale in FIGURE2_STORES:
-        means: dict[str, dict[tuple[float, float], list[float]]] = defaultdict(
-            lambda: defaultdict(list)
-        )
-        for r in _rows(results, experiment, scale) or []:
-            if r["metric"] == "last10_return":
-                hp = json.loads(r["hparams"])
-                means[r["task"]][(hp["beta"], hp["lam"])].append(r["value"])
+        # the tables' cells: ((task, "β=b"), "λ=l") -> seed-mean, regrouped per task by (b, l)
+        means: dict[str, dict[tuple[float, float], float]] = defaultdict(dict)
+        for ((task, beta), lam), c in aggregate(experiment, _rows(results, experiment, scale)
+                                                or []).items():  # fmt: skip
+            means[task][(_value(beta), _value(lam))] = c["mean"]
         if not means:
             lines.append(f"{experiment}:{scale}: pending: no run of it yet")
             continue
@@ -134,8 +129,12 @@ def figure2_lines(results: Path) -> list[str]:
     return lines
 
 
-def _figure2_cell(by_cell: dict[tuple[float, float], list[float]]) -> str:
-    mean = {k: statistics.fmean(v) for k, v in by_cell.items()}
+def _value(label: str) -> float:
+    """The number of a Figure 2 row or column label ('β=0.2', 'λ=3')."""
+    return float(label.split("=", 1)[1])
+
+
+def _figure2_cell(mean: dict[tuple[float, float], float]) -> str:
     betas, lams = sorted({b for b, _ in mean}), sorted({lam for _, lam in mean})
 
     def best_lam(b: float) -> float:

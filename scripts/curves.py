@@ -11,23 +11,20 @@ from __future__ import annotations
 
 import argparse
 import statistics
-from collections import defaultdict
 from pathlib import Path
 
+from poil.reproduce.render import learning_curves
 from poil.reproduce.store import read_store, store_path
 
 
 def curve_rows(rows: list[dict], task: str | None, steps: list[int]) -> list[str]:
     """Markdown rows (task, method, selection, the return at each of ``steps``, the maximum)."""
-    curves: dict[tuple[str, str, str], dict[int, list[float]]] = defaultdict(
-        lambda: defaultdict(list)
-    )
-    for r in rows:
-        if r["metric"] == "return" and (task is None or r["task"] == task):
-            curves[(r["task"], r["method"], r["selection"])][r["step"]].append(r["value"])
+    curves = learning_curves([r for r in rows if task is None or r["task"] == task])
     head = ["task", "method", "data", *(f"{s}" for s in steps), "max (step)"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for (t, method, selection), by_step in sorted(curves.items()):
+    flat = {(t, m, sel): by_step for (t, sel), by_method in curves.items()
+            for m, by_step in by_method.items()}  # fmt: skip
+    for (t, method, selection), by_step in sorted(flat.items()):
         mean = {s: statistics.fmean(v) for s, v in by_step.items()}
         at = [f"{mean[s]:.1f}" if s in mean else "—" for s in steps]
         top = max(mean, key=mean.__getitem__)

@@ -15,6 +15,7 @@ import numpy as np
 from poil import plotting
 from poil.reproduce.aggregate import aggregates
 from poil.reproduce.experiments import Cell, Experiment, get_experiment
+from poil.reproduce.render import learning_curves
 from poil.reproduce.store import read_store, store_dir, store_path
 
 SUFFIXES = (".png", ".svg")
@@ -51,12 +52,7 @@ def legend_columns(labels: list[str], width_in: float, fontsize: float = 7.0) ->
 
 
 def _learning_curves(plt, exp: Experiment, rows: list[dict[str, Any]], out: Path) -> list[Path]:
-    curves: dict[tuple, dict[str, dict[int, list[float]]]] = defaultdict(
-        lambda: defaultdict(lambda: defaultdict(list))
-    )
-    for r in rows:
-        if r["metric"] == "return":
-            curves[(r["task"], r["selection"])][r["method"]][r["step"]].append(r["value"])
+    curves = learning_curves(rows)
     if not curves:
         return []
     panels = panel_order(exp, curves)

@@ -56,6 +56,17 @@ def aggregate(experiment: str, rows: list[dict[str, Any]]) -> dict[tuple, dict[s
     }
 
 
+def learning_curves(rows: list[dict[str, Any]]) -> dict[tuple, dict[str, dict[int, list[float]]]]:
+    """(task, selection) -> method -> step -> the seeds' evaluation returns."""
+    curves: dict[tuple, dict[str, dict[int, list[float]]]] = defaultdict(
+        lambda: defaultdict(lambda: defaultdict(list))
+    )
+    for r in rows:
+        if r["metric"] == "return":
+            curves[(r["task"], r["selection"])][r["method"]][r["step"]].append(r["value"])
+    return curves
+
+
 def _row_header(layout: str) -> list[str]:
     if layout == "beta_lambda":
         return ["task", "β"]
