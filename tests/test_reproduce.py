@@ -72,6 +72,13 @@ def test_cells_group_into_members():
         "beta": (0.1, 0.2, 0.5, 0.8, 1.0),
         "lam": (0.0, 0.2, 0.4, 0.6, 0.8, 1.0, 3.0),
     }
+    # Its full-scale twin under the reading trains one program per beta (a 105-member program
+    # takes longer than a sitting keeps its checkpoint): same cells, parts that name their beta.
+    parts = ex.groups(ex.get_experiment("fig2_reading").cells)
+    assert len(parts) == 15 and all(len(x.cells) == 7 for x in parts)
+    assert [x.grid["beta"] for x in parts[:5]] == [(b,) for b in (0.1, 0.2, 0.5, 0.8, 1.0)]
+    assert all(len(x.grid["lam"]) == 7 for x in parts)
+    assert '"part beta=0.5"' in parts[2].key and len({x.key for x in parts}) == 15
     # Table 1: POIL lambda 0 and 1 share a program; different options or heads never do.
     t1 = ex.groups(ex.get_experiment("table1").cells)
     assert len(t1) == 3 * 3 * 5

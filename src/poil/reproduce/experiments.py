@@ -49,6 +49,9 @@ class Cell:
     hparams: tuple[tuple[str, float], ...] = ()
     options: tuple[tuple[str, Any], ...] = ()
     head: str = "gauss"
+    split: tuple[str, ...] = ()
+    """Hyper-parameters whose every value trains as a program of its own: a grid too large to
+    finish in one sitting (a fresh machine keeps no checkpoint) trains in parts."""
 
     @property
     def selection(self) -> str:
@@ -626,7 +629,7 @@ def _figure2_reading() -> Experiment:
     cells = tuple(
         Cell("fig2_reading", with_head(f"β={b} λ={lam}", r.name), "poil", task, MUJOCO[task],
              traj=1, hparams=_hp(beta=b, lam=lam, **dict(r.hparams)), options=_poil_options(r),
-             head=r.head)
+             head=r.head, split=("beta",))
         for task in MUJOCO
         for b in (0.1, 0.2, 0.5, 0.8, 1.0)
         for lam in (0.0, 0.2, 0.4, 0.6, 0.8, 1.0, 3.0)
@@ -689,7 +692,8 @@ class Group:
 
 
 def _group_key(cell: Cell) -> tuple:
-    return (cell.algo, cell.task, cell.data, cell.traj, cell.demos, cell.options, cell.head)
+    part = tuple((n, dict(cell.hparams)[n]) for n in cell.split)
+    return (cell.algo, cell.task, cell.data, cell.traj, cell.demos, cell.options, cell.head, part)
 
 
 def groups(cells: tuple[Cell, ...] | list[Cell]) -> list[Group]:
@@ -724,7 +728,8 @@ def groups(cells: tuple[Cell, ...] | list[Cell]) -> list[Group]:
 
 
 def _key_text(key: tuple, hparams: tuple = ()) -> str:
-    algo, task, data, traj, demos, options, head = key
+    algo, task, data, traj, demos, options, head, part = key
     parts = [algo, task, data.dataset_id.split("/")[-1], selection_label(traj, demos), head]
     parts += [f"{k}={v}" for k, v in options] + [f"{k}={v}" for k, v in hparams]
+    parts += [f"part {k}={v}" for k, v in part]
     return json.dumps(parts, ensure_ascii=True)
