@@ -82,7 +82,7 @@ if [ "${1:-}" = "--status" ]; then  # reads the stores and run directories only,
   queue
   "${real[@]}" status "${pairs[@]}" --brief --work "$WORK" --results results
 elif [ "${1:-}" = "--lane" ]; then  # internal: one lane, already pinned by its parent
-  export POIL_CPU_DEVICES=1 XLA_FLAGS="${XLA_FLAGS:-} --xla_cpu_multi_thread_eigen=false"
+  export POIL_CPU_DEVICES=1 XLA_FLAGS="${XLA_FLAGS:+$XLA_FLAGS }--xla_cpu_multi_thread_eigen=false"
   queue
 elif [ "$LANES" -gt 0 ]; then
   tmp=${TMPDIR:-/tmp}
