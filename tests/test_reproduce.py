@@ -915,7 +915,7 @@ def test_the_chosen_reading_at_full_scale_shares_the_runs_it_can():
     mcnn = [g for g in t4.values() if g.cells[0].algo == "mcnn"]
     assert len(mcnn) == 12 and {g.cells[0].head for g in mcnn} == {"gauss"}
     assert set(g.key for g in mcnn) <= set(keyed("table4"))  # MCNN as the paper ran it
-    assert len(f2) == 3 and all(len(g.cells) == 35 for g in f2.values())
+    assert len(f2) == 15 and all(len(g.cells) == 7 for g in f2.values())  # one per task and β
     for e in ("table1_reading", "table3_reading", "table4_reading", "fig2_reading",
               "table1_reading_h1", "table3_reading_h1"):  # fmt: skip
         for g in ex.groups(ex.get_experiment(e).cells):
