@@ -3,8 +3,13 @@
 # (the main question), then the reduced experiments (cheap, every table filled), then the
 # expensive rest. Resumable: rerun it after any stop and it continues.
 #
-#   scripts/reproduce_paper.sh            # EXPERTS, WORK, DATA_ROOT and LANES may be set
+#   scripts/reproduce_paper.sh            # EXPERTS, WORK, DATA_ROOT, LANES, DEADLINE may be set
 #   scripts/reproduce_paper.sh --status   # where each experiment stands (one `poil status`), any time
+#
+# DEADLINE (any time `date -d` reads: "02:40", "now + 150 minutes"): the end of this sitting;
+# a group that the measured rates say would not finish by then is left to the next sitting
+# (`poil reproduce --deadline`), so a machine whose run directories do not outlive it spends
+# its last hour on groups that finish.
 #
 # LANES unset or 0: one Ray task per group, each a fresh process pinned to one free core with
 # one XLA thread (the fastest arrangement for groups of a few members on a small machine:
@@ -21,12 +26,19 @@ cd "$(dirname "$0")/.."
 EXPERTS=${EXPERTS:-../shared/experts}
 WORK=${WORK:-runs/reproduce}
 LANES=${LANES:-0}
+if [ -n "${DEADLINE:-}" ]; then  # absolute once, so every later command has the same one
+  DEADLINE=$(date -d "$DEADLINE" +%Y-%m-%dT%H:%M:%S)
+  export DEADLINE
+fi
 poil=(poil)
 if [ -x .venv/bin/poil ]; then poil=(.venv/bin/poil); fi
 
 queue() {  # the experiments in order; "$@": the executor's options
   local common=(--experts "$EXPERTS" --work "$WORK" --results results --no-progress "$@")
   if [ -n "${DATA_ROOT:-}" ]; then common+=(--data-root "$DATA_ROOT"); fi
+  if [ -n "${DEADLINE:-}" ] && [ "${1:-}" != --executor ]; then
+    common+=(--deadline "$DEADLINE")
+  fi
   # The readings study first (issue "Fidelity"): R0 and H1 on MuJoCo, then every reading in
   # the experiment's order (Adroit's data is collected when its first group comes)
   "${poil[@]}" reproduce readings --scale reduced --tasks halfcheetah hopper walker2d \

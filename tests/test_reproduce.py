@@ -1036,3 +1036,58 @@ def test_a_kept_groups_provenance_takes_todays_form(tiny, monkeypatch):
     groups = json.loads(prov_path.read_text())["groups"]
     task = get_task(ex.get_experiment("tiny").cells[0].task)
     assert groups and all(g["reference_scores"] == task.reference_scores for g in groups.values())
+
+
+def test_deadline_parses_a_time_or_a_span():
+    from datetime import datetime
+
+    from poil.reproduce.deadline import parse_deadline
+
+    assert parse_deadline("90m", now=1000.0) == 1000.0 + 5400
+    assert parse_deadline("2h30m", now=0.0) == 9000.0
+    assert parse_deadline("45s", now=0.0) == 45.0
+    at = "2026-12-19T02:40:00"
+    assert parse_deadline(at) == datetime.fromisoformat(at).timestamp()
+    assert parse_deadline("2026-12-19T02:40:00+00:00") == 1797648000.0
+    for bad in ("", "soon", "2h30", "m", "2026-13-40"):
+        with pytest.raises(ValueError, match="deadline: expected an ISO-8601 time"):
+            parse_deadline(bad)
+
+
+def test_a_deadline_leaves_the_groups_that_would_not_finish(tiny, monkeypatch, capsys):
+    from poil.reproduce.deadline import MARGIN, SLACK_S, deadline_check
+    from poil.reproduce.status import experiment_status
+
+    args = {k: str(v) for k, v in tiny.items()}
+    # BC finishes first and measures its time per member-step; POIL's two-λ group is refused.
+    reproduce("tiny", "smoke", fits=lambda g: "no time" if g.cells[0].algo == "poil" else None,
+              progress=False, **args)  # fmt: skip
+    assert "left to a later run" in capsys.readouterr().out
+    bc, poil = experiment_status("tiny", "smoke", tiny["work"], tiny["results"])
+    assert (bc.state, poil.state) == ("done", "queued")
+    assert not group_dir(tiny["work"], "smoke", poil.group).exists()  # nothing started
+
+    # A BC group not yet run (another head) goes by BC's measured rate: 2 members x 40 steps.
+    data = ex.get_experiment("tiny").cells[0].data
+    cell = ex.Cell("later", "BC · tanh", "bc", "hopper", data, traj=1, head="tanh")
+    monkeypatch.setitem(ex.EXPERIMENTS, "later", ex.Experiment("later", "-", "later", (cell,)))
+    (later,) = ex.groups((cell,))
+    need = MARGIN * bc.core_s / (2 * 40) * (2 * 40) + SLACK_S
+    for spare, fits in ((+1.0, True), (-1.0, False)):
+        check = deadline_check(1000.0 + need + spare, "later", "smoke", tiny["work"],
+                               tiny["results"], cores=1, clock=lambda: 1000.0)  # fmt: skip
+        assert (check(later) is None) == fits
+        # An algorithm no finished group measured starts whatever the deadline.
+        assert check(poil.group) is None
+    refused = deadline_check(1000.0, "later", "smoke", tiny["work"], tiny["results"], cores=1,
+                             clock=lambda: 1000.0)(later)  # fmt: skip
+    assert refused is not None and "min to finish from step 0" in refused
+    with pytest.raises(ValueError, match="local executor only"):
+        reproduce("tiny", "smoke", executor="ray", fits=lambda g: None, **args)
+
+
+def test_the_recorded_command_leaves_the_deadline_out():
+    from poil.cli import _without_deadline
+
+    argv = ["reproduce", "table2", "--deadline", "2h", "--scale", "full", "--deadline=3h"]
+    assert _without_deadline(argv) == ["reproduce", "table2", "--scale", "full"]

@@ -268,9 +268,19 @@ class ReproduceArgs(ExperimentArgs):
     one XLA thread when that is 1 core)."""
     progress: bool = True
     """Show progress bars."""
+    deadline: str | None = None
+    """Local executor: start only the groups that the measured time per member-step says will
+    finish before this time, an ISO-8601 time (2026-12-19T02:40) or a span from now (2h30m);
+    the others are left to a later run (default: no deadline)."""
 
     def validate(self) -> None:
         require_int("task_cpus", self.task_cpus, 1)
+        if self.deadline is not None:
+            from poil.reproduce.deadline import parse_deadline
+
+            parse_deadline(self.deadline)
+            if self.executor != "local":
+                raise ValueError("--deadline: the local executor only (Ray starts tasks later)")
 
 
 @dataclass(frozen=True)
@@ -449,10 +459,29 @@ def run_expert_export(args: ExpertExportArgs) -> None:
     print(export_run(args.run, args.out, args.which))
 
 
+def _without_deadline(argv: list[str]) -> list[str]:
+    """The command as provenance records it: a deadline decides when groups run, not what
+    they give."""
+    out, skip = [], False
+    for a in argv:
+        if skip:
+            skip = False
+        elif a == "--deadline":
+            skip = True
+        elif not a.startswith("--deadline="):
+            out.append(a)
+    return out
+
+
 def run_reproduce(args: ReproduceArgs) -> None:
+    from poil.reproduce.deadline import deadline_check, parse_deadline
     from poil.reproduce.plot import SUFFIXES
     from poil.reproduce.runner import reproduce
 
+    fits = None
+    if args.deadline is not None:
+        at = parse_deadline(args.deadline)
+        fits = deadline_check(at, args.experiment, args.scale, args.work, args.results)
     store = reproduce(
         args.experiment,
         args.scale,
@@ -467,8 +496,9 @@ def run_reproduce(args: ReproduceArgs) -> None:
         task_cpus=args.task_cpus,
         pin=args.pin,
         progress=args.progress,
-        command=" ".join(["poil", *map(shlex.quote, sys.argv[1:])]),
+        command=" ".join(["poil", *map(shlex.quote, _without_deadline(sys.argv[1:]))]),
         render_each=True,
+        fits=fits,
     )
     print(store)  # the table and plots beside it were written with it (render_each)
     print((store.parent / "table.md").read_text())

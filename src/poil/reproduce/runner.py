@@ -222,13 +222,18 @@ def select(
 def _run_local(
     todo: list[Group], dirs: list[str], sc: Scale, experts: Path, root: Path | None,
     finished: Callable[[int, float], None], progress: bool,
+    fits: Callable[[Group], str | None] | None = None,
 ) -> None:  # fmt: skip
     """Train ``todo`` here, one group after the other. Several processes may work through one
     queue (one per core): a group another process is training is left to it, and a group whose
-    data another process is collecting waits until the groups whose data is free have run."""
+    data another process is collecting waits until the groups whose data is free have run.
+    ``fits``: asked before a group starts; a reason returned leaves the group to a later run."""
     elsewhere = []
 
     def attempt(i: int, wait: bool) -> bool:
+        if fits is not None and (why := fits(todo[i])) is not None:
+            print(f"left to a later run: {todo[i].key} ({why})", flush=True)
+            return True
         dataset = ensure_data(todo[i].cells[0], sc, experts, root, wait=wait)
         if dataset is None:
             return False
@@ -285,6 +290,7 @@ def reproduce(
     progress: bool = True,
     command: str | None = None,
     render_each: bool = False,
+    fits: Callable[[Group], str | None] | None = None,
 ) -> Path:
     """Run every group of ``experiment`` at ``scale`` (finished groups are skipped, interrupted
     ones resume); returns the results store's path. ``render_each``: rewrite the table and the
@@ -297,12 +303,17 @@ def reproduce(
     work and results directories
     must be on a filesystem the workers share. Data is collected by this process first, once per
     dataset, so that no two tasks write the same dataset.
+
+    ``fits`` (local executor): asked before each group starts; a reason returned (a string)
+    leaves that group, untouched, to a later run (``poil.reproduce.deadline.deadline_check``).
     """
     exp = get_experiment(experiment)
     if scale not in SCALES:
         raise ValueError(f"scale: expected one of {sorted(SCALES)}, got {scale!r}")
     if executor not in ("local", "ray"):
         raise ValueError(f"executor: expected 'local' or 'ray', got {executor!r}")
+    if fits is not None and executor != "local":
+        raise ValueError("fits (a deadline): the local executor only; Ray starts tasks later")
     sc = SCALES[scale]
     todo = select(groups(exp.cells), exp.name, only_tasks, only_methods)
     root = None if data_root is None else Path(data_root)
@@ -326,7 +337,7 @@ def reproduce(
             print(f"done {todo[i].key} ({wall:.0f} s)", flush=True)
 
     if executor == "local":
-        _run_local(todo, dirs, sc, Path(experts), root, finished, progress)
+        _run_local(todo, dirs, sc, Path(experts), root, finished, progress, fits)
     else:
         _run_ray(todo, dirs, sc, Path(experts), root, finished, address, task_cpus, pin)
     return store_path(results, experiment, scale)

@@ -43,7 +43,7 @@ def members_of(group: Group, seeds: int) -> int:
     return math.prod(len(v) for v in group.grid.values()) * seeds
 
 
-def _last_step(run_dir: Path) -> int:
+def last_step(run_dir: Path) -> int:
     """The highest step timing.jsonl records (a line being appended right now is skipped)."""
     path = run_dir / "timing.jsonl"
     step = 0
@@ -90,7 +90,7 @@ def experiment_status(
             last = timing if timing.exists() else run_dir
             out.append(
                 GroupStatus(
-                    group, "started", _last_step(run_dir), sc.steps, members,
+                    group, "started", last_step(run_dir), sc.steps, members,
                     wall_seconds(run_dir), max(0.0, now - last.stat().st_mtime),
                 )
             )  # fmt: skip
@@ -137,22 +137,29 @@ def estimate_rates(
     return lent | own
 
 
+def core_s_left(s: GroupStatus, rates: dict[tuple, float]) -> float | None:
+    """Estimated core-seconds a group still needs: its remaining member-steps at the measured
+    rate of the same algorithm, task and width, else of the same algorithm and task, else of
+    the algorithm (None: no rate to go by)."""
+    if s.state == "done":
+        return 0.0
+    task = s.group.cells[0].task
+    rate = rates.get((s.algo, task, s.members))
+    if rate is None:
+        rate = rates.get((s.algo, task), rates.get((s.algo, "")))
+    return None if rate is None else rate * s.members * (s.total - s.step)
+
+
 def remaining_core_s(statuses: list[GroupStatus], rates: dict[tuple, float]) -> tuple[float, int]:
-    """Estimated core-seconds the unfinished groups still need (their remaining member-steps at
-    the measured rate of the same algorithm, task and width, else of the same algorithm and
-    task, else of the algorithm), and how many unfinished groups have no rate to go by."""
+    """Estimated core-seconds the unfinished groups still need (:func:`core_s_left`), and how
+    many unfinished groups have no rate to go by."""
     total, unknown = 0.0, 0
     for s in statuses:
-        if s.state == "done":
-            continue
-        task = s.group.cells[0].task
-        rate = rates.get((s.algo, task, s.members))
-        if rate is None:
-            rate = rates.get((s.algo, task), rates.get((s.algo, "")))
-        if rate is None:
+        left = core_s_left(s, rates)
+        if left is None:
             unknown += 1
         else:
-            total += rate * s.members * (s.total - s.step)
+            total += left
     return total, unknown
 
 
