@@ -51,6 +51,36 @@ def test_action_saturation_reports_each_member_against_the_expert(tmp_path):
         assert r["mse_to_expert"] < 0.5 * float(np.mean(first**2)), r
 
 
+def test_preference_weights_split_each_member_by_expert_components_at_the_bound(tmp_path):
+    demo = controller_demonstrations(episodes=2)
+    save_npz(demo, tmp_path / "demo.npz")
+    cfg = tiny_config(str(tmp_path / "demo.npz"), steps=200, hidden=(32, 32), batch_size=64,
+                      chunk=100, eval_every=200, eval_episodes=1, head="tanh",
+                      negative_grad="detach")  # fmt: skip
+    train(cfg, tmp_path / "run", progress=False)
+
+    def run(*args: str) -> subprocess.CompletedProcess:
+        script = str(SCRIPTS / "preference_weights.py")
+        return subprocess.run([sys.executable, script, *args], capture_output=True, text=True)
+
+    out = run(str(tmp_path / "run"), "--samples", "4")
+    assert out.returncode == 0, out.stderr
+    rows = [json.loads(line) for line in out.stdout.splitlines() if line.startswith("{")]
+    first = demo.actions[: demo.episode_starts[1]] / 3.0  # the trained episode, in [-1, 1]
+    at_bound = np.sum(np.abs(first) >= 0.999, axis=-1)
+    for seed in (0, 1):
+        mine = [r for r in rows if r["seed"] == seed]
+        assert [r["at_bound"] for r in mine] == sorted(int(k) for k in np.unique(at_bound))
+        for r in mine:
+            assert r["states"] == round(float(np.mean(at_bound == r["at_bound"])), 3)
+            assert 0.0 < r["weight"] < 1.0 and r["head"] == "tanh"
+        assert abs(sum(r["weight_share"] for r in mine) - 1.0) < 0.01
+    bc = tiny_config(str(tmp_path / "demo.npz"), algo="bc", steps=20, eval_every=20)
+    train(bc, tmp_path / "bc", progress=False)
+    refused = run(str(tmp_path / "bc"))
+    assert refused.returncode != 0 and "a POIL run is needed, got algo 'bc'" in refused.stderr
+
+
 def _queue_calls() -> list[tuple[str, str, tuple[str, ...]]]:
     """(experiment, scale, methods) of each `poil reproduce` in reproduce_paper.sh's queue."""
     text = (SCRIPTS / "reproduce_paper.sh").read_text()
