@@ -72,6 +72,8 @@ def deadline_check(
     cores = cores or available_cores()
 
     def check(group: Group) -> str | None:
+        # The last step timing.jsonl records; a resume starts from the checkpoint, at most one
+        # evaluation interval earlier (a tenth of a full-scale run: within MARGIN).
         step = last_step(group_dir(Path(work), scale, group))
         state = "started" if step else "queued"
         status = GroupStatus(group, state, step, sc.steps, members_of(group, sc.seeds), None, None)
