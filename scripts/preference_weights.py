@@ -6,7 +6,8 @@ already large teaches little. Under the tanh head log pi(a_E|s) carries the cons
 -sum log(1 - a_E^2), about 13 nats per expert component clamped at 1 - 1e-6 and 6 at 1 - 1e-3,
 so how much each state teaches depends on how many of its expert components sit at the bound.
 For each member of a finished run, on the demonstration's own states, with negatives drawn
-from the member's policy (``--samples`` per state, a fixed key): the mean margin and the mean
+as the run's POIL draws them (``poil.algos.poil.log_probs``; ``--samples`` per state, a fixed
+key): the mean margin and the mean
 weight sigma(-beta m) of the states grouped by their number of expert components at the bound,
 and each group's share of the states and of the summed weight. No simulation.
 
@@ -25,26 +26,20 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from poil.nets.policy import (
-    distribution,
-    latent_log_prob,
-    log_prob,
-    normalize_action,
-    sample_latent,
-)
+from poil.algos.poil import log_probs
+from poil.nets.policy import normalize_action
 from poil.policy.run_eval import load_run
 
 
-def margins(spec, params, obs, actions, key, samples: int) -> tuple[np.ndarray, np.ndarray]:
-    """(log pi(a_E|s), margins of ``samples`` negatives per state: (samples, states))."""
-    mean, log_std = distribution(spec, params, obs)
-    logp_expert = log_prob(spec, mean, log_std, normalize_action(params, actions))
+def margins(config, params, batch: dict, key: jax.Array, samples: int) -> np.ndarray:
+    """log pi(a_E|s) - log pi(a|s) for ``samples`` negatives per state, drawn as the run's POIL
+    draws them: (samples, states)."""
 
-    def negative(k: jax.Array) -> jnp.ndarray:
-        return latent_log_prob(spec, mean, log_std, sample_latent(mean, log_std, k))
+    def one(k: jax.Array) -> jnp.ndarray:
+        logp_expert, logp_agent, _ = log_probs(config, params, batch, k)
+        return logp_expert - logp_agent
 
-    logp_agent = jax.vmap(negative)(jax.random.split(key, samples))
-    return np.asarray(logp_expert), np.asarray(logp_expert[None] - logp_agent)
+    return np.asarray(jax.vmap(one)(jax.random.split(key, samples)))
 
 
 def main() -> None:
@@ -54,7 +49,7 @@ def main() -> None:
     p.add_argument("--bound", type=float, default=0.999)
     a = p.parse_args()
     for run_dir in a.run_dirs:
-        cfg, _, data, trainer, members, spec, state, _ = load_run(run_dir)
+        cfg, _, data, trainer, members, _, state, _ = load_run(run_dir)
         if cfg.algo != "poil":
             raise SystemExit(f"{run_dir}: a POIL run is needed, got algo {cfg.algo!r}")
         params = trainer.policy_params(state)
@@ -66,7 +61,8 @@ def main() -> None:
         for m, member in enumerate(members):
             one = jax.tree.map(lambda x, m=m: jnp.asarray(x[m]), params)
             beta = float(member.hparams["beta"])
-            _, margin = margins(spec, one, obs, actions, jax.random.PRNGKey(0), a.samples)
+            batch = {"observations": obs, "actions": actions}
+            margin = margins(trainer.config, one, batch, jax.random.PRNGKey(0), a.samples)
             weight = np.mean(1.0 / (1.0 + np.exp(beta * margin)), axis=0)  # sigma(-beta m)
             total = float(np.sum(weight))
             for count in np.unique(at_bound):
