@@ -201,11 +201,13 @@ def test_prepared_memories_are_cached_and_rebuilt_when_the_data_changes(tmp_path
 
     built = trainer(algo, data)
     assert cache.exists()
+    assert built.prepare_s > 0  # what the run records in timing.jsonl
 
     def refuse(*_):
         raise AssertionError("prepare ran although its output was cached")
 
     cached = trainer(dataclasses.replace(algo, prepare=refuse), data)
+    assert cached.prepare_s is None  # read, not built
     for k in ("memory_observations", "memory_actions"):
         np.testing.assert_array_equal(cached.stats.aux[k], built.stats.aux[k])
     np.testing.assert_array_equal(cached.data["mem_actions"], built.data["mem_actions"])

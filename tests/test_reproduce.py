@@ -1086,6 +1086,64 @@ def test_a_deadline_leaves_the_groups_that_would_not_finish(tiny, monkeypatch, c
         reproduce("tiny", "smoke", executor="ray", fits=lambda g: None, **args)
 
 
+def test_a_deadline_counts_the_data_preparation_still_ahead(tiny, monkeypatch):
+    from dataclasses import replace
+
+    from poil.reproduce.deadline import MARGIN, SLACK_S, deadline_check
+    from poil.reproduce.status import (
+        PREPARE,
+        experiment_status,
+        preparation_rates,
+        prepare_s_left,
+        train_core_s_left,
+    )
+    from poil.train.run import prepare_seconds, wall_seconds
+
+    data = ex.get_experiment("tiny").cells[0].data
+    cell = ex.Cell("prep", "MCNN", "mcnn", "hopper", data, traj=1)
+    later = ex.Cell("prep_later", "MCNN · tanh", "mcnn", "hopper", data, traj=1, head="tanh")
+    for name, c in (("prep", cell), ("prep_later", later)):
+        monkeypatch.setitem(ex.EXPERIMENTS, name, ex.Experiment(name, "-", name, (c,)))
+    reproduce("prep", "smoke", progress=False, **{k: str(v) for k, v in tiny.items()})
+    (done,) = experiment_status("prep", "smoke", tiny["work"], tiny["results"])
+    run_dir = group_dir(tiny["work"], "smoke", done.group)
+    # The memories' build time: one timing record of its own, apart from the training's.
+    lines = [json.loads(x) for x in (run_dir / "timing.jsonl").read_text().splitlines()]
+    assert [sorted(t) for t in lines if "step" not in t] == [["prepare_s"]]
+    measured = prepare_seconds(run_dir)
+    assert done.prepare_s > 0 and done.prepare_s == pytest.approx(measured, abs=0.05)
+    assert wall_seconds(run_dir) == pytest.approx(
+        sum(t["train_s"] + t.get("eval_s", 0.0) for t in lines if "step" in t), rel=0.5
+    )
+    prov = json.loads((tiny["results"] / "prep" / "smoke" / "provenance.json").read_text())
+    assert prov["groups"][done.group.key]["prepare_s"] == pytest.approx(measured, abs=0.05)
+
+    # A queued group on the same data (another head) has the same preparation ahead of it;
+    # one whose memories are built has none; other demonstration counts scale by their square.
+    rates = preparation_rates([done])
+    (queued,) = experiment_status("prep_later", "smoke", tiny["work"], tiny["results"])
+    assert queued.state == "queued" and prepare_s_left(queued, rates) == done.prepare_s
+    assert prepare_s_left(replace(queued, state="started", prepared=True), rates) == 0.0
+    with_demos = replace(done, group=replace(done.group, cells=(replace(cell, demos=100),)))
+    per_demo2 = preparation_rates([with_demos])
+    assert per_demo2[(PREPARE, "mcnn", "hopper")] == pytest.approx(done.prepare_s / 100**2)
+    on_300 = replace(queued, group=replace(queued.group, cells=(replace(later, demos=300),)))
+    assert prepare_s_left(on_300, per_demo2) == pytest.approx(9 * done.prepare_s)
+
+    # The deadline adds it, on one core, to the training's estimate.
+    (group,) = ex.groups((later,))
+    check = deadline_check(0.0, "prep_later", "smoke", tiny["work"], tiny["results"], cores=1)
+    assert check(group) is not None
+    statuses = experiment_status("prep", "smoke", tiny["work"], tiny["results"])
+    train_s = train_core_s_left(queued, preparation_rates(statuses) | {("mcnn", "hopper"):
+                                done.core_s / (done.members * done.total)})  # fmt: skip
+    need = MARGIN * train_s + done.prepare_s + SLACK_S
+    for spare, fits in ((+1.0, True), (-1.0, False)):
+        check = deadline_check(1000.0 + need + spare, "prep_later", "smoke", tiny["work"],
+                               tiny["results"], cores=1, clock=lambda: 1000.0)  # fmt: skip
+        assert (check(group) is None) == fits
+
+
 def test_the_recorded_command_leaves_the_deadline_out():
     from poil.cli import _without_deadline
 

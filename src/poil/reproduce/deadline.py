@@ -20,17 +20,19 @@ from poil.reproduce.experiments import SCALES, Group
 from poil.reproduce.runner import group_dir
 from poil.reproduce.status import (
     GroupStatus,
-    core_s_left,
     estimate_rates,
     experiment_status,
     last_step,
     members_of,
+    prepare_s_left,
     scale_statuses,
+    train_core_s_left,
 )
+from poil.train.run import PREPARED_FILE
 
 MARGIN = 1.25
-"""The estimate times this: the rates leave out compilation and data preparation (MCNN's
-memories: minutes on a 5000-demonstration set)."""
+"""The training estimate times this: the rates leave out compilation, and a resume repeats up
+to one evaluation interval."""
 SLACK_S = 180.0
 """Seconds added to every estimate: start-up, loading the data, the last evaluation's write."""
 _SPAN = re.compile(r"(?:(\d+)h)?(?:(\d+)m)?(?:(\d+)s)?")
@@ -63,8 +65,9 @@ def deadline_check(
     clock: Callable[[], float] = time.time,
 ) -> Callable[[Group], str | None]:
     """A check for ``reproduce(fits=...)``: for a group about to start, None if it should
-    finish before ``deadline`` (or nothing measured says how long it takes), else why not.
-    ``cores``: the cores a group trains on (default: those this process may run on)."""
+    finish before ``deadline`` (or nothing measured says how long it trains), else why not.
+    The estimate is its training's (× MARGIN, over ``cores``: those it trains on, default the
+    ones this process may run on), its data preparation's still ahead (one core) and SLACK_S."""
     sc = SCALES[scale]
     own = experiment_status(experiment, scale, work, results)
     rates = estimate_rates(own + scale_statuses(scale, work, results),
@@ -74,13 +77,15 @@ def deadline_check(
     def check(group: Group) -> str | None:
         # The last step timing.jsonl records; a resume starts from the checkpoint, at most one
         # evaluation interval earlier (a tenth of a full-scale run: within MARGIN).
-        step = last_step(group_dir(Path(work), scale, group))
+        run_dir = group_dir(Path(work), scale, group)
+        step = last_step(run_dir)
         state = "started" if step else "queued"
-        status = GroupStatus(group, state, step, sc.steps, members_of(group, sc.seeds), None, None)
-        left = core_s_left(status, rates)
-        if left is None:
+        status = GroupStatus(group, state, step, sc.steps, members_of(group, sc.seeds), None,
+                             None, prepared=(run_dir / PREPARED_FILE).exists())  # fmt: skip
+        train = train_core_s_left(status, rates)
+        if train is None:
             return None
-        need = MARGIN * left / cores + SLACK_S
+        need = MARGIN * train / cores + prepare_s_left(status, rates) + SLACK_S
         remaining = deadline - clock()
         if need <= remaining:
             return None

@@ -16,7 +16,7 @@ from typing import Literal
 
 from poil.reproduce.experiments import SCALES, Group, get_experiment, groups
 from poil.reproduce.runner import group_dir, group_id, holds, stored_groups
-from poil.train.run import is_finished, wall_seconds
+from poil.train.run import PREPARED_FILE, TIMING_FILE, is_finished, prepare_seconds, wall_seconds
 
 State = Literal["done", "started", "queued"]
 
@@ -33,6 +33,10 @@ class GroupStatus:
     """Training and evaluation seconds x cores: measured so far (None: no timing records)."""
     idle_s: float | None
     """Started: seconds since the run directory last logged a chunk."""
+    prepare_s: float | None = None
+    """Done: seconds its data preparation took (MCNN's memories; None: none recorded)."""
+    prepared: bool = False
+    """Its data preparation is behind it (done, or ``prepared.npz`` in its run directory)."""
 
     @property
     def algo(self) -> str:
@@ -45,7 +49,7 @@ def members_of(group: Group, seeds: int) -> int:
 
 def last_step(run_dir: Path) -> int:
     """The highest step timing.jsonl records (a line being appended right now is skipped)."""
-    path = run_dir / "timing.jsonl"
+    path = run_dir / TIMING_FILE
     step = 0
     if path.exists():
         for line in path.read_text().splitlines():
@@ -84,14 +88,19 @@ def experiment_status(
                 core_s = entry["wall_s"] * entry.get("cpu_cores", 1)
             else:
                 core_s = wall_seconds(run_dir)
-            out.append(GroupStatus(group, "done", sc.steps, sc.steps, members, core_s, None))
+            prepare_s = entry.get("prepare_s") if entry is not None else None
+            if prepare_s is None:
+                prepare_s = prepare_seconds(run_dir)
+            out.append(GroupStatus(group, "done", sc.steps, sc.steps, members, core_s, None,
+                                   prepare_s, prepared=True))  # fmt: skip
         elif run_dir.exists():
-            timing = run_dir / "timing.jsonl"
+            timing = run_dir / TIMING_FILE
             last = timing if timing.exists() else run_dir
             out.append(
                 GroupStatus(
                     group, "started", last_step(run_dir), sc.steps, members,
                     wall_seconds(run_dir), max(0.0, now - last.stat().st_mtime),
+                    prepared=(run_dir / PREPARED_FILE).exists(),
                 )
             )  # fmt: skip
         else:
@@ -119,6 +128,42 @@ def member_step_rates(statuses: list[GroupStatus]) -> dict[tuple, float]:
     return {k: c / w for k, (c, w) in sums.items()}
 
 
+PREPARE = "prepare"
+"""First element of a rate key for data preparation: (PREPARE, algorithm, task, demonstrations)
+holds the seconds a done group's preparation took, (PREPARE, algorithm, task) the seconds per
+squared demonstration over the groups that have a demonstration count."""
+
+
+def preparation_rates(statuses: list[GroupStatus]) -> dict[tuple, float]:
+    """Seconds the done groups' data preparation took (:data:`PREPARE`), whatever their scale:
+    a group's data, hence its preparation, does not depend on it. Per squared demonstration,
+    since MCNN's memory building searches M = memory_frac x N nodes for each of N rows."""
+    exact: dict[tuple, list[float]] = {}
+    for s in statuses:
+        if s.state == "done" and s.prepare_s is not None:
+            cell = s.group.cells[0]
+            exact.setdefault((PREPARE, s.algo, cell.task, cell.demos), []).append(s.prepare_s)
+    out = {k: max(v) for k, v in exact.items()}
+    per_demo2: dict[tuple, list[float]] = {}
+    for (_, algo, task, demos), seconds in out.items():
+        if demos:
+            per_demo2.setdefault((PREPARE, algo, task), []).append(seconds / demos**2)
+    return out | {k: max(v) for k, v in per_demo2.items()}
+
+
+def prepare_s_left(s: GroupStatus, rates: dict[tuple, float]) -> float:
+    """Estimated seconds (on one core) of data preparation still ahead of a group: the measured
+    time of the same algorithm, task and demonstration count, else scaled from the same
+    algorithm and task by the squared demonstration count (0: behind it, or nothing measured)."""
+    if s.state == "done" or s.prepared:
+        return 0.0
+    cell = s.group.cells[0]
+    seconds = rates.get((PREPARE, s.algo, cell.task, cell.demos))
+    if seconds is None and cell.demos:
+        seconds = rates.get((PREPARE, s.algo, cell.task), 0.0) * cell.demos**2
+    return seconds or 0.0
+
+
 def estimate_rates(
     same_scale: list[GroupStatus], every_scale: list[GroupStatus]
 ) -> dict[tuple, float]:
@@ -126,7 +171,8 @@ def estimate_rates(
     (:func:`member_step_rates`), and for a width that no finished group of an algorithm has at
     this scale, that width's (algorithm, task, members) rate from another scale. The width
     matters more than the scale there: a member-step cost about half as much in
-    ``results/fig2/reduced``'s 105-member groups as in six-member ones."""
+    ``results/fig2/reduced``'s 105-member groups as in six-member ones. The preparation times
+    (:func:`preparation_rates`) come from every scale."""
     own = member_step_rates(same_scale)
     here = {(s.algo, s.members) for s in same_scale if s.state == "done" and s.core_s}
     lent = {
@@ -134,13 +180,20 @@ def estimate_rates(
         for k, v in member_step_rates(every_scale).items()
         if len(k) == 3 and (k[0], k[2]) not in here
     }
-    return lent | own
+    return lent | own | preparation_rates(every_scale)
 
 
 def core_s_left(s: GroupStatus, rates: dict[tuple, float]) -> float | None:
-    """Estimated core-seconds a group still needs: its remaining member-steps at the measured
-    rate of the same algorithm, task and width, else of the same algorithm and task, else of
-    the algorithm (None: no rate to go by)."""
+    """Estimated core-seconds a group still needs: its data preparation
+    (:func:`prepare_s_left`) and its training (:func:`train_core_s_left`; None: no rate)."""
+    train = train_core_s_left(s, rates)
+    return None if train is None else train + prepare_s_left(s, rates)
+
+
+def train_core_s_left(s: GroupStatus, rates: dict[tuple, float]) -> float | None:
+    """Estimated core-seconds of training a group still needs: its remaining member-steps at
+    the measured rate of the same algorithm, task and width, else of the same algorithm and
+    task, else of the algorithm (None: no rate to go by)."""
     if s.state == "done":
         return 0.0
     task = s.group.cells[0].task

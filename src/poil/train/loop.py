@@ -30,6 +30,7 @@ from __future__ import annotations
 import hashlib
 import io
 import itertools
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -131,6 +132,8 @@ class Trainer:
         if len(self.hparams) != len(self.seeds):
             raise ValueError("one hyper-parameter setting per member is required")
         self.hp = stack(self.hparams)
+        self.prepare_s: float | None = None
+        """Seconds ``prepare`` took here (None: nothing to prepare, or read from the cache)."""
         if self.algo.prepare is not None:
             extra, aux = self._prepared()
             self.data = {**self.data, **extra}
@@ -148,7 +151,7 @@ class Trainer:
     def _prepared(self) -> tuple[dict[str, np.ndarray], Any]:
         path = self.prepare_cache
         if path is None:  # nothing to cache: do not hash the data either
-            return self.algo.prepare(self.config, self.data)
+            return self._timed_prepare()
         digest = _data_digest(self.data, repr(self.config))
         if path.exists():
             with np.load(path) as f:
@@ -156,7 +159,7 @@ class Trainer:
                     extra = {k[6:]: f[k] for k in f.files if k.startswith("extra/")}
                     aux = {k[4:]: f[k] for k in f.files if k.startswith("aux/")}
                     return extra, aux
-        extra, aux = self.algo.prepare(self.config, self.data)
+        extra, aux = self._timed_prepare()
         if isinstance(aux, dict):
             arrays = {f"extra/{k}": v for k, v in extra.items()}
             arrays.update({f"aux/{k}": np.asarray(v) for k, v in aux.items()})
@@ -164,6 +167,12 @@ class Trainer:
             np.savez(buffer, digest=np.array(digest), **arrays)
             atomic_write_bytes(path, buffer.getvalue())
         return extra, aux
+
+    def _timed_prepare(self) -> tuple[dict[str, np.ndarray], Any]:
+        t0 = time.perf_counter()
+        out = self.algo.prepare(self.config, self.data)
+        self.prepare_s = time.perf_counter() - t0
+        return out
 
     @property
     def num_members(self) -> int:

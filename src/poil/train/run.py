@@ -3,10 +3,11 @@
 A run directory holds ``config.json``, ``metrics.jsonl`` (chunk means per member),
 ``eval.csv`` (one row per step x member x episode), ``checkpoint.npz`` (the whole training state
 and every record so far, written atomically at each evaluation), ``timing.jsonl`` (wall time of
-each chunk and evaluation), ``prepared.npz`` for algorithms that build something from the data
-first (MCNN's memories) and, when finished, ``summary.json``. ``metrics.jsonl`` and
-``eval.csv`` are rewritten from the checkpoint's records, so an interrupted run resumed with
-``resume=True`` ends with the same files and numbers as an uninterrupted one.
+each chunk and evaluation, and of the data preparation), ``prepared.npz`` for algorithms that
+build something from the data first (MCNN's memories) and, when finished, ``summary.json``.
+``metrics.jsonl`` and ``eval.csv`` are rewritten from the checkpoint's records, so an
+interrupted run resumed with ``resume=True`` ends with the same files and numbers as an
+uninterrupted one.
 """
 
 from __future__ import annotations
@@ -44,6 +45,11 @@ from poil.validation import ConfigError, flag
 
 SUMMARY_FILE = "summary.json"
 """Written last: a run directory holding it has finished (``is_finished``, ``read_summary``)."""
+PREPARED_FILE = "prepared.npz"
+"""The algorithm's prepared data (MCNN's memories), kept so a resumed run does not build it."""
+TIMING_FILE = "timing.jsonl"
+"""Wall times, apart from the reproducible records: ``{"step", "train_s"[, "eval_s"]}`` per
+chunk, and ``{"prepare_s"}`` once the data preparation was built (not read from its cache)."""
 CHECKPOINT_EVERY_S = 300.0
 """Longest stretch of training between checkpoints (big groups run minutes per chunk)."""
 
@@ -164,7 +170,7 @@ def trainer_for(
         arrays,
         data_stats(cfg, data, task),
         cfg.batch_size,
-        prepare_cache=None if run_dir is None else Path(run_dir) / "prepared.npz",
+        prepare_cache=None if run_dir is None else Path(run_dir) / PREPARED_FILE,
     )
     return trainer, members, spec
 
@@ -366,6 +372,8 @@ def _train(
     run_dir = run.path
     trainer, members, spec = trainer_for(cfg, data, task, run_dir)
     run.write_record(_run_record(cfg, trainer, members, task, data))
+    if trainer.prepare_s is not None:  # what a deadline check adds for a group not yet started
+        _append_timing(run_dir, {"prepare_s": round(trainer.prepare_s, 4)})
 
     state, step, metrics_rows, eval_rows = _start(trainer, run)
     evals = evaluation_steps(cfg.steps, cfg.eval_every, cfg.eval_dense_every, cfg.eval_dense_window)
@@ -420,9 +428,7 @@ def _train(
             elif time.monotonic() - saved_at >= checkpoint_every_s:
                 save()
             sinks.flush()
-            # Wall times vary between runs, so they live apart from the reproducible records.
-            with (run_dir / "timing.jsonl").open("a") as f:
-                f.write(json.dumps(timing) + "\n")
+            _append_timing(run_dir, timing)
     finally:
         bar.close()
         evaluator.close()
@@ -516,17 +522,40 @@ def read_summary(run_dir: str | Path) -> dict[str, Any]:
     return json.loads((Path(run_dir) / SUMMARY_FILE).read_text())
 
 
+def _append_timing(run_dir: Path, record: dict[str, Any]) -> None:
+    # Wall times vary between runs, so they live apart from the reproducible records.
+    with (run_dir / TIMING_FILE).open("a") as f:
+        f.write(json.dumps(record) + "\n")
+
+
+def prepare_seconds(run_dir: str | Path) -> float | None:
+    """Seconds the run's data preparation took when it was built (None: none recorded)."""
+    path = Path(run_dir) / TIMING_FILE
+    if not path.exists():
+        return None
+    found = None
+    for line in path.read_text().splitlines():
+        try:
+            found = float(json.loads(line)["prepare_s"])
+        except (ValueError, KeyError, TypeError):
+            continue
+    return found
+
+
 def wall_seconds(run_dir: str | Path) -> float | None:
-    """Training + evaluation seconds summed from timing.jsonl. A chunk that took more than 3x
-    the run's median chunk (the process was paused with SIGSTOP for a measurement; the first
-    chunk's compilation) counts as the median, so that pauses do not inflate the figure."""
-    path = Path(run_dir) / "timing.jsonl"
+    """Training + evaluation seconds summed from timing.jsonl (the data preparation apart:
+    :func:`prepare_seconds`). A chunk that took more than 3x the run's median chunk (the process
+    was paused with SIGSTOP for a measurement; the first chunk's compilation) counts as the
+    median, so that pauses do not inflate the figure."""
+    path = Path(run_dir) / TIMING_FILE
     if not path.exists():
         return None
     train: dict[int, float] = {}
     evals: dict[int, float] = {}
     for line in path.read_text().splitlines():
         t = json.loads(line)
+        if "step" not in t:
+            continue
         train[t["step"]] = t["train_s"]  # a resumed chunk counts once
         if "eval_s" in t:
             evals[t["step"]] = t["eval_s"]
