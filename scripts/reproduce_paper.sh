@@ -53,6 +53,8 @@ queue() {  # the experiments in order; "$@": the executor's options
   "${poil[@]}" reproduce table1_reading --scale full "${common[@]}"
   "${poil[@]}" reproduce table3_reading --scale full "${common[@]}"
   "${poil[@]}" reproduce table2 --scale full "${common[@]}"
+  # Why POIL beats BC under H1: its weighting or its negative (9 new groups, 2.3 core-hours)
+  "${poil[@]}" reproduce table1_mechanism --scale full "${common[@]}"
   "${poil[@]}" reproduce table4_reading --scale full "${common[@]}"
   "${poil[@]}" reproduce fig2_reading --scale full "${common[@]}"
   "${poil[@]}" reproduce table1 --scale full --methods BC "POIL λ=1" MCNN "${common[@]}"

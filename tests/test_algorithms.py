@@ -266,3 +266,39 @@ def test_each_algorithms_command_line_fields_are_its_own():
         assert options == {n: algo.config_defaults.get(n, own[n]) for n in options}, name
         assert {f.name for f in declared} <= config_fields, name
         assert len({f.flag for f in declared}) == len(declared), name
+
+
+def test_poil_with_the_negative_stopped_is_bc_weighted_by_its_sigmoid(data):
+    """negative_grad='stop': POIL λ=0's gradient is -mean(β σ(-β m) ∇ log π(a_E|s)) with the
+    weights held fixed, which 'detach' (the sample alone stopped) is not."""
+    from poil.algos import poil
+    from poil.algos.base import init_policy_state
+
+    spec = PolicySpec(5, 3, hidden=(16, 16), head="tanh")
+    params = init_policy_state(jax.random.PRNGKey(0), spec, STATS).params
+    batch = {k: jnp.asarray(v[:16]) for k, v in data.items()}
+    key, beta = jax.random.PRNGKey(1), 0.7
+
+    def grad_of(negative_grad):
+        cfg = poil.Config(spec, negative_grad=negative_grad)
+
+        def loss(net):
+            lp_e, lp_a, _ = poil.log_probs(cfg, {**params, "net": net}, batch, key)
+            return losses.poil_loss(lp_e, lp_a, beta=beta, lam=0.0)
+
+        return jax.grad(loss)(params["net"])
+
+    cfg = poil.Config(spec, negative_grad="stop")
+    lp_e, lp_a, _ = poil.log_probs(cfg, params, batch, key)
+    weights = beta * jax.nn.sigmoid(-beta * (lp_e - lp_a))
+    assert float(jnp.std(weights)) > 0.01  # the weights do differ between pairs
+
+    def weighted_nll(net):
+        lp, _, _ = poil.log_probs(cfg, {**params, "net": net}, batch, key)
+        return -jnp.mean(jax.lax.stop_gradient(weights) * lp)
+
+    expected = host(jax.grad(weighted_nll)(params["net"]))
+    stopped, detached = host(grad_of("stop")), host(grad_of("detach"))
+    for got, want in zip(stopped, expected, strict=True):
+        np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-7)
+    assert max(float(np.max(np.abs(d - w))) for d, w in zip(detached, expected, strict=True)) > 1e-4

@@ -946,6 +946,25 @@ def test_table3_negative_adds_only_the_detached_mean_rows():
         train_config(g, ex.SCALES["smoke"], "d")
 
 
+def test_table1_mechanism_adds_only_poil_with_its_negative_stopped():
+    """table1_mechanism's new programs are POIL λ=0 under H1 with the negative's gradient
+    stopped, one per Table 1 slice; its other columns are table1_reading_h1's groups."""
+    e = ex.get_experiment("table1_mechanism")
+    keyed = {g.key: g for g in ex.groups(e.cells)}
+    known = {g.key for g in ex.groups(ex.get_experiment("table1_reading_h1").cells)}
+    new = [g for k, g in keyed.items() if k not in known]
+    assert len(keyed) == 27 and len(new) == 9
+    assert {(g.cells[0].task, g.cells[0].traj) for g in new} == {
+        (t, k) for t in ex.MUJOCO for k in (1, 2, 3)
+    }
+    for g in new:
+        (cell,) = g.cells
+        assert cell.method == f"{ex.STOPPED_NEGATIVE} · H1" and cell.head == "tanh"
+        assert dict(cell.options) == {"negative_grad": "stop"}
+        assert dict(cell.hparams) == {"beta": 0.2, "lam": 0.0}
+        train_config(g, ex.SCALES["smoke"], "d")
+
+
 def test_the_readings_table_puts_each_slices_readings_together(tmp_path):
     from poil.tasks import get_task
 

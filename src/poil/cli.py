@@ -232,8 +232,9 @@ class ExperimentArgs:
     """The paper's table1, table2, table3, table4 or fig2; beyond it, table1_heads (both policy
     heads), table1_prefs (the preference-loss family), table1_tqc (the TQC experts' data),
     readings (the paper's unstated choices), table1_reading, table3_reading, table4_reading,
-    fig2_reading (the chosen reading), table3_negative (its mean negative detached), and
-    table1_reading_h1, table3_reading_h1 (the first choice, H1; docs/reproducing.md)."""
+    fig2_reading (the chosen reading), table3_negative (its mean negative detached),
+    table1_reading_h1, table3_reading_h1 (the first choice, H1) and table1_mechanism (H1's
+    POIL with its negative's gradient stopped; docs/reproducing.md)."""
     scale: Literal["smoke", "reduced", "full"] = "smoke"
     """smoke: 200 steps, 1 seed, 3 demos (a check); reduced: 20k steps, 3 seeds, all demos;
     full: the paper's 100k steps, 3 seeds, all demos."""

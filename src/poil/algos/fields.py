@@ -35,8 +35,9 @@ _NEGATIVE = (
           "('sample') or its mean ('mean': Table 3's 'w/o stochastic').", False,
           Literal["sample", "mean"]),
     Field("negative_grad", "negative_grad", "reparam", "Gradients through the sampled negative "
-          "('reparam') or none ('detach', PyTorch's dist.sample()).", False,
-          Literal["reparam", "detach"]),
+          "('reparam'), none through the sample ('detach', PyTorch's dist.sample()) or none "
+          "through its log-probability ('stop': BC weighted by the preference loss).", False,
+          Literal["reparam", "detach", "stop"]),
 )  # fmt: skip
 
 

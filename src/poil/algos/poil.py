@@ -13,7 +13,10 @@ Switches for the paper's ablations (Section 4.3.1):
   scored by the same differentiable model); its gradient then contains the entropy-gradient term
   that Section 4.3.1's discussion turns on. ``"detach"`` stops it: with a linear loss the negative
   then contributes only zero-mean noise (score-function identity), so the choice matters most for
-  the ablation rows; both are kept so the difference is measured.
+  the ablation rows; both are kept so the difference is measured. ``"stop"`` (beyond the paper)
+  stops the gradient of log pi(a|s) altogether, so POIL's gradient is BC's weighted per pair by
+  beta * sigma(-beta m), m the margin: it separates what POIL's weighting does from what pushing
+  the negative down does.
 
 Why ``gauss`` is the default head: under the tanh head an expert action dimension exactly at +-1
 makes log pi(a_E|s) a matter of eps, and the sampled negative's tanh correction pulls the mean
@@ -50,7 +53,7 @@ class Config:
     policy: PolicySpec
     sigmoid: bool = True
     negative: Literal["sample", "mean"] = "sample"
-    negative_grad: Literal["reparam", "detach"] = "reparam"
+    negative_grad: Literal["reparam", "detach", "stop"] = "reparam"
 
 
 @struct.dataclass
@@ -74,7 +77,10 @@ def log_probs(
     u = sample_latent(mean, log_std, key) if cfg.negative == "sample" else mean
     if cfg.negative_grad == "detach":
         u = jax.lax.stop_gradient(u)
-    return logp_expert, latent_log_prob(spec, mean, log_std, u), log_std
+    logp_agent = latent_log_prob(spec, mean, log_std, u)
+    if cfg.negative_grad == "stop":
+        logp_agent = jax.lax.stop_gradient(logp_agent)
+    return logp_expert, logp_agent, log_std
 
 
 def update(

@@ -54,7 +54,7 @@ class Config:
     policy: PolicySpec
     kind: Kind = "simpo"
     negative: Literal["sample", "mean"] = "sample"
-    negative_grad: Literal["reparam", "detach"] = "reparam"
+    negative_grad: Literal["reparam", "detach", "stop"] = "reparam"
     ref_steps: int = 10_000
     """dpo: BC updates before the policy is frozen as the reference."""
     box_halfwidth: float = 0.05
@@ -116,6 +116,8 @@ def update(cfg: Config, state: RefState, batch: Batch, hp: Hparams) -> tuple[Ref
             u = jax.lax.stop_gradient(u)
         lp_e = latent_log_prob(spec, mean, log_std, u_expert)
         lp_a = latent_log_prob(spec, mean, log_std, u)
+        if cfg.negative_grad == "stop":
+            lp_a = jax.lax.stop_gradient(lp_a)
         if cfg.kind == "simpo":
             loss = simpo_loss(lp_e, lp_a, beta=hp.beta, margin=hp.margin, dims=d)
         elif cfg.kind == "slic_hf":

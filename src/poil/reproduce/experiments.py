@@ -596,6 +596,43 @@ def _table3_negative() -> Experiment:
     )  # fmt: skip
 
 
+STOPPED_NEGATIVE = "POIL λ=0, negative stopped"
+"""POIL λ=0 with log pi(a|s) of the negative under stop-gradient (beyond the paper): BC weighted
+per pair by beta sigma(-beta m), with nothing pushing the negative down."""
+
+
+def _table1_mechanism() -> Experiment:
+    """Why POIL beats BC under H1 (docs/REPORT.md, "Table 1 under H1"): Table 1 under H1 with a
+    fourth column, POIL λ=0 whose negative gives no gradient. If it scores as POIL λ=0 does,
+    POIL's gain over BC there is its weighting of the pairs (it discounts the states whose expert
+    components the clamp sets), not its negative; if as BC, the negative is. The other three
+    columns are ``table1_reading_h1``'s groups."""
+    r = READING_BY_NAME["H1"]
+    base = _table1_reading("table1_mechanism", "H1").cells
+    hp = _hp(beta=0.2, lam=0.0, **dict(r.hparams))
+    opts = _poil_options(r, _opt(negative_grad="stop"))
+    stopped = tuple(
+        dataclasses.replace(c, method=with_head(STOPPED_NEGATIVE, r.name), hparams=hp,
+                            options=opts)
+        for c in base if c.method == with_head("POIL λ=0", r.name)
+    )  # fmt: skip
+    poil0 = with_head("POIL λ=0", r.name)
+    return Experiment(
+        "table1_mechanism",
+        "4.1",
+        "Single demonstration, MuJoCo (beta 0.2), under H1: POIL λ=0 with its negative stopped",
+        base + stopped,
+        notes=(f"{r.name}: {r.summary}.",
+               f"{STOPPED_NEGATIVE}: log π(a|s) of the negative under stop-gradient (beyond "
+               "the paper): BC weighted per pair by β σ(−β m), m the margin."),
+        reference=with_head(STOPPED_NEGATIVE, r.name),
+        comparisons=((with_head(STOPPED_NEGATIVE, r.name), poil0),
+                     (with_head(STOPPED_NEGATIVE, r.name), with_head("BC", r.name)),
+                     (poil0, with_head("BC", r.name))),
+        paper_numbers="table1",
+    )  # fmt: skip
+
+
 def _table4_reading() -> Experiment:
     """Table 4 (door, pen over the number of demonstrations) under the chosen reading: POIL and
     BC under it, MCNN+MLP as the paper ran it (its own defaults)."""
@@ -666,6 +703,7 @@ EXPERIMENTS: dict[str, Experiment] = {
         _table4_reading(),
         _figure2_reading(),
         _table3_negative(),
+        _table1_mechanism(),
     )
 }
 

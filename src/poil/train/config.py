@@ -27,7 +27,7 @@ _CHOICES = {
     "head": ("gauss", "tanh"),
     "log_std": ("state", "vector"),
     "negative": ("sample", "mean"),
-    "negative_grad": ("reparam", "detach"),
+    "negative_grad": ("reparam", "detach", "stop"),
     "q_bound": ("tanh", "none"),
 }
 _REQUIRED = ("head", "log_std")
@@ -130,8 +130,9 @@ class TrainConfig(RunSettings, AlgorithmChoice):
     """POIL: log-sigmoid preference loss (True) or the linear loss of Eq. 6 (False)."""
     negative: Literal["sample", "mean"] | None = None
     """POIL: negative action drawn from the policy ('sample') or its mean ('mean')."""
-    negative_grad: Literal["reparam", "detach"] | None = None
-    """POIL: let gradients flow through the sampled negative ('reparam') or not ('detach')."""
+    negative_grad: Literal["reparam", "detach", "stop"] | None = None
+    """POIL: let gradients flow through the sampled negative ('reparam'), not through the sample
+    ('detach'), or not through its log-probability at all ('stop')."""
     ref_steps: int | None = None
     """dpo: BC updates before the policy is frozen as the reference."""
     box_halfwidth: float | None = None
