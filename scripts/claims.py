@@ -19,6 +19,7 @@ from pathlib import Path
 
 from poil.reproduce.compare_stores import compare_lines, compare_stores
 from poil.reproduce.experiments import CHOSEN_READING as R
+from poil.reproduce.experiments import STOPPED_NEGATIVE
 from poil.reproduce.render import COLLAPSE_SCORE, aggregate
 from poil.reproduce.status import experiment_status, member_step_rates
 from poil.reproduce.store import read_store, store_path
@@ -29,6 +30,11 @@ COMPARISONS = (
     ("Table 1 (§4.1), chosen reading: POIL λ=0 against the baselines (Gaussian head)",
      f"table1_reading:full:POIL λ=0 · {R}", ["table1:full"]),
     ("Table 1 (§4.1), R0: POIL λ=0 against BC", "table1:full:POIL λ=0", ["table1:full:BC"]),
+    # Why POIL beats BC under H1: its weighting of the pairs (the stopped negative keeps only
+    # that) or its negative (table1_mechanism).
+    ("Table 1 under H1: POIL λ=0 with its negative stopped against POIL λ=0 and BC",
+     f"table1_mechanism:full:{STOPPED_NEGATIVE} · H1",
+     ["table1_mechanism:full:POIL λ=0 · H1", "table1_mechanism:full:BC · H1"]),
     ("Table 2 (§4.2), chosen reading: POIL against the baselines on Adroit",
      f"table3_reading:full:POIL · {R}", ["table2:full"]),
     ("Table 2 (§4.2), R0: POIL λ=0 against the baselines", "table2:full:POIL λ=0",
