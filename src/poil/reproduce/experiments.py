@@ -609,14 +609,12 @@ def _table1_mechanism() -> Experiment:
     columns are ``table1_reading_h1``'s groups."""
     r = READING_BY_NAME["H1"]
     base = _table1_reading("table1_mechanism", "H1").cells
-    hp = _hp(beta=0.2, lam=0.0, **dict(r.hparams))
+    poil0 = with_head("POIL λ=0", r.name)
     opts = _poil_options(r, _opt(negative_grad="stop"))
     stopped = tuple(
-        dataclasses.replace(c, method=with_head(STOPPED_NEGATIVE, r.name), hparams=hp,
-                            options=opts)
-        for c in base if c.method == with_head("POIL λ=0", r.name)
+        dataclasses.replace(c, method=with_head(STOPPED_NEGATIVE, r.name), options=opts)
+        for c in base if c.method == poil0
     )  # fmt: skip
-    poil0 = with_head("POIL λ=0", r.name)
     return Experiment(
         "table1_mechanism",
         "4.1",
