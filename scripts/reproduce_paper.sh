@@ -88,6 +88,9 @@ status_of() {  # stands in for poil under --status: notes "reproduce EXP --scale
   fi
 }
 
+# In braces, ending in exit: bash parses the whole block before running it, so an edit to this
+# file while a queue runs cannot make that queue read a shifted tail.
+{
 if [ "${1:-}" = "--status" ]; then  # reads the stores and run directories only, trains nothing
   declare -A seen=()
   pairs=()
@@ -107,3 +110,5 @@ elif [ "$LANES" -gt 0 ]; then
 else
   queue --executor ray --task-cpus 1
 fi
+exit
+}
