@@ -16,8 +16,15 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
+from poil.algos.fields import Negative, NegativeGrad
 from poil.nets.optim import ADAM, adam_step
-from poil.nets.policy import PolicyParams, PolicySpec, init_policy
+from poil.nets.policy import (
+    PolicyParams,
+    PolicySpec,
+    init_policy,
+    latent_log_prob,
+    sample_latent,
+)
 from poil.types import Batch, DataStats, Metrics
 
 
@@ -52,6 +59,25 @@ def policy_gradient_step(
     net, opt_state = adam_step(state.params["net"], grads, state.opt_state, lr)
     params = {**state.params, "net": net}
     return PolicyState(params, opt_state, key, state.step + 1), {"loss": loss, **metrics}
+
+
+def negative_log_prob(
+    spec: PolicySpec,
+    mean: jnp.ndarray,
+    log_std: jnp.ndarray,
+    key: jax.Array,
+    negative: Negative,
+    negative_grad: NegativeGrad,
+) -> tuple[jnp.ndarray, jnp.ndarray]:
+    """(latent u, log pi(a|s)) of the negative action a = head(u), with ``negative_grad``'s
+    gradients; the latent is returned too, for losses that score it under another model (DPO)."""
+    u = sample_latent(mean, log_std, key) if negative == "sample" else mean
+    if negative_grad == "detach":
+        u = jax.lax.stop_gradient(u)
+    logp = latent_log_prob(spec, mean, log_std, u)
+    if negative_grad == "stop":
+        logp = jax.lax.stop_gradient(logp)
+    return u, logp
 
 
 @dataclass(frozen=True)

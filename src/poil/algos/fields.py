@@ -11,6 +11,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Literal
 
+Negative = Literal["sample", "mean"]
+"""The dispreferred action of a preference pair: a policy sample or the policy's mean."""
+NegativeGrad = Literal["reparam", "detach", "stop"]
+"""Gradients through the negative: the reparameterised sample's path ('reparam'), none through
+the sample ('detach', PyTorch's ``dist.sample()``), none through its log-probability ('stop')."""
+
 
 @dataclass(frozen=True)
 class Field:
@@ -33,11 +39,11 @@ def _lr(default: float, what: str = "") -> Field:
 _NEGATIVE = (
     Field("negative", "negative", "sample", "The dispreferred action: drawn from the policy "
           "('sample') or its mean ('mean': Table 3's 'w/o stochastic').", False,
-          Literal["sample", "mean"]),
+          Negative),
     Field("negative_grad", "negative_grad", "reparam", "Gradients through the sampled negative "
           "('reparam'), none through the sample ('detach', PyTorch's dist.sample()) or none "
           "through its log-probability ('stop': BC weighted by the preference loss).", False,
-          Literal["reparam", "detach", "stop"]),
+          NegativeGrad),
 )  # fmt: skip
 
 

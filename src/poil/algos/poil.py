@@ -29,22 +29,22 @@ readings of the paper: ``docs/REPORT.md``.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
 
 import jax
 import jax.numpy as jnp
 from flax import struct
 
-from poil.algos.base import Algorithm, PolicyState, init_policy_state, policy_gradient_step
-from poil.losses import poil_loss
-from poil.nets.policy import (
-    PolicySpec,
-    distribution,
-    latent_log_prob,
-    log_prob,
-    normalize_action,
-    sample_latent,
+from poil.algos.base import (
+    Algorithm,
+    Negative,
+    NegativeGrad,
+    PolicyState,
+    init_policy_state,
+    negative_log_prob,
+    policy_gradient_step,
 )
+from poil.losses import poil_loss
+from poil.nets.policy import PolicySpec, distribution, log_prob, normalize_action
 from poil.types import Batch, DataStats, Metrics
 
 
@@ -52,8 +52,8 @@ from poil.types import Batch, DataStats, Metrics
 class Config:
     policy: PolicySpec
     sigmoid: bool = True
-    negative: Literal["sample", "mean"] = "sample"
-    negative_grad: Literal["reparam", "detach", "stop"] = "reparam"
+    negative: Negative = "sample"
+    negative_grad: NegativeGrad = "reparam"
 
 
 @struct.dataclass
@@ -74,12 +74,7 @@ def log_probs(
     spec = cfg.policy
     mean, log_std = distribution(spec, params, batch["observations"])
     logp_expert = log_prob(spec, mean, log_std, normalize_action(params, batch["actions"]))
-    u = sample_latent(mean, log_std, key) if cfg.negative == "sample" else mean
-    if cfg.negative_grad == "detach":
-        u = jax.lax.stop_gradient(u)
-    logp_agent = latent_log_prob(spec, mean, log_std, u)
-    if cfg.negative_grad == "stop":
-        logp_agent = jax.lax.stop_gradient(logp_agent)
+    _, logp_agent = negative_log_prob(spec, mean, log_std, key, cfg.negative, cfg.negative_grad)
     return logp_expert, logp_agent, log_std
 
 

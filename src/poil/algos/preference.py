@@ -33,7 +33,15 @@ import jax.numpy as jnp
 from flax import struct
 from jax.scipy.special import log_ndtr
 
-from poil.algos.base import Algorithm, PolicyState, init_policy_state, policy_gradient_step
+from poil.algos.base import (
+    Algorithm,
+    Negative,
+    NegativeGrad,
+    PolicyState,
+    init_policy_state,
+    negative_log_prob,
+    policy_gradient_step,
+)
 from poil.losses import dpo_loss, nll_loss, orpo_loss, rrhf_loss, simpo_loss, slic_hf_loss
 from poil.nets.policy import (
     PolicySpec,
@@ -42,7 +50,6 @@ from poil.nets.policy import (
     latent_log_prob,
     latent_to_action,
     normalize_action,
-    sample_latent,
 )
 from poil.types import Batch, DataStats, Metrics
 
@@ -53,8 +60,8 @@ Kind = Literal["simpo", "slic_hf", "rrhf", "orpo", "dpo"]
 class Config:
     policy: PolicySpec
     kind: Kind = "simpo"
-    negative: Literal["sample", "mean"] = "sample"
-    negative_grad: Literal["reparam", "detach", "stop"] = "reparam"
+    negative: Negative = "sample"
+    negative_grad: NegativeGrad = "reparam"
     ref_steps: int = 10_000
     """dpo: BC updates before the policy is frozen as the reference."""
     box_halfwidth: float = 0.05
@@ -111,13 +118,8 @@ def update(cfg: Config, state: RefState, batch: Batch, hp: Hparams) -> tuple[Ref
         mean, log_std = distribution(spec, params, batch["observations"])
         expert = normalize_action(params, batch["actions"])
         u_expert = action_to_latent(spec, expert)
-        u = sample_latent(mean, log_std, key) if cfg.negative == "sample" else mean
-        if cfg.negative_grad == "detach":
-            u = jax.lax.stop_gradient(u)
+        u, lp_a = negative_log_prob(spec, mean, log_std, key, cfg.negative, cfg.negative_grad)
         lp_e = latent_log_prob(spec, mean, log_std, u_expert)
-        lp_a = latent_log_prob(spec, mean, log_std, u)
-        if cfg.negative_grad == "stop":
-            lp_a = jax.lax.stop_gradient(lp_a)
         if cfg.kind == "simpo":
             loss = simpo_loss(lp_e, lp_a, beta=hp.beta, margin=hp.margin, dims=d)
         elif cfg.kind == "slic_hf":

@@ -11,8 +11,9 @@ import hashlib
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, get_args
 
+from poil.algos.fields import Negative, NegativeGrad
 from poil.validation import (
     ConfigError,
     require_bool,
@@ -26,8 +27,8 @@ from poil.validation import (
 _CHOICES = {
     "head": ("gauss", "tanh"),
     "log_std": ("state", "vector"),
-    "negative": ("sample", "mean"),
-    "negative_grad": ("reparam", "detach", "stop"),
+    "negative": get_args(Negative),
+    "negative_grad": get_args(NegativeGrad),
     "q_bound": ("tanh", "none"),
 }
 _REQUIRED = ("head", "log_std")
@@ -128,9 +129,9 @@ class TrainConfig(RunSettings, AlgorithmChoice):
     algorithm's default."""
     sigmoid: bool | None = None
     """POIL: log-sigmoid preference loss (True) or the linear loss of Eq. 6 (False)."""
-    negative: Literal["sample", "mean"] | None = None
+    negative: Negative | None = None
     """POIL: negative action drawn from the policy ('sample') or its mean ('mean')."""
-    negative_grad: Literal["reparam", "detach", "stop"] | None = None
+    negative_grad: NegativeGrad | None = None
     """POIL: let gradients flow through the sampled negative ('reparam'), not through the sample
     ('detach'), or not through its log-probability at all ('stop')."""
     ref_steps: int | None = None
