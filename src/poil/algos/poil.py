@@ -36,13 +36,12 @@ from flax import struct
 
 from poil.algos.base import (
     Algorithm,
-    Negative,
-    NegativeGrad,
     PolicyState,
     init_policy_state,
     negative_log_prob,
     policy_gradient_step,
 )
+from poil.algos.fields import Negative, NegativeGrad
 from poil.losses import poil_loss
 from poil.nets.policy import PolicySpec, distribution, log_prob, normalize_action
 from poil.types import Batch, DataStats, Metrics

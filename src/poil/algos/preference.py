@@ -35,13 +35,12 @@ from jax.scipy.special import log_ndtr
 
 from poil.algos.base import (
     Algorithm,
-    Negative,
-    NegativeGrad,
     PolicyState,
     init_policy_state,
     negative_log_prob,
     policy_gradient_step,
 )
+from poil.algos.fields import Negative, NegativeGrad
 from poil.losses import dpo_loss, nll_loss, orpo_loss, rrhf_loss, simpo_loss, slic_hf_loss
 from poil.nets.policy import (
     PolicySpec,
