@@ -61,7 +61,7 @@ def policy_gradient_step(
     return PolicyState(params, opt_state, key, state.step + 1), {"loss": loss, **metrics}
 
 
-def negative_log_prob(
+def negative_latent_and_log_prob(
     spec: PolicySpec,
     mean: jnp.ndarray,
     log_std: jnp.ndarray,

@@ -38,7 +38,7 @@ from poil.algos.base import (
     Algorithm,
     PolicyState,
     init_policy_state,
-    negative_log_prob,
+    negative_latent_and_log_prob,
     policy_gradient_step,
 )
 from poil.algos.fields import Negative, NegativeGrad
@@ -73,7 +73,9 @@ def log_probs(
     spec = cfg.policy
     mean, log_std = distribution(spec, params, batch["observations"])
     logp_expert = log_prob(spec, mean, log_std, normalize_action(params, batch["actions"]))
-    _, logp_agent = negative_log_prob(spec, mean, log_std, key, cfg.negative, cfg.negative_grad)
+    _, logp_agent = negative_latent_and_log_prob(
+        spec, mean, log_std, key, cfg.negative, cfg.negative_grad
+    )
     return logp_expert, logp_agent, log_std
 
 

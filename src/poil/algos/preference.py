@@ -37,7 +37,7 @@ from poil.algos.base import (
     Algorithm,
     PolicyState,
     init_policy_state,
-    negative_log_prob,
+    negative_latent_and_log_prob,
     policy_gradient_step,
 )
 from poil.algos.fields import Negative, NegativeGrad
@@ -117,7 +117,9 @@ def update(cfg: Config, state: RefState, batch: Batch, hp: Hparams) -> tuple[Ref
         mean, log_std = distribution(spec, params, batch["observations"])
         expert = normalize_action(params, batch["actions"])
         u_expert = action_to_latent(spec, expert)
-        u, lp_a = negative_log_prob(spec, mean, log_std, key, cfg.negative, cfg.negative_grad)
+        u, lp_a = negative_latent_and_log_prob(
+            spec, mean, log_std, key, cfg.negative, cfg.negative_grad
+        )
         lp_e = latent_log_prob(spec, mean, log_std, u_expert)
         if cfg.kind == "simpo":
             loss = simpo_loss(lp_e, lp_a, beta=hp.beta, margin=hp.margin, dims=d)
