@@ -871,6 +871,9 @@ def test_the_readings_study():
     h1e_h4 = [c for c in e.cells if c.method.endswith("· H1ε+H4")]
     assert {c.task for c in h1e_h4} == {"walker2d-v4"} and len(h1e_h4) == 3  # BC, POIL λ 1, 0
     assert {dict(c.options)["tanh_eps"] for c in h1e_h4} == {1e-3}
+    wide = [c for c in e.cells if c.method.endswith("· H1ε0.01")]
+    assert {c.task for c in wide} == {"halfcheetah", "hopper", "walker2d", "door", "pen"}
+    assert {dict(c.options)["tanh_eps"] for c in wide} == {1e-2}
     keys = [g.key for g in ex.groups(e.cells)]
     assert len(keys) == len(set(keys))
     # R0's Adroit BC and POIL are Table 2's groups: trained once, for both.

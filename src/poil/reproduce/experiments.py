@@ -411,6 +411,11 @@ READINGS = (
     # numbers to the first decimal under R0 and H1, so Walker2d only.
     Reading("H1ε+H4", "H1ε on Walker2d-v4", mujoco=_V4[2:], adroit=False,
             policy=_opt(tanh_eps=1e-3), **_TANH_DETACH),
+    # Added after the Walker2d probe (docs/REPORT.md, "Table 1 under H1ε"): BC's likelihood on
+    # the tanh head scores the paper's Walker2d traj 1 BC at a ±0.99 clamp (884.5 against
+    # 881.2 at full scale) where ±0.999 gives 388.6; one slice, so screened on all of them.
+    Reading("H1ε0.01", "H1 with actions clamped to ±0.99 before atanh (tanh_eps 1e-2)",
+            policy=_opt(tanh_eps=1e-2), **_TANH_DETACH),
 )  # fmt: skip
 READING_VARIANTS = (
     ("POIL w/o sigmoid", _opt(sigmoid=False)),
