@@ -1,0 +1,59 @@
+"""How much random action error does each Table 1 task tolerate?
+
+Rolls out Table 1's experts (``poil.reproduce.experiments.MUJOCO``) with their deterministic
+actions plus Gaussian noise of standard deviation ``sigma`` per component, in the action range
+scaled to [-1, 1] (then clipped to the bounds), and prints the mean ± std of the episode return
+per task and sigma. The noise is the random counterpart of a learned policy's error: sigma
+0.085 is the root of the 0.0072 mean squared error that BC · H1ε's likelihood leaves on
+Walker2d's demonstration states (``scripts/action_saturation.py``, docs/REPORT.md).
+
+    python scripts/action_noise.py --experts EXPERTS_DIR [--sigmas 0 0.05 0.085 0.12]
+
+Episode e resets with seed 1000 + e and draws its noise from ``default_rng(e)``.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+from poil.data.experts import load_expert
+from poil.reproduce.experiments import MUJOCO
+from poil.tasks import get_task
+
+
+def episode_return(expert, env, sigma: float, episode: int) -> float:
+    low, high = env.action_space.low, env.action_space.high
+    rng = np.random.default_rng(episode)
+    obs, _ = env.reset(seed=1000 + episode)
+    total, done = 0.0, False
+    while not done:
+        action = expert.mean_action(obs[None].astype(np.float32))[0]
+        action = action + sigma * (high - low) / 2 * rng.standard_normal(action.shape)
+        obs, reward, terminated, truncated, _ = env.step(np.clip(action, low, high))
+        total += float(reward)
+        done = terminated or truncated
+    return total
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__)
+    p.add_argument("--experts", type=Path, required=True, help="the experts directory")
+    p.add_argument("--sigmas", type=float, nargs="+", default=[0.0, 0.05, 0.085, 0.12])
+    p.add_argument("--episodes", type=int, default=5)
+    p.add_argument("--tasks", nargs="+", default=list(MUJOCO), choices=list(MUJOCO))
+    a = p.parse_args()
+    for task_name in a.tasks:
+        path = a.experts / MUJOCO[task_name].expert
+        if not path.is_file():
+            p.error(f"{path}: no expert file (expected {MUJOCO[task_name].expert} under --experts)")
+        expert, env = load_expert(path), get_task(task_name).make_env()
+        for sigma in a.sigmas:
+            returns = [episode_return(expert, env, sigma, e) for e in range(a.episodes)]
+            print(f"{task_name} sigma {sigma:g}: {np.mean(returns):.1f} ± {np.std(returns):.1f}")
+
+
+if __name__ == "__main__":
+    main()
