@@ -14,10 +14,10 @@ Switches for the paper's ablations (Section 4.3.1):
   that Section 4.3.1's discussion turns on. ``"detach"`` stops it: with a linear loss the negative
   then contributes only zero-mean noise (score-function identity); with the sigmoid each pair's
   weight grows with log pi(a|s), which on the tanh head makes the push on the mean point inwards
-  (docs/REPORT.md, "The weighting or the negative?"); both are kept so the difference is measured. ``"stop"`` (beyond the paper)
-  stops the gradient of log pi(a|s) altogether, so POIL's gradient is BC's weighted per pair by
-  beta * sigma(-beta m), m the margin: it separates what POIL's weighting does from what pushing
-  the negative down does.
+  (docs/REPORT.md, "The weighting or the negative?"); both are kept so the difference is
+  measured. ``"stop"`` (beyond the paper) stops the gradient of log pi(a|s) altogether, so
+  POIL's gradient is BC's weighted per pair by beta * sigma(-beta m), m the margin: it separates
+  what POIL's weighting does from what pushing the negative down does.
 
 Why ``gauss`` is the default head: under the tanh head an expert action dimension exactly at +-1
 makes log pi(a_E|s) a matter of eps, and the sampled negative's tanh correction pulls the mean
