@@ -246,3 +246,27 @@ def test_curves_prints_each_methods_seed_mean_return_at_the_steps_asked(tmp_path
     missing = subprocess.run(cmd[:3] + ["--results", str(tmp_path / "none")],
                              capture_output=True, text=True)  # fmt: skip
     assert missing.returncode == 2 and "no results store" in missing.stderr
+
+
+def test_action_noise_rolls_out_the_expert_under_each_sigma(tmp_path):
+    """A random tanh actor with Hopper's dims stands in for Table 1's Hopper expert: one line per
+    sigma, the noiseless one repeatable, and a missing expert file refused by its path."""
+    import jax
+
+    from poil.expert.export import export_actor
+    from poil.nets.policy import PolicySpec, init_policy
+    from poil.reproduce.experiments import MUJOCO
+
+    spec = PolicySpec(11, 3, hidden=(8, 8), head="tanh")
+    expert = tmp_path / MUJOCO["hopper"].expert
+    expert.parent.mkdir(parents=True)
+    export_actor(spec, init_policy(jax.random.PRNGKey(0), spec), expert)
+    cmd = [sys.executable, str(SCRIPTS / "action_noise.py"), "--experts", str(tmp_path),
+           "--tasks", "hopper", "--episodes", "2", "--sigmas", "0", "0", "0.3"]  # fmt: skip
+    lines = subprocess.run(cmd, capture_output=True, text=True, check=True).stdout.splitlines()
+    assert [x.split(":")[0] for x in lines] == ["hopper sigma 0"] * 2 + ["hopper sigma 0.3"]
+    returns = [float(x.split(": ")[1].split(" ± ")[0]) for x in lines]
+    assert returns[0] == returns[1] and returns[2] != returns[0]
+    expert.unlink()
+    out = subprocess.run(cmd, capture_output=True, text=True)
+    assert out.returncode == 2 and f"{expert}: no expert file" in out.stderr
