@@ -413,7 +413,7 @@ READINGS = (
             policy=_opt(tanh_eps=1e-3), **_TANH_DETACH),
     # Added after the Walker2d probe (docs/REPORT.md, "Table 1 under H1ε"): BC's likelihood on
     # the tanh head scores the paper's Walker2d traj 1 BC at a ±0.99 clamp (884.5 against
-    # 881.2 at full scale) where ±0.999 gives 388.6; one slice, so screened on all of them.
+    # 881.2 at full scale) where ±0.999 gives 388.6; one slice, so screened on the five.
     Reading("H1ε0.01", "H1 with actions clamped to ±0.99 before atanh (tanh_eps 1e-2)",
             policy=_opt(tanh_eps=1e-2), **_TANH_DETACH),
 )  # fmt: skip
