@@ -17,14 +17,15 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 
-from poil.data.experts import load_expert
+from poil.data.experts import ExpertPolicy, load_expert
 from poil.reproduce.experiments import MUJOCO
 from poil.tasks import get_task
 
 
-def episode_return(expert, env, sigma: float, episode: int) -> float:
+def episode_return(expert: ExpertPolicy, env: gym.Env, sigma: float, episode: int) -> float:
     low, high = env.action_space.low, env.action_space.high
     rng = np.random.default_rng(episode)
     obs, _ = env.reset(seed=1000 + episode)

@@ -8,10 +8,14 @@ import subprocess
 import sys
 from pathlib import Path
 
+import jax
 import numpy as np
 
 from pendulum import controller_demonstrations, tiny_config
 from poil.data.loaders import save_npz
+from poil.expert.export import export_actor
+from poil.nets.policy import PolicySpec, init_policy
+from poil.reproduce.experiments import MUJOCO
 from poil.train.run import train
 
 SCRIPTS = Path(__file__).parents[1] / "scripts"
@@ -251,12 +255,6 @@ def test_curves_prints_each_methods_seed_mean_return_at_the_steps_asked(tmp_path
 def test_action_noise_rolls_out_the_expert_under_each_sigma(tmp_path):
     """A random tanh actor with Hopper's dims stands in for Table 1's Hopper expert: one line per
     sigma, the noiseless one repeatable, and a missing expert file refused by its path."""
-    import jax
-
-    from poil.expert.export import export_actor
-    from poil.nets.policy import PolicySpec, init_policy
-    from poil.reproduce.experiments import MUJOCO
-
     spec = PolicySpec(11, 3, hidden=(8, 8), head="tanh")
     expert = tmp_path / MUJOCO["hopper"].expert
     expert.parent.mkdir(parents=True)
