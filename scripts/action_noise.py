@@ -20,7 +20,8 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
-from poil.data.experts import ExpertPolicy, load_expert
+from poil.data.dataset import DataError
+from poil.data.experts import ExpertPolicy, load_expert_for
 from poil.reproduce.experiments import MUJOCO
 from poil.tasks import get_task
 
@@ -47,10 +48,12 @@ def main() -> None:
     p.add_argument("--tasks", nargs="+", default=list(MUJOCO), choices=list(MUJOCO))
     a = p.parse_args()
     for task_name in a.tasks:
-        path = a.experts / MUJOCO[task_name].expert
-        if not path.is_file():
-            p.error(f"{path}: no expert file (expected {MUJOCO[task_name].expert} under --experts)")
-        expert, env = load_expert(path), get_task(task_name).make_env()
+        task = get_task(task_name)
+        try:
+            expert = load_expert_for(a.experts / MUJOCO[task_name].expert, task)
+        except DataError as e:
+            p.error(str(e))
+        env = task.make_env()
         for sigma in a.sigmas:
             returns = [episode_return(expert, env, sigma, e) for e in range(a.episodes)]
             print(f"{task_name} sigma {sigma:g}: {np.mean(returns):.1f} ± {np.std(returns):.1f}")

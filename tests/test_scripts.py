@@ -254,7 +254,8 @@ def test_curves_prints_each_methods_seed_mean_return_at_the_steps_asked(tmp_path
 
 def test_action_noise_rolls_out_the_expert_under_each_sigma(tmp_path):
     """A random tanh actor with Hopper's dims stands in for Table 1's Hopper expert: one line per
-    sigma, the noiseless one repeatable, and a missing expert file refused by its path."""
+    sigma, the noiseless one repeatable; a missing expert file and one with another task's dims
+    refused by its path."""
     spec = PolicySpec(11, 3, hidden=(8, 8), head="tanh")
     expert = tmp_path / MUJOCO["hopper"].expert
     expert.parent.mkdir(parents=True)
@@ -265,6 +266,10 @@ def test_action_noise_rolls_out_the_expert_under_each_sigma(tmp_path):
     assert [x.split(":")[0] for x in lines] == ["hopper sigma 0"] * 2 + ["hopper sigma 0.3"]
     returns = [float(x.split(": ")[1].split(" ± ")[0]) for x in lines]
     assert returns[0] == returns[1] and returns[2] != returns[0]
+    walker2d = PolicySpec(17, 6, hidden=(8, 8), head="tanh")
+    export_actor(walker2d, init_policy(jax.random.PRNGKey(0), walker2d), expert)
+    out = subprocess.run(cmd, capture_output=True, text=True)
+    assert out.returncode == 2 and f"{expert}: expert dims: expected obs_dim 11" in out.stderr
     expert.unlink()
     out = subprocess.run(cmd, capture_output=True, text=True)
-    assert out.returncode == 2 and f"{expert}: no expert file" in out.stderr
+    assert out.returncode == 2 and f"{expert}: file not found" in out.stderr

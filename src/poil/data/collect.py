@@ -30,10 +30,10 @@ import numpy as np
 
 from poil.adroit_batch import AdroitBatch, adroit_kind
 from poil.data.dataset import DataError
-from poil.data.experts import ExpertPolicy, load_expert
+from poil.data.experts import ExpertPolicy, load_expert_for
 from poil.data.loaders import minari_root
 from poil.io import check_writable, file_sha256
-from poil.tasks import Task, env_spaces, get_task
+from poil.tasks import Task, get_task
 
 ActionMode = Literal["sample", "mean"]
 VERSIONED_PACKAGES = ("gymnasium", "gymnasium-robotics", "mujoco", "minari", "numpy", "poil")
@@ -453,19 +453,6 @@ def _check_collect_args(actions: str, episodes: int, seed: int) -> None:
         raise DataError(f"collect: seed: expected >= 0 (numpy and env seeds), got {seed}")
 
 
-def _load_matching_expert(expert_path: str, task: Task) -> ExpertPolicy:
-    """The expert at ``expert_path``, refused unless its dims are the task's."""
-    expert = load_expert(expert_path)
-    obs_dim, act_dim, _, _ = env_spaces(task)
-    if (expert.obs_dim, expert.act_dim) != (obs_dim, act_dim):
-        raise DataError(
-            f"{expert_path}: expert dims: expected obs_dim {obs_dim} / act_dim {act_dim} for "
-            f"task {task.name} ({task.env_id}), got obs_dim {expert.obs_dim} / act_dim "
-            f"{expert.act_dim}"
-        )
-    return expert
-
-
 def _prepare_target(dataset_id: str, root: str | None, overwrite: bool) -> tuple[Path, Path]:
     """Check the id and the root, clear what a former collection left at the dataset's folder;
     returns the (absolute) root and the dataset's folder in it."""
@@ -594,7 +581,7 @@ def collect(
     _check_collect_args(actions, episodes, seed)
     workers = max(1, min(int(workers), episodes))
     task = get_task(task_name)
-    expert = _load_matching_expert(expert_path, task)
+    expert = load_expert_for(expert_path, task)
     base, target = _prepare_target(dataset_id, root, overwrite)
 
     versions = _versions()

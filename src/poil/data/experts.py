@@ -36,6 +36,7 @@ import numpy as np
 
 from poil.data.dataset import DataError
 from poil.io import file_sha256
+from poil.tasks import Task, env_spaces
 
 TQC_LOG_STD_MIN, TQC_LOG_STD_MAX = -20.0, 2.0  # SB3's LOG_STD_MIN / LOG_STD_MAX
 DAPG_SCALE_EPS = 1e-8  # mjrl FCNetwork: (x - in_shift) / (in_scale + 1e-8)
@@ -354,3 +355,16 @@ def load_expert(path: str | os.PathLike) -> ExpertPolicy:
                 f"in_scale, out_shift, out_scale, log_std), got keys {sorted(keys)}"
             )
     return dataclasses.replace(policy, sha256=file_sha256(path))
+
+
+def load_expert_for(path: str | os.PathLike, task: Task) -> ExpertPolicy:
+    """:func:`load_expert`, refused unless the expert's dims are ``task``'s."""
+    expert = load_expert(path)
+    obs_dim, act_dim, _, _ = env_spaces(task)
+    if (expert.obs_dim, expert.act_dim) != (obs_dim, act_dim):
+        raise DataError(
+            f"{path}: expert dims: expected obs_dim {obs_dim} / act_dim {act_dim} for "
+            f"task {task.name} ({task.env_id}), got obs_dim {expert.obs_dim} / act_dim "
+            f"{expert.act_dim}"
+        )
+    return expert
