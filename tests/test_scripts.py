@@ -273,3 +273,35 @@ def test_action_noise_rolls_out_the_expert_under_each_sigma(tmp_path):
     expert.unlink()
     out = subprocess.run(cmd, capture_output=True, text=True)
     assert out.returncode == 2 and f"{expert}: file not found" in out.stderr
+
+
+def test_on_policy_error_is_zero_against_the_policy_itself_and_refuses_a_wrong_expert(tmp_path):
+    """With member 0 exported as the 'expert', member 0's error on the states it visits is zero
+    and member 1's is not; every visited state falls in one distance bin; an expert with other
+    dims is refused by its path."""
+    from poil.policy import export_policy
+
+    demo = controller_demonstrations(episodes=2)
+    save_npz(demo, tmp_path / "demo.npz")
+    cfg = tiny_config(str(tmp_path / "demo.npz"), algo="bc", steps=300, hidden=(32, 32),
+                      batch_size=64, chunk=300, eval_every=300, eval_episodes=1)  # fmt: skip
+    train(cfg, tmp_path / "run", progress=False)
+    expert = export_policy(tmp_path / "run", tmp_path / "member0.npz", member=0)
+
+    def run(expert_path: Path) -> subprocess.CompletedProcess:
+        cmd = [sys.executable, str(SCRIPTS / "on_policy_error.py"), str(tmp_path / "run"),
+               "--expert", str(expert_path), "--episodes", "2"]  # fmt: skip
+        return subprocess.run(cmd, capture_output=True, text=True)
+
+    out = run(expert)
+    assert out.returncode == 0, out.stderr
+    rows = [json.loads(line) for line in out.stdout.splitlines() if line.startswith("{")]
+    assert [r["seed"] for r in rows] == [0, 1]
+    assert rows[0]["mse_on_policy"] == 0.0 and rows[1]["mse_on_policy"] > 0.0
+    for r in rows:
+        assert 0 < r["length"] <= 1000 and 0 <= r["first_far"] <= r["length"]
+        assert abs(sum(b["fraction"] for b in r["bins"].values()) - 1.0) < 2e-3
+    other = PolicySpec(5, 2, hidden=(8,), head="tanh")
+    export_actor(other, init_policy(jax.random.PRNGKey(0), other), tmp_path / "other.npz")
+    out = run(tmp_path / "other.npz")
+    assert out.returncode == 2 and f"{tmp_path / 'other.npz'}: expert dims" in out.stderr
