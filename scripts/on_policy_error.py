@@ -25,6 +25,7 @@ import argparse
 import json
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 
 from poil.data.dataset import DataError
@@ -43,7 +44,7 @@ def nearest_distance(states: np.ndarray, demo: np.ndarray, std: np.ndarray) -> n
 
 
 def rollout(
-    policy: Policy, expert: ExpertPolicy, env, episode: int
+    policy: Policy, expert: ExpertPolicy, env: gym.Env, episode: int
 ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
     """One deterministic episode: its return, visited states, the policy's and the expert's
     actions on them."""
@@ -61,9 +62,9 @@ def rollout(
 
 
 def member_row(
-    policy: Policy, expert: ExpertPolicy, env, demo: np.ndarray, demo_actions: np.ndarray,
+    policy: Policy, expert: ExpertPolicy, env: gym.Env, demo: np.ndarray, demo_actions: np.ndarray,
     episodes: int, far: float,
-) -> dict:  # fmt: skip
+) -> dict[str, object]:  # fmt: skip
     low, high = env.action_space.low, env.action_space.high
 
     def scaled(a: np.ndarray) -> np.ndarray:
