@@ -1151,6 +1151,14 @@ def test_a_deadline_counts_the_data_preparation_still_ahead(tiny, monkeypatch):
     assert per_demo2[(PREPARE, "mcnn", "hopper")] == pytest.approx(done.prepare_s / 100**2)
     on_300 = replace(queued, group=replace(queued.group, cells=(replace(later, demos=300),)))
     assert prepare_s_left(on_300, per_demo2) == pytest.approx(9 * done.prepare_s)
+    # From the largest count measured: a small count's time is mostly fixed costs.
+    on_20 = replace(with_demos, group=replace(done.group, cells=(replace(cell, demos=20),)),
+                    prepare_s=done.prepare_s)  # fmt: skip
+    on_200 = replace(with_demos, group=replace(done.group, cells=(replace(cell, demos=200),)),
+                     prepare_s=2 * done.prepare_s)  # fmt: skip
+    both = preparation_rates([on_20, on_200])
+    assert both[(PREPARE, "mcnn", "hopper")] == pytest.approx(2 * done.prepare_s / 200**2)
+    assert prepare_s_left(on_300, both) == pytest.approx(2 * done.prepare_s * 1.5**2)
 
     # The deadline adds it, on one core, to the training's estimate.
     (group,) = ex.groups((later,))

@@ -137,18 +137,22 @@ squared demonstration over the groups that have a demonstration count."""
 def preparation_rates(statuses: list[GroupStatus]) -> dict[tuple, float]:
     """Seconds the done groups' data preparation took (:data:`PREPARE`), whatever their scale:
     a group's data, hence its preparation, does not depend on it. Per squared demonstration,
-    since MCNN's memory building searches M = memory_frac x N nodes for each of N rows."""
+    since MCNN's memory building searches M = memory_frac x N nodes for each of N rows: taken
+    from the largest demonstration count measured, since a small one's time is mostly what does
+    not grow with N (door: 7 s for 100 demonstrations would put 4000 at 3 h; 146 s for 2000
+    puts it at 10 min)."""
     exact: dict[tuple, list[float]] = {}
     for s in statuses:
         if s.state == "done" and s.prepare_s is not None:
             cell = s.group.cells[0]
             exact.setdefault((PREPARE, s.algo, cell.task, cell.demos), []).append(s.prepare_s)
     out = {k: max(v) for k, v in exact.items()}
-    per_demo2: dict[tuple, list[float]] = {}
+    largest: dict[tuple, tuple[int, float]] = {}
     for (_, algo, task, demos), seconds in out.items():
-        if demos:
-            per_demo2.setdefault((PREPARE, algo, task), []).append(seconds / demos**2)
-    return out | {k: max(v) for k, v in per_demo2.items()}
+        key = (PREPARE, algo, task)
+        if demos and demos > largest.get(key, (0, 0.0))[0]:
+            largest[key] = (demos, seconds)
+    return out | {k: seconds / demos**2 for k, (demos, seconds) in largest.items()}
 
 
 def prepare_s_left(s: GroupStatus, rates: dict[tuple, float]) -> float:
