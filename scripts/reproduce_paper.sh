@@ -3,13 +3,15 @@
 # (the main question), then the reduced experiments (cheap, every table filled), then the
 # expensive rest. Resumable: rerun it after any stop and it continues.
 #
-#   scripts/reproduce_paper.sh            # EXPERTS, WORK, DATA_ROOT, LANES, DEADLINE may be set
+#   scripts/reproduce_paper.sh            # EXPERTS, WORK, DATA_ROOT, LANES, DEADLINE, RESUMABLE may be set
 #   scripts/reproduce_paper.sh --status   # where each experiment stands (one `poil status`), any time
 #
 # DEADLINE (any time `date -d` reads: "02:40", "now + 150 minutes"): the end of this sitting;
 # a group that the measured rates say would not finish by then is left to the next sitting
 # (`poil reproduce --deadline`), so a machine whose run directories do not outlive it spends
-# its last hour on groups that finish.
+# its last hour on groups that finish. RESUMABLE=1 (with DEADLINE; the run directories outlive
+# the sitting): those groups start anyway once every group that fits has run, and resume in the
+# next sitting (`poil reproduce --resumable`).
 #
 # LANES unset or 0: one Ray task per group, each a fresh process pinned to one free core with
 # one XLA thread (the fastest arrangement for groups of a few members on a small machine:
@@ -38,6 +40,7 @@ queue() {  # the experiments in order; "$@": the executor's options
   if [ -n "${DATA_ROOT:-}" ]; then common+=(--data-root "$DATA_ROOT"); fi
   if [ -n "${DEADLINE:-}" ] && [ "${1:-}" != --executor ]; then
     common+=(--deadline "$DEADLINE")
+    if [ -n "${RESUMABLE:-}" ]; then common+=(--resumable); fi
   fi
   # The readings study first (issue "Fidelity"): R0 and H1 on MuJoCo, then every reading in
   # the experiment's order (Adroit's data is collected when its first group comes)

@@ -1108,6 +1108,33 @@ def test_a_deadline_leaves_the_groups_that_would_not_finish(tiny, monkeypatch, c
         reproduce("tiny", "smoke", executor="ray", fits=lambda g: None, **args)
 
 
+def test_a_resumable_deadline_starts_the_groups_that_would_not_finish_last(tiny, capsys):
+    """Run directories that outlive the sitting: a group that would not finish in time waits
+    for the ones that would, then starts all the same."""
+    from poil.reproduce.status import experiment_status
+
+    args = {k: str(v) for k, v in tiny.items()}
+    order: list[str] = []
+
+    def fits(g):  # POIL first in the experiment, refused; BC fits
+        order.append(g.cells[0].algo)
+        return "no time" if g.cells[0].algo == "poil" else None
+
+    exp = ex.get_experiment("tiny")
+    assert [g.cells[0].algo for g in ex.groups(exp.cells)] == ["bc", "poil"]
+    reversed_exp = ex.Experiment("tiny_rev", "-", "tiny_rev", tuple(reversed(exp.cells)))
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setitem(ex.EXPERIMENTS, "tiny_rev", reversed_exp)
+        reproduce("tiny_rev", "smoke", fits=fits, resumable=True, progress=True, **args)
+        out = capsys.readouterr().out
+        statuses = experiment_status("tiny_rev", "smoke", tiny["work"], tiny["results"])
+    assert order == ["poil", "bc"]  # asked once each: the refused group is not asked again
+    assert "after the groups that fit" in out and "left to a later run" not in out
+    assert [s.state for s in statuses] == ["done", "done"]
+    lines = [x for x in out.splitlines() if x.startswith("done ")]
+    assert [json.loads(x.split(" ", 1)[1].rsplit(" (", 1)[0])[0] for x in lines] == ["bc", "poil"]
+
+
 def test_a_deadline_counts_the_data_preparation_still_ahead(tiny, monkeypatch):
     from dataclasses import replace
 
@@ -1177,5 +1204,6 @@ def test_a_deadline_counts_the_data_preparation_still_ahead(tiny, monkeypatch):
 def test_the_recorded_command_leaves_the_deadline_out():
     from poil.cli import _without_deadline
 
-    argv = ["reproduce", "table2", "--deadline", "2h", "--scale", "full", "--deadline=3h"]
+    argv = ["reproduce", "table2", "--deadline", "2h", "--scale", "full", "--deadline=3h",
+            "--resumable"]  # fmt: skip
     assert _without_deadline(argv) == ["reproduce", "table2", "--scale", "full"]

@@ -273,9 +273,15 @@ class ReproduceArgs(ExperimentArgs):
     """Local executor: start only the groups that the measured time per member-step says will
     finish before this time, an ISO-8601 time (2026-12-19T02:40) or a span from now (2h30m);
     the others are left to a later run (default: no deadline)."""
+    resumable: bool = False
+    """With --deadline: the work directory outlives this sitting, so the groups that would not
+    finish before it start too, after all the ones that would (an interrupted group resumes
+    from its checkpoint in a later sitting)."""
 
     def validate(self) -> None:
         require_int("task_cpus", self.task_cpus, 1)
+        if self.resumable and self.deadline is None:
+            raise ValueError("--resumable: only with --deadline (without one every group starts)")
         if self.deadline is not None:
             from poil.reproduce.deadline import parse_deadline
 
@@ -461,15 +467,15 @@ def run_expert_export(args: ExpertExportArgs) -> None:
 
 
 def _without_deadline(argv: list[str]) -> list[str]:
-    """The command as provenance records it: a deadline decides when groups run, not what
-    they give."""
+    """The command as provenance records it: a deadline (and --resumable) decides when groups
+    run, not what they give."""
     out, skip = [], False
     for a in argv:
         if skip:
             skip = False
         elif a == "--deadline":
             skip = True
-        elif not a.startswith("--deadline="):
+        elif not a.startswith("--deadline=") and a not in ("--resumable", "--no-resumable"):
             out.append(a)
     return out
 
@@ -500,6 +506,7 @@ def run_reproduce(args: ReproduceArgs) -> None:
         command=" ".join(["poil", *map(shlex.quote, _without_deadline(sys.argv[1:]))]),
         render_each=True,
         fits=fits,
+        resumable=args.resumable,
     )
     print(store)  # the table and plots beside it were written with it (render_each)
     print((store.parent / "table.md").read_text())

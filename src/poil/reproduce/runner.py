@@ -223,16 +223,24 @@ def _run_local(
     todo: list[Group], dirs: list[str], sc: Scale, experts: Path, root: Path | None,
     finished: Callable[[int, float], None], progress: bool,
     fits: Callable[[Group], str | None] | None = None,
+    resumable: bool = False,
 ) -> None:  # fmt: skip
     """Train ``todo`` here, one group after the other. Several processes may work through one
     queue (one per core): a group another process is training is left to it, and a group whose
     data another process is collecting waits until the groups whose data is free have run.
-    ``fits``: asked before a group starts; a reason returned leaves the group to a later run."""
-    elsewhere = []
+    ``fits``: asked before a group starts; a reason returned leaves the group to a later run,
+    or, ``resumable``, until every group that fits has run: it then starts all the same."""
+    elsewhere: list[str] = []
+    after: list[int] = []
 
-    def attempt(i: int, wait: bool) -> bool:
-        if fits is not None and (why := fits(todo[i])) is not None:
-            print(f"left to a later run: {todo[i].key} ({why})", flush=True)
+    def attempt(i: int, wait: bool, check: bool = True) -> bool:
+        if check and fits is not None and (why := fits(todo[i])) is not None:
+            if resumable:
+                after.append(i)
+                print(f"after the groups that fit: {todo[i].key} ({why}; it resumes in a "
+                      "later run from its checkpoint)", flush=True)  # fmt: skip
+            else:
+                print(f"left to a later run: {todo[i].key} ({why})", flush=True)
             return True
         dataset = ensure_data(todo[i].cells[0], sc, experts, root, wait=wait)
         if dataset is None:
@@ -247,6 +255,8 @@ def _run_local(
 
     for i in [i for i in range(len(todo)) if not attempt(i, wait=False)]:
         attempt(i, wait=True)
+    for i in after:
+        attempt(i, wait=True, check=False)
     if elsewhere and progress:
         print(f"left to the processes training them: {elsewhere}", flush=True)
 
@@ -291,6 +301,7 @@ def reproduce(
     command: str | None = None,
     render_each: bool = False,
     fits: Callable[[Group], str | None] | None = None,
+    resumable: bool = False,
 ) -> Path:
     """Run every group of ``experiment`` at ``scale`` (finished groups are skipped, interrupted
     ones resume); returns the results store's path. ``render_each``: rewrite the table and the
@@ -305,7 +316,9 @@ def reproduce(
     dataset, so that no two tasks write the same dataset.
 
     ``fits`` (local executor): asked before each group starts; a reason returned (a string)
-    leaves that group, untouched, to a later run (``poil.reproduce.deadline.deadline_check``).
+    leaves that group, untouched, to a later run (``poil.reproduce.deadline.deadline_check``);
+    ``resumable`` (the run directories outlive this process's sitting): to the end of this run
+    instead, after every group that fits, where it starts anyway and resumes later.
     """
     exp = get_experiment(experiment)
     if scale not in SCALES:
@@ -337,7 +350,7 @@ def reproduce(
             print(f"done {todo[i].key} ({wall:.0f} s)", flush=True)
 
     if executor == "local":
-        _run_local(todo, dirs, sc, Path(experts), root, finished, progress, fits)
+        _run_local(todo, dirs, sc, Path(experts), root, finished, progress, fits, resumable)
     else:
         _run_ray(todo, dirs, sc, Path(experts), root, finished, address, task_cpus, pin)
     return store_path(results, experiment, scale)
