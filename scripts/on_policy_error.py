@@ -28,8 +28,10 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
+from poil.algos.memories import nearest_index
 from poil.data.dataset import DataError
 from poil.data.experts import ExpertPolicy, load_expert_for
+from poil.nets.policy import normalize_action
 from poil.policy import Policy, load_policy
 from poil.policy.run_eval import load_run
 
@@ -39,8 +41,8 @@ BINS = (0.0, 0.25, 0.5, 1.0, 2.0, np.inf)
 def nearest_distance(states: np.ndarray, demo: np.ndarray, std: np.ndarray) -> np.ndarray:
     """Each state's RMS distance (in units of ``std``) to its nearest row of ``demo``."""
     x, d = states / std, demo / std
-    sq = (x * x).sum(1)[:, None] - 2.0 * x @ d.T + (d * d).sum(1)[None, :]
-    return np.sqrt(np.maximum(sq.min(1), 0.0) / states.shape[1])
+    nearest = d[nearest_index(x, d)]  # MCNN's blocked search
+    return np.sqrt(np.mean((x - nearest) ** 2, axis=1))
 
 
 def rollout(
@@ -65,10 +67,8 @@ def member_row(
     policy: Policy, expert: ExpertPolicy, env: gym.Env, demo: np.ndarray, demo_actions: np.ndarray,
     episodes: int, far: float,
 ) -> dict[str, object]:  # fmt: skip
-    low, high = env.action_space.low, env.action_space.high
-
     def scaled(a: np.ndarray) -> np.ndarray:
-        return 2.0 * (a - low) / (high - low) - 1.0
+        return np.asarray(normalize_action(policy.params, a))
 
     std = demo.std(0) + 1e-6
     on_demo = np.mean((scaled(policy.act(demo)) - scaled(demo_actions)) ** 2)

@@ -131,7 +131,7 @@ def member_step_rates(statuses: list[GroupStatus]) -> dict[tuple, float]:
 PREPARE = "prepare"
 """First element of a rate key for data preparation: (PREPARE, algorithm, task, demonstrations)
 holds the seconds a done group's preparation took, (PREPARE, algorithm, task) the seconds per
-squared demonstration over the groups that have a demonstration count."""
+squared demonstration of the largest demonstration count measured."""
 
 
 def preparation_rates(statuses: list[GroupStatus]) -> dict[tuple, float]:
