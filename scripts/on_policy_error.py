@@ -29,11 +29,13 @@ import gymnasium as gym
 import numpy as np
 
 from poil.algos.memories import nearest_index
+from poil.data.collect import recorded_expert_sha256
 from poil.data.dataset import DataError
 from poil.data.experts import ExpertPolicy, load_expert_for
+from poil.data.loaders import minari_root
 from poil.nets.policy import normalize_action
-from poil.policy import Policy, load_policy
-from poil.policy.run_eval import load_run
+from poil.policy import Policy
+from poil.policy.run_eval import load_run_policies
 
 BINS = (0.0, 0.25, 0.5, 1.0, 2.0, np.inf)
 
@@ -102,6 +104,18 @@ def member_row(
     }
 
 
+def check_made_by(dataset: str, expert: ExpertPolicy) -> None:
+    """Refuse an expert other than the one a ``poil collect`` dataset records (by sha256);
+    data poil did not collect records none and is not checked."""
+    path = Path(dataset).expanduser()
+    recorded = recorded_expert_sha256(path if path.is_dir() else minari_root() / dataset)
+    if recorded is not None and recorded != expert.sha256:
+        raise DataError(
+            f"{expert.path}: not the expert {dataset} was collected from (sha256 "
+            f"{expert.sha256[:16]}..., the dataset recorded {recorded[:16]}...)"
+        )
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     p.add_argument("run_dirs", type=Path, nargs="+")
@@ -110,20 +124,20 @@ def main() -> None:
     p.add_argument("--far", type=float, default=1.0, help="distance counted as off the data")
     a = p.parse_args()
     for run_dir in a.run_dirs:
-        cfg, task, data, _, members, *_ = load_run(run_dir)
+        cfg, task, data, policies = load_run_policies(run_dir)
         try:
             expert = load_expert_for(a.expert, task)
+            check_made_by(cfg.dataset, expert)
         except DataError as e:
             p.error(str(e))
         env = task.make_env()
         demo = np.asarray(data.observations, np.float64)
         demo_actions = np.asarray(data.actions, np.float64)
-        for m, member in enumerate(members):
-            policy = load_policy(run_dir, member=m)
+        for policy in policies:
             row = member_row(policy, expert, env, demo, demo_actions, a.episodes, a.far)
             print(json.dumps({"run": run_dir.name, "algo": cfg.algo, "task": cfg.task,
-                              "head": cfg.head, "tanh_eps": cfg.tanh_eps, "seed": member.seed,
-                              **row}))  # fmt: skip
+                              "head": cfg.head, "tanh_eps": cfg.tanh_eps,
+                              "seed": policy.member["seed"], **row}))  # fmt: skip
 
 
 if __name__ == "__main__":

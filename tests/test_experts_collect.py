@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from poil.data import DataError, load_dataset, load_expert
-from poil.data.collect import collect
+from poil.data.collect import collect, recorded_expert_sha256
 from poil.tasks import get_task
 
 # ------------------------------------------------------------------ synthetic expert files
@@ -286,6 +286,8 @@ def test_collect_mean_round_trip(collected, hopper_expert, monkeypatch):
     expert = load_expert(hopper_expert)
     assert expert.sha256 in meta["description"] and "poil collect" in meta["description"]
     assert meta["poil"]["expert_sha256"] == expert.sha256
+    assert recorded_expert_sha256(collected / "test" / "mean-v0") == expert.sha256
+    assert recorded_expert_sha256(collected / "test") is None  # not a collected dataset
     assert meta["poil"]["versions"]["mujoco"] == meta["requirements"][-1].split("==")[1]
     assert [m["seed"] for m in mds.storage.get_episode_metadata([0, 1])] == [3, 4]
     episodes = list(mds.iterate_episodes())

@@ -1207,3 +1207,23 @@ def test_the_recorded_command_leaves_the_deadline_out():
     argv = ["reproduce", "table2", "--deadline", "2h", "--scale", "full", "--deadline=3h",
             "--resumable"]  # fmt: skip
     assert _without_deadline(argv) == ["reproduce", "table2", "--scale", "full"]
+
+
+def test_a_collected_dataset_is_used_only_with_the_expert_that_made_it(tmp_path):
+    """The queue reuses a dataset only when the expert file behind it is the one its metadata
+    records (by sha256); another file is refused by its path."""
+    import hashlib
+
+    from poil.data.dataset import DataError
+    from poil.reproduce.runner import check_expert
+
+    expert = tmp_path / "expert.npz"
+    expert.write_bytes(b"the expert's bytes")
+    target = tmp_path / "data-v0"
+    (target / "data").mkdir(parents=True)
+    sha = hashlib.sha256(expert.read_bytes()).hexdigest()
+    (target / "data" / "metadata.json").write_text(json.dumps({"poil": {"expert_sha256": sha}}))
+    check_expert(target, expert)
+    expert.write_bytes(b"another expert")
+    with pytest.raises(DataError, match=f"{expert}: expert file changed since {target}"):
+        check_expert(target, expert)

@@ -443,6 +443,17 @@ def is_complete(target: Path, episodes: int | None = None) -> bool:
     return "poil" in meta and (episodes is None or meta.get("total_episodes") == episodes)
 
 
+def recorded_expert_sha256(target: Path) -> str | None:
+    """The sha256 of the expert file a ``collect`` dataset directory was made from, as its
+    metadata recorded it; None for data ``collect`` did not make."""
+    try:
+        meta = json.loads((Path(target) / "data" / "metadata.json").read_text())
+    except (OSError, ValueError):
+        return None
+    poil = meta.get("poil") if isinstance(meta, dict) else None
+    return poil.get("expert_sha256") if isinstance(poil, dict) else None
+
+
 def _check_collect_args(actions: str, episodes: int, seed: int) -> None:
     """Refuse a bad ``actions``, ``episodes`` or ``seed`` before any work."""
     if actions not in ("sample", "mean"):

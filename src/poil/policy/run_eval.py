@@ -8,10 +8,10 @@ import sys
 from pathlib import Path
 from typing import Any, NamedTuple
 
-from poil.data.policy_file import LAST_FILE
+from poil.data.policy_file import LAST_FILE, read_policies
 from poil.evaluate.rollout import Evaluator
 from poil.io import atomic_write_text, json_text
-from poil.policy import evaluate_policies, member_result
+from poil.policy import Policy, evaluate_policies, load_policy, member_result
 from poil.tasks import get_task
 from poil.train.checkpoint import load_checkpoint
 from poil.train.run import TrainConfig, prepare_data, trainer_for
@@ -40,6 +40,17 @@ def load_run(run_dir: Path) -> LoadedRun:
     trainer, members, spec = trainer_for(cfg, data, task, run_dir)
     state, meta = load_checkpoint(run_dir / "checkpoint.npz", trainer.init())
     return LoadedRun(cfg, task, data, trainer, members, spec, state, meta)
+
+
+def load_run_policies(run_dir: Path) -> tuple[TrainConfig, Any, Any, list[Policy]]:
+    """A run directory's config, task, data (checked to be the data it was trained on) and each
+    member's latest policy, without building its trainer."""
+    record = json.loads((run_dir / "config.json").read_text())
+    cfg = TrainConfig.from_json(record["config"])
+    task = get_task(cfg.task)
+    data = prepare_data(cfg, task, record)
+    _, meta = read_policies(run_dir / LAST_FILE)
+    return cfg, task, data, [load_policy(run_dir, member=m) for m in range(len(meta["members"]))]
 
 
 def evaluate_run(

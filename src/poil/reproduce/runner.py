@@ -101,15 +101,16 @@ def ensure_data(
 def check_expert(target: Path, expert: Path) -> None:
     """A dataset collected before is used only if the expert file behind it is the same one
     (by content: the sha256 the collection recorded)."""
+    from poil.data.collect import recorded_expert_sha256
     from poil.data.dataset import DataError
 
-    recorded = json.loads((target / "data" / "metadata.json").read_text())["poil"]
+    recorded = recorded_expert_sha256(target)
     if expert.is_file():
         found = hashlib.sha256(expert.read_bytes()).hexdigest()
-        if found != recorded.get("expert_sha256"):
+        if found != recorded:
             raise DataError(
                 f"{expert}: expert file changed since {target} was collected from it (sha256 "
-                f"{found[:16]}..., the dataset recorded {str(recorded.get('expert_sha256'))[:16]}"
+                f"{found[:16]}..., the dataset recorded {str(recorded)[:16]}"
                 "...); delete the dataset to collect it again, or put the original expert back"
             )
 
