@@ -4,8 +4,9 @@
 
 Each claim prints `poil compare`'s table (IQM [95% CI] of A and B over the slices both have,
 P(A > B)), or its own summary (Table 3's "w/o both" per task, Table 4's rows where POIL leads,
-Figure 2's best λ per β and best β per λ, the seeds' spread and the training cost per
-method); a claim whose store is missing or shares no slice yet says "pending". The chosen
+Figure 2's best λ per β, λ's rank correlation with the return and best β per λ, the seeds'
+spread and the training cost per method); a claim whose store is missing or shares no slice
+yet says "pending". The chosen
 reading is ``CHOSEN_READING``; R0 (the Gaussian head) is printed beside it where the stores
 have it.
 """
@@ -16,6 +17,8 @@ import argparse
 import statistics
 from collections import defaultdict
 from pathlib import Path
+
+from scipy.stats import spearmanr  # jax's own dependency
 
 from poil.reproduce.compare_stores import compare_lines, compare_stores
 from poil.reproduce.experiments import CHOSEN_READING as R
@@ -154,9 +157,20 @@ def _figure2_cell(mean: dict[tuple[float, float], float]) -> str:
         mean[(b, 3.0)] < mean[(b, 0.0)] for b in betas if {(b, 0.0), (b, 3.0)} <= set(mean)
     ]
     beta02_best = sum(best_beta(lam) == 0.2 for lam in lams)
+    # "smaller values of λ lead to higher performance": the rank correlation of λ and the
+    # return along each β's row, which a single noisy best cell does not decide
+    rhos = [
+        spearmanr(
+            [lam for bb, lam in mean if bb == b], [v for (bb, _), v in mean.items() if bb == b]
+        ).statistic
+        for b in betas
+        if sum(bb == b for bb, _ in mean) > 1
+    ]
     parts = [f"λ=0 best at {lam0_best} of {len(betas)} β"]
     if lam3_worse:
         parts.append(f"λ=3 below λ=0 at {sum(lam3_worse)} of {len(lam3_worse)} β")
+    if rhos:
+        parts.append(f"ρ(λ, return) median {statistics.median(rhos):+.2f} over {len(rhos)} β")
     parts.append(f"β=0.2 best at {beta02_best} of {len(lams)} λ")
     if (0.2, 0.0) in mean:
         rank = 1 + sum(v > mean[(0.2, 0.0)] for v in mean.values())

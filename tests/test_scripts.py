@@ -208,8 +208,8 @@ def test_the_claims_script_decides_each_claim_from_the_stores(tmp_path):
     assert "door 0.2, pen 45.0: collapses on 1 of 2 tasks" in out
     # λ = 0 beats λ = 3 at β = 0.2 only; β = 0.2 beats β = 1 at λ = 0 only; (0.2, 0) tops the grid
     assert (
-        "fig2_reading:full: hopper λ=0 best at 1 of 2 β, λ=3 below λ=0 at 1 of 2 β, β=0.2 best at "
-        "1 of 2 λ, (β=0.2, λ=0) ranks 1 of 4" in out
+        "fig2_reading:full: hopper λ=0 best at 1 of 2 β, λ=3 below λ=0 at 1 of 2 β, ρ(λ, return) "
+        "median +0.00 over 2 β, β=0.2 best at 1 of 2 λ, (β=0.2, λ=0) ranks 1 of 4" in out
     )
     assert "fig2:reduced: pending: no run of it yet" in out
     assert (
