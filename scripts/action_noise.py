@@ -1,6 +1,7 @@
-"""How much random action error does each Table 1 task tolerate?
+"""How much random action error does each task tolerate, and what does its expert score?
 
-Rolls out Table 1's experts (``poil.reproduce.experiments.MUJOCO``) with their deterministic
+Rolls out the experts of the paper's tables (``poil.reproduce.experiments.MUJOCO`` for Table 1,
+``ADROIT`` for Tables 2-4) with their deterministic
 actions plus Gaussian noise of standard deviation ``sigma`` per component, in the action range
 scaled to [-1, 1] (then clipped to the bounds), and prints the mean ± std of the episode return
 per task and sigma. The noise is the random counterpart of a learned policy's error: sigma
@@ -8,6 +9,7 @@ per task and sigma. The noise is the random counterpart of a learned policy's er
 Walker2d's demonstration states (``scripts/action_saturation.py``, docs/REPORT.md).
 
     python scripts/action_noise.py --experts EXPERTS_DIR [--sigmas 0 0.05 0.085 0.12]
+    python scripts/action_noise.py --experts EXPERTS_DIR --tasks pen --sigmas 0 --episodes 100
 
 Episode e resets with seed 1000 + e and draws its noise from ``default_rng(e)``.
 """
@@ -22,8 +24,10 @@ import numpy as np
 
 from poil.data.dataset import DataError
 from poil.data.experts import ExpertPolicy, load_expert_for
-from poil.reproduce.experiments import MUJOCO
+from poil.reproduce.experiments import ADROIT, MUJOCO
 from poil.tasks import get_task
+
+EXPERT_OF = {name: spec.expert for name, spec in {**MUJOCO, **ADROIT}.items()}
 
 
 def episode_return(expert: ExpertPolicy, env: gym.Env, sigma: float, episode: int) -> float:
@@ -45,12 +49,12 @@ def main() -> None:
     p.add_argument("--experts", type=Path, required=True, help="the experts directory")
     p.add_argument("--sigmas", type=float, nargs="+", default=[0.0, 0.05, 0.085, 0.12])
     p.add_argument("--episodes", type=int, default=5)
-    p.add_argument("--tasks", nargs="+", default=list(MUJOCO), choices=list(MUJOCO))
+    p.add_argument("--tasks", nargs="+", default=list(MUJOCO), choices=list(EXPERT_OF))
     a = p.parse_args()
     for task_name in a.tasks:
         task = get_task(task_name)
         try:
-            expert = load_expert_for(a.experts / MUJOCO[task_name].expert, task)
+            expert = load_expert_for(a.experts / EXPERT_OF[task_name], task)
         except DataError as e:
             p.error(str(e))
         env = task.make_env()

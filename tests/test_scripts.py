@@ -15,7 +15,7 @@ from pendulum import controller_demonstrations, tiny_config
 from poil.data.loaders import save_npz
 from poil.expert.export import export_actor
 from poil.nets.policy import PolicySpec, init_policy
-from poil.reproduce.experiments import MUJOCO
+from poil.reproduce.experiments import ADROIT, MUJOCO
 from poil.train.run import train
 
 SCRIPTS = Path(__file__).parents[1] / "scripts"
@@ -273,6 +273,29 @@ def test_action_noise_rolls_out_the_expert_under_each_sigma(tmp_path):
     expert.unlink()
     out = subprocess.run(cmd, capture_output=True, text=True)
     assert out.returncode == 2 and f"{expert}: file not found" in out.stderr
+    # Adroit's experts too (Tables 2-4): pen's dims, its 100-step episodes
+    pen = PolicySpec(45, 24, hidden=(8,), head="tanh")
+    (tmp_path / ADROIT["pen"].expert).parent.mkdir(parents=True, exist_ok=True)
+    export_actor(pen, init_policy(jax.random.PRNGKey(0), pen), tmp_path / ADROIT["pen"].expert)
+    cmd = [sys.executable, str(SCRIPTS / "action_noise.py"), "--experts", str(tmp_path),
+           "--tasks", "pen", "--episodes", "1", "--sigmas", "0"]  # fmt: skip
+    lines = subprocess.run(cmd, capture_output=True, text=True, check=True).stdout.splitlines()
+    assert [x.split(":")[0] for x in lines] == ["pen sigma 0"]
+
+
+def test_dataset_returns_summarises_each_selection_and_refuses_a_bad_one(tmp_path):
+    demo = controller_demonstrations(episodes=3)
+    save_npz(demo, tmp_path / "demo.npz")
+    returns = demo.episode_returns()
+    cmd = [sys.executable, str(SCRIPTS / "dataset_returns.py"), str(tmp_path / "demo.npz"),
+           "--demos", "1", "--traj", "2"]  # fmt: skip
+    lines = subprocess.run(cmd, capture_output=True, text=True, check=True).stdout.splitlines()
+    assert [x.split(":")[0] for x in lines] == ["all", "demos 1", "traj 2"]
+    assert f"3 episodes, return {returns.mean():.1f} ± {returns.std():.1f}" in lines[0]
+    assert f"1 episodes, return {returns[0]:.1f} ± 0.0" in lines[1]
+    assert f"return {returns[1]:.1f} ± 0.0" in lines[2]
+    out = subprocess.run(cmd[:3] + ["--demos", "4"], capture_output=True, text=True)
+    assert out.returncode == 2 and "expected demos in 1..3" in out.stderr
 
 
 def test_on_policy_error_is_zero_against_the_policy_itself_and_refuses_a_wrong_expert(tmp_path):
