@@ -104,3 +104,17 @@ def test_evaluator_batched_equals_env_step(task_name):
     np.testing.assert_array_equal(a.returns, b.returns)
     fast.close()
     slow.close()
+
+
+def test_pen_200_runs_its_200_steps_where_pen_ends_when_the_pen_drops():
+    """``pen-200`` is AdroitHandPen-v1 as gymnasium-robotics registers it: the same random
+    actions drop the pen and end ``pen``'s episodes, and run ``pen-200``'s to 200 steps (the
+    batch still equal to ``env.step``); no D4RL reference scores for it."""
+    from poil.tasks import time_limit
+
+    first = np.random.default_rng(0)
+    assert _compare("pen", lambda j, obs: first.uniform(-1.3, 1.3, 24), n=2) > 0
+    again = np.random.default_rng(0)
+    assert _compare("pen-200", lambda j, obs: again.uniform(-1.3, 1.3, 24), n=2) == 0
+    assert time_limit(get_task("pen-200").make_env()) == 200
+    assert get_task("pen-200").normalized_score(1000.0) is None

@@ -131,6 +131,10 @@ TASKS: dict[str, Task] = {
             terminate_on_pen_drop=True,
         ),
         _adroit("relocate", "AdroitHandRelocate-v1", 200, -6.425911, 4233.877797728884),
+        # Pen as gymnasium-robotics registers it (200 steps, no end when the pen drops), for
+        # evaluating pen policies under the other episode semantics a reproduction may have
+        # used; D4RL's reference scores are for 100-step episodes, so it has none.
+        Task("pen-200", "AdroitHandPen-v1", 200, suite="adroit"),
     )
 }
 
