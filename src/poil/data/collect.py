@@ -433,24 +433,27 @@ def _check_dataset_id(dataset_id: str) -> None:
         ) from e
 
 
-def is_complete(target: Path, episodes: int | None = None) -> bool:
-    """Whether ``target`` holds a whole ``collect`` dataset (of ``episodes`` episodes, if
-    given): its "poil" metadata is written last, after every episode."""
+def _metadata(target: Path) -> dict[str, Any] | None:
+    """A dataset directory's ``data/metadata.json``, None where it cannot be read."""
     try:
         meta = json.loads((Path(target) / "data" / "metadata.json").read_text())
     except (OSError, ValueError):
-        return False
-    return "poil" in meta and (episodes is None or meta.get("total_episodes") == episodes)
+        return None
+    return meta if isinstance(meta, dict) else None
+
+
+def is_complete(target: Path, episodes: int | None = None) -> bool:
+    """Whether ``target`` holds a whole ``collect`` dataset (of ``episodes`` episodes, if
+    given): its "poil" metadata is written last, after every episode."""
+    meta = _metadata(target)
+    return (meta is not None and "poil" in meta
+            and (episodes is None or meta.get("total_episodes") == episodes))  # fmt: skip
 
 
 def recorded_expert_sha256(target: Path) -> str | None:
     """The sha256 of the expert file a ``collect`` dataset directory was made from, as its
     metadata recorded it; None for data ``collect`` did not make."""
-    try:
-        meta = json.loads((Path(target) / "data" / "metadata.json").read_text())
-    except (OSError, ValueError):
-        return None
-    poil = meta.get("poil") if isinstance(meta, dict) else None
+    poil = (_metadata(target) or {}).get("poil")
     return poil.get("expert_sha256") if isinstance(poil, dict) else None
 
 

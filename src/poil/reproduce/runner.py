@@ -21,7 +21,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from poil.data.collect import collect, is_complete
+from poil.data.collect import collect, is_complete, recorded_expert_sha256
 from poil.data.loaders import minari_root
 from poil.devices import available_cores, claim_cores, configure_cpu
 from poil.io import atomic_write_text, try_lock
@@ -101,7 +101,6 @@ def ensure_data(
 def check_expert(target: Path, expert: Path) -> None:
     """A dataset collected before is used only if the expert file behind it is the same one
     (by content: the sha256 the collection recorded)."""
-    from poil.data.collect import recorded_expert_sha256
     from poil.data.dataset import DataError
 
     recorded = recorded_expert_sha256(target)
