@@ -11,15 +11,15 @@ import csv
 import sys
 
 
-def main(path: str, only: str = "") -> None:
-    """Print the table at ``path``; ``only``: keep the columns whose name contains it."""
+def table_lines(path: str, only: str = "") -> list[str]:
+    """The table at ``path`` as markdown lines; ``only``: keep the columns whose name contains
+    it."""
     with open(path, newline="") as f:
         rows = list(csv.DictReader(f))
     columns = [c for c in dict.fromkeys(r["column"] for r in rows) if only in c]
     keys = list(dict.fromkeys((r["task"], r["row"]) for r in rows))
     cell = {(r["task"], r["row"], r["column"]): r for r in rows}
-    print("| task / data | " + " | ".join(columns) + " |")
-    print("|---" * (len(columns) + 1) + "|")
+    lines = ["| task / data | " + " | ".join(columns) + " |", "|---" * (len(columns) + 1) + "|"]
     for task, row in keys:
         out = []
         for c in columns:
@@ -32,7 +32,12 @@ def main(path: str, only: str = "") -> None:
                 text += f" ({float(r['paper_mean']):.1f})"
             out.append(text)
         label = f"{task} {row}" if row and row != task else task
-        print(f"| {label} | " + " | ".join(out) + " |")
+        lines.append(f"| {label} | " + " | ".join(out) + " |")
+    return lines
+
+
+def main(path: str, only: str = "") -> None:
+    print("\n".join(table_lines(path, only)))
 
 
 if __name__ == "__main__":
