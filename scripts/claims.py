@@ -174,7 +174,27 @@ def _figure2_cell(mean: dict[tuple[float, float], float]) -> str:
     if (0.2, 0.0) in mean:
         rank = 1 + sum(v > mean[(0.2, 0.0)] for v in mean.values())
         parts.append(f"(β=0.2, λ=0) ranks {rank} of {len(mean)}")
+    ratio, lam = ratio_pairs(mean)
+    if ratio and lam:
+        parts.append(f"cells of equal λ/β differ by {statistics.fmean(ratio):.0f} ({len(ratio)} "
+                     f"pairs), of equal λ by {statistics.fmean(lam):.0f} ({len(lam)})")  # fmt: skip
     return ", ".join(parts)
+
+
+def ratio_pairs(mean: dict[tuple[float, float], float]) -> tuple[list[float], list[float]]:
+    """The return differences of the pairs of cells (λ > 0) with equal λ/β, and of those with
+    equal λ and another β. Under Adam, which undoes a constant scale of the gradient, the update
+    β σ(−β m) ∇(−m) + λ ∇(−log π(a_E|s)) depends on λ/β and, through the weights σ(−β m), on
+    β: where those weights vary little, equal λ/β trains alike and β alone matters less."""
+    cells = [(b, lam, v) for (b, lam), v in mean.items() if lam > 0]
+    ratio, same_lam = [], []
+    for i, (b1, l1, v1) in enumerate(cells):
+        for b2, l2, v2 in cells[i + 1 :]:
+            if abs(l1 / b1 - l2 / b2) < 1e-9:
+                ratio.append(abs(v1 - v2))
+            elif l1 == l2:
+                same_lam.append(abs(v1 - v2))
+    return ratio, same_lam
 
 
 STABILITY_STORES = ("table1", "table1_reading")

@@ -1,5 +1,6 @@
 """The analysis scripts under scripts/ run on a real run directory and report what they say."""
 
+import importlib.util
 import json
 import os
 import re
@@ -328,3 +329,14 @@ def test_on_policy_error_is_zero_against_the_policy_itself_and_refuses_a_wrong_e
     export_actor(other, init_policy(jax.random.PRNGKey(0), other), tmp_path / "other.npz")
     out = run(tmp_path / "other.npz")
     assert out.returncode == 2 and f"{tmp_path / 'other.npz'}: expert dims" in out.stderr
+
+
+def test_figure2_pairs_cells_of_equal_lambda_over_beta_apart_from_equal_lambda():
+    spec = importlib.util.spec_from_file_location("claims", SCRIPTS / "claims.py")
+    claims = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(claims)
+    mean = {(0.1, 0.2): 1000.0, (0.2, 0.4): 1100.0, (0.5, 1.0): 900.0, (0.2, 0.2): 1500.0,
+            (0.2, 0.0): 3000.0}  # fmt: skip
+    ratio, same_lam = claims.ratio_pairs(mean)
+    assert sorted(ratio) == [100.0, 100.0, 200.0]  # λ/β = 2 thrice; λ = 0 left out
+    assert same_lam == [500.0]  # λ = 0.2 at β = 0.1 and 0.2
