@@ -286,6 +286,7 @@ def test_action_noise_rolls_out_the_expert_under_each_sigma(tmp_path):
 
 def test_dataset_returns_summarises_each_selection_and_refuses_a_bad_one(tmp_path):
     demo = controller_demonstrations(episodes=3)
+    demo.rewards[: demo.episode_starts[1]] *= 0.5  # episodes of unequal return
     save_npz(demo, tmp_path / "demo.npz")
     returns = demo.episode_returns()
     cmd = [sys.executable, str(SCRIPTS / "dataset_returns.py"), str(tmp_path / "demo.npz"),
@@ -297,6 +298,12 @@ def test_dataset_returns_summarises_each_selection_and_refuses_a_bad_one(tmp_pat
     assert f"return {returns[1]:.1f} ± 0.0" in lines[2]
     out = subprocess.run(cmd[:3] + ["--demos", "4"], capture_output=True, text=True)
     assert out.returncode == 2 and "expected demos in 1..3" in out.stderr
+    below = float(np.median(returns))  # the first episode returns less
+    out = subprocess.run([*cmd[:3], "--below", str(below)], capture_output=True, text=True,
+                         check=True).stdout  # fmt: skip
+    rest = returns[returns >= below].mean()
+    assert f"return < {below:g}: 33.3% (33.3% running the full" in out
+    assert f"the rest {rest:.1f}" in out and "(0.0% end before" in out
 
 
 def test_on_policy_error_is_zero_against_the_policy_itself_and_refuses_a_wrong_expert(tmp_path):
