@@ -3,12 +3,23 @@ brackets, '—' where a cell has not run yet (with the paper's number beside it)
 
     python scripts/readme_table.py results/table1/full/table.csv
     python scripts/readme_table.py results/table3/full/table.csv " · gauss"  # these columns
+    python scripts/readme_table.py --refresh docs/REPORT.md
+
+``--refresh`` rewrites, in a report, every table whose caption names this script and a store
+(the caption's paragraph, a blank line, the table) and whose header is the script's own, with
+the store's numbers now, and the caption's "N of M groups" with the store's count; tables with
+renamed or chosen columns are left as they are (``tests/test_report.py`` checks their numbers).
 """
 
 from __future__ import annotations
 
 import csv
+import json
+import re
 import sys
+from pathlib import Path
+
+MADE_BY = re.compile(r"scripts/readme_table\.py\s+(results/\S+?table\.csv)")
 
 
 def table_lines(path: str, only: str = "") -> list[str]:
@@ -36,7 +47,44 @@ def table_lines(path: str, only: str = "") -> list[str]:
     return lines
 
 
+def report_tables(text: str) -> list[tuple[str, int, int]]:
+    """(store's table.csv, start, end) in ``text`` of each table a caption names this script
+    and a store for."""
+    found = []
+    for m in MADE_BY.finditer(text):
+        start = text.find("\n|", m.end()) + 1
+        if start == 0 or text[m.end() : start].count("\n\n") != 1:
+            continue  # a mention in prose, not a caption
+        end = text.find("\n\n", start)
+        found.append((m.group(1), start, end if end != -1 else len(text)))
+    return found
+
+
+def refresh(report: Path, root: Path) -> list[str]:
+    """Rewrite ``report``'s tables that are this script's output verbatim (see the module's
+    docstring); returns what was done to each captioned table."""
+    text, done = report.read_text(), []
+    for path, start, end in reversed(report_tables(text)):
+        lines = table_lines(str(root / path))
+        if text[start:end].splitlines()[0] != lines[0]:
+            done.append(f"{path}: kept (its columns are the report's own)")
+            continue
+        text = text[:start] + "\n".join(lines) + text[end:]
+        prov = json.loads((root / path).with_name("provenance.json").read_text())
+        caption = text.rfind(path, 0, start)
+        head = text[caption:start]
+        head = re.sub(r"`, \d+ of (\d+) groups\)", f"`, {len(prov['groups'])} of \\1 groups)", head,
+                      count=1)  # fmt: skip
+        text = text[:caption] + head + text[start:]
+        done.append(f"{path}: refreshed ({len(lines) - 2} rows)")
+    report.write_text(text)
+    return done[::-1]
+
+
 def main(path: str, only: str = "") -> None:
+    if path == "--refresh":
+        print("\n".join(refresh(Path(only), Path.cwd())))
+        return
     print("\n".join(table_lines(path, only)))
 
 

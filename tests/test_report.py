@@ -3,12 +3,10 @@
 for that store's row (columns may be renamed or left out, numbers may not differ)."""
 
 import importlib.util
-import re
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 REPORT = ROOT / "docs" / "REPORT.md"
-MADE_BY = re.compile(r"scripts/readme_table\.py\s+(results/\S+?table\.csv)")
 
 
 def _readme_table():
@@ -30,16 +28,8 @@ def _rows(lines: list[str]) -> dict[str, list[str]]:
 
 
 def report_tables(text: str) -> list[tuple[str, list[str]]]:
-    """(store's table.csv, the table's lines) for each caption that names the script and runs
-    straight into its table (the caption's paragraph, a blank line, the table)."""
-    found = []
-    for m in MADE_BY.finditer(text):
-        start = text.find("\n|", m.end()) + 1
-        if start == 0 or text[m.end() : start].count("\n\n") != 1:
-            continue  # a mention in prose, not a caption
-        end = text.find("\n\n", start)
-        found.append((m.group(1), text[start : end if end != -1 else None].splitlines()))
-    return found
+    """(store's table.csv, the table's lines) of each captioned table (readme_table's rule)."""
+    return [(path, text[a:b].splitlines()) for path, a, b in _readme_table().report_tables(text)]
 
 
 def mismatches(text: str) -> tuple[int, list[str]]:
@@ -79,3 +69,28 @@ def test_the_check_catches_a_number_or_a_row_that_differs():
     assert mismatches(text.replace(row, renamed, 1))[1] == [
         f"{path}: row '{label} renamed' is not in the store"
     ]
+
+
+def test_refresh_rewrites_the_verbatim_tables_and_their_group_count(tmp_path):
+    """A report whose verbatim table is stale (one number, the group count) gets the store's
+    numbers back; a table with its own columns is left as it is."""
+    script = _readme_table()
+    fresh = "\n".join(script.table_lines(str(ROOT / "results/table4_reading/full/table.csv")))
+    renamed = "| task | POIL |\n|---|---|\n| door demos100 | 1.0 ± 0.0 |"
+    stale_row = fresh.splitlines()[2]
+    cell = next(c.strip() for c in stale_row.strip("|").split("|")[1:] if "±" in c)
+    stale = fresh.replace(cell, "0.0 ± 0.0", 1)
+    report = tmp_path / "REPORT.md"
+    report.write_text(
+        "Intro.\n\n(`python scripts/readme_table.py results/table4_reading/full/table.csv`, "
+        f"3 of 36 groups):\n\n{stale}\n\nProse.\n\n(`python scripts/readme_table.py "
+        f"results/table2/full/table.csv`):\n\n{renamed}\n"
+    )
+    done = script.refresh(report, ROOT)
+    assert done == [
+        "results/table4_reading/full/table.csv: refreshed (12 rows)",
+        "results/table2/full/table.csv: kept (its columns are the report's own)",
+    ]
+    text = report.read_text()
+    assert fresh in text and "0.0 ± 0.0" not in text and renamed in text
+    assert "`, 36 of 36 groups):" in text
