@@ -19,6 +19,8 @@ import re
 import sys
 from pathlib import Path
 
+from poil.io import atomic_write_text
+
 MADE_BY = re.compile(r"scripts/readme_table\.py\s+(results/\S+?table\.csv)")
 
 
@@ -77,7 +79,7 @@ def refresh(report: Path, root: Path) -> list[str]:
                       count=1)  # fmt: skip
         text = text[:caption] + head + text[start:]
         done.append(f"{path}: refreshed ({len(lines) - 2} rows)")
-    report.write_text(text)
+    atomic_write_text(report, text)  # a stop mid-write leaves the old report whole
     return done[::-1]
 
 
