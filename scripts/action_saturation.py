@@ -31,9 +31,10 @@ def main() -> None:
     for run_dir in a.run_dirs:
         cfg, _, data, policies = load_run_policies(run_dir)
         obs = np.asarray(data.observations, np.float32)
+        # every member has the run's action bounds: the expert's side is scaled once
+        expert = np.asarray(normalize_action(policies[0].params, np.asarray(data.actions)))
         for policy in policies:
             ours = np.asarray(normalize_action(policy.params, policy.act(obs)))
-            expert = np.asarray(normalize_action(policy.params, np.asarray(data.actions)))
             row = {
                 "run": run_dir.name,
                 "algo": cfg.algo,
