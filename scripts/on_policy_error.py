@@ -29,10 +29,10 @@ import gymnasium as gym
 import numpy as np
 
 from poil.algos.memories import nearest_index
+from poil.data import minari_dataset_dir
 from poil.data.collect import recorded_expert_sha256
 from poil.data.dataset import DataError
 from poil.data.experts import ExpertPolicy, load_expert_for
-from poil.data.loaders import minari_root
 from poil.nets.policy import normalize_action
 from poil.policy import Policy
 from poil.policy.run_eval import load_run_policies
@@ -107,8 +107,7 @@ def member_row(
 def check_made_by(dataset: str, expert: ExpertPolicy) -> None:
     """Refuse an expert other than the one a ``poil collect`` dataset records (by sha256);
     data poil did not collect records none and is not checked."""
-    path = Path(dataset).expanduser()
-    recorded = recorded_expert_sha256(path if path.is_dir() else minari_root() / dataset)
+    recorded = recorded_expert_sha256(minari_dataset_dir(dataset))
     if recorded is not None and recorded != expert.sha256:
         raise DataError(
             f"{expert.path}: not the expert {dataset} was collected from (sha256 "

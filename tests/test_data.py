@@ -18,6 +18,7 @@ from poil.data import (
     load_dataset,
     load_minari,
     load_npz,
+    minari_dataset_dir,
     save_npz,
 )
 from poil.tasks import UnknownTaskError, get_task
@@ -315,6 +316,11 @@ def test_minari_by_id_and_by_path(minari_root):
     assert ds.source == "test/hopper-random-v0"
     assert by_path.source == str(minari_root / "test" / "hopper-random-v0")
     np.testing.assert_array_equal(ds.observations, by_path.observations)
+    # The folder an id and a path name is the same one (what collect's metadata sits in).
+    assert minari_dataset_dir("test/hopper-random-v0") == minari_root / "test" / "hopper-random-v0"
+    assert minari_dataset_dir(str(minari_root / "test" / "hopper-random-v0")) == (
+        minari_root / "test" / "hopper-random-v0"
+    )
 
     assert ds.num_episodes == 4 and ds.num_transitions == sum(lengths)
     np.testing.assert_array_equal(ds.episode_lengths, lengths)

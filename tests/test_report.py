@@ -3,6 +3,7 @@
 for that store's row (columns may be renamed or left out, numbers may not differ)."""
 
 import importlib.util
+import re
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -60,8 +61,10 @@ def test_the_check_catches_a_number_or_a_row_that_differs():
     row = lines[2]
     label, *cells = (c.strip() for c in row.strip("|").split("|"))
     cell = next(c for c in cells if "±" in c)
-    mean = cell.split(" ± ")[0]
-    other = cell.replace(mean, f"{float(mean) + 0.1:.1f}", 1)
+    # The mean moved by 0.1, whatever its sign or its bold/underline markup.
+    mean = re.search(r"-?\d+\.\d", cell)
+    assert mean is not None, cell
+    other = cell[: mean.start()] + f"{float(mean[0]) + 0.1:.1f}" + cell[mean.end() :]
     assert mismatches(text.replace(row, row.replace(cell, other, 1), 1))[1] == [
         f"{path}: {label}: {other} is not the store's"
     ]

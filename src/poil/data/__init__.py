@@ -10,6 +10,7 @@ from poil.data.loaders import (
     load_dataset,
     load_minari,
     load_npz,
+    minari_dataset_dir,
     minari_root,
     save_npz,
 )
@@ -23,6 +24,7 @@ __all__ = [
     "load_expert",
     "load_minari",
     "load_npz",
+    "minari_dataset_dir",
     "minari_root",
     "save_npz",
     "validate_arrays",

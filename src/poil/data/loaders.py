@@ -128,19 +128,20 @@ def _check_minari_files(source: str, data_path: Path) -> None:
         raise DataError(f"{source}: {data_path / 'main_data.hdf5'}: file not found")
 
 
-def _minari_data_path(spec: str, root: str | None) -> Path:
-    """The ``data/`` folder of Minari dataset ``spec``: a dataset directory, else an id in the
-    local root (see :func:`minari_root`)."""
+def minari_dataset_dir(spec: str, root: str | None = None) -> Path:
+    """The folder of Minari dataset ``spec``: ``spec`` itself when it is a directory, else
+    the id's folder in the local root (see :func:`minari_root`); not checked to exist."""
     path = Path(spec).expanduser()
-    if path.is_dir():
-        data_path = path / "data"
-        if not data_path.is_dir():
-            raise DataError(f"{spec}: directory: expected a Minari dataset holding data/")
-        return data_path
-    base = minari_root(root)
-    data_path = base / spec / "data"
+    return path if path.is_dir() else minari_root(root) / spec
+
+
+def _minari_data_path(spec: str, root: str | None) -> Path:
+    """The ``data/`` folder of Minari dataset ``spec`` (see :func:`minari_dataset_dir`)."""
+    data_path = minari_dataset_dir(spec, root) / "data"
     if not data_path.is_dir():
-        raise _not_local(spec, base)
+        if Path(spec).expanduser().is_dir():
+            raise DataError(f"{spec}: directory: expected a Minari dataset holding data/")
+        raise _not_local(spec, minari_root(root))
     return data_path
 
 
