@@ -17,7 +17,7 @@ import statistics
 from collections import defaultdict
 from pathlib import Path
 
-from scipy.stats import spearmanr  # jax's own dependency
+from scipy.stats import page_trend_test, spearmanr  # jax's own dependency
 
 from poil.reproduce.compare_stores import compare_lines, compare_stores
 from poil.reproduce.experiments import CHOSEN_READING as R
@@ -170,7 +170,14 @@ def _figure2_cell(mean: dict[tuple[float, float], float]) -> str:
         parts.append(f"λ=3 below λ=0 at {sum(lam3_worse)} of {len(lam3_worse)} β")
     if rhos:
         parts.append(f"ρ(λ, return) median {statistics.median(rhos):+.2f} over {len(rhos)} β")
+    lam_trend = falling_trend_p({(b, lam): v for (b, lam), v in mean.items()})
+    if lam_trend is not None:
+        parts.append(f"Page's test of return falling with λ p = {lam_trend[0]:.3g} "
+                     f"({lam_trend[1]} β)")  # fmt: skip
     parts.append(f"β=0.2 best at {beta02_best} of {len(lams)} λ")
+    beta_trend = falling_trend_p({(lam, b): v for (b, lam), v in mean.items()})
+    if beta_trend is not None:
+        parts.append(f"of return falling with β p = {beta_trend[0]:.3g} ({beta_trend[1]} λ)")
     if (0.2, 0.0) in mean:
         rank = 1 + sum(v > mean[(0.2, 0.0)] for v in mean.values())
         parts.append(f"(β=0.2, λ=0) ranks {rank} of {len(mean)}")
@@ -179,6 +186,22 @@ def _figure2_cell(mean: dict[tuple[float, float], float]) -> str:
         parts.append(f"cells of equal λ/β differ by {statistics.fmean(ratio):.0f} ({len(ratio)} "
                      f"pairs), of equal λ by {statistics.fmean(lam):.0f} ({len(lam)})")  # fmt: skip
     return ", ".join(parts)
+
+
+def falling_trend_p(mean: dict[tuple[float, float], float]) -> tuple[float, int] | None:
+    """Page's L test that the return falls as the second key rises, each first key a block
+    (only blocks with every column): its p-value and the number of blocks; None with fewer
+    than 2 blocks or 3 columns. "Smaller λ is better at most β" read as one ordered test over
+    the grid, which neither a single best cell nor one row's ρ decides."""
+    columns = sorted({c for _, c in mean}, reverse=True)  # predicted: return rising along it
+    blocks = [
+        [mean[(r, c)] for c in columns]
+        for r in sorted({r for r, _ in mean})
+        if all((r, c) in mean for c in columns)
+    ]
+    if len(blocks) < 2 or len(columns) < 3:
+        return None
+    return float(page_trend_test(blocks).pvalue), len(blocks)
 
 
 def ratio_pairs(mean: dict[tuple[float, float], float]) -> tuple[list[float], list[float]]:

@@ -347,3 +347,19 @@ def test_figure2_pairs_cells_of_equal_lambda_over_beta_apart_from_equal_lambda()
     ratio, same_lam = claims.ratio_pairs(mean)
     assert sorted(ratio) == [100.0, 100.0, 200.0]  # λ/β = 2 thrice; λ = 0 left out
     assert same_lam == [500.0]  # λ = 0.2 at β = 0.1 and 0.2
+
+
+def test_figure2_trend_test_reads_a_grid_that_falls_with_its_columns():
+    spec = importlib.util.spec_from_file_location("claims", SCRIPTS / "claims.py")
+    claims = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(claims)
+    lams = (0.0, 0.2, 0.4, 1.0, 3.0)
+    falling = {(b, lam): 4000.0 - 300 * i + b for b in (0.1, 0.2, 0.5, 1.0) for i, lam in
+               enumerate(lams)}  # fmt: skip
+    p, blocks = claims.falling_trend_p(falling)
+    assert blocks == 4 and p < 0.01
+    rising = {(b, lam): -v for (b, lam), v in falling.items()}
+    assert claims.falling_trend_p(rising)[0] > 0.99
+    # A row missing a column is left out; one complete row is not a test.
+    partial = {k: v for k, v in falling.items() if k[0] <= 0.2 and k != (0.2, 3.0)}
+    assert claims.falling_trend_p(partial) is None
