@@ -406,6 +406,25 @@ def test_plots_are_written(tmp_path):
     assert {p: p.read_bytes() for p in paths} == first
 
 
+def test_figure2_is_drawn_from_the_grid(tmp_path):
+    from poil.reproduce.plot import write_plots
+
+    rows = [
+        {"experiment": "fig2", "scale": "smoke", "method": f"β={b:g} λ={lam:g}", "task": "hopper",
+         "dataset": "d", "selection": "traj1", "seed": seed, "step": 200,
+         "hparams": json.dumps({"beta": b, "lam": lam}), "metric": metric,
+         "value": 1000.0 * lam + 10 * seed + b}
+        for b in (0.2, 1.0) for lam in (0.0, 1.0) for seed in range(2)
+        for metric in ("return", "last10_return")
+    ]  # fmt: skip
+    write_store(tmp_path / "fig2" / "smoke" / "results.csv", rows)
+    names = {p.name for p in write_plots("fig2", "smoke", tmp_path)}
+    assert {"figure2.png", "figure2.svg"} <= names
+    # one line per β, each with its seeds' band
+    svg = (tmp_path / "fig2" / "smoke" / "figure2.svg").read_text()
+    assert "β=0.2" in svg and "β=1" in svg
+
+
 def test_ray_executor_gives_the_local_rows(tiny, tmp_path, monkeypatch):
     ray = pytest.importorskip("ray")
     # Ray starts its workers at nice 15, which starves them on a busy 2-core machine.

@@ -102,10 +102,12 @@ def _figure2(plt, exp: Experiment, rows: list[dict[str, Any]], out: Path) -> lis
     for ax, task in zip(axes[0], tasks, strict=True):
         for beta in sorted(table[task]):
             lams = sorted(table[task][beta])
-            ax.plot(
-                lams, [np.mean(table[task][beta][x]) for x in lams], marker="o", label=f"β={beta:g}"
-            )
-        ax.set(title=task, xlabel="λ", ylabel="last-10 return")
+            mean = np.array([np.mean(table[task][beta][x]) for x in lams])
+            std = np.array([np.std(table[task][beta][x]) for x in lams])
+            (line,) = ax.plot(lams, mean, marker="o", label=f"β={beta:g}")
+            # the seeds' spread, which decides whether one λ's lead over another means anything
+            ax.fill_between(lams, mean - std, mean + std, color=line.get_color(), alpha=0.12)
+        ax.set(title=task, xlabel="λ", ylabel="last-10 return (band = std over seeds)")
         ax.grid(alpha=0.3)
     axes[0][0].legend(fontsize=7)
     fig.tight_layout()
