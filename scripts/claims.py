@@ -134,6 +134,7 @@ def figure2_lines(results: Path) -> list[str]:
             continue
         cells = [f"{task} {_figure2_cell(by_cell)}" for task, by_cell in sorted(means.items())]
         lines.append(f"{experiment}:{scale}: " + "; ".join(cells))
+        lines.append(f"{experiment}:{scale}: {figure2_verdict(means)}")
     return lines
 
 
@@ -142,20 +143,60 @@ def _value(label: str) -> float:
     return float(label.split("=", 1)[1])
 
 
+def _best_lam(mean: dict[tuple[float, float], float], b: float) -> float:
+    return max((lam for bb, lam in mean if bb == b), key=lambda lam: mean[(b, lam)])
+
+
+def _best_beta(mean: dict[tuple[float, float], float], lam: float) -> float:
+    return max((b for b, ll in mean if ll == lam), key=lambda b: mean[(b, lam)])
+
+
+def _lam3_worse(mean: dict[tuple[float, float], float]) -> list[bool]:
+    betas = sorted({b for b, _ in mean})
+    return [mean[(b, 3.0)] < mean[(b, 0.0)] for b in betas if {(b, 0.0), (b, 3.0)} <= set(mean)]
+
+
+FIGURE2_CELLS = 5 * 7  # β × λ per task, as §4.3.2 lists them
+
+
+def figure2_verdict(means: dict[str, dict[tuple[float, float], float]]) -> str:
+    """The verdict on §4.3.2's four statements by the criteria docs/REPORT.md fixes ("Figure 2
+    under H1ε"), once all three tasks' grids are complete: (1) λ = 0 the best λ at >= 3 of 5 β,
+    (2) Page's test of the return falling with λ p < 0.05 and λ = 3 below λ = 0 at >= 3 of 5 β,
+    (4) (β = 0.2, λ = 0) the best cell, each on every task; (3) β = 0.2 the best β at >= 4 of
+    7 λ on >= 2 of 3 tasks."""
+    cells = sum(len(m) for m in means.values())
+    if len(means) < 3 or any(len(m) < FIGURE2_CELLS for m in means.values()):
+        return f"verdict pending ({cells} of {3 * FIGURE2_CELLS} cells)"
+    per_task: dict[int, list[str]] = {1: [], 2: [], 3: [], 4: []}
+    for task, mean in sorted(means.items()):
+        betas, lams = sorted({b for b, _ in mean}), sorted({lam for _, lam in mean})
+        if sum(_best_lam(mean, b) == 0.0 for b in betas) >= 3:
+            per_task[1].append(task)
+        trend = falling_trend_p(mean)
+        if trend is not None and trend[0] < 0.05 and sum(_lam3_worse(mean)) >= 3:
+            per_task[2].append(task)
+        if sum(_best_beta(mean, lam) == 0.2 for lam in lams) >= 4:
+            per_task[3].append(task)
+        if max(mean, key=mean.__getitem__) == (0.2, 0.0):
+            per_task[4].append(task)
+    needed = {1: len(means), 2: len(means), 3: 2, 4: len(means)}
+    holds = [k for k in per_task if len(per_task[k]) >= needed[k]]
+    verdict = "reproduced" if len(holds) == 4 else "partly" if holds else "not reproduced"
+    told = ", ".join(f"({k}) {', '.join(per_task[k]) or 'no task'}" for k in per_task)
+    held = (
+        "no statement holds" if not holds
+        else f"statement {holds[0]} holds" if len(holds) == 1
+        else f"statements {', '.join(map(str, holds))} hold"
+    )  # fmt: skip
+    return f"verdict {verdict}: {held}; each holds on {told}"
+
+
 def _figure2_cell(mean: dict[tuple[float, float], float]) -> str:
     betas, lams = sorted({b for b, _ in mean}), sorted({lam for _, lam in mean})
-
-    def best_lam(b: float) -> float:
-        return max((lam for bb, lam in mean if bb == b), key=lambda lam: mean[(b, lam)])
-
-    def best_beta(lam: float) -> float:
-        return max((b for b, ll in mean if ll == lam), key=lambda b: mean[(b, lam)])
-
-    lam0_best = sum(best_lam(b) == 0.0 for b in betas)
-    lam3_worse = [
-        mean[(b, 3.0)] < mean[(b, 0.0)] for b in betas if {(b, 0.0), (b, 3.0)} <= set(mean)
-    ]
-    beta02_best = sum(best_beta(lam) == 0.2 for lam in lams)
+    lam0_best = sum(_best_lam(mean, b) == 0.0 for b in betas)
+    lam3_worse = _lam3_worse(mean)
+    beta02_best = sum(_best_beta(mean, lam) == 0.2 for lam in lams)
     # "smaller values of λ lead to higher performance": the rank correlation of λ and the
     # return along each β's row, which a single noisy best cell does not decide
     rhos = [

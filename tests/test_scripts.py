@@ -363,3 +363,25 @@ def test_figure2_trend_test_reads_a_grid_that_falls_with_its_columns():
     # A row missing a column is left out; one complete row is not a test.
     partial = {k: v for k, v in falling.items() if k[0] <= 0.2 and k != (0.2, 3.0)}
     assert claims.falling_trend_p(partial) is None
+
+
+def test_figure2_verdict_applies_the_reports_criteria():
+    spec = importlib.util.spec_from_file_location("claims", SCRIPTS / "claims.py")
+    claims = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(claims)
+    betas, lams = (0.1, 0.2, 0.5, 0.8, 1.0), (0.0, 0.2, 0.4, 0.6, 0.8, 1.0, 3.0)
+    # the paper's figure: the return falls with λ and peaks at β = 0.2, on every task
+    paper = {(b, lam): 4000.0 - 100 * lam - 50 * abs(b - 0.2) for b in betas for lam in lams}
+    tasks = ("halfcheetah", "hopper", "walker2d")
+    assert claims.figure2_verdict({t: dict(paper) for t in tasks}).startswith(
+        "verdict reproduced: statements 1, 2, 3, 4 hold"
+    )
+    # rising with λ on one task: (1), (2) and (4) fail there; (3) still holds on all three
+    rising = {(b, lam): 4000.0 + 100 * lam - 50 * abs(b - 0.2) for b in betas for lam in lams}
+    out = claims.figure2_verdict({"halfcheetah": rising, "hopper": paper, "walker2d": paper})
+    assert out == (
+        "verdict partly: statement 3 holds; each holds on (1) hopper, walker2d, (2) hopper, "
+        "walker2d, (3) halfcheetah, hopper, walker2d, (4) hopper, walker2d"
+    )
+    del paper[(1.0, 3.0)]
+    assert claims.figure2_verdict({t: paper for t in tasks}) == "verdict pending (102 of 105 cells)"
