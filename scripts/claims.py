@@ -13,6 +13,7 @@ printed beside it where the stores have it.
 from __future__ import annotations
 
 import argparse
+import json
 import statistics
 from collections import defaultdict
 from pathlib import Path
@@ -126,8 +127,8 @@ def figure2_lines(results: Path) -> list[str]:
     for experiment, scale in FIGURE2_STORES:
         # the tables' cells: ((task, "β=b"), "λ=l") -> seed-mean, regrouped per task by (b, l)
         means: dict[str, dict[tuple[float, float], float]] = defaultdict(dict)
-        for ((task, beta), lam), c in aggregate(experiment, _rows(results, experiment, scale)
-                                                or []).items():  # fmt: skip
+        rows = _rows(results, experiment, scale) or []
+        for ((task, beta), lam), c in aggregate(experiment, rows).items():
             means[task][(_value(beta), _value(lam))] = c["mean"]
         if not means:
             lines.append(f"{experiment}:{scale}: pending: no run of it yet")
@@ -135,7 +136,26 @@ def figure2_lines(results: Path) -> list[str]:
         cells = [f"{task} {_figure2_cell(by_cell)}" for task, by_cell in sorted(means.items())]
         lines.append(f"{experiment}:{scale}: " + "; ".join(cells))
         lines.append(f"{experiment}:{scale}: {figure2_verdict(means)}")
+        lines += [f"{experiment}:{scale}: {line}" for line in lam_seed_lines(rows)]
     return lines
+
+
+def lam_seed_lines(rows: list[dict]) -> list[str]:
+    """Per task, each λ's seeds over every β: their median and their lowest last-10 return.
+    A column's mean can fall with λ through a few failing seeds while its typical seed does
+    not; this tells the two apart."""
+    by_lam: dict[str, dict[float, list[float]]] = defaultdict(lambda: defaultdict(list))
+    for r in rows:
+        if r["metric"] == "last10_return":
+            by_lam[r["task"]][json.loads(r["hparams"])["lam"]].append(r["value"])
+    return [
+        f"{task} seeds per λ (median / lowest): "
+        + ", ".join(
+            f"λ={lam:g} {statistics.median(v):.0f} / {min(v):.0f}"
+            for lam, v in sorted(by_lam[task].items())
+        )  # fmt: skip
+        for task in sorted(by_lam)
+    ]
 
 
 def _value(label: str) -> float:

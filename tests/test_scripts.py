@@ -212,6 +212,10 @@ def test_the_claims_script_decides_each_claim_from_the_stores(tmp_path):
         "fig2_reading:full: hopper λ=0 best at 1 of 2 β, λ=3 below λ=0 at 1 of 2 β, ρ(λ, return) "
         "median +0.00 over 2 β, β=0.2 best at 1 of 2 λ, (β=0.2, λ=0) ranks 1 of 4" in out
     )
+    assert (
+        "fig2_reading:full: hopper seeds per λ (median / lowest): λ=0 2500 / 2000, λ=3 1750 / 1000"
+        in out
+    )
     assert "fig2:reduced: pending: no run of it yet" in out
     assert (
         f"table4_reading:full: POIL · {R}: door above MCNN+MLP at 1 of 2; door against BC · {R} "
