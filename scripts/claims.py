@@ -153,7 +153,7 @@ def lam_seed_lines(rows: list[dict]) -> list[str]:
         + ", ".join(
             f"λ={lam:g} {statistics.median(v):.0f} / {min(v):.0f}"
             for lam, v in sorted(by_lam[task].items())
-        )  # fmt: skip
+        )
         for task in sorted(by_lam)
     ]
 
@@ -181,10 +181,10 @@ FIGURE2_CELLS = 5 * 7  # β × λ per task, as §4.3.2 lists them
 
 def figure2_verdict(means: dict[str, dict[tuple[float, float], float]]) -> str:
     """The verdict on §4.3.2's four statements by the criteria docs/REPORT.md fixes ("Figure 2
-    under H1ε"), once all three tasks' grids are complete: (1) λ = 0 the best λ at >= 3 of 5 β,
-    (2) Page's test of the return falling with λ p < 0.05 and λ = 3 below λ = 0 at >= 3 of 5 β,
-    (4) (β = 0.2, λ = 0) the best cell, each on every task; (3) β = 0.2 the best β at >= 4 of
-    7 λ on >= 2 of 3 tasks."""
+    under H1ε"), once all three tasks' grids are complete: (1) λ = 0 the best λ at >= 3 of 5 β
+    and (2) Page's test of the return falling with λ p < 0.05 with λ = 3 below λ = 0 at >= 3
+    of 5 β, each on every task; (3) β = 0.2 the best β at >= 4 of 7 λ on >= 2 of 3 tasks;
+    (4) (β = 0.2, λ = 0) the best cell on every task."""
     cells = sum(len(m) for m in means.values())
     if len(means) < 3 or any(len(m) < FIGURE2_CELLS for m in means.values()):
         return f"verdict pending ({cells} of {3 * FIGURE2_CELLS} cells)"
@@ -231,7 +231,7 @@ def _figure2_cell(mean: dict[tuple[float, float], float]) -> str:
         parts.append(f"λ=3 below λ=0 at {sum(lam3_worse)} of {len(lam3_worse)} β")
     if rhos:
         parts.append(f"ρ(λ, return) median {statistics.median(rhos):+.2f} over {len(rhos)} β")
-    lam_trend = falling_trend_p({(b, lam): v for (b, lam), v in mean.items()})
+    lam_trend = falling_trend_p(mean)
     if lam_trend is not None:
         parts.append(f"Page's test of return falling with λ p = {lam_trend[0]:.3g} "
                      f"({lam_trend[1]} β)")  # fmt: skip
