@@ -141,20 +141,31 @@ def figure2_lines(results: Path) -> list[str]:
 
 
 def lam_seed_lines(rows: list[dict]) -> list[str]:
-    """Per task, each λ's seeds over every β: their median and their lowest last-10 return.
-    A column's mean can fall with λ through a few failing seeds while its typical seed does
-    not; this tells the two apart."""
+    """Per task, each λ's seeds over every β, then each seed's cells at λ > 0: their median
+    and their lowest last-10 return. A column's mean can fall with λ through a few failing
+    seeds while its typical seed does not, and the failures can be one seed's."""
     by_lam: dict[str, dict[float, list[float]]] = defaultdict(lambda: defaultdict(list))
+    by_seed: dict[str, dict[int, list[float]]] = defaultdict(lambda: defaultdict(list))
     for r in rows:
         if r["metric"] == "last10_return":
-            by_lam[r["task"]][json.loads(r["hparams"])["lam"]].append(r["value"])
-    return [
-        f"{task} seeds per λ (median / lowest): "
-        + ", ".join(
-            f"λ={lam:g} {statistics.median(v):.0f} / {min(v):.0f}"
-            for lam, v in sorted(by_lam[task].items())
+            lam = json.loads(r["hparams"])["lam"]
+            by_lam[r["task"]][lam].append(r["value"])
+            if lam > 0:
+                by_seed[r["task"]][r["seed"]].append(r["value"])
+
+    def spread(groups: dict, name: str) -> str:
+        return ", ".join(
+            f"{name}={k:g} {statistics.median(v):.0f} / {min(v):.0f}"
+            for k, v in sorted(groups.items())
         )
+
+    return [
+        line
         for task in sorted(by_lam)
+        for line in (
+            f"{task} seeds per λ (median / lowest): {spread(by_lam[task], 'λ')}",
+            f"{task} λ > 0 per seed (median / lowest): {spread(by_seed[task], 'seed')}",
+        )
     ]
 
 

@@ -216,6 +216,8 @@ def test_the_claims_script_decides_each_claim_from_the_stores(tmp_path):
         "fig2_reading:full: hopper seeds per λ (median / lowest): λ=0 2500 / 2000, λ=3 1750 / 1000"
         in out
     )
+    # seed 0 holds the λ = 3 cells here: 1000 and 2500
+    assert "fig2_reading:full: hopper λ > 0 per seed (median / lowest): seed=0 1750 / 1000" in out
     assert "fig2:reduced: pending: no run of it yet" in out
     assert (
         f"table4_reading:full: POIL · {R}: door above MCNN+MLP at 1 of 2; door against BC · {R} "
