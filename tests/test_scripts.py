@@ -391,3 +391,29 @@ def test_figure2_verdict_applies_the_reports_criteria():
     )
     del paper[(1.0, 3.0)]
     assert claims.figure2_verdict({t: paper for t in tasks}) == "verdict pending (102 of 105 cells)"
+
+
+def test_member_metrics_puts_each_members_training_scalars_beside_its_return(tmp_path):
+    demo = controller_demonstrations(episodes=2)
+    save_npz(demo, tmp_path / "demo.npz")
+    train(tiny_config(str(tmp_path / "demo.npz")), tmp_path / "run", progress=False)
+    script = str(SCRIPTS / "member_metrics.py")
+    out = subprocess.run([sys.executable, script, str(tmp_path / "run"), "--window", "2",
+                          "--keys", "log_std", "nope"], capture_output=True, text=True)  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    rows = [line for line in out.stdout.splitlines() if re.match(r"\| \d", line)]
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())["members"]
+    logged = [json.loads(x) for x in (tmp_path / "run" / "metrics.jsonl").read_text().split("\n")
+              if x]  # fmt: skip
+    for row, member in zip(rows, summary, strict=True):
+        cells = [c.strip() for c in row.strip("|").split("|")]
+        mine = sorted((r for r in logged if r["member"] == member["member"]),
+                      key=lambda r: r["step"])[-2:]  # fmt: skip
+        assert cells[1] == str(member["seed"])
+        assert float(cells[-3]) == float(f"{np.mean([r['log_std'] for r in mine]):.3g}")
+        assert cells[-2] == "—"  # a metric the run did not log
+        assert cells[-1] == f"{member['last10_return']:.1f}"
+    (tmp_path / "run" / "metrics.jsonl").write_text("{broken\n")
+    bad = subprocess.run([sys.executable, script, str(tmp_path / "run")], capture_output=True,
+                         text=True)  # fmt: skip
+    assert bad.returncode != 0 and "metrics.jsonl: line 1: expected JSON" in bad.stderr
