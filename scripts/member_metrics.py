@@ -48,7 +48,7 @@ def member_table(run_dir: Path, window: int, keys: list[str] | None) -> list[str
             else "—"
             for k in names
         ]  # fmt: skip
-        hps = [f"{m['hparams'].get(k, '—'):g}" for k in hp_names]
+        hps = [f"{m['hparams'][k]:g}" if k in m["hparams"] else "—" for k in hp_names]
         lines.append(f"| {m['member']} | {m['seed']} | " + " | ".join([*hps, *cells])
                      + f" | {m['last10_return']:.1f} |")  # fmt: skip
     return lines
