@@ -174,12 +174,18 @@ def _value(label: str) -> float:
     return float(label.split("=", 1)[1])
 
 
-def _best_lam(mean: dict[tuple[float, float], float], b: float) -> float:
-    return max((lam for bb, lam in mean if bb == b), key=lambda lam: mean[(b, lam)])
+def _lam0_best(mean: dict[tuple[float, float], float]) -> int:
+    """At how many β λ = 0 is the best λ."""
+    betas = {b for b, _ in mean}
+    return sum(max((lam for bb, lam in mean if bb == b), key=lambda lam: mean[(b, lam)]) == 0.0
+               for b in betas)  # fmt: skip
 
 
-def _best_beta(mean: dict[tuple[float, float], float], lam: float) -> float:
-    return max((b for b, ll in mean if ll == lam), key=lambda b: mean[(b, lam)])
+def _beta02_best(mean: dict[tuple[float, float], float]) -> int:
+    """At how many λ β = 0.2 is the best β."""
+    lams = {lam for _, lam in mean}
+    return sum(max((b for b, ll in mean if ll == lam), key=lambda b: mean[(b, lam)]) == 0.2
+               for lam in lams)  # fmt: skip
 
 
 def _lam3_worse(mean: dict[tuple[float, float], float]) -> list[bool]:
@@ -201,13 +207,12 @@ def figure2_verdict(means: dict[str, dict[tuple[float, float], float]]) -> str:
         return f"verdict pending ({cells} of {3 * FIGURE2_CELLS} cells)"
     per_task: dict[int, list[str]] = {1: [], 2: [], 3: [], 4: []}
     for task, mean in sorted(means.items()):
-        betas, lams = sorted({b for b, _ in mean}), sorted({lam for _, lam in mean})
-        if sum(_best_lam(mean, b) == 0.0 for b in betas) >= 3:
+        if _lam0_best(mean) >= 3:
             per_task[1].append(task)
         trend = falling_trend_p(mean)
         if trend is not None and trend[0] < 0.05 and sum(_lam3_worse(mean)) >= 3:
             per_task[2].append(task)
-        if sum(_best_beta(mean, lam) == 0.2 for lam in lams) >= 4:
+        if _beta02_best(mean) >= 4:
             per_task[3].append(task)
         if max(mean, key=mean.__getitem__) == (0.2, 0.0):
             per_task[4].append(task)
@@ -225,9 +230,7 @@ def figure2_verdict(means: dict[str, dict[tuple[float, float], float]]) -> str:
 
 def _figure2_cell(mean: dict[tuple[float, float], float]) -> str:
     betas, lams = sorted({b for b, _ in mean}), sorted({lam for _, lam in mean})
-    lam0_best = sum(_best_lam(mean, b) == 0.0 for b in betas)
-    lam3_worse = _lam3_worse(mean)
-    beta02_best = sum(_best_beta(mean, lam) == 0.2 for lam in lams)
+    lam0_best, lam3_worse, beta02_best = _lam0_best(mean), _lam3_worse(mean), _beta02_best(mean)
     # "smaller values of λ lead to higher performance": the rank correlation of λ and the
     # return along each β's row, which a single noisy best cell does not decide
     rhos = [
