@@ -13,7 +13,6 @@ printed beside it where the stores have it.
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 from collections import defaultdict
 from pathlib import Path
@@ -23,7 +22,7 @@ from scipy.stats import page_trend_test, spearmanr  # jax's own dependency
 from poil.reproduce.compare_stores import compare_lines, compare_stores
 from poil.reproduce.experiments import CHOSEN_READING as R
 from poil.reproduce.experiments import STOPPED_NEGATIVE
-from poil.reproduce.render import COLLAPSE_SCORE, aggregate
+from poil.reproduce.render import COLLAPSE_SCORE, aggregate, figure2_returns
 from poil.reproduce.status import experiment_status, member_step_rates
 from poil.reproduce.store import read_store, store_path
 
@@ -146,12 +145,12 @@ def lam_seed_lines(rows: list[dict]) -> list[str]:
     seeds while its typical seed does not, and the failures can be one seed's."""
     by_lam: dict[str, dict[float, list[float]]] = defaultdict(lambda: defaultdict(list))
     by_seed: dict[str, dict[int, list[float]]] = defaultdict(lambda: defaultdict(list))
-    for r in rows:
-        if r["metric"] == "last10_return":
-            lam = json.loads(r["hparams"])["lam"]
-            by_lam[r["task"]][lam].append(r["value"])
+    for task, cells in figure2_returns(rows).items():
+        for (_, lam), by_member_seed in cells.items():
+            by_lam[task][lam] += by_member_seed.values()
             if lam > 0:
-                by_seed[r["task"]][r["seed"]].append(r["value"])
+                for seed, value in by_member_seed.items():
+                    by_seed[task][seed].append(value)
 
     def spread(groups: dict, name: str) -> str:
         return ", ".join(

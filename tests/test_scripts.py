@@ -393,6 +393,27 @@ def test_figure2_verdict_applies_the_reports_criteria():
     assert claims.figure2_verdict({t: paper for t in tasks}) == "verdict pending (102 of 105 cells)"
 
 
+def test_figure2_seed_lines_tell_a_column_of_failing_seeds_from_one_that_falls():
+    spec = importlib.util.spec_from_file_location("claims", SCRIPTS / "claims.py")
+    claims = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(claims)
+    # at λ > 0 seed 0 fails at every β, seeds 1 and 2 hold their λ = 0 return
+    rows = [
+        {"task": "hopper", "seed": seed, "metric": metric,
+         "hparams": json.dumps({"beta": b, "lam": lam}),
+         "value": 1000.0 if lam > 0 and seed == 0 else 3000.0 + seed + b}
+        for b in (0.2, 1.0) for lam in (0.0, 1.0) for seed in range(3)
+        for metric in ("return", "last10_return")
+    ]  # fmt: skip
+    per_lam, per_seed = claims.lam_seed_lines(rows)
+    # λ = 1's median seed is λ = 0's; its lowest is seed 0's failure
+    assert per_lam == "hopper seeds per λ (median / lowest): λ=0 3002 / 3000, λ=1 3002 / 1000"
+    assert per_seed == (
+        "hopper λ > 0 per seed (median / lowest): seed=0 1000 / 1000, seed=1 3002 / 3001, "
+        "seed=2 3003 / 3002"
+    )
+
+
 def test_member_metrics_puts_each_members_training_scalars_beside_its_return(tmp_path):
     demo = controller_demonstrations(episodes=2)
     save_npz(demo, tmp_path / "demo.npz")

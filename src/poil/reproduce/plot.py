@@ -3,9 +3,7 @@ beta, one panel per task) and the aggregate intervals, as PNG and SVG, from the 
 
 from __future__ import annotations
 
-import json
 import re
-from collections import defaultdict
 from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
@@ -15,7 +13,7 @@ import numpy as np
 from poil import plotting
 from poil.reproduce.aggregate import aggregates
 from poil.reproduce.experiments import Cell, Experiment, get_experiment
-from poil.reproduce.render import learning_curves
+from poil.reproduce.render import figure2_returns, learning_curves
 from poil.reproduce.store import read_store, store_dir, store_path
 
 SUFFIXES = (".png", ".svg")
@@ -88,22 +86,17 @@ def _learning_curves(plt, exp: Experiment, rows: list[dict[str, Any]], out: Path
 
 
 def _figure2(plt, exp: Experiment, rows: list[dict[str, Any]], out: Path) -> list[Path]:
-    table: dict[str, dict[float, dict[float, list[float]]]] = defaultdict(
-        lambda: defaultdict(lambda: defaultdict(list))
-    )
-    for r in rows:
-        if r["metric"] == "last10_return":
-            hp = json.loads(r["hparams"])
-            table[r["task"]][hp["beta"]][hp["lam"]].append(r["value"])
-    if not table:
+    grid = figure2_returns(rows)
+    if not grid:
         return []
-    tasks = in_cell_order(exp, table, lambda c: c.task)
+    tasks = in_cell_order(exp, grid, lambda c: c.task)
     fig, axes = plt.subplots(1, len(tasks), figsize=(4.2 * len(tasks), 3.3), squeeze=False)
     for ax, task in zip(axes[0], tasks, strict=True):
-        for beta in sorted(table[task]):
-            lams = sorted(table[task][beta])
-            mean = np.array([np.mean(table[task][beta][x]) for x in lams])
-            std = np.array([np.std(table[task][beta][x]) for x in lams])
+        for beta in sorted({b for b, _ in grid[task]}):
+            lams = sorted(lam for b, lam in grid[task] if b == beta)
+            seeds = [list(grid[task][(beta, lam)].values()) for lam in lams]
+            mean = np.array([np.mean(v) for v in seeds])
+            std = np.array([np.std(v) for v in seeds])
             (line,) = ax.plot(lams, mean, marker="o", label=f"β={beta:g}")
             # the seeds' spread, which decides whether one λ's lead over another means anything
             ax.fill_between(lams, mean - std, mean + std, color=line.get_color(), alpha=0.12)

@@ -56,6 +56,19 @@ def aggregate(experiment: str, rows: list[dict[str, Any]]) -> dict[tuple, dict[s
     }
 
 
+Figure2Grid = dict[str, dict[tuple[float, float], dict[int, float]]]
+
+
+def figure2_returns(rows: list[dict[str, Any]]) -> Figure2Grid:
+    """Figure 2's grid before any mean: task -> (β, λ) -> seed -> last-10 return."""
+    grid: Figure2Grid = defaultdict(lambda: defaultdict(dict))
+    for r in rows:
+        if r["metric"] == "last10_return":
+            hp = json.loads(r["hparams"])
+            grid[r["task"]][(hp["beta"], hp["lam"])][r["seed"]] = r["value"]
+    return grid
+
+
 def learning_curves(rows: list[dict[str, Any]]) -> dict[tuple, dict[str, dict[int, list[float]]]]:
     """(task, selection) -> method -> step -> the seeds' evaluation returns."""
     curves: dict[tuple, dict[str, dict[int, list[float]]]] = defaultdict(
