@@ -193,6 +193,35 @@ def _lam3_worse(mean: dict[tuple[float, float], float]) -> list[bool]:
 
 
 FIGURE2_CELLS = 5 * 7  # β × λ per task, as §4.3.2 lists them
+FIGURE2_TASKS = 3
+# how many of the three tasks each statement must hold on
+FIGURE2_NEEDED = {1: FIGURE2_TASKS, 2: FIGURE2_TASKS, 3: 2, 4: FIGURE2_TASKS}
+
+
+def _statements_held(mean: dict[tuple[float, float], float]) -> set[int]:
+    """Which of the four statements hold on one task's complete grid."""
+    held = set()
+    if _lam0_best(mean) >= 3:
+        held.add(1)
+    trend = falling_trend_p(mean)
+    if trend is not None and trend[0] < 0.05 and sum(_lam3_worse(mean)) >= 3:
+        held.add(2)
+    if _beta02_best(mean) >= 4:
+        held.add(3)
+    if max(mean, key=mean.__getitem__) == (0.2, 0.0):
+        held.add(4)
+    return held
+
+
+def _verdict_word(holding: int) -> str:
+    return "reproduced" if holding == 4 else "partly" if holding else "not reproduced"
+
+
+def _numbered(ks: list[int], verb: str = "") -> str:
+    """'statement 2 holds', 'statements 1, 3 hold', 'statement 4 open' (``verb`` plural)."""
+    if len(ks) == 1:
+        return f"statement {ks[0]} {verb + 's' if verb else 'open'}"
+    return f"statements {', '.join(map(str, ks))} {verb or 'open'}"
 
 
 def figure2_verdict(means: dict[str, dict[tuple[float, float], float]]) -> str:
@@ -200,31 +229,30 @@ def figure2_verdict(means: dict[str, dict[tuple[float, float], float]]) -> str:
     under H1ε"), once all three tasks' grids are complete: (1) λ = 0 the best λ at >= 3 of 5 β
     and (2) Page's test of the return falling with λ p < 0.05 with λ = 3 below λ = 0 at >= 3
     of 5 β, each on every task; (3) β = 0.2 the best β at >= 4 of 7 λ on >= 2 of 3 tasks;
-    (4) (β = 0.2, λ = 0) the best cell on every task."""
+    (4) (β = 0.2, λ = 0) the best cell on every task. Before then, what the complete tasks
+    already decide: a statement fails once more tasks fail it than it may spare."""
     cells = sum(len(m) for m in means.values())
-    if len(means) < 3 or any(len(m) < FIGURE2_CELLS for m in means.values()):
-        return f"verdict pending ({cells} of {3 * FIGURE2_CELLS} cells)"
-    per_task: dict[int, list[str]] = {1: [], 2: [], 3: [], 4: []}
-    for task, mean in sorted(means.items()):
-        if _lam0_best(mean) >= 3:
-            per_task[1].append(task)
-        trend = falling_trend_p(mean)
-        if trend is not None and trend[0] < 0.05 and sum(_lam3_worse(mean)) >= 3:
-            per_task[2].append(task)
-        if _beta02_best(mean) >= 4:
-            per_task[3].append(task)
-        if max(mean, key=mean.__getitem__) == (0.2, 0.0):
-            per_task[4].append(task)
-    needed = {1: len(means), 2: len(means), 3: 2, 4: len(means)}
-    holds = [k for k in per_task if len(per_task[k]) >= needed[k]]
-    verdict = "reproduced" if len(holds) == 4 else "partly" if holds else "not reproduced"
+    complete = {t: m for t, m in sorted(means.items()) if len(m) >= FIGURE2_CELLS}
+    held = {t: _statements_held(m) for t, m in complete.items()}
+    per_task = {k: [t for t in held if k in held[t]] for k in FIGURE2_NEEDED}
+    holds = [k for k, n in FIGURE2_NEEDED.items() if len(per_task[k]) >= n]
+    fails = [k for k, n in FIGURE2_NEEDED.items()
+             if len(complete) - len(per_task[k]) > FIGURE2_TASKS - n]  # fmt: skip
+    if len(complete) < FIGURE2_TASKS:
+        pending = f"verdict pending ({cells} of {FIGURE2_TASKS * FIGURE2_CELLS} cells)"
+        if not complete:
+            return pending
+        open_ = [k for k in FIGURE2_NEEDED if k not in holds and k not in fails]
+        decided = [_numbered(ks, verb) for ks, verb in ((holds, "hold"), (fails, "fail"),
+                                                        (open_, "")) if ks]  # fmt: skip
+        outcomes = dict.fromkeys(
+            _verdict_word(n) for n in range(len(holds), len(FIGURE2_NEEDED) - len(fails) + 1)
+        )
+        return (f"{pending}; on the complete {', '.join(complete)}: {', '.join(decided)}; "
+                f"so {' or '.join(outcomes)}")  # fmt: skip
     told = ", ".join(f"({k}) {', '.join(per_task[k]) or 'no task'}" for k in per_task)
-    held = (
-        "no statement holds" if not holds
-        else f"statement {holds[0]} holds" if len(holds) == 1
-        else f"statements {', '.join(map(str, holds))} hold"
-    )  # fmt: skip
-    return f"verdict {verdict}: {held}; each holds on {told}"
+    held_line = _numbered(holds, "hold") if holds else "no statement holds"
+    return f"verdict {_verdict_word(len(holds))}: {held_line}; each holds on {told}"
 
 
 def _figure2_cell(mean: dict[tuple[float, float], float]) -> str:

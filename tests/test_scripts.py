@@ -389,6 +389,18 @@ def test_figure2_verdict_applies_the_reports_criteria():
         "verdict partly: statement 3 holds; each holds on (1) hopper, walker2d, (2) hopper, "
         "walker2d, (3) halfcheetah, hopper, walker2d, (4) hopper, walker2d"
     )
+    # two tasks complete: what they decide, and what the third can still change
+    part = {k: v for k, v in paper.items() if k[0] <= 0.2}
+    out = claims.figure2_verdict({"halfcheetah": rising, "hopper": paper, "walker2d": part})
+    assert out == (
+        "verdict pending (84 of 105 cells); on the complete halfcheetah, hopper: statement 3 "
+        "holds, statements 1, 2, 4 fail; so partly"
+    )
+    out = claims.figure2_verdict({"halfcheetah": paper, "hopper": paper, "walker2d": part})
+    assert out == (
+        "verdict pending (84 of 105 cells); on the complete halfcheetah, hopper: statement 3 "
+        "holds, statements 1, 2, 4 open; so partly or reproduced"
+    )
     del paper[(1.0, 3.0)]
     assert claims.figure2_verdict({t: paper for t in tasks}) == "verdict pending (102 of 105 cells)"
 
