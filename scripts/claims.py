@@ -13,8 +13,9 @@ printed beside it where the stores have it.
 from __future__ import annotations
 
 import argparse
+import itertools
 import statistics
-from collections import defaultdict
+from collections import Counter, defaultdict
 from pathlib import Path
 
 from scipy.stats import page_trend_test, spearmanr  # jax's own dependency
@@ -136,6 +137,7 @@ def figure2_lines(results: Path) -> list[str]:
         lines.append(f"{experiment}:{scale}: " + "; ".join(cells))
         lines.append(f"{experiment}:{scale}: {figure2_verdict(means)}")
         lines += [f"{experiment}:{scale}: {line}" for line in lam_seed_lines(rows)]
+        lines += [f"{experiment}:{scale}: {line}" for line in seed_resampling_lines(rows)]
     return lines
 
 
@@ -166,6 +168,28 @@ def lam_seed_lines(rows: list[dict]) -> list[str]:
             f"{task} λ > 0 per seed (median / lowest): {spread(by_seed[task], 'seed')}",
         )
     ]
+
+
+def seed_resampling_lines(rows: list[dict]) -> list[str]:
+    """Per complete task, how often each statement holds when the seeds are drawn again: every
+    ordered draw of n of its n seeds with replacement (27 for 3), one draw for the whole grid,
+    since a seed's members share their key's stream (initialisation, negatives, minibatches)
+    in every cell. With 3 seeds this is coarse; it says which verdicts rest on one seed."""
+    lines = []
+    for task, cells in sorted(figure2_returns(rows).items()):
+        seeds = sorted({seed for by_seed in cells.values() for seed in by_seed})
+        if len(cells) < FIGURE2_CELLS or any(sorted(v) != seeds for v in cells.values()):
+            continue
+        draws = list(itertools.product(seeds, repeat=len(seeds)))
+        held: Counter[int] = Counter()
+        for draw in draws:
+            held.update(_statements_held({
+                cell: statistics.fmean(by_seed[seed] for seed in draw)
+                for cell, by_seed in cells.items()
+            }))  # fmt: skip
+        counts = ", ".join(f"({k}) {held[k]}" for k in FIGURE2_NEEDED)
+        lines.append(f"{task} statements held over {len(draws)} seed resamplings: {counts}")
+    return lines
 
 
 def _value(label: str) -> float:

@@ -426,6 +426,32 @@ def test_figure2_seed_lines_tell_a_column_of_failing_seeds_from_one_that_falls()
     )
 
 
+def test_figure2_seed_resampling_counts_the_draws_a_statement_survives():
+    spec = importlib.util.spec_from_file_location("claims", SCRIPTS / "claims.py")
+    claims = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(claims)
+    betas, lams = (0.1, 0.2, 0.5, 0.8, 1.0), (0.0, 0.2, 0.4, 0.6, 0.8, 1.0, 3.0)
+
+    def value(b, lam, seed):  # the paper's grid; seed 0 alone lifts (β = 1, λ = 0.2) over it
+        return (
+            4000.0
+            - 100 * lam
+            - 50 * abs(b - 0.2)
+            + (1000.0 if (b, lam, seed) == (1.0, 0.2, 0) else 0)
+        )
+
+    rows = [
+        {"task": task, "seed": seed, "metric": "last10_return",
+         "hparams": json.dumps({"beta": b, "lam": lam}), "value": value(b, lam, seed)}
+        for task in ("hopper", "walker2d") for b in betas for lam in lams for seed in range(3)
+        if task == "hopper" or b < 1.0  # walker2d incomplete: left out
+    ]  # fmt: skip
+    # (β = 0.2, λ = 0) stays the best cell only in the 2³ draws without seed 0
+    assert claims.seed_resampling_lines(rows) == [
+        "hopper statements held over 27 seed resamplings: (1) 27, (2) 27, (3) 27, (4) 8"
+    ]
+
+
 def test_member_metrics_puts_each_members_training_scalars_beside_its_return(tmp_path):
     demo = controller_demonstrations(episodes=2)
     save_npz(demo, tmp_path / "demo.npz")
