@@ -4,10 +4,12 @@
 
 Each claim prints `poil compare`'s table (IQM [95% CI] of A and B over the slices both have,
 P(A > B)), or its own summary (Table 3's "w/o both" per task, Table 4's rows where POIL leads,
-Figure 2's best λ per β, λ's rank correlation with the return and best β per λ, the seeds'
-spread and the training cost per method); a claim whose store is missing or shares no slice
-yet says "pending". The chosen reading is ``CHOSEN_READING``; R0 (the Gaussian head) is
-printed beside it where the stores have it.
+Figure 2's best λ per β, λ's rank correlation with the return and best β per λ, its verdict
+by the REPORT's criteria and how often each statement survives resampling the seeds, the
+seeds' spread and the training cost per method); a claim whose store is missing or shares no
+slice yet says "pending", and a Figure 2 still running says what its complete tasks decide.
+The chosen reading is ``CHOSEN_READING``; R0 (the Gaussian head) is printed beside it where
+the stores have it.
 """
 
 from __future__ import annotations
