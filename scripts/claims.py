@@ -127,11 +127,9 @@ def figure2_lines(results: Path) -> list[str]:
     (β = 0.2, λ = 0) among the grid's cells."""
     lines = ["### Figure 2 (§4.3.2): λ = 0 best at each β, λ = 3 worse, β = 0.2 best at each λ", ""]
     for experiment, scale in FIGURE2_STORES:
-        # the tables' cells: ((task, "β=b"), "λ=l") -> seed-mean, regrouped per task by (b, l)
-        means: dict[str, dict[tuple[float, float], float]] = defaultdict(dict)
         rows = _rows(results, experiment, scale) or []
-        for ((task, beta), lam), c in aggregate(experiment, rows).items():
-            means[task][(_value(beta), _value(lam))] = c["mean"]
+        grid = figure2_returns(rows)
+        means = {task: _cell_means(cells) for task, cells in grid.items()}
         if not means:
             lines.append(f"{experiment}:{scale}: pending: no run of it yet")
             continue
@@ -185,18 +183,20 @@ def seed_resampling_lines(rows: list[dict]) -> list[str]:
         draws = list(itertools.product(seeds, repeat=len(seeds)))
         held: Counter[int] = Counter()
         for draw in draws:
-            held.update(_statements_held({
-                cell: statistics.fmean(by_seed[seed] for seed in draw)
-                for cell, by_seed in cells.items()
-            }))  # fmt: skip
+            held.update(_statements_held(_cell_means(cells, draw)))
         counts = ", ".join(f"({k}) {held[k]}" for k in FIGURE2_NEEDED)
         lines.append(f"{task} statements held over {len(draws)} seed resamplings: {counts}")
     return lines
 
 
-def _value(label: str) -> float:
-    """The number of a Figure 2 row or column label ('β=0.2', 'λ=3')."""
-    return float(label.split("=", 1)[1])
+def _cell_means(
+    cells: dict[tuple[float, float], dict[int, float]], seeds: tuple[int, ...] | None = None
+) -> dict[tuple[float, float], float]:
+    """Each (β, λ) cell's mean over its seeds, or over ``seeds`` (a draw, repeats allowed):
+    the tables' seed-mean (fsum, so the seeds' order does not change it)."""
+    return {cell: statistics.fmean(by_seed.values() if seeds is None else
+                                   [by_seed[s] for s in seeds])
+            for cell, by_seed in cells.items()}  # fmt: skip
 
 
 def _lam0_best(mean: dict[tuple[float, float], float]) -> int:
