@@ -243,11 +243,11 @@ def _verdict_word(holding: int) -> str:
     return "reproduced" if holding == 4 else "partly" if holding else "not reproduced"
 
 
-def _numbered(ks: list[int], verb: str = "") -> str:
-    """'statement 2 holds', 'statements 1, 3 hold', 'statement 4 open' (``verb`` plural)."""
+def _numbered(ks: list[int], one: str, many: str) -> str:
+    """'statement 2 holds', 'statements 1, 3 hold': ``one`` and ``many`` are the verb's forms."""
     if len(ks) == 1:
-        return f"statement {ks[0]} {verb + 's' if verb else 'open'}"
-    return f"statements {', '.join(map(str, ks))} {verb or 'open'}"
+        return f"statement {ks[0]} {one}"
+    return f"statements {', '.join(map(str, ks))} {many}"
 
 
 def figure2_verdict(means: dict[str, dict[tuple[float, float], float]]) -> str:
@@ -269,15 +269,22 @@ def figure2_verdict(means: dict[str, dict[tuple[float, float], float]]) -> str:
         if not complete:
             return pending
         open_ = [k for k in FIGURE2_NEEDED if k not in holds and k not in fails]
-        decided = [_numbered(ks, verb) for ks, verb in ((holds, "hold"), (fails, "fail"),
-                                                        (open_, "")) if ks]  # fmt: skip
+        decided = [
+            _numbered(ks, one, many)
+            for ks, one, many in (
+                (holds, "holds", "hold"),
+                (fails, "fails", "fail"),
+                (open_, "open", "open"),
+            )
+            if ks
+        ]
         outcomes = dict.fromkeys(
             _verdict_word(n) for n in range(len(holds), len(FIGURE2_NEEDED) - len(fails) + 1)
         )
         return (f"{pending}; on the complete {', '.join(complete)}: {', '.join(decided)}; "
                 f"so {' or '.join(outcomes)}")  # fmt: skip
     told = ", ".join(f"({k}) {', '.join(per_task[k]) or 'no task'}" for k in per_task)
-    held_line = _numbered(holds, "hold") if holds else "no statement holds"
+    held_line = _numbered(holds, "holds", "hold") if holds else "no statement holds"
     return f"verdict {_verdict_word(len(holds))}: {held_line}; each holds on {told}"
 
 
