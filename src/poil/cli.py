@@ -242,8 +242,28 @@ class ExperimentArgs:
     """Where results.csv, provenance.json, the tables and the plots go."""
 
 
+@dataclass(frozen=True, kw_only=True)
+class StorageArgs:
+    storage: str | None = None
+    """Ray: keep every group's run directory here, where any node resumes it: a folder,
+    file://PATH or s3://BUCKET/PREFIX (docs/cluster.md). Default: each node's own, copied back
+    to --work when the group ends."""
+    storage_options: str | None = None
+    """--storage's fsspec options as JSON, e.g. '{"endpoint_url": "http://127.0.0.1:9000"}'
+    (S3 also reads AWS_ENDPOINT_URL and the AWS_* credentials)."""
+
+    def storage_spec(self):
+        from poil.reproduce.storage import StorageSpec, parse_options
+
+        if self.storage is None:
+            if self.storage_options is not None:
+                raise ValueError("--storage-options: only with --storage")
+            return None
+        return StorageSpec(self.storage, parse_options(self.storage_options))
+
+
 @dataclass(frozen=True)
-class ReproduceArgs(ExperimentArgs):
+class ReproduceArgs(StorageArgs, ExperimentArgs):
     """Run one of the paper's experiments as a matrix of cells, resumably (poil.reproduce)."""
 
     experts: str = "../shared/experts"
@@ -291,7 +311,7 @@ class ReproduceArgs(ExperimentArgs):
 
 
 @dataclass(frozen=True)
-class StatusArgs:
+class StatusArgs(StorageArgs):
     """Where experiments stand: each group done, started (step, last logged) or queued, and
     the core-hours spent and left. Reads only; safe while `poil reproduce` runs."""
 
@@ -502,6 +522,7 @@ def run_reproduce(args: ReproduceArgs) -> None:
         address=args.address,
         task_cpus=args.task_cpus,
         pin=args.pin,
+        storage=args.storage_spec(),
         progress=args.progress,
         command=" ".join(["poil", *map(shlex.quote, _without_deadline(sys.argv[1:]))]),
         render_each=True,
@@ -544,8 +565,10 @@ def run_status(args: StatusArgs) -> None:
     measured: dict[str, list] = {}  # scale -> the groups of every store at that scale
     every_scale = scale_statuses("*", args.work, args.results)
     parts = []
+    spec = args.storage_spec()
+    storage = None if spec is None else spec.open()
     for i, (experiment, scale) in enumerate(pairs):
-        statuses = experiment_status(experiment, scale, args.work, args.results)
+        statuses = experiment_status(experiment, scale, args.work, args.results, storage=storage)
         if scale not in measured:
             measured[scale] = scale_statuses(scale, args.work, args.results)
         # Every store measures time per member-step, not only this experiment's.

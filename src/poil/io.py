@@ -10,6 +10,8 @@ import hashlib
 import io
 import json
 import os
+import shutil
+import tarfile
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -107,3 +109,44 @@ def file_sha256(path: Path) -> str:
         for block in iter(lambda: f.read(1 << 20), b""):
             h.update(block)
     return h.hexdigest()
+
+
+def pack_dir(path: Path) -> bytes:
+    """A folder's files as one uncompressed tar (names relative to it; lock files left out):
+    how a dataset or a run directory travels between cluster nodes."""
+    buf = io.BytesIO()
+    with tarfile.open(fileobj=buf, mode="w") as tar:
+        for p in sorted(Path(path).rglob("*")):
+            if p.is_file() and p.name != ".lock":
+                tar.add(p, arcname=str(p.relative_to(path)), recursive=False)
+    return buf.getvalue()
+
+
+def unpack_dir(data: bytes, dest: Path) -> None:
+    """Replace the folder ``dest`` with the files of ``pack_dir``'s tar (``replace_dir``)."""
+
+    def fill(incoming: Path) -> None:
+        with tarfile.open(fileobj=io.BytesIO(data), mode="r") as tar:
+            tar.extractall(incoming, filter="data")
+
+    replace_dir(dest, fill)
+
+
+def replace_dir(dest: Path, fill: Any) -> None:
+    """Replace the folder ``dest`` with one that ``fill(folder)`` fills: filled beside it
+    first, so that a reader never sees a mix of the old files and the new."""
+    dest = Path(dest)
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    incoming = Path(tempfile.mkdtemp(dir=dest.parent, prefix=f".{dest.name}.in."))
+    try:
+        fill(incoming)
+        old = None
+        if dest.exists():
+            old = Path(tempfile.mkdtemp(dir=dest.parent, prefix=f".{dest.name}.old."))
+            os.replace(dest, old / dest.name)
+        os.replace(incoming, dest)
+        if old is not None:
+            shutil.rmtree(old)
+    except BaseException:
+        shutil.rmtree(incoming, ignore_errors=True)
+        raise

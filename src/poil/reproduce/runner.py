@@ -35,6 +35,7 @@ from poil.reproduce.experiments import (
     get_experiment,
     groups,
 )
+from poil.reproduce.storage import StorageSpec
 from poil.reproduce.store import (
     STORE_FILE,
     cell_for,
@@ -66,6 +67,12 @@ def _episodes(cell: Cell, scale: Scale) -> int:
     return min(cell.data.episodes, scale.max_demos)
 
 
+def scaled_dataset_id(cell: Cell, scale: Scale) -> str:
+    """The Minari id of the cell's dataset at ``scale`` (fewer episodes where it caps them)."""
+    spec = cell.data
+    return spec.dataset_id.replace(f"-{spec.episodes}ep-", f"-{_episodes(cell, scale)}ep-")
+
+
 def data_lock_path(dataset_dir: Path) -> Path:
     """The lock a process holds while it collects ``dataset_dir``."""
     name = hashlib.sha256(str(Path(dataset_dir).resolve()).encode()).hexdigest()[:16]
@@ -79,7 +86,7 @@ def ensure_data(
     ``wait`` False, when another process is collecting it."""
     episodes = _episodes(cell, scale)
     spec = cell.data
-    dataset_id = spec.dataset_id.replace(f"-{spec.episodes}ep-", f"-{episodes}ep-")
+    dataset_id = scaled_dataset_id(cell, scale)
     root = minari_root(None if data_root is None else str(data_root))
     target = root / dataset_id
     # Two processes of one queue (one per core) must not collect the same dataset at once.
@@ -184,17 +191,20 @@ def run_group(
     run_dir: str,
     cpu_devices: int | None = None,
     pin: bool = False,
+    on_checkpoint: Callable[[], None] | None = None,
 ) -> float:
     """Train one group to the end (resuming it if it was interrupted); returns the wall time.
     The unit of work of both executors. ``cpu_devices``: set JAX's CPU device count first (a
     fresh Ray worker), so that members split as they would in the driver; ``pin``: first pin
-    the process to that many free cores (``poil.devices.claim_cores``)."""
+    the process to that many free cores (``poil.devices.claim_cores``); ``on_checkpoint``:
+    see ``poil.train.run.train``."""
     if pin and cpu_devices is not None:
         claim_cores(cpu_devices)
     if cpu_devices is not None:
         configure_cpu(cpu_devices)
     t0 = time.perf_counter()
-    train(train_config(group, scale, dataset), run_dir, resume=True, progress=False)
+    train(train_config(group, scale, dataset), run_dir, resume=True, progress=False,
+          on_checkpoint=on_checkpoint)  # fmt: skip
     return time.perf_counter() - t0
 
 
@@ -261,28 +271,6 @@ def _run_local(
         print(f"left to the processes training them: {elsewhere}", flush=True)
 
 
-def _run_ray(
-    todo: list[Group], dirs: list[str], sc: Scale, experts: Path, root: Path | None,
-    finished: Callable[[int, float], None], address: str | None, task_cpus: int, pin: bool,
-) -> None:  # fmt: skip
-    """Train ``todo`` as Ray tasks, the data collected here first (once per dataset)."""
-    import ray
-
-    datasets = collect_all([g.cells[0] for g in todo], sc, experts, root)
-    if not ray.is_initialized():
-        ray.init(address=address, include_dashboard=False, log_to_driver=False)
-    # A fresh worker process per group (max_calls=1): JAX's device count, XLA's threads and
-    # the core pinning are all fixed when a process first starts JAX.
-    task = ray.remote(num_cpus=task_cpus, max_calls=1)(run_group)
-    pending = {
-        task.remote(g, sc, datasets[i], dirs[i], task_cpus, pin): i for i, g in enumerate(todo)
-    }
-    while pending:
-        done, _ = ray.wait(list(pending), num_returns=1)
-        for ref in done:
-            finished(pending.pop(ref), ray.get(ref))
-
-
 def reproduce(
     experiment: str,
     scale: str = "smoke",
@@ -297,6 +285,7 @@ def reproduce(
     address: str | None = None,
     task_cpus: int = 1,
     pin: bool = True,
+    storage: StorageSpec | None = None,
     progress: bool = True,
     command: str | None = None,
     render_each: bool = False,
@@ -307,13 +296,13 @@ def reproduce(
     ones resume); returns the results store's path. ``render_each``: rewrite the table and the
     plots with the store after every group, so that results/ stays consistent mid-run.
 
-    ``executor="ray"``: each group is a Ray task (``num_cpus=1``) on the cluster at ``address``
-    (None: a local instance, or the one already initialised), with ``task_cpus`` CPUs and as
-    many JAX CPU devices per task (the device count changes rounding in the last float bits, so
-    the local executor's numbers are matched by ``task_cpus`` equal to its device count); the
-    work and results directories
-    must be on a filesystem the workers share. Data is collected by this process first, once per
-    dataset, so that no two tasks write the same dataset.
+    ``executor="ray"``: each group is a Ray task on the cluster at ``address`` (None: a local
+    instance, or the one already initialised), with ``task_cpus`` CPUs and as many JAX CPU
+    devices per task (the device count changes rounding in the last float bits, so the local
+    executor's numbers are matched by ``task_cpus`` equal to its device count). The nodes need
+    share no disk with this process (``poil.reproduce.cluster``: what moves where); ``storage``
+    keeps every group's run directory where any node resumes it. The cluster and the storage
+    are checked before any data is collected or any group starts.
 
     ``fits`` (local executor): asked before each group starts; a reason returned (a string)
     leaves that group, untouched, to a later run (``poil.reproduce.deadline.deadline_check``);
@@ -327,9 +316,20 @@ def reproduce(
         raise ValueError(f"executor: expected 'local' or 'ray', got {executor!r}")
     if fits is not None and executor != "local":
         raise ValueError("fits (a deadline): the local executor only; Ray starts tasks later")
+    if storage is not None and executor != "ray":
+        raise ValueError("--storage: with --executor ray only (the local executor's run "
+                         "directories are --work)")  # fmt: skip
     sc = SCALES[scale]
     todo = select(groups(exp.cells), exp.name, only_tasks, only_methods)
     root = None if data_root is None else Path(data_root)
+    opened = None
+    if executor == "ray":  # bad storage or cluster: refused before any work
+        if storage is not None:
+            opened = storage.open()
+            opened.probe()
+        from poil.reproduce.cluster import connect
+
+        connect(address, task_cpus)
 
     def refresh() -> set[str]:
         """Rebuild the store and provenance from every finished group of the experiment, so
@@ -352,7 +352,9 @@ def reproduce(
     if executor == "local":
         _run_local(todo, dirs, sc, Path(experts), root, finished, progress, fits, resumable)
     else:
-        _run_ray(todo, dirs, sc, Path(experts), root, finished, address, task_cpus, pin)
+        from poil.reproduce.cluster import run_on_cluster
+
+        run_on_cluster(todo, dirs, sc, Path(experts), root, finished, task_cpus, pin, opened)
     return store_path(results, experiment, scale)
 
 

@@ -9,13 +9,16 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
+import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
-from poil.reproduce.experiments import SCALES, Group, get_experiment, groups
+from poil.reproduce.experiments import SCALES, Group, Scale, get_experiment, groups
 from poil.reproduce.runner import group_dir, group_id, holds, stored_groups
+from poil.reproduce.storage import Storage, node_name, read_node_record
 from poil.train.run import PREPARED_FILE, TIMING_FILE, is_finished, prepare_seconds, wall_seconds
 
 State = Literal["done", "started", "queued"]
@@ -37,6 +40,8 @@ class GroupStatus:
     """Done: seconds its data preparation took (MCNN's memories; None: none recorded)."""
     prepared: bool = False
     """Its data preparation is behind it (done, or ``prepared.npz`` in its run directory)."""
+    node: str | None = None
+    """Started on a Ray cluster: the node its run directory last named (``NODE_FILE``)."""
 
     @property
     def algo(self) -> str:
@@ -66,10 +71,12 @@ def experiment_status(
     work: str | Path = "runs/reproduce",
     results: str | Path = "results",
     now: float | None = None,
+    storage: Storage | None = None,
 ) -> list[GroupStatus]:
     """Every group of ``experiment`` at ``scale``: done (in its store or another experiment's,
     or finished in its run directory and not yet stored), started (a run directory with
-    progress) or queued."""
+    progress) or queued. ``storage`` (``poil reproduce --storage``): where the run directories
+    of the groups not yet back in ``work`` are read (what status needs of them only)."""
     exp = get_experiment(experiment)
     if scale not in SCALES:
         raise ValueError(f"scale: expected one of {sorted(SCALES)}, got {scale!r}")
@@ -78,34 +85,53 @@ def experiment_status(
     stores = stored_groups(results, scale)
     own = stores.pop(experiment, {})  # first, then the others (``poil reproduce`` adopts theirs)
     out = []
-    for group in groups(exp.cells):
-        run_dir = group_dir(Path(work), scale, group)
-        members = members_of(group, sc.seeds)
-        candidates = (own.get(group.key), *(g.get(group.key) for g in stores.values()))
-        entry = next((e for e in candidates if holds(e, run_dir)), None)
-        if entry is not None or is_finished(run_dir):
-            if entry is not None and entry.get("wall_s") is not None:
-                core_s = entry["wall_s"] * entry.get("cpu_cores", 1)
-            else:
-                core_s = wall_seconds(run_dir)
-            prepare_s = entry.get("prepare_s") if entry is not None else None
-            if prepare_s is None:
-                prepare_s = prepare_seconds(run_dir)
-            out.append(GroupStatus(group, "done", sc.steps, sc.steps, members, core_s, None,
-                                   prepare_s, prepared=True))  # fmt: skip
-        elif run_dir.exists():
-            timing = run_dir / TIMING_FILE
-            last = timing if timing.exists() else run_dir
-            out.append(
-                GroupStatus(
-                    group, "started", last_step(run_dir), sc.steps, members,
-                    wall_seconds(run_dir), max(0.0, now - last.stat().st_mtime),
-                    prepared=(run_dir / PREPARED_FILE).exists(),
-                )
-            )  # fmt: skip
-        else:
-            out.append(GroupStatus(group, "queued", 0, sc.steps, members, None, None))
+    view = Path(tempfile.mkdtemp(prefix="poil-status-")) if storage is not None else None
+    try:
+        for group in groups(exp.cells):
+            run_dir = group_dir(Path(work), scale, group)
+            stored = _stored_entry(group, run_dir, own, stores) is not None
+            if view is not None and not stored and not run_dir.exists():
+                storage.status_view(scale, [group_id(group)], view)
+                run_dir = group_dir(view, scale, group)
+            out.append(_group_status(group, run_dir, sc, own, stores, now))
+    finally:
+        if view is not None:
+            shutil.rmtree(view, ignore_errors=True)
     return out
+
+
+def _stored_entry(group: Group, run_dir: Path, own: dict, stores: dict) -> dict | None:
+    """The provenance entry of the store (its own first) that holds ``group``, if any."""
+    candidates = (own.get(group.key), *(g.get(group.key) for g in stores.values()))
+    return next((e for e in candidates if holds(e, run_dir)), None)
+
+
+def _group_status(
+    group: Group, run_dir: Path, sc: Scale, own: dict, stores: dict, now: float
+) -> GroupStatus:
+    members = members_of(group, sc.seeds)
+    entry = _stored_entry(group, run_dir, own, stores)
+    if entry is not None or is_finished(run_dir):
+        if entry is not None and entry.get("wall_s") is not None:
+            core_s = entry["wall_s"] * entry.get("cpu_cores", 1)
+        else:
+            core_s = wall_seconds(run_dir)
+        prepare_s = entry.get("prepare_s") if entry is not None else None
+        if prepare_s is None:
+            prepare_s = prepare_seconds(run_dir)
+        return GroupStatus(group, "done", sc.steps, sc.steps, members, core_s, None,
+                           prepare_s, prepared=True)  # fmt: skip
+    if run_dir.exists():
+        timing = run_dir / TIMING_FILE
+        last = timing if timing.exists() else run_dir
+        node = read_node_record(run_dir)
+        return GroupStatus(
+            group, "started", last_step(run_dir), sc.steps, members,
+            wall_seconds(run_dir), max(0.0, now - last.stat().st_mtime),
+            prepared=(run_dir / PREPARED_FILE).exists(),
+            node=None if node is None else node_name(node),
+        )  # fmt: skip
+    return GroupStatus(group, "queued", 0, sc.steps, members, None, None)
 
 
 def member_step_rates(statuses: list[GroupStatus]) -> dict[tuple, float]:
@@ -299,6 +325,8 @@ def render_status(
         progress = f"{s.step} / {s.total}"
         if s.state == "started" and s.idle_s is not None:
             progress += f", last logged {_ago(s.idle_s)}"
+        if s.state == "started" and s.node is not None:
+            progress += f", on {s.node}"
         hours = "—" if s.core_s is None else f"{s.core_s / 3600:.2f}"
         methods = ", ".join(dict.fromkeys(c.method for c in s.group.cells))
         lines.append(

@@ -17,6 +17,7 @@ import itertools
 import json
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -272,9 +273,12 @@ def train(
     stop_after: int | None = None,
     checkpoint_every_s: float = CHECKPOINT_EVERY_S,
     log: str = "none",
+    on_checkpoint: Callable[[], None] | None = None,
 ) -> dict[str, Any] | None:
     """Train, evaluate and summarise; returns the summary (None if stopped by ``stop_after``).
     ``log``: also send the scalars to "tensorboard" or "wandb" (``poil.train.sinks``).
+    ``on_checkpoint``: called after every checkpoint and after the summary is written (a Ray
+    worker copies the run directory to storage there).
 
     A checkpoint is written at every evaluation and, between evaluations, at the first chunk
     boundary ``checkpoint_every_s`` seconds after the last one (wall time only decides when
@@ -297,7 +301,8 @@ def train(
     if progress:
         print(f"poil: run directory {run.path}", file=sys.stderr)
     with run.locked():
-        return _train(cfg, task, data, run, progress, stop_after, checkpoint_every_s, log)
+        return _train(cfg, task, data, run, progress, stop_after, checkpoint_every_s, log,
+                      on_checkpoint)  # fmt: skip
 
 
 def _report_evaluation(sinks: Sinks, task: Task, step: int, result: Any) -> None:
@@ -367,8 +372,10 @@ def _train(
     stop_after: int | None,
     checkpoint_every_s: float,
     log: str = "none",
+    on_checkpoint: Callable[[], None] | None = None,
 ) -> dict[str, Any] | None:
     """``train`` once the run directory is this process's (locked)."""
+    saved = on_checkpoint or (lambda: None)
     run_dir = run.path
     trainer, members, spec = trainer_for(cfg, data, task, run_dir)
     run.write_record(_run_record(cfg, trainer, members, task, data))
@@ -396,6 +403,7 @@ def _train(
         )
         atomic_write_text(run_dir / "eval.csv", csv_text(eval_rows))
         saved_step, saved_at = step, time.monotonic()
+        saved()
 
     try:
         for end in boundaries:
@@ -436,6 +444,7 @@ def _train(
 
     summary = {**summarize(cfg, task, members, eval_rows, metrics_rows), **provenance()}
     atomic_write_text(run_dir / SUMMARY_FILE, json_text(summary, indent=2))
+    saved()
     return summary
 
 

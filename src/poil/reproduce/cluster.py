@@ -1,0 +1,207 @@
+"""``poil reproduce --executor ray``: each group a Ray task, on a cluster whose nodes share no disk.
+
+What moves where. The driver collects each dataset once and puts it in Ray's object store as
+one tar; each node unpacks it once into a folder of its own (``node_root()``). A task trains its
+group in a run directory of its node, copies it to ``--storage`` after every checkpoint when
+one is given, and returns it whole (a tar) when it ends; the driver unpacks it into ``--work``
+and is the only writer of ``results/``. A task whose worker process or node dies is retried by
+Ray (``RETRIES``): from its last checkpoint in storage, or, without storage, from its node's own
+copy when it lands on the same node and from step 0 elsewhere (the same numbers, later).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import os
+import socket
+import tempfile
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+from poil.io import pack_dir, try_lock, unpack_dir
+from poil.reproduce.experiments import Group, Scale
+from poil.reproduce.runner import collect_all, group_id, run_group, scaled_dataset_id
+from poil.reproduce.storage import Storage, StorageSpec, write_node_record
+from poil.train.run import wall_seconds
+from poil.validation import ConfigError
+
+NODE_DIR_ENV = "POIL_NODE_DIR"
+"""A node's own folder for the datasets and run directories of the groups it trains (default:
+``<temp dir>/poil-ray``)."""
+
+RETRIES = 3
+"""How often Ray reruns a group whose worker process or node died (Ray's default for tasks)."""
+
+_PROBE_TIMEOUT_S = 5.0
+
+
+class ClusterError(ConfigError):
+    """A cluster that cannot take the work: no answer, a refused token, too few CPUs."""
+
+
+def node_root() -> Path:
+    return Path(os.environ.get(NODE_DIR_ENV) or Path(tempfile.gettempdir()) / "poil-ray")
+
+
+def connect(address: str | None, task_cpus: int) -> None:
+    """Join the cluster at ``address`` (None: start a local instance, or keep the one already
+    initialised) and check that some node has ``task_cpus`` CPUs; ClusterError, one line,
+    otherwise."""
+    import ray
+
+    if not ray.is_initialized():
+        if address not in (None, "auto"):
+            _probe(address)
+        with _stderr_to(tempfile.TemporaryFile()) as captured:
+            try:
+                ray.init(address=address, include_dashboard=False, log_to_driver=False,
+                         logging_level="ERROR")  # fmt: skip
+            except ConnectionError as e:
+                captured.seek(0)
+                said = captured.read().decode(errors="replace") + str(e.__cause__ or "")
+                if "Unauthenticated" in said or "InvalidAuthToken" in said:
+                    raise ClusterError(
+                        f"--address: the Ray cluster at {address} refused this client's token "
+                        "(RAY_AUTH_MODE=token, with RAY_AUTH_TOKEN or RAY_AUTH_TOKEN_PATH as the "
+                        "cluster's)"
+                    ) from None
+                raise ClusterError(f"--address: no Ray cluster at {address} ({e})") from None
+    cpus = [n["Resources"].get("CPU", 0.0) for n in ray.nodes() if n.get("Alive")]
+    if max(cpus, default=0.0) < task_cpus:
+        where = address or "the local instance"
+        raise ClusterError(
+            f"--task-cpus {task_cpus}: no node of the Ray cluster at {where} has that many CPUs "
+            f"(its nodes have {', '.join(f'{c:g}' for c in cpus) or 'none'})"
+        )
+
+
+def _probe(address: str) -> None:
+    """A TCP connection to the cluster's GCS port: an address nothing answers fails in
+    seconds, where ``ray.init`` would retry for a minute."""
+    host, _, port = address.rpartition(":")
+    if not host or not port.isdigit():
+        raise ClusterError(f"--address: expected HOST:PORT, got {address!r}")
+    try:
+        with socket.create_connection((host, int(port)), timeout=_PROBE_TIMEOUT_S):
+            pass
+    except OSError:
+        raise ClusterError(f"--address: no Ray cluster at {address}") from None
+
+
+@contextlib.contextmanager
+def _stderr_to(sink) -> Iterator:
+    """Send this process's file descriptor 2 to ``sink`` for the block: Ray's C++ client logs
+    each failed attempt there, and a refused token is told only in those lines."""
+    saved = os.dup(2)
+    try:
+        os.dup2(sink.fileno(), 2)
+        yield sink
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+
+
+@dataclass(frozen=True)
+class NodeJob:
+    """One group as a task carries it to a node."""
+
+    group: Group
+    scale: Scale
+    gid: str
+    dataset_id: str
+    """The dataset's Minari id (``poil-reproduce/<task>/...``): the run's config names it so,
+    the same on every node, so that a group retried elsewhere resumes its own run."""
+    dataset_sha256: str
+    storage: StorageSpec | None
+    task_cpus: int
+    pin: bool
+
+
+def run_on_node(job: NodeJob, dataset: bytes) -> tuple[bytes, float]:
+    """Train ``job``'s group on this node; returns its run directory (a tar) and the wall time.
+    Ray resolves ``dataset`` from the object store (fetched once per node while referenced)."""
+    import ray
+
+    root = node_root()
+    _unpack_dataset(dataset, job.dataset_sha256, root / "data" / job.dataset_id)
+    os.environ["MINARI_DATASETS_PATH"] = str(root / "data")  # a fresh process per task
+    run_dir = root / "work" / job.scale.name / job.gid
+    storage = None if job.storage is None else job.storage.open()
+    push: Callable[[], None] | None = None
+    if storage is not None:
+        storage.pull(job.scale.name, job.gid, run_dir)
+        push = storage.pusher(run_dir, job.scale.name, job.gid)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    write_node_record(run_dir, ray.get_runtime_context().get_node_id())
+    if push is not None:
+        push()
+    wall = run_group(job.group, job.scale, job.dataset_id, str(run_dir), job.task_cpus, job.pin,
+                     on_checkpoint=push)  # fmt: skip
+    return pack_dir(run_dir), wall
+
+
+def _unpack_dataset(blob: bytes, sha256: str, target: Path) -> None:
+    """Unpack a dataset into ``target`` unless this node has that very dataset there already
+    (tasks of one node share it; a lock keeps two from unpacking it at once)."""
+    marker = target.with_name(target.name + ".sha256")
+    target.parent.mkdir(parents=True, exist_ok=True)
+    lock = try_lock(target.with_name(target.name + ".lock"), wait=True)
+    try:
+        if marker.exists() and marker.read_text() == sha256 and target.is_dir():
+            return
+        unpack_dir(blob, target)
+        marker.write_text(sha256)
+    finally:
+        lock.close()
+
+
+def run_on_cluster(
+    todo: list[Group], dirs: list[str], scale: Scale, experts: Path, data_root: Path | None,
+    finished: Callable[[int, float], None], task_cpus: int, pin: bool, storage: Storage | None,
+) -> None:  # fmt: skip
+    """Train ``todo`` (run directories ``dirs`` in ``--work``) on the cluster ``connect``
+    joined. The groups storage holds finished are copied back without a task (a driver rerun
+    after the last one died); only the others' data is collected, here, once per dataset. A
+    group that failed after Ray's retries is named at the end, after every other came back."""
+    import ray
+
+    gids = [group_id(g) for g in todo]
+    left = []
+    for i, gid in enumerate(gids):
+        if storage is not None and storage.finished(scale.name, gid):
+            storage.pull(scale.name, gid, Path(dirs[i]))
+            finished(i, wall_seconds(dirs[i]) or 0.0)
+        else:
+            left.append(i)
+    datasets = collect_all([todo[i].cells[0] for i in left], scale, experts, data_root)
+    refs: dict[str, tuple[ray.ObjectRef, str]] = {}
+    for d in dict.fromkeys(datasets):
+        blob = pack_dir(Path(d))
+        refs[d] = (ray.put(blob), hashlib.sha256(blob).hexdigest())
+    # A fresh worker process per group (max_calls=1): JAX's device count, XLA's threads and
+    # the core pinning are all fixed when a process first starts JAX.
+    task = ray.remote(num_cpus=task_cpus, max_calls=1, max_retries=RETRIES)(run_on_node)
+    spec = None if storage is None else storage.spec
+    pending = {}
+    for i, d in zip(left, datasets, strict=True):
+        ref, sha = refs[d]
+        cell = todo[i].cells[0]
+        job = NodeJob(todo[i], scale, gids[i], scaled_dataset_id(cell, scale), sha, spec,
+                      task_cpus, pin)  # fmt: skip
+        pending[task.remote(job, ref)] = i
+    failed = []
+    while pending:
+        done, _ = ray.wait(list(pending), num_returns=1)
+        for ref in done:
+            i = pending.pop(ref)
+            try:
+                blob, wall = ray.get(ref)
+            except ray.exceptions.RayError as e:
+                failed.append(f"{todo[i].key}: {str(e).strip().splitlines()[-1]}")
+                continue
+            unpack_dir(blob, Path(dirs[i]))
+            finished(i, wall)
+    if failed:
+        raise RuntimeError(f"{len(failed)} group(s) failed on the cluster: " + "; ".join(failed))

@@ -1,0 +1,90 @@
+"""``poil reproduce --executor ray`` on real multi-node Ray clusters started here, on 127.0.0.1 in
+a network namespace of their own, whose worker nodes share no disk with the driver
+(tests/cluster_scenarios.py runs each scenario; these tests check what it saw)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from poil.reproduce.local_cluster import private_network_command, why_unavailable
+
+pytest.importorskip("ray")
+needs_cluster = pytest.mark.skipif(
+    (reason := why_unavailable()) is not None, reason=f"local Ray cluster: {reason}"
+)
+SCENARIOS = Path(__file__).with_name("cluster_scenarios.py")
+
+
+def scenario(name: str, base: Path, timeout_s: float = 600) -> dict:
+    argv = private_network_command([sys.executable, str(SCENARIOS), name, str(base)])
+    done = subprocess.run(argv, capture_output=True, text=True, timeout=timeout_s)
+    assert done.returncode == 0, done.stderr[-4000:]
+    return json.loads((base / "report.json").read_text())
+
+
+def _key(row: dict) -> tuple:
+    return row["method"], row["selection"], row["seed"], row["step"], row["metric"]
+
+
+@needs_cluster
+def test_a_cluster_whose_nodes_share_no_disk_gives_the_local_rows(tmp_path):
+    r = scenario("no_shared_disk", tmp_path)
+    assert r["local_rc"] == 0, r["local_err"]
+    assert r["ray_rc"] == 0, r["ray_err"]
+    assert r["worker_sees_driver_folders"] is False  # its own disk, as on a cloud cluster
+    # Every group came back to the driver's --work, and one of them was trained by the node
+    # that could not see the data, the experts or the work directory.
+    assert len(r["nodes"]) == 3 and r["worker"] in r["nodes"].values()
+    local = {_key(row): row["value"] for row in r["local_rows"]}
+    remote = {_key(row): row["value"] for row in r["ray_rows"]}
+    assert remote.keys() == local.keys() and len(local) == 18
+    assert remote == local  # same seeds, same device count per task: the same numbers
+    # Bad input a cluster answers: one line, exit 2, before any group starts.
+    token_rc, token_err = r["bad"]["token"]
+    assert token_rc == 2 and "refused this client's token" in token_err
+    assert len(token_err.splitlines()) == 1
+    cpus_rc, cpus_err = r["bad"]["cpus"]
+    assert cpus_rc == 2 and cpus_err.splitlines() == [
+        "poil: error: --task-cpus 2: no node of the Ray cluster at 127.0.0.1:6390 has that "
+        "many CPUs (its nodes have 1, 1)"
+    ]
+    assert r["bad_left_work"] is False
+
+
+def _reproduce(tmp_path: Path, *args: str) -> subprocess.CompletedProcess:
+    """``poil reproduce table1 --tasks hopper --executor ray`` with ``args``, writing under
+    ``tmp_path`` only."""
+    poil = str(Path(sys.executable).with_name("poil"))
+    argv = [poil, "reproduce", "table1", "--tasks", "hopper", "--executor", "ray",
+            "--work", str(tmp_path / "w"), "--results", str(tmp_path / "r"), *args]  # fmt: skip
+    return subprocess.run(argv, capture_output=True, text=True, timeout=120)
+
+
+def test_an_address_no_cluster_answers_is_refused_at_once(tmp_path):
+    out = _reproduce(tmp_path, "--address", "127.0.0.1:1")
+    assert out.returncode == 2
+    assert out.stderr.splitlines() == ["poil: error: --address: no Ray cluster at 127.0.0.1:1"]
+    assert not (tmp_path / "w").exists()
+
+
+@pytest.mark.parametrize(
+    ("storage", "said"),
+    [
+        ("foo://bucket/x", "--storage foo://bucket/x: unknown scheme 'foo'"),
+        ("{file}/below", "--storage {file}/below: cannot write there"),
+    ],
+)
+def test_storage_that_cannot_be_used_is_refused_before_any_work(tmp_path, storage, said):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")
+    storage, said = (x.replace("{file}", str(blocker)) for x in (storage, said))
+    out = _reproduce(tmp_path, "--address", "127.0.0.1:1", "--storage", storage)
+    assert out.returncode == 2
+    (line,) = out.stderr.splitlines()
+    assert line.startswith(f"poil: error: {said}")
+    assert not (tmp_path / "w").exists()
