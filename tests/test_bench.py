@@ -62,3 +62,26 @@ def test_collect_overhead_script_measures_each_part():
     assert out["task"] == "hopper" and out["steps"] > 0
     assert out["interleaved"]["1"] == 1.0 and set(out["interleaved"]) == {"1", "2", "4", "8"}
     assert out["writer_ms_per_episode"] > 0 and out["expert_us"]["8"] > 0
+
+
+def test_json_records_the_device_it_trained_on(monkeypatch, capsys, tmp_path):
+    import jax
+
+    import poil.bench as bench
+
+    # Every measurement stubbed out but the training's: the JSON's device fields are the point.
+    monkeypatch.setattr(bench, "matmul_gflops", lambda: 1.0)
+    monkeypatch.setattr(bench, "step_flops", lambda: 1e6)
+    real_train = bench.train_throughput
+    tiny = {"chunk": 3, "repeats": 1, "obs": 3, "act": 2, "batch": 8}
+    monkeypatch.setattr(bench, "train_throughput", lambda m: real_train(m, **tiny))
+    for name in ("eval_throughput", "startup_times"):
+        monkeypatch.setattr(bench, name, dict)
+    monkeypatch.setattr(bench, "collect_throughput", lambda experts: {})
+    monkeypatch.setattr(bench, "_shared_bench", lambda: tmp_path / "bench")  # no peers
+    bench.main(as_json=True, members=(1, 3))
+    out = json.loads(capsys.readouterr().out)
+    assert out["platform"] == jax.default_backend() == "cpu"
+    assert out["device"] == jax.devices()[0].device_kind
+    assert out["device_count"] == out["cpu_devices"] == jax.local_device_count() == 2
+    assert [t["devices"] for t in out["train"]] == [1, 2]  # members split across both

@@ -4,7 +4,8 @@ Everything is measured in one process tree, at the same time, so ratios are mean
 
 * training: POIL (obs 17, act 6, batch 256, 2x256 policy) for 1, 3 and 27 members, steps/s per
   member and aggregate member-steps/s after compilation (compile time apart), members split
-  across the CPU devices as in training (``poil.devices``);
+  across the devices as in training (``poil.train.loop``: one per core on a CPU,
+  ``poil.devices``; all on one GPU), with the device recorded (``device_info``);
 * the float32 matmul roofline: GFLOP/s of a large matmul, and the FLOPs of one POIL step from
   XLA's cost analysis, so throughput is also a fraction of that roofline;
 * evaluation: HalfCheetah-v5 environment steps/s with 27 members x 10 episodes through poil's
@@ -315,6 +316,10 @@ def startup_times() -> dict[str, Any]:
     with tempfile.TemporaryDirectory() as tmp:
         env = {k: v for k, v in os.environ.items() if not k.startswith("JAX_COMPILATION")}
         env["POIL_COMPILE_CACHE"] = str(Path(tmp) / "cache")
+        # On a GPU this process already holds JAX's preallocated share of its memory (75%): a
+        # child preallocating as much would run out (JAX's GPU memory notes); it allocates as
+        # it goes instead. The CPU backend ignores the variable.
+        env.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
         for run in ("first", "second"):
             args = [*poil, "train", "--algo", "poil", "--task", "hopper", "--dataset",
                     str(demos_path("hopper")), "--steps", "2000", "--seeds", "3",
@@ -344,6 +349,18 @@ def startup_times() -> dict[str, Any]:
     return out
 
 
+def device_info() -> dict[str, Any]:
+    """What trained: JAX's default backend (``cpu``, ``gpu``), the kind of its first device
+    (``cpu``, ``NVIDIA H100 80GB HBM3``), how many of them and the CPU devices beside them."""
+    device = jax.devices()[0]
+    return {
+        "platform": jax.default_backend(),
+        "device": device.device_kind,
+        "device_count": jax.local_device_count(),
+        "cpu_devices": len(jax.local_devices(backend="cpu")),
+    }
+
+
 def _shared_bench() -> Path:
     return Path(__file__).resolve().parents[3] / "shared" / "bench"
 
@@ -358,9 +375,8 @@ def run_bench(
     flops = step_flops()
     train = {m: train_throughput(m) for m in members}
     result: dict[str, Any] = {
-        "device": jax.devices()[0].device_kind,
+        **device_info(),
         "cpu_count": os.cpu_count(),
-        "cpu_devices": jax.local_device_count(),
         "matmul_gflops": gflops,
         "poil_step_mflops": flops / 1e6,
         "train": list(train.values()),

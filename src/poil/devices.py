@@ -7,6 +7,9 @@ first thing; library users call it themselves before touching any JAX array.
 
 ``POIL_CPU_DEVICES=N`` overrides the default (the cores this process may run on); ``1`` turns
 the split off.
+
+All of it is for JAX's CPU backend: where JAX will run on a GPU (:func:`backend_is_cpu`), the
+device count, core pinning and XLA's CPU thread flag are left alone.
 """
 
 from __future__ import annotations
@@ -14,7 +17,7 @@ from __future__ import annotations
 import os
 import tempfile
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -31,14 +34,73 @@ def available_cores() -> int:
         return os.cpu_count() or 1
 
 
-def configure_cpu(count: int | None = None) -> int:
+# Where JAX looks for an NVIDIA GPU before it starts its CUDA plugin (jax._src.hardware_utils).
+NVIDIA_DEVICE_FILES = ("/dev/nvidia0", "/dev/nvidiactl", "/dev/dxg")
+AMD_DEVICE_FILE = "/dev/kfd"  # ROCm's kernel driver
+
+
+def will_run_on_cpu(
+    platforms: str | None,
+    plugins: Iterable[str],
+    environ: Mapping[str, str],
+    exists: Callable[[str], bool] = os.path.exists,
+) -> bool:
+    """Whether JAX's default backend will be the CPU, decided as JAX decides it but without
+    starting a backend (the CPU device count must be set before one exists).
+
+    ``platforms`` ($JAX_PLATFORMS, or ``jax_platforms`` set in code): JAX's list in priority
+    order, so its first entry is the default. Unset, JAX prefers an accelerator whose plugin
+    (a module of the ``jax_plugins`` namespace, ``plugins``) starts: a CUDA plugin starts where
+    an NVIDIA device file exists and $CUDA_VISIBLE_DEVICES hides none of them (Ray sets it empty
+    for tasks that ask for no GPU), a ROCm plugin where ROCm's driver does. A plugin that fails
+    all the same falls back to the CPU with one device: slower, but the same numbers (members'
+    numbers do not depend on the device count, ``poil.train.loop``). Other accelerators: name
+    them in $JAX_PLATFORMS.
+    """
+    if platforms:
+        return platforms.split(",")[0].strip() == "cpu"
+    visible = environ.get("CUDA_VISIBLE_DEVICES")
+    cuda_hidden = visible is not None and visible.strip() in ("", "-1")
+    for name in plugins:
+        if name.startswith("xla_cuda") and not cuda_hidden:
+            if any(exists(f) for f in NVIDIA_DEVICE_FILES):
+                return False
+        elif name.startswith("xla_rocm") and exists(AMD_DEVICE_FILE):
+            return False
+    return True
+
+
+def jax_plugins() -> list[str]:
+    """The modules of the ``jax_plugins`` namespace (``xla_cuda12`` from ``poil[cuda12]``),
+    listed without importing them."""
+    import importlib.util
+    import pkgutil
+
+    spec = importlib.util.find_spec("jax_plugins")
+    if spec is None or not spec.submodule_search_locations:
+        return []
+    return [m.name for m in pkgutil.iter_modules(spec.submodule_search_locations)]
+
+
+def backend_is_cpu() -> bool:
+    """Whether JAX runs, or once started will run, on its CPU backend (:func:`will_run_on_cpu`
+    on this process's settings)."""
+    import jax
+
+    return will_run_on_cpu(jax.config.jax_platforms, jax_plugins(), os.environ)
+
+
+def configure_cpu(count: int | None = None) -> int | None:
     """Expose ``count`` CPU devices (default: $POIL_CPU_DEVICES, else the available cores).
 
-    Returns the count asked for. Too late (JAX's backend already exists) is a warning, not an
-    error: training still runs, on the devices that exist.
+    Returns the count asked for, or None where JAX's backend will not be the CPU (nothing is
+    set: the members then share the accelerator, ``poil.train.loop``). Too late (JAX's backend
+    already exists) is a warning, not an error: training still runs, on the devices that exist.
     """
     import jax
 
+    if not backend_is_cpu():
+        return None
     if count is None:
         count = int(os.environ.get(ENV_VAR, available_cores()))
     if count < 1:
@@ -67,10 +129,14 @@ def claim_cores(count: int, lock_dir: str | Path | None = None) -> list[int] | N
     temporary directory), held until the process exits. Pinned to one core, XLA's intra-op
     thread pool is turned off as well (it only contends there); both must happen before JAX
     creates its backend. Returns the cores, or None (and leaves the process as it was) when
-    fewer than ``count`` of the allowed cores are free.
+    fewer than ``count`` of the allowed cores are free, or when JAX will not run on the CPU
+    (:func:`backend_is_cpu`): an accelerator's process needs no share of the cores, and its
+    host work (dispatch, compilation, evaluation's physics threads) is better off with them all.
     """
     from poil.io import try_lock
 
+    if not backend_is_cpu():
+        return None
     if _claimed:
         return list(_claimed)
     directory = Path(lock_dir or tempfile.gettempdir())
