@@ -125,9 +125,123 @@ def no_shared_disk(base: Path) -> dict:
     return report
 
 
-SCENARIOS = {"no_shared_disk": no_shared_disk}
+DRIVER = [sys.executable, str(Path(__file__).with_name("cluster_driver.py"))]
+"""``poil`` with groups long enough to kill a node between two of their checkpoints."""
+S3_ENV = {"AWS_ACCESS_KEY_ID": "testing", "AWS_SECRET_ACCESS_KEY": "testing",
+          "AWS_DEFAULT_REGION": "us-east-1", "AWS_ENDPOINT_URL": "http://127.0.0.1:5055"}  # fmt: skip
+STORAGE = "s3://poil-runs/reproduce"
+
+
+def wait_for(what: str, check, driver: subprocess.Popen, timeout_s: float = 300.0):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if (found := check()) is not None:
+            return found
+        if driver.poll() is not None:
+            raise RuntimeError(f"the driver ended (rc {driver.returncode}) before: {what}")
+        time.sleep(0.2)
+    raise TimeoutError(f"not seen in {timeout_s:.0f} s: {what}")
+
+
+def in_storage(storage, gid: str) -> dict:
+    """What storage holds of a group: its files, node and last logged step."""
+    from poil.reproduce.status import last_step
+    from poil.reproduce.storage import NODE_FILE
+
+    names = storage._names(storage.path("smoke", gid))
+    out = {"names": names, "node": None, "step": 0}
+    view = Path(f"/tmp/poil-view-{gid}")
+    storage.status_view("smoke", [gid], view)
+    if (view / "smoke" / gid / NODE_FILE).exists():
+        out["node"] = json.loads((view / "smoke" / gid / NODE_FILE).read_text())["node_id"]
+        out["step"] = last_step(view / "smoke" / gid)
+    shutil.rmtree(view, ignore_errors=True)
+    return out
+
+
+def s3_kill(base: Path) -> dict:
+    """S3 storage on a moto server; the worker node killed (SIGKILL) mid-group, the group
+    finishing on the head from its last checkpoint in storage; the driver killed while it runs
+    there and started again. Against the local executor's uninterrupted run."""
+    import boto3
+    from moto.server import ThreadedMotoServer
+
+    from poil.reproduce.experiments import groups
+    from poil.reproduce.runner import group_id
+    from poil.reproduce.storage import StorageSpec
+
+    prepare(base)
+    server = ThreadedMotoServer(ip_address="127.0.0.1", port=5055, verbose=False)
+    server.start()
+    os.environ.update(S3_ENV)
+    boto3.client("s3").create_bucket(Bucket="poil-runs")
+    storage = StorageSpec(STORAGE).open()
+    env = {**os.environ, "POIL_CPU_DEVICES": "1"}
+    local = subprocess.run([*DRIVER, "reproduce", *EXPERIMENT, *common(base, "local")], env=env,
+                           capture_output=True, text=True)  # fmt: skip
+    report: dict = {"local_rc": local.returncode, "local_err": local.stderr[-3000:]}
+    with LocalCluster(env=S3_ENV) as cluster:
+        cluster.start_head(cpus=1)
+        node = cluster.add_node(cpus=1, hide=[Path("/tmp")])
+        (worker,) = node_ids(cluster)
+        args = [*DRIVER, "reproduce", *EXPERIMENT, "--executor", "ray", "--address",
+                cluster.address, "--task-cpus", "1", "--no-pin", "--storage", STORAGE,
+                *common(base, "ray")]  # fmt: skip
+        log = open(base / "driver1.log", "w")  # noqa: SIM115
+        first = subprocess.Popen(args, env=cluster.environ(), stdout=log, stderr=log)
+        from poil.reproduce.experiments import get_experiment
+
+        gids = [group_id(g) for g in groups(get_experiment("table1").cells)
+                if g.cells[0].task == "hopper" and g.cells[0].algo == "bc"]  # fmt: skip
+
+        def on_worker_mid_group():
+            for gid in gids:
+                seen = in_storage(storage, gid)
+                if (seen["node"] == worker and "checkpoint.npz" in seen["names"]
+                        and "summary.json" not in seen["names"] and seen["step"] >= 500):  # fmt: skip
+                    return gid, seen
+            return None
+
+        gid, seen = wait_for("a group checkpointed on the worker node", on_worker_mid_group, first)
+        node.kill()
+        report.update(worker=worker, gid=gid, killed_at=seen)
+
+        def moved_on():
+            now = in_storage(storage, gid)
+            moved = now["node"] not in (None, worker) and now["step"] > seen["step"]
+            return now if moved and "summary.json" not in now["names"] else None
+
+        report["moved"] = wait_for("the group resumed on the head", moved_on, first)
+        first.kill()  # the driver dies too, mid-group: Ray ends its tasks
+        first.wait()
+        report["driver_killed_at"] = in_storage(storage, gid)
+        status = subprocess.run([*DRIVER, "status", "table1", "--scale", "smoke", "--storage",
+                                 STORAGE, *common(base, "ray")[4:8]], env=env,
+                                capture_output=True, text=True)  # fmt: skip
+        report.update(status=status.stdout, status_err=status.stderr[-2000:])
+        second = subprocess.run(args, env=cluster.environ(), capture_output=True, text=True)
+        report.update(ray_rc=second.returncode, ray_err=second.stderr[-3000:],
+                      driver1=(base / "driver1.log").read_text()[-3000:])  # fmt: skip
+    if second.returncode == 0:
+        report["ray_rows"] = store_rows(base / "ray" / "results")
+        report["nodes"] = run_nodes(base / "ray" / "work")
+        timing = base / "ray" / "work" / "smoke" / gid / "timing.jsonl"
+        lines = [json.loads(x) for x in timing.read_text().splitlines()]
+        report["timing_steps"] = [x["step"] for x in lines if "step" in x]
+    if local.returncode == 0:
+        report["local_rows"] = store_rows(base / "local" / "results")
+    server.stop()
+    return report
+
+
+SCENARIOS = {"no_shared_disk": no_shared_disk, "s3_kill": s3_kill}
 
 if __name__ == "__main__":
     name, base = sys.argv[1], Path(sys.argv[2])
-    result = SCENARIOS[name](base)
+    try:
+        result = SCENARIOS[name](base)
+    except BaseException:
+        for log in sorted(base.glob("driver*.log")):  # what the drivers said, for the test
+            print(f"--- {log.name}:", log.read_text()[-3000:], file=sys.stderr)
+        raise
     (base / "report.json").write_text(json.dumps(result, indent=1))

@@ -5,6 +5,7 @@ a network namespace of their own, whose worker nodes share no disk with the driv
 from __future__ import annotations
 
 import json
+import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -88,3 +89,30 @@ def test_storage_that_cannot_be_used_is_refused_before_any_work(tmp_path, storag
     (line,) = out.stderr.splitlines()
     assert line.startswith(f"poil: error: {said}")
     assert not (tmp_path / "w").exists()
+
+
+@needs_cluster
+def test_s3_storage_resumes_a_group_whose_node_and_driver_died(tmp_path):
+    r = scenario("s3_kill", tmp_path)
+    assert r["local_rc"] == 0, r["local_err"]
+    assert r["ray_rc"] == 0, r["ray_err"] + r["driver1"]
+    killed, moved, driver_killed = r["killed_at"], r["moved"], r["driver_killed_at"]
+    # The worker node died mid-group, after a checkpoint had reached storage...
+    assert killed["node"] == r["worker"] and killed["step"] >= 500
+    assert "summary.json" not in killed["names"]
+    # ... Ray reran the group on the head, which went on from that checkpoint ...
+    assert moved["node"] != r["worker"] and moved["step"] > killed["step"]
+    # ... then the driver died too, before the group ended, and was started again.
+    assert "summary.json" not in driver_killed["names"]
+    steps = r["timing_steps"]
+    assert steps == sorted(set(steps)) and steps[-1] == 6000  # resumed each time, never restarted
+    assert r["nodes"][r["gid"]] != r["worker"]
+    # poil status read storage while no driver ran: the group started, on the head.
+    line = next(x for x in r["status"].splitlines() if x.startswith("| started "))
+    assert f"| {driver_killed['step']} / 6000, last logged " in line
+    assert f", on {socket.gethostname()} (node {driver_killed['node'][:8]}) |" in line
+    # Every row once, with the numbers of the local executor's uninterrupted run.
+    local = {_key(row): row["value"] for row in r["local_rows"]}
+    remote = [(_key(row), row["value"]) for row in r["ray_rows"]]
+    assert len(remote) == len(dict(remote)) == len(local)
+    assert dict(remote) == local

@@ -14,6 +14,7 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import os
+import shutil
 import socket
 import tempfile
 from collections.abc import Callable, Iterator
@@ -114,6 +115,10 @@ class NodeJob:
     """The dataset's Minari id (``poil-reproduce/<task>/...``): the run's config names it so,
     the same on every node, so that a group retried elsewhere resumes its own run."""
     dataset_sha256: str
+    node_dir: str
+    """The run directory's name on the node: a hash of the driver's host and run directory, so
+    that a node's copy is resumed only by the run it belongs to (not by another driver's, or
+    another work directory's, group of the same id)."""
     storage: StorageSpec | None
     task_cpus: int
     pin: bool
@@ -127,11 +132,12 @@ def run_on_node(job: NodeJob, dataset: bytes) -> tuple[bytes, float]:
     root = node_root()
     _unpack_dataset(dataset, job.dataset_sha256, root / "data" / job.dataset_id)
     os.environ["MINARI_DATASETS_PATH"] = str(root / "data")  # a fresh process per task
-    run_dir = root / "work" / job.scale.name / job.gid
+    run_dir = root / "work" / job.node_dir
     storage = None if job.storage is None else job.storage.open()
     push: Callable[[], None] | None = None
-    if storage is not None:
-        storage.pull(job.scale.name, job.gid, run_dir)
+    if storage is not None:  # the authority: this node's copy may be behind it, or ahead
+        if not storage.pull(job.scale.name, job.gid, run_dir) and run_dir.exists():
+            shutil.rmtree(run_dir)
         push = storage.pusher(run_dir, job.scale.name, job.gid)
     run_dir.mkdir(parents=True, exist_ok=True)
     write_node_record(run_dir, ray.get_runtime_context().get_node_id())
@@ -188,8 +194,10 @@ def run_on_cluster(
     for i, d in zip(left, datasets, strict=True):
         ref, sha = refs[d]
         cell = todo[i].cells[0]
-        job = NodeJob(todo[i], scale, gids[i], scaled_dataset_id(cell, scale), sha, spec,
-                      task_cpus, pin)  # fmt: skip
+        where = f"{socket.gethostname()}:{Path(dirs[i]).resolve()}"
+        node_dir = hashlib.sha256(where.encode()).hexdigest()[:16]
+        job = NodeJob(todo[i], scale, gids[i], scaled_dataset_id(cell, scale), sha, node_dir,
+                      spec, task_cpus, pin)  # fmt: skip
         pending[task.remote(job, ref)] = i
     failed = []
     while pending:

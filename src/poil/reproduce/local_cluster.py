@@ -8,7 +8,7 @@ even when told 127.0.0.1, so the whole cluster must live in a network namespace 
 run the program that uses this module under ``unshare -n`` (``private_network_command``). A
 worker node gets a mount namespace of its own too, with an empty tmpfs over each folder it must
 not see (as a cloud node has its own disk). Both need root; ``why_unavailable`` says what is
-missing. Nodes are stopped by killing their process groups (``ray stop`` would stop every Ray
+missing. Nodes are stopped by killing their processes (``ray stop`` would stop every Ray
 process on the machine, other clusters' too).
 """
 
@@ -54,17 +54,40 @@ def ray_bin() -> str:
     return str(Path(sys.executable).with_name("ray"))
 
 
+NODE_MARK = "POIL_LOCAL_CLUSTER_NODE"
+"""Set in each node's environment, which every process of the node inherits (Ray starts some
+in sessions of their own, out of the node's process group): how ``Node.kill`` finds them."""
+
+
 @dataclass
 class Node:
     name: str
     process: subprocess.Popen
     command: list[str]
+    mark: str
 
     def kill(self) -> None:
         """SIGKILL every process of the node (raylet, object store, workers): a lost machine."""
-        with contextlib.suppress(ProcessLookupError):
-            os.killpg(self.process.pid, signal.SIGKILL)
+        for pid in processes_marked(self.mark):
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGKILL)
         self.process.wait()
+
+
+def processes_marked(mark: str) -> list[int]:
+    """The processes whose environment holds ``NODE_MARK=mark``."""
+    wanted = f"{NODE_MARK}={mark}".encode()
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            environ = (entry / "environ").read_bytes()
+        except OSError:  # gone, or not ours to read
+            continue
+        if wanted in environ.split(b"\0"):
+            found.append(int(entry.name))
+    return found
 
 
 @dataclass
@@ -107,9 +130,10 @@ class LocalCluster:
 
     def _start(self, name: str, command: list[str], expected: int) -> Node:
         log = open(self.temp_dir / f"{name}.log", "wb")  # noqa: SIM115 (the node's lifetime)
-        process = subprocess.Popen(command, env=self.environ(), stdout=log, stderr=log,
-                                   start_new_session=True)  # fmt: skip
-        node = Node(name, process, command)
+        mark = f"{self.token[:8]}-{name}"
+        process = subprocess.Popen(command, env={**self.environ(), NODE_MARK: mark}, stdout=log,
+                                   stderr=log, start_new_session=True)  # fmt: skip
+        node = Node(name, process, command, mark)
         self.nodes.append(node)
         self.wait_for_nodes(expected)
         return node

@@ -80,7 +80,13 @@ class Storage:
             ) from None
         except ImportError as e:
             raise StorageError(f"--storage {spec.uri}: {protocol}:// needs a package ({e})") from e
-        self.fs, root = fsspec.core.url_to_fs(spec.uri, **spec.options)
+        options = dict(spec.options)
+        if protocol in ("file", "local"):
+            # Folders made as files are written; an object store has none to make (and
+            # s3fs's makedirs would create a bucket that is missing, where a probe should fail).
+            options.setdefault("auto_mkdir", True)
+        self.fs, root = fsspec.core.url_to_fs(spec.uri, **options)
+        self.local = protocol in ("file", "local")
         self.root = root.rstrip("/")
 
     def __repr__(self) -> str:
@@ -95,7 +101,6 @@ class Storage:
         probe = self.path(f".poil-probe-{uuid.uuid4().hex}")
         payload = b"poil storage probe"
         try:
-            self.fs.makedirs(self.root, exist_ok=True)
             with self.fs.open(probe, "wb") as f:
                 f.write(payload)
             with self.fs.open(probe, "rb") as f:
@@ -108,7 +113,7 @@ class Storage:
             ) from e
 
     def finished(self, scale: str, gid: str) -> bool:
-        return self.fs.exists(self.path(scale, gid, SUMMARY_FILE))
+        return SUMMARY_FILE in self._names(self.path(scale, gid))
 
     def pull(self, scale: str, gid: str, local: Path) -> bool:
         """Replace ``local`` with the group's run directory in storage; False (``local``
@@ -135,11 +140,12 @@ class Storage:
         group's idle time from them)."""
         for gid in gids:
             remote = self.path(scale, gid)
-            for name in STATUS_FILES:
+            names = self._names(remote)
+            for name in (n for n in STATUS_FILES if n in names):
                 src = f"{remote}/{name}"
                 try:
                     info = self.fs.info(src)
-                except FileNotFoundError:
+                except FileNotFoundError:  # deleted since it was listed
                     continue
                 dest = view / scale / gid / name
                 dest.parent.mkdir(parents=True, exist_ok=True)
@@ -151,11 +157,15 @@ class Storage:
                     os.utime(dest, (mtime, mtime))
 
     def _names(self, remote: str) -> list[str]:
+        """The files of a storage folder as they are now (fsspec caches listings: s3fs would
+        answer with the first one it saw)."""
+        self.fs.invalidate_cache(remote)
         try:
             entries = self.fs.ls(remote, detail=True)
         except FileNotFoundError:
             return []
-        return [e["name"].rstrip("/").rsplit("/", 1)[-1] for e in entries if e["type"] == "file"]
+        names = [e["name"].rstrip("/").rsplit("/", 1)[-1] for e in entries if e["type"] == "file"]
+        return [n for n in names if not n.endswith(".part")]  # a copy a lost node cut off
 
 
 class Pusher:
@@ -167,12 +177,16 @@ class Pusher:
 
     def __call__(self) -> None:
         fs = self.storage.fs
-        fs.makedirs(self.remote, exist_ok=True)
         for path in _ordered(self.local):
             stat = path.stat()
             mark = (stat.st_size, stat.st_mtime_ns)
             if self.sent.get(path.name) != mark:
-                fs.put_file(str(path), f"{self.remote}/{path.name}")
+                target = f"{self.remote}/{path.name}"
+                if self.storage.local:  # a rename, so that a reader never sees half a file
+                    fs.put_file(str(path), f"{target}.part")
+                    fs.mv(f"{target}.part", target)
+                else:  # an object store's PUT is whole or nothing
+                    fs.put_file(str(path), target)
                 self.sent[path.name] = mark
 
 
