@@ -127,8 +127,12 @@ def no_shared_disk(base: Path) -> dict:
 
 DRIVER = [sys.executable, str(Path(__file__).with_name("cluster_driver.py"))]
 """``poil`` with groups long enough to kill a node between two of their checkpoints."""
-S3_ENV = {"AWS_ACCESS_KEY_ID": "testing", "AWS_SECRET_ACCESS_KEY": "testing",
-          "AWS_DEFAULT_REGION": "us-east-1", "AWS_ENDPOINT_URL": "http://127.0.0.1:5055"}  # fmt: skip
+S3_ENV = {
+    "AWS_ACCESS_KEY_ID": "testing",
+    "AWS_SECRET_ACCESS_KEY": "testing",
+    "AWS_DEFAULT_REGION": "us-east-1",
+    "AWS_ENDPOINT_URL": "http://127.0.0.1:5055",
+}
 STORAGE = "s3://poil-runs/reproduce"
 
 
@@ -197,8 +201,9 @@ def s3_kill(base: Path) -> dict:
         def on_worker_mid_group():
             for gid in gids:
                 seen = in_storage(storage, gid)
-                if (seen["node"] == worker and "checkpoint.npz" in seen["names"]
-                        and "summary.json" not in seen["names"] and seen["step"] >= 500):  # fmt: skip
+                names = seen["names"]
+                mid_group = "checkpoint.npz" in names and "summary.json" not in names
+                if seen["node"] == worker and mid_group and seen["step"] >= 500:
                     return gid, seen
             return None
 
