@@ -1,8 +1,9 @@
 """How ``poil reproduce --executor ray`` scales with nodes: the same list of groups on a cluster of
 one one-CPU node, then of two (the second node in a mount namespace of its own, sharing no disk
 with the driver), each on a fresh work directory; throughput in member-steps per second of wall
-time, from the first group submitted to the last one back in ``--work``. Also what one group
-moves through Ray's object store (its dataset, once per node, and its run directory back).
+time, from the first group submitted to the last one back in ``--work``. Each node is a
+one-core machine (``taskset``), its tasks pinned with one XLA thread (``--pin``). Also what one
+group moves through Ray's object store (its dataset, once per node, and its run directory back).
 
 Needs root (``poil.reproduce.local_cluster``), and both cores idle: stop the queue first.
 
@@ -14,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import secrets
 import shutil
 import subprocess
 import sys
@@ -39,15 +41,18 @@ def register(groups: int, steps: int) -> ex.Scale:
     return scale
 
 
-def measure(nodes: int, base: Path, args: argparse.Namespace) -> dict:
+def measure(nodes: int, base: Path, args: argparse.Namespace, token: str) -> dict:
     from poil.reproduce.runner import ensure_data, reproduce
 
     scale = register(args.groups, args.steps)
     dataset = ensure_data(ex.EXPERIMENTS[NAME].cells[0], scale, base / "experts", base / "minari")
-    with LocalCluster(port=6390 + nodes) as cluster:
-        cluster.start_head(cpus=1)
-        for _ in range(nodes - 1):
-            cluster.add_node(cpus=1, hide=[Path("/tmp")])
+    # One token for both clusters: a process's Ray client reads its token once.
+    with LocalCluster(port=6390 + nodes, token=token) as cluster:
+        # Node i is a one-core machine (core i), its tasks pinned there with one XLA thread,
+        # as the queue runs them; the driver is free to use any core.
+        cluster.start_head(cpus=1, cores="0")
+        for i in range(1, nodes):
+            cluster.add_node(cpus=1, hide=[Path("/tmp")], cores=str(i))
         os.environ.update({k: v for k, v in cluster.environ().items() if k.startswith("RAY_")})
         import ray
 
@@ -55,7 +60,7 @@ def measure(nodes: int, base: Path, args: argparse.Namespace) -> dict:
         t0 = time.perf_counter()
         reproduce(NAME, "smoke", experts=base / "experts", work=work,
                   results=base / f"results-{nodes}", data_root=base / "minari", executor="ray",
-                  address=cluster.address, task_cpus=1, pin=False, progress=False)  # fmt: skip
+                  address=cluster.address, task_cpus=1, pin=True, progress=False)  # fmt: skip
         wall = time.perf_counter() - t0
         ray.shutdown()
     run_dirs = sorted((work / "smoke").iterdir())
@@ -86,7 +91,8 @@ def main() -> None:
     try:
         (base / "experts" / "mujoco").mkdir(parents=True)
         shutil.copy(embedded.expert_path("hopper"), base / "experts" / "mujoco" / "hopper.npz")
-        rows = [measure(n, base, args) for n in (1, 2)]
+        token = secrets.token_hex(16)
+        rows = [measure(n, base, args, token) for n in (1, 2)]
     finally:
         shutil.rmtree(base, ignore_errors=True)
     one, two = (r["member_steps_per_s"] for r in rows)

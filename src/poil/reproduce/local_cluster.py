@@ -118,14 +118,16 @@ class LocalCluster:
         return [ray_bin(), "start", "--address", self.address, "--node-ip-address", "127.0.0.1",
                 "--num-cpus", str(cpus), "--disable-usage-stats", "--block"]  # fmt: skip
 
-    def start_head(self, cpus: int) -> Node:
-        return self._start("head", self.head_command(cpus), expected=1)
+    def start_head(self, cpus: int, cores: str | None = None) -> Node:
+        """The head node; ``cores`` (``taskset -c``'s list): the only cores its processes may
+        use, as if the node were a machine of that many cores."""
+        return self._start("head", _on(cores, self.head_command(cpus)), expected=1)
 
-    def add_node(self, cpus: int, hide: list[Path] = ()) -> Node:
+    def add_node(self, cpus: int, hide: list[Path] = (), cores: str | None = None) -> Node:
         """A worker node that sees an empty folder at each of ``hide`` (its own disk)."""
         mounts = "".join(f"mount -t tmpfs tmpfs {_quote(p)} && " for p in hide)
         wrapped = ["unshare", "--mount", "--propagation", "private", "sh", "-c",
-                   f'{mounts}exec "$@"', "sh", *self.node_command(cpus)]  # fmt: skip
+                   f'{mounts}exec "$@"', "sh", *_on(cores, self.node_command(cpus))]  # fmt: skip
         return self._start(f"node{len(self.nodes)}", wrapped, expected=len(self.nodes) + 1)
 
     def _start(self, name: str, command: list[str], expected: int) -> Node:
@@ -166,6 +168,10 @@ class LocalCluster:
 
     def __exit__(self, *exc) -> None:
         self.stop()
+
+
+def _on(cores: str | None, command: list[str]) -> list[str]:
+    return command if cores is None else ["taskset", "-c", cores, *command]
 
 
 def _quote(path: Path) -> str:
