@@ -116,3 +116,24 @@ def test_s3_storage_resumes_a_group_whose_node_and_driver_died(tmp_path):
     remote = [(_key(row), row["value"]) for row in r["ray_rows"]]
     assert len(remote) == len(dict(remote)) == len(local)
     assert dict(remote) == local
+
+
+def test_a_cluster_without_the_cpus_or_gpus_a_task_asks_for_is_refused(monkeypatch):
+    import ray
+
+    from poil.reproduce.cluster import ClusterError, connect
+
+    nodes = [
+        {"Alive": True, "Resources": {"CPU": 4.0}},
+        {"Alive": True, "Resources": {"CPU": 1.0, "GPU": 1.0}},
+        {"Alive": False, "Resources": {"CPU": 8.0, "GPU": 8.0}},  # a lost node counts for nothing
+    ]
+    monkeypatch.setattr(ray, "is_initialized", lambda: True)
+    monkeypatch.setattr(ray, "nodes", lambda: nodes)
+    connect("h:1", task_cpus=4)
+    connect("h:1", task_cpus=1, task_gpus=0.5)
+    with pytest.raises(ClusterError, match=r"^--task-cpus 5: .* CPUs \(its nodes have 4, 1\)$"):
+        connect("h:1", task_cpus=5)
+    # A GPU on a node without the CPUs the task also asks for does not do.
+    with pytest.raises(ClusterError, match=r"^--task-gpus 1: .* GPUs \(its nodes have 0, 1\)$"):
+        connect("h:1", task_cpus=2, task_gpus=1)

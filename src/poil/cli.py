@@ -284,6 +284,9 @@ class ReproduceArgs(StorageArgs, ExperimentArgs):
     task_cpus: int = 1
     """Ray: CPUs (and JAX CPU devices) per group; one group per CPU uses a machine's cores best
     for groups of few members."""
+    task_gpus: float = 0.0
+    """Ray: GPUs per group (0.5: two groups share one), on a cluster with GPU nodes
+    (pip install poil[cuda12] on them; docs/usage.md, "GPU")."""
     pin: bool = True
     """Ray: pin each group's worker process to --task-cpus cores no other group holds (with
     one XLA thread when that is 1 core)."""
@@ -300,6 +303,10 @@ class ReproduceArgs(StorageArgs, ExperimentArgs):
 
     def validate(self) -> None:
         require_int("task_cpus", self.task_cpus, 1)
+        if not self.task_gpus >= 0:
+            raise ValueError(f"--task-gpus: expected a number >= 0, got {self.task_gpus}")
+        if self.task_gpus and self.executor != "ray":
+            raise ValueError("--task-gpus: with --executor ray only")
         if self.resumable and self.deadline is None:
             raise ValueError("--resumable: only with --deadline (without one every group starts)")
         if self.deadline is not None:
@@ -521,6 +528,7 @@ def run_reproduce(args: ReproduceArgs) -> None:
         executor=args.executor,
         address=args.address,
         task_cpus=args.task_cpus,
+        task_gpus=args.task_gpus,
         pin=args.pin,
         storage=args.storage_spec(),
         progress=args.progress,

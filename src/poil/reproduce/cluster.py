@@ -46,10 +46,10 @@ def node_root() -> Path:
     return Path(os.environ.get(NODE_DIR_ENV) or Path(tempfile.gettempdir()) / "poil-ray")
 
 
-def connect(address: str | None, task_cpus: int) -> None:
+def connect(address: str | None, task_cpus: int, task_gpus: float = 0.0) -> None:
     """Join the cluster at ``address`` (None: start a local instance, or keep the one already
-    initialised) and check that some node has ``task_cpus`` CPUs; ClusterError, one line,
-    otherwise."""
+    initialised) and check that some node has ``task_cpus`` CPUs (and ``task_gpus`` GPUs);
+    ClusterError, one line, otherwise."""
     import ray
 
     if not ray.is_initialized():
@@ -69,12 +69,14 @@ def connect(address: str | None, task_cpus: int) -> None:
                         "cluster's)"
                     ) from None
                 raise ClusterError(f"--address: no Ray cluster at {address} ({e})") from None
-    cpus = [n["Resources"].get("CPU", 0.0) for n in ray.nodes() if n.get("Alive")]
-    if max(cpus, default=0.0) < task_cpus:
-        where = address or "the local instance"
+    alive = [n["Resources"] for n in ray.nodes() if n.get("Alive")]
+    wanted = {"CPU": task_cpus, "GPU": task_gpus}
+    if not any(all(r.get(k, 0.0) >= v for k, v in wanted.items()) for r in alive):
+        short = "CPU" if not any(r.get("CPU", 0.0) >= task_cpus for r in alive) else "GPU"
+        have = ", ".join(f"{r.get(short, 0.0):g}" for r in alive) or "none"
         raise ClusterError(
-            f"--task-cpus {task_cpus}: no node of the Ray cluster at {where} has that many CPUs "
-            f"(its nodes have {', '.join(f'{c:g}' for c in cpus) or 'none'})"
+            f"--task-{short.lower()}s {wanted[short]:g}: no node of the Ray cluster at "
+            f"{address or 'the local instance'} has that many {short}s (its nodes have {have})"
         )
 
 
@@ -166,6 +168,7 @@ def _unpack_dataset(blob: bytes, sha256: str, target: Path) -> None:
 def run_on_cluster(
     todo: list[Group], dirs: list[str], scale: Scale, experts: Path, data_root: Path | None,
     finished: Callable[[int, float], None], task_cpus: int, pin: bool, storage: Storage | None,
+    task_gpus: float = 0.0,
 ) -> None:  # fmt: skip
     """Train ``todo`` (run directories ``dirs`` in ``--work``) on the cluster ``connect``
     joined. The groups storage holds finished are copied back without a task (a driver rerun
@@ -188,7 +191,10 @@ def run_on_cluster(
         refs[d] = (ray.put(blob), hashlib.sha256(blob).hexdigest())
     # A fresh worker process per group (max_calls=1): JAX's device count, XLA's threads and
     # the core pinning are all fixed when a process first starts JAX.
-    task = ray.remote(num_cpus=task_cpus, max_calls=1, max_retries=RETRIES)(run_on_node)
+    # With GPUs, Ray gives each task its own (CUDA_VISIBLE_DEVICES), and poil then leaves the
+    # CPU device count and the core pinning alone (poil.devices.will_run_on_cpu).
+    task = ray.remote(num_cpus=task_cpus, num_gpus=task_gpus, max_calls=1,
+                      max_retries=RETRIES)(run_on_node)  # fmt: skip
     spec = None if storage is None else storage.spec
     pending = {}
     for i, d in zip(left, datasets, strict=True):

@@ -286,6 +286,7 @@ def reproduce(
     task_cpus: int = 1,
     pin: bool = True,
     storage: StorageSpec | None = None,
+    task_gpus: float = 0.0,
     progress: bool = True,
     command: str | None = None,
     render_each: bool = False,
@@ -302,7 +303,8 @@ def reproduce(
     executor's numbers are matched by ``task_cpus`` equal to its device count). The nodes need
     share no disk with this process (``poil.reproduce.cluster``: what moves where); ``storage``
     keeps every group's run directory where any node resumes it. The cluster and the storage
-    are checked before any data is collected or any group starts.
+    are checked before any data is collected or any group starts. ``task_gpus``: GPUs per
+    task (a fraction shares one), for a cluster with GPU nodes.
 
     ``fits`` (local executor): asked before each group starts; a reason returned (a string)
     leaves that group, untouched, to a later run (``poil.reproduce.deadline.deadline_check``);
@@ -329,7 +331,7 @@ def reproduce(
             opened.probe()
         from poil.reproduce.cluster import connect
 
-        connect(address, task_cpus)
+        connect(address, task_cpus, task_gpus)
 
     def refresh() -> set[str]:
         """Rebuild the store and provenance from every finished group of the experiment, so
@@ -354,7 +356,8 @@ def reproduce(
     else:
         from poil.reproduce.cluster import run_on_cluster
 
-        run_on_cluster(todo, dirs, sc, Path(experts), root, finished, task_cpus, pin, opened)
+        run_on_cluster(todo, dirs, sc, Path(experts), root, finished, task_cpus, pin, opened,
+                       task_gpus)  # fmt: skip
     return store_path(results, experiment, scale)
 
 
