@@ -170,7 +170,7 @@ def s3_kill(base: Path) -> dict:
     import boto3
     from moto.server import ThreadedMotoServer
 
-    from poil.reproduce.experiments import groups
+    from poil.reproduce.experiments import get_experiment, groups
     from poil.reproduce.runner import group_id
     from poil.reproduce.storage import StorageSpec
 
@@ -193,10 +193,11 @@ def s3_kill(base: Path) -> dict:
                 *common(base, "ray")]  # fmt: skip
         log = open(base / "driver1.log", "w")  # noqa: SIM115
         first = subprocess.Popen(args, env=cluster.environ(), stdout=log, stderr=log)
-        from poil.reproduce.experiments import get_experiment
-
-        gids = [group_id(g) for g in groups(get_experiment("table1").cells)
-                if g.cells[0].task == "hopper" and g.cells[0].algo == "bc"]  # fmt: skip
+        gids = [
+            group_id(g)
+            for g in groups(get_experiment("table1").cells)
+            if g.cells[0].task == "hopper" and g.cells[0].algo == "bc" and g.cells[0].traj in (1, 2)
+        ]  # fmt: skip (cluster_driver's Table 1)
 
         def on_worker_mid_group():
             for gid in gids:

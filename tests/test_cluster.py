@@ -105,11 +105,11 @@ def test_s3_storage_resumes_a_group_whose_node_and_driver_died(tmp_path):
     # ... then the driver died too, before the group ended, and was started again.
     assert "summary.json" not in driver_killed["names"]
     steps = r["timing_steps"]
-    assert steps == sorted(set(steps)) and steps[-1] == 6000  # resumed each time, never restarted
+    assert steps == sorted(set(steps)) and steps[-1] == 4000  # resumed each time, never restarted
     assert r["nodes"][r["gid"]] != r["worker"]
     # poil status read storage while no driver ran: the group started, on the head.
     line = next(x for x in r["status"].splitlines() if x.startswith("| started "))
-    assert f"| {driver_killed['step']} / 6000, last logged " in line
+    assert f"| {driver_killed['step']} / 4000, last logged " in line
     assert f", on {socket.gethostname()} (node {driver_killed['node'][:8]}) |" in line
     # Every row once, with the numbers of the local executor's uninterrupted run.
     local = {_key(row): row["value"] for row in r["local_rows"]}
