@@ -33,7 +33,6 @@ STATUS_FILES = (TIMING_FILE, SUMMARY_FILE, NODE_FILE, PREPARED_FILE)
 """What ``poil status`` reads of a run directory: copied from storage without the checkpoints."""
 
 _FIRST, _LAST = (CONFIG_FILE,), (SUMMARY_FILE,)
-_SKIPPED = (".lock",)
 
 
 class StorageError(ConfigError):
@@ -191,8 +190,8 @@ class Pusher:
 
 
 def _ordered(run_dir: Path) -> list[Path]:
+    # Dot files are the run's lock and atomic writes in progress.
     files = [p for p in run_dir.iterdir() if p.is_file() and not p.name.startswith(".")]
-    files = [p for p in files if p.name not in _SKIPPED]
 
     def rank(p: Path) -> tuple[int, int]:
         # The run writes the checkpoint before what it rewrites from it (policies, metrics,
