@@ -137,3 +137,17 @@ def test_a_cluster_without_the_cpus_or_gpus_a_task_asks_for_is_refused(monkeypat
     # A GPU on a node without the CPUs the task also asks for does not do.
     with pytest.raises(ClusterError, match=r"^--task-gpus 1: .* GPUs \(its nodes have 0, 1\)$"):
         connect("h:1", task_cpus=2, task_gpus=1)
+
+
+def test_docs_cluster_md_shows_the_commands_these_tests_run():
+    from cluster_scenarios import EXPERIMENT
+    from poil.reproduce.local_cluster import LocalCluster
+
+    text = (Path(__file__).parents[1] / "docs" / "cluster.md").read_text()
+    shown = " ".join(text.replace("\\\n", " ").split())  # one line per command, single spaces
+    cluster = LocalCluster(port=6390, token="-", temp_dir=Path("/tmp/ray-XXXX"))
+    for command in (cluster.head_command(1), cluster.node_command(1)):
+        assert " ".join(["ray", *command[1:]]) in shown
+    reproduce = ["poil", "reproduce", *EXPERIMENT, "--executor", "ray", "--address",
+                 cluster.address, "--task-cpus", "1", "--no-pin"]  # fmt: skip
+    assert " ".join(reproduce) in shown
