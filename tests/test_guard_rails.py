@@ -138,6 +138,9 @@ def test_output_that_cannot_be_written_is_refused_first(demo_path, tmp_path, cap
     a_file.write_text("x")
     code, err = run_cli(train_args(demo_path, a_file), capsys)
     assert code == 2 and "expected a run directory, found a file" in err
+    # Below a file no run directory can be made, for root too (CI runs as root).
+    code, err = run_cli(train_args(demo_path, a_file / "run"), capsys)
+    assert code == 2 and "cannot make the run directory (Not a directory)" in err
     if os.geteuid() == 0:
         pytest.skip("root writes to read-only folders")
     ro = tmp_path / "ro"
