@@ -174,6 +174,20 @@ def test_reproduce_resumes_without_lost_or_duplicated_rows(tiny):
     rows = read_store(store)
     keys = [_key(r) for r in rows]
     assert len(keys) == len(set(keys))  # no duplicates
+    # Every row of an uninterrupted run, per-step ones included, with its numbers ...
+    fresh = {**tiny, "work": tiny["work"].with_name("fresh-work"),
+             "results": tiny["results"].with_name("fresh-results")}  # fmt: skip
+    reference = read_store(
+        reproduce("tiny", "smoke", progress=False, **{k: str(v) for k, v in fresh.items()})
+    )
+    assert sorted((_key(r), r["value"]) for r in rows) == sorted(
+        (_key(r), r["value"]) for r in reference
+    )
+    # ... by a resume from the step-20 checkpoint, not a restart: no step logged twice.
+    timing = group_dir(tiny["work"], "smoke", first) / "timing.jsonl"
+    steps = [json.loads(line).get("step") for line in timing.read_text().splitlines()]
+    steps = [s for s in steps if s is not None]
+    assert steps[0] == 20 and steps == sorted(set(steps)) and steps[-1] == sc.steps
     last10 = [r for r in rows if r["metric"] == "last10_return"]
     assert sorted((r["method"], r["seed"]) for r in last10) == sorted(
         (m, s) for m in ("BC", "POIL λ=0", "POIL λ=1") for s in (0, 1)
