@@ -122,7 +122,7 @@ def test_dpo_loss():
     assert float(got) == pytest.approx(want, rel=1e-6)
 
 
-def test_bc_ent_is_bc_minus_entropy_for_gauss():
+def test_the_gauss_heads_sample_entropy_averages_to_the_closed_form():
     """With the gauss head the sample-based entropy averages to the closed form."""
     from poil.nets.policy import latent_log_prob, sample_latent
 
@@ -131,6 +131,32 @@ def test_bc_ent_is_bc_minus_entropy_for_gauss():
     estimate = -float(jnp.mean(latent_log_prob(SPEC, mean, log_std, u)))
     exact = sum(0.5 * math.log(2 * math.pi * math.e * s**2) for s in (0.5, 2.0))
     assert estimate == pytest.approx(exact, abs=0.03)
+
+
+def test_a_bc_ent_update_minimises_bc_minus_alpha_times_the_policys_entropy(data):
+    """One ``bc_ent`` update on the Gaussian head: the loss it minimises is BC's negative
+    log-likelihood minus α times its entropy estimate, and that estimate is the policy's
+    entropy at the batch's states (the closed form, to sampling error)."""
+    from poil.algos import bc
+    from poil.algos.base import init_policy_state
+    from poil.nets.policy import distribution
+
+    rng = np.random.default_rng(1)
+    obs = jnp.asarray(rng.normal(size=(4000, 5)), jnp.float32)
+    batch = {"observations": obs, "actions": jnp.clip(obs[:, :3], -1, 1)}
+    cfg = bc.Config(SPEC)
+    state = init_policy_state(jax.random.PRNGKey(0), SPEC, STATS)
+    alpha = 0.3
+    _, metrics = bc.update_entropy(cfg, state, batch, bc.EntropyHparams(alpha=alpha))
+    loss, logp_expert, entropy = (float(metrics[k]) for k in ("loss", "logp_expert", "entropy"))
+    assert loss == pytest.approx(-logp_expert - alpha * entropy, rel=1e-6)
+    _, log_std = distribution(SPEC, state.params, obs)
+    exact = float(jnp.mean(jnp.sum(0.5 * jnp.log(2 * jnp.pi * jnp.e) + log_std, axis=-1)))
+    assert entropy == pytest.approx(exact, abs=0.05)
+    # α = 0 is BC's loss on the same batch.
+    _, plain = bc.update_entropy(cfg, state, batch, bc.EntropyHparams(alpha=0.0))
+    _, bc_metrics = bc.update_nll(cfg, state, batch, bc.Hparams())
+    assert float(plain["loss"]) == pytest.approx(float(bc_metrics["loss"]), rel=1e-6)
 
 
 def test_box_probability_and_odds():
