@@ -26,7 +26,7 @@ def test_batch_matches_env_step(env_id, threads):
     np.testing.assert_array_equal(obs, ref)
     rng = np.random.default_rng(0)
     active = np.ones(n, bool)
-    ended = 0
+    ended = terminated = 0
     for _ in range(limit):
         # Large actions so that Hopper and Walker2d fall and terminate inside the limit.
         actions = rng.uniform(-1.5, 1.5, (n, plain[0].action_space.shape[0])).astype(np.float32)
@@ -40,9 +40,16 @@ def test_batch_matches_env_step(env_id, threads):
             if term_ref or trunc_ref:
                 active[j] = False
                 ended += 1
+                terminated += bool(term_ref)
         if not active.any():
             break
     assert ended == n
+    # The termination branch is compared too: every Hopper and Walker2d fell inside the limit,
+    # HalfCheetah never terminates (all five truncated).
+    if env_id == "HalfCheetah-v5":
+        assert terminated == 0
+    else:
+        assert terminated == n
     batch.close()
 
 
