@@ -111,7 +111,7 @@ def test_members_grid_and_bad_names(demo_path):
 @pytest.mark.slow
 @pytest.mark.parametrize("algo", ["poil", "bc"])
 def test_short_run_beats_random_policy(demo_path, tmp_path, algo):
-    """A random policy balances the pendulum for about 5 steps; imitation must do far better."""
+    """A random policy balances the pendulum for about 5 steps; imitation, nearly all 1000."""
     kw = {"beta": (0.2,), "lam": (0.0,)} if algo == "poil" else {}
     cfg = tiny(
         demo_path,
@@ -127,7 +127,9 @@ def test_short_run_beats_random_policy(demo_path, tmp_path, algo):
     )
     summary = train(cfg, tmp_path / algo, progress=False)
     finals = [m["final_return"] for m in summary["members"]]
-    assert min(finals) > 100, finals
+    # Both balance it for the whole 1000 steps here; a controller that looks at the pole's
+    # angle alone scores 113-144, so the bar sits near what imitation reaches, not above it.
+    assert min(finals) >= 900, finals
 
 
 def test_summary_records_versions(demo_path, tmp_path):
