@@ -120,3 +120,39 @@ def test_stochastic_evaluation_draws_fresh_noise_at_every_step(demo_path, tmp_pa
     two = evaluate_policies(run, 4, deterministic=False)["members"][0]
     assert one == two  # same evaluation seed, same noise
     assert one["return_mean"] != mean["return_mean"] or one["length_mean"] != mean["length_mean"]
+
+
+def test_the_evaluator_hands_the_policy_a_fresh_key_at_every_step():
+    """Through the evaluator's policy seam: a stochastic evaluation gives each member a key of
+    its own at every environment step, the same sequence again from the same key; a
+    deterministic one needs none fresh."""
+    import jax.numpy as jnp
+
+    from poil.evaluate.rollout import Evaluator
+    from poil.nets.policy import PolicySpec
+
+    task = get_task(DEMO_TASK)
+    env = task.make_env()
+    obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
+    env.close()
+
+    def keys_seen(deterministic: bool, key: jax.Array) -> list[bytes]:
+        seen: list[bytes] = []
+
+        def policy(params, obs, k):
+            jax.debug.callback(lambda k: seen.append(np.asarray(k).tobytes()), k)
+            return jnp.zeros(obs.shape[:-1] + (act_dim,))
+
+        spec = PolicySpec(obs_dim, act_dim, hidden=(4,))
+        evaluator = Evaluator(task, spec, members=2, episodes=1, deterministic=deterministic,
+                              policy=policy, batched=False)  # fmt: skip
+        result = evaluator(jnp.zeros(2), key)
+        evaluator.close()
+        assert len(seen) == 2 * int(result.lengths.max())  # one key per member per step
+        return seen
+
+    fresh = keys_seen(False, jax.random.PRNGKey(3))
+    assert len(set(fresh)) == len(fresh) > 2  # never the same key twice
+    assert keys_seen(False, jax.random.PRNGKey(3)) == fresh
+    assert keys_seen(False, jax.random.PRNGKey(4)) != fresh
+    assert len(set(keys_seen(True, jax.random.PRNGKey(3)))) == 2  # one per member, kept
