@@ -420,8 +420,18 @@ def test_plots_are_written(tmp_path):
     assert {p: p.read_bytes() for p in paths} == first
 
 
-def test_figure2_is_drawn_from_the_grid(tmp_path):
+def test_figure2_is_drawn_from_the_grid(tmp_path, monkeypatch):
+    from poil import plotting
     from poil.reproduce.plot import write_plots
+
+    drawn = {}
+    save = plotting.save
+
+    def keep(fig, path, *args, **kwargs):
+        drawn[Path(path).name] = fig
+        return save(fig, path, *args, **kwargs)
+
+    monkeypatch.setattr(plotting, "save", keep)
 
     rows = [
         {"experiment": "fig2", "scale": "smoke", "method": f"β={b:g} λ={lam:g}", "task": "hopper",
@@ -434,9 +444,15 @@ def test_figure2_is_drawn_from_the_grid(tmp_path):
     write_store(tmp_path / "fig2" / "smoke" / "results.csv", rows)
     names = {p.name for p in write_plots("fig2", "smoke", tmp_path)}
     assert {"figure2.png", "figure2.svg"} <= names
-    # one line per β, each with its seeds' band
-    svg = (tmp_path / "fig2" / "smoke" / "figure2.svg").read_text()
-    assert "β=0.2" in svg and "β=1" in svg
+    # one line per β over λ at its seeds' mean (value = 1000 λ + 10 seed + β), each with a band
+    (ax,) = drawn["figure2"].axes
+    lines = {line.get_label(): line for line in ax.get_lines()}
+    assert sorted(lines) == ["β=0.2", "β=1"]
+    for beta in (0.2, 1.0):
+        line = lines[f"β={beta:g}"]
+        assert list(line.get_xdata()) == [0.0, 1.0]
+        assert list(line.get_ydata()) == pytest.approx([5 + beta, 1005 + beta])
+    assert len(ax.collections) == 2  # the bands
 
 
 def test_ray_executor_gives_the_local_rows(tiny, tmp_path, monkeypatch):
