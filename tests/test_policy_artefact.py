@@ -103,7 +103,9 @@ def test_collect_rolls_out_an_exported_policy(demo_path, tmp_path, capsys):
     capsys.readouterr()
     ds = minari.MinariDataset(tmp_path / "minari" / "test" / "p-v0" / "data")
     policy = poil.load_policy(file)
-    for ep in ds.iterate_episodes():
+    episodes = list(ds.iterate_episodes())
+    assert len(episodes) == 2 and all(len(ep.actions) > 0 for ep in episodes)
+    for ep in episodes:
         np.testing.assert_allclose(ep.actions, policy.act(ep.observations[:-1]), atol=1e-5)
 
 
