@@ -1,6 +1,8 @@
 """docs/REPORT.md's tables hold the stores' numbers: every table whose caption names
-``scripts/readme_table.py STORE/table.csv`` has, in each row, only cells that the script prints
-for that store's row (columns may be renamed or left out, numbers may not differ)."""
+``scripts/readme_table.py STORE/table.csv`` has, in each row and each column the script prints,
+that very cell (a dash or a number); a column of its own naming holds, in each row, only
+numbers the script prints for that store's row (columns may be left out, numbers may not
+differ)."""
 
 import importlib.util
 import re
@@ -19,13 +21,13 @@ def _readme_table():
     return module
 
 
+def _cells(line: str) -> list[str]:
+    return [c.strip().replace("−", "-") for c in line.strip().strip("|").split("|")]
+
+
 def _rows(lines: list[str]) -> dict[str, list[str]]:
     """Row label -> its cells, for a markdown table's body (header and rule left out)."""
-    out = {}
-    for line in lines[2:]:
-        cells = [c.strip().replace("−", "-") for c in line.strip().strip("|").split("|")]
-        out[cells[0]] = cells[1:]
-    return out
+    return {cells[0]: cells[1:] for cells in map(_cells, lines[2:])}
 
 
 def report_tables(text: str) -> list[tuple[str, list[str]]]:
@@ -39,13 +41,19 @@ def mismatches(text: str) -> tuple[int, list[str]]:
     tables = report_tables(text)
     bad = []
     for path, lines in tables:
-        ours = _rows(script.table_lines(str(ROOT / path)))
+        store = script.table_lines(str(ROOT / path))
+        ours, columns = _rows(store), _cells(store[0])[1:]
+        header = _cells(lines[0])[1:]
         for label, cells in _rows(lines).items():
             if label not in ours:
                 bad.append(f"{path}: row {label!r} is not in the store")
                 continue
-            bad += [f"{path}: {label}: {c} is not the store's" for c in cells
-                    if "±" in c and c not in ours[label]]  # fmt: skip
+            for name, c in zip(header, cells, strict=False):
+                if name in columns:  # a column the store has: its very cell, "—" included
+                    if c != ours[label][columns.index(name)]:
+                        bad.append(f"{path}: {label}: {name}: {c} is not the store's")
+                elif "±" in c and c not in ours[label]:  # a renamed column: one of the row's
+                    bad.append(f"{path}: {label}: {c} is not the store's")
     return len(tables), bad
 
 
@@ -65,8 +73,17 @@ def test_the_check_catches_a_number_or_a_row_that_differs():
     mean = re.search(r"-?\d+\.\d", cell)
     assert mean is not None, cell
     other = cell[: mean.start()] + f"{float(mean[0]) + 0.1:.1f}" + cell[mean.end() :]
+    column = _cells(lines[0])[1:][cells.index(cell)]
     assert mismatches(text.replace(row, row.replace(cell, other, 1), 1))[1] == [
-        f"{path}: {label}: {other} is not the store's"
+        f"{path}: {label}: {column}: {other} is not the store's"
+    ]
+    # Two cells swapped, and a dash for a number, are caught too.
+    second = next(c for c in cells if "±" in c and c != cell)
+    swapped = row.replace(cell, "\0", 1).replace(second, cell, 1).replace("\0", second, 1)
+    assert len(mismatches(text.replace(row, swapped, 1))[1]) == 2
+    dashed = row.replace(cell, "—", 1)
+    assert mismatches(text.replace(row, dashed, 1))[1] == [
+        f"{path}: {label}: {column}: — is not the store's"
     ]
     renamed = row.replace(label, f"{label} renamed", 1)
     assert mismatches(text.replace(row, renamed, 1))[1] == [
