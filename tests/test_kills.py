@@ -26,10 +26,11 @@ HERE = Path(__file__).parent
 POIL = [sys.executable, "-m", "poil.cli"]
 
 
-def newest_checkpoint(root: Path) -> int:
-    """The newest modification time (ns) of a checkpoint under ``root``; 0 while there is none."""
+def newest(root: Path, pattern: str = "checkpoint.npz") -> int:
+    """The newest modification time (ns) of a file named ``pattern`` under ``root`` (a
+    checkpoint, by default); 0 while there is none."""
     times = [0]
-    for path in root.rglob("checkpoint.npz"):
+    for path in root.rglob(pattern):
         with contextlib.suppress(FileNotFoundError):  # replaced between listing and stat
             times.append(path.stat().st_mtime_ns)
     return max(times)
@@ -44,14 +45,16 @@ class Kills:
 
 
 def kill_and_finish(
-    cmd: list[str], rng: np.random.Generator, kills: int, span: tuple, watch: Path | None = None
-) -> Kills:
+    cmd: list[str], rng: np.random.Generator, kills: int, span: tuple, watch: Path | None = None,
+    pattern: str = "checkpoint.npz",
+) -> Kills:  # fmt: skip
     """Start ``cmd`` again and again, each time killing it after a random delay in ``span``
     seconds, until ``kills`` kills were made (a start that finishes before its kill counts
     none); then once more to the end.
 
-    With ``watch`` (a folder the command checkpoints into), three starts in four (drawn from
-    ``rng``) are instead killed within a random 0.1 s after their first new checkpoint, however
+    With ``watch`` (a folder the command checkpoints into: files named ``pattern``), three starts
+    in four (drawn from ``rng``) are instead killed within a random 0.1 s after their first new
+    checkpoint, however
     long start-up takes on this machine (up to a minute): those kills land mid-run. The rest
     keep the delay, which mostly lands in start-up, or the same 0.1 s after a first checkpoint
     if that comes sooner. Each start then makes little progress, so the run cannot finish before
@@ -62,13 +65,14 @@ def kill_and_finish(
             break
         delay, after = float(rng.uniform(*span)), float(rng.uniform(0.0, 0.1))
         mid_run = watch is not None and bool(rng.random() < 0.75)
-        before = 0 if watch is None else newest_checkpoint(watch)
+        before = 0 if watch is None else newest(watch, pattern)
         proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                                 cwd=HERE)  # fmt: skip
         kill_at = time.monotonic() + (60.0 if mid_run else delay)
         progressed = False
         while proc.poll() is None and time.monotonic() < kill_at:
-            if watch is not None and not progressed and newest_checkpoint(watch) != before:
+            # Newer, not merely other: a start may first delete what the last one left.
+            if watch is not None and not progressed and newest(watch, pattern) > before:
                 progressed = True
                 kill_at = min(kill_at, time.monotonic() + after)  # delayed starts too
             time.sleep(0.01)
@@ -118,7 +122,11 @@ def test_collect_killed_six_times_gives_the_uninterrupted_dataset(tmp_path):
                 "--root", str(root)]  # fmt: skip
 
     subprocess.run(cmd(tmp_path / "full"), check=True, capture_output=True)
-    assert kill_and_finish(cmd(tmp_path / "cut"), np.random.default_rng(6), 6, (1.0, 5.0)).made == 6
+    # Some kills land after episodes reached the dataset's file (the first flush), so that the
+    # next start has a half-written dataset to clear.
+    kills = kill_and_finish(cmd(tmp_path / "cut"), np.random.default_rng(6), 6, (1.0, 5.0),
+                            watch=tmp_path / "cut", pattern="*.hdf5")  # fmt: skip
+    assert kills.made == 6 and kills.mid_run >= 2, kills
     one, two = (minari.MinariDataset(tmp_path / d / "test" / "k-v0" / "data") for d in
                 ("full", "cut"))  # fmt: skip
     assert one.total_episodes == two.total_episodes == 400
