@@ -57,8 +57,12 @@ def connect(address: str | None, task_cpus: int, task_gpus: float = 0.0) -> None
             _probe(address)
         with _stderr_to(tempfile.TemporaryFile()) as captured:
             try:
-                ray.init(address=address, include_dashboard=False, log_to_driver=False,
-                         logging_level="ERROR")  # fmt: skip
+                ray.init(
+                    address=address,
+                    include_dashboard=False,
+                    log_to_driver=False,
+                    logging_level="ERROR",
+                )
             except ConnectionError as e:
                 captured.seek(0)
                 said = captured.read().decode(errors="replace") + str(e.__cause__ or "")
@@ -145,8 +149,15 @@ def run_on_node(job: NodeJob, dataset: bytes) -> tuple[bytes, float]:
     write_node_record(run_dir, ray.get_runtime_context().get_node_id())
     if push is not None:
         push()
-    wall = run_group(job.group, job.scale, job.dataset_id, str(run_dir), job.task_cpus, job.pin,
-                     on_checkpoint=push)  # fmt: skip
+    wall = run_group(
+        job.group,
+        job.scale,
+        job.dataset_id,
+        str(run_dir),
+        job.task_cpus,
+        job.pin,
+        on_checkpoint=push,
+    )
     return pack_dir(run_dir), wall
 
 
@@ -166,10 +177,17 @@ def _unpack_dataset(blob: bytes, sha256: str, target: Path) -> None:
 
 
 def run_on_cluster(
-    todo: list[Group], dirs: list[str], scale: Scale, experts: Path, data_root: Path | None,
-    finished: Callable[[int, float], None], task_cpus: int, pin: bool, storage: Storage | None,
+    todo: list[Group],
+    dirs: list[str],
+    scale: Scale,
+    experts: Path,
+    data_root: Path | None,
+    finished: Callable[[int, float], None],
+    task_cpus: int,
+    pin: bool,
+    storage: Storage | None,
     task_gpus: float = 0.0,
-) -> None:  # fmt: skip
+) -> None:
     """Train ``todo`` (run directories ``dirs`` in ``--work``) on the cluster ``connect``
     joined. The groups storage holds finished are copied back without a task (a driver rerun
     after the last one died); only the others' data is collected, here, once per dataset. A
@@ -193,8 +211,9 @@ def run_on_cluster(
     # the core pinning are all fixed when a process first starts JAX.
     # With GPUs, Ray gives each task its own (CUDA_VISIBLE_DEVICES), and poil then leaves the
     # CPU device count and the core pinning alone (poil.devices.will_run_on_cpu).
-    task = ray.remote(num_cpus=task_cpus, num_gpus=task_gpus, max_calls=1,
-                      max_retries=RETRIES)(run_on_node)  # fmt: skip
+    task = ray.remote(num_cpus=task_cpus, num_gpus=task_gpus, max_calls=1, max_retries=RETRIES)(
+        run_on_node
+    )
     spec = None if storage is None else storage.spec
     pending = {}
     for i, d in zip(left, datasets, strict=True):
@@ -202,8 +221,17 @@ def run_on_cluster(
         cell = todo[i].cells[0]
         where = f"{socket.gethostname()}:{Path(dirs[i]).resolve()}"
         node_dir = hashlib.sha256(where.encode()).hexdigest()[:16]
-        job = NodeJob(todo[i], scale, gids[i], scaled_dataset_id(cell, scale), sha, node_dir,
-                      spec, task_cpus, pin)  # fmt: skip
+        job = NodeJob(
+            todo[i],
+            scale,
+            gids[i],
+            scaled_dataset_id(cell, scale),
+            sha,
+            node_dir,
+            spec,
+            task_cpus,
+            pin,
+        )
         pending[task.remote(job, ref)] = i
     failed = []
     while pending:

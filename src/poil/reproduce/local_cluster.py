@@ -106,17 +106,47 @@ class LocalCluster:
 
     def environ(self) -> dict[str, str]:
         """What a client of this cluster (the driver) and every node run with."""
-        return {**os.environ, "RAY_AUTH_MODE": "token", "RAY_AUTH_TOKEN": self.token,
-                "RAY_worker_niceness": "0", **HEALTH_CHECK_ENV, **self.env}  # fmt: skip
+        return {
+            **os.environ,
+            "RAY_AUTH_MODE": "token",
+            "RAY_AUTH_TOKEN": self.token,
+            "RAY_worker_niceness": "0",
+            **HEALTH_CHECK_ENV,
+            **self.env,
+        }
 
     def head_command(self, cpus: int) -> list[str]:
-        return [ray_bin(), "start", "--head", "--node-ip-address", "127.0.0.1", "--port",
-                str(self.port), "--num-cpus", str(cpus), "--temp-dir", str(self.temp_dir),
-                "--include-dashboard", "false", "--disable-usage-stats", "--block"]  # fmt: skip
+        return [
+            ray_bin(),
+            "start",
+            "--head",
+            "--node-ip-address",
+            "127.0.0.1",
+            "--port",
+            str(self.port),
+            "--num-cpus",
+            str(cpus),
+            "--temp-dir",
+            str(self.temp_dir),
+            "--include-dashboard",
+            "false",
+            "--disable-usage-stats",
+            "--block",
+        ]
 
     def node_command(self, cpus: int) -> list[str]:
-        return [ray_bin(), "start", "--address", self.address, "--node-ip-address", "127.0.0.1",
-                "--num-cpus", str(cpus), "--disable-usage-stats", "--block"]  # fmt: skip
+        return [
+            ray_bin(),
+            "start",
+            "--address",
+            self.address,
+            "--node-ip-address",
+            "127.0.0.1",
+            "--num-cpus",
+            str(cpus),
+            "--disable-usage-stats",
+            "--block",
+        ]
 
     def start_head(self, cpus: int, cores: str | None = None) -> Node:
         """The head node; ``cores`` (``taskset -c``'s list): the only cores its processes may
@@ -126,15 +156,29 @@ class LocalCluster:
     def add_node(self, cpus: int, hide: list[Path] = (), cores: str | None = None) -> Node:
         """A worker node that sees an empty folder at each of ``hide`` (its own disk)."""
         mounts = "".join(f"mount -t tmpfs tmpfs {_quote(p)} && " for p in hide)
-        wrapped = ["unshare", "--mount", "--propagation", "private", "sh", "-c",
-                   f'{mounts}exec "$@"', "sh", *_on(cores, self.node_command(cpus))]  # fmt: skip
+        wrapped = [
+            "unshare",
+            "--mount",
+            "--propagation",
+            "private",
+            "sh",
+            "-c",
+            f'{mounts}exec "$@"',
+            "sh",
+            *_on(cores, self.node_command(cpus)),
+        ]
         return self._start(f"node{len(self.nodes)}", wrapped, expected=len(self.nodes) + 1)
 
     def _start(self, name: str, command: list[str], expected: int) -> Node:
         log = open(self.temp_dir / f"{name}.log", "wb")  # noqa: SIM115 (the node's lifetime)
         mark = f"{self.token[:8]}-{name}"
-        process = subprocess.Popen(command, env={**self.environ(), NODE_MARK: mark}, stdout=log,
-                                   stderr=log, start_new_session=True)  # fmt: skip
+        process = subprocess.Popen(
+            command,
+            env={**self.environ(), NODE_MARK: mark},
+            stdout=log,
+            stderr=log,
+            start_new_session=True,
+        )
         node = Node(name, process, command, mark)
         self.nodes.append(node)
         self.wait_for_nodes(expected)
@@ -142,16 +186,22 @@ class LocalCluster:
 
     def wait_for_nodes(self, count: int, timeout_s: float = 60.0) -> None:
         """Until ``count`` nodes are alive (``ray status``-like, through a short-lived client)."""
-        probe = ("import ray, sys; ray.init(address=sys.argv[1], logging_level='ERROR'); "
-                 "print(sum(n['Alive'] for n in ray.nodes()))")  # fmt: skip
+        probe = (
+            "import ray, sys; ray.init(address=sys.argv[1], logging_level='ERROR'); "
+            "print(sum(n['Alive'] for n in ray.nodes()))"
+        )
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             for n in self.nodes:
                 if n.process.poll() is not None:
                     log = (self.temp_dir / f"{n.name}.log").read_text(errors="replace")
                     raise RuntimeError(f"ray node {n.name} exited: {log[-2000:]}")
-            out = subprocess.run([sys.executable, "-c", probe, self.address], env=self.environ(),
-                                 capture_output=True, text=True)  # fmt: skip
+            out = subprocess.run(
+                [sys.executable, "-c", probe, self.address],
+                env=self.environ(),
+                capture_output=True,
+                text=True,
+            )
             if out.returncode == 0 and out.stdout.strip().splitlines()[-1:] == [str(count)]:
                 return
             time.sleep(0.5)

@@ -203,8 +203,13 @@ def run_group(
     if cpu_devices is not None:
         configure_cpu(cpu_devices)
     t0 = time.perf_counter()
-    train(train_config(group, scale, dataset), run_dir, resume=True, progress=False,
-          on_checkpoint=on_checkpoint)  # fmt: skip
+    train(
+        train_config(group, scale, dataset),
+        run_dir,
+        resume=True,
+        progress=False,
+        on_checkpoint=on_checkpoint,
+    )
     return time.perf_counter() - t0
 
 
@@ -319,8 +324,9 @@ def reproduce(
     if fits is not None and executor != "local":
         raise ValueError("fits (a deadline): the local executor only; Ray starts tasks later")
     if storage is not None and executor != "ray":
-        raise ValueError("--storage: with --executor ray only (the local executor's run "
-                         "directories are --work)")  # fmt: skip
+        raise ValueError(
+            "--storage: with --executor ray only (the local executor's run directories are --work)"
+        )
     sc = SCALES[scale]
     todo = select(groups(exp.cells), exp.name, only_tasks, only_methods)
     root = None if data_root is None else Path(data_root)
@@ -356,8 +362,9 @@ def reproduce(
     else:
         from poil.reproduce.cluster import run_on_cluster
 
-        run_on_cluster(todo, dirs, sc, Path(experts), root, finished, task_cpus, pin, opened,
-                       task_gpus)  # fmt: skip
+        run_on_cluster(
+            todo, dirs, sc, Path(experts), root, finished, task_cpus, pin, opened, task_gpus
+        )
     return store_path(results, experiment, scale)
 
 

@@ -203,8 +203,12 @@ def _ordered(run_dir: Path) -> list[Path]:
 
 
 def write_node_record(run_dir: Path, node_id: str | None) -> None:
-    record = {"host": socket.gethostname(), "node_id": node_id, "pid": os.getpid(),
-              "started": time.time()}  # fmt: skip
+    record = {
+        "host": socket.gethostname(),
+        "node_id": node_id,
+        "pid": os.getpid(),
+        "started": time.time(),
+    }
     atomic_write_text(run_dir / NODE_FILE, json.dumps(record))
 
 

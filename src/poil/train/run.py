@@ -301,8 +301,9 @@ def train(
     if progress:
         print(f"poil: run directory {run.path}", file=sys.stderr)
     with run.locked():
-        return _train(cfg, task, data, run, progress, stop_after, checkpoint_every_s, log,
-                      on_checkpoint)  # fmt: skip
+        return _train(
+            cfg, task, data, run, progress, stop_after, checkpoint_every_s, log, on_checkpoint
+        )
 
 
 def _report_evaluation(sinks: Sinks, task: Task, step: int, result: Any) -> None:
