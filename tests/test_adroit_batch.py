@@ -17,9 +17,12 @@ TASKS = ["door", "hammer", "pen", "relocate"]
 EXPERTS = Path(__file__).resolve().parents[2] / "shared" / "experts" / "adroit"
 
 
-def _compare(task_name: str, act, n: int = 3, perturb=None, threads: int = 1) -> int:
+def _compare(
+    task_name: str, act, n: int = 3, perturb=None, threads: int = 1, successes: list | None = None
+) -> int:
     """Step ``n`` environments through the batch and ``n`` through ``env.step`` with the same
-    actions (``act(j, obs)``) until every episode ends; returns how many terminated."""
+    actions (``act(j, obs)``) until every episode ends; returns how many terminated.
+    ``successes``: gets, per episode, whether ``env.step``'s info ever said "success"."""
     task = get_task(task_name)
     batched = [task.make_env() for _ in range(n)]
     plain = [task.make_env() for _ in range(n)]
@@ -33,13 +36,15 @@ def _compare(task_name: str, act, n: int = 3, perturb=None, threads: int = 1) ->
             perturb(j, batched[j].unwrapped)
             perturb(j, plain[j].unwrapped)
     active, terminated = np.ones(n, bool), 0
+    succeeded = np.zeros(n, bool)
     current = ref.copy()
     while active.any():
         actions = np.stack([act(j, current[j]) for j in range(n)]).astype(np.float32)
         idx = np.flatnonzero(active)
         o, r, term, trunc = batch.step(actions, active)
         for k, j in enumerate(idx):
-            o_ref, r_ref, term_ref, trunc_ref, _ = plain[j].step(actions[j])
+            o_ref, r_ref, term_ref, trunc_ref, info = plain[j].step(actions[j])
+            succeeded[j] |= bool(info.get("success", False))
             np.testing.assert_array_equal(o[k], o_ref)
             assert r[k] == r_ref, (task_name, j, r[k], r_ref)
             assert (bool(term[k]), bool(trunc[k])) == (term_ref, trunc_ref)
@@ -48,6 +53,8 @@ def _compare(task_name: str, act, n: int = 3, perturb=None, threads: int = 1) ->
                 active[j] = False
                 terminated += int(term_ref)
     batch.close()
+    if successes is not None:
+        successes.extend(succeeded.tolist())
     return terminated
 
 
@@ -79,7 +86,9 @@ def test_batch_matches_env_step_with_the_door_open():
 def test_batch_matches_env_step_with_the_expert(task_name):
     """The experts reach the success branches (lifted objects, goals)."""
     expert = load_expert(str(EXPERTS / f"{task_name}.npz"))
-    _compare(task_name, lambda j, obs: expert.mean_action(obs), n=2)
+    successes: list[bool] = []
+    _compare(task_name, lambda j, obs: expert.mean_action(obs), n=2, successes=successes)
+    assert successes == [True, True]  # the success branches were stepped, batch and env alike
 
 
 def test_adroit_kind_refuses_other_envs():
