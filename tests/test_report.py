@@ -2,14 +2,21 @@
 ``scripts/readme_table.py STORE/table.csv`` has, in each row and each column the script prints,
 that very cell (a dash or a number); a column of its own naming holds, in each row, only
 numbers the script prints for that store's row (columns may be left out, numbers may not
-differ)."""
+differ). Every other table with "mean ± std" cells has each such number in the store its
+caption names (any store where it names none), in a row of that task whose row key its row
+names, and in the same column where the column's name is the store's; a table of numbers no
+store holds says so in its caption (``NOT_A_STORE``)."""
 
+import csv
 import importlib.util
 import re
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 REPORT = ROOT / "docs" / "REPORT.md"
+MEAN_STD = re.compile(r"(-?\d+\.\d) ± (\d+\.\d)")
+STORE = re.compile(r"results/\w+/(?:full|reduced)")
+NOT_A_STORE = "<!-- numbers made by the commands below, not a store's -->"
 
 
 def _readme_table():
@@ -57,10 +64,95 @@ def mismatches(text: str) -> tuple[int, list[str]]:
     return len(tables), bad
 
 
+def _store_cells(store: str) -> list[tuple[str, str, str, str]]:
+    """(task, row, column, "mean ± std" as readme_table prints it) of each cell run."""
+    with open(ROOT / store / "table.csv", newline="") as f:
+        rows = [r for r in csv.DictReader(f) if r["mean"]]
+    return [
+        (r["task"], r["row"], r["column"], f"{float(r['mean']):.1f} ± {float(r['std']):.1f}")
+        for r in rows
+    ]
+
+
+def _names_row(label: str, others: list[str], row: str) -> bool:
+    """Whether a table row names the store's row key ("traj1/R0", "demos100"): its first part
+    in the label ("hopper traj 1"), whole or by its number ("door 100"); each other part (a
+    reading) one of the row's other cells, or in the label."""
+    flat = label.lower().replace(" ", "")
+    first, *rest = row.lower().split("/")
+    number = re.sub(r"\D", "", first)
+    named = first in flat or bool(number and re.search(rf"\b{number}\b", label))
+    return (not first or named) and all(
+        part in flat or part in {c.lower() for c in others} for part in rest
+    )
+
+
+def loose_mismatches(text: str) -> tuple[int, list[str]]:
+    """How many uncaptioned "mean ± std" tables ``text`` has that a store holds, and each of
+    their numbers the store does not have where the table puts it."""
+    text = text.replace("−", "-")
+    blocks = text.split("\n\n")
+    every = sorted(str(p.parent.relative_to(ROOT)) for p in ROOT.glob("results/*/*/table.csv"))
+    checked, bad = 0, []
+    for caption, block in zip(blocks, blocks[1:], strict=False):
+        lines = block.strip("\n").splitlines()
+        if not lines or not all(line.startswith("|") for line in lines):
+            continue
+        if _readme_table().MADE_BY.search(caption) or NOT_A_STORE in caption:
+            continue
+        if not MEAN_STD.search(block):
+            continue
+        checked += 1
+        stores = STORE.findall(caption) or every
+        cells = [c for store in stores for c in _store_cells(store)]
+        tasks, columns = {c[0] for c in cells}, {c[2] for c in cells}
+        header = _cells(lines[0])[1:]
+        for line in lines[2:]:
+            label, *row = _cells(line)
+            task = re.split(r"[\s,]", label)[0]
+            others = [c for c in row if not MEAN_STD.search(c)]
+            for name, cell in zip(header, row, strict=False):
+                for m in MEAN_STD.finditer(cell):
+                    number = f"{m[1]} ± {m[2]}"
+                    if not any(
+                        n == number
+                        and (task not in tasks or t == task)
+                        and (name not in columns or c == name)
+                        and (t != task or _names_row(label, others, r))
+                        for t, r, c, n in cells
+                    ):
+                        where = ", ".join(stores) if len(stores) < 3 else "any store"
+                        bad.append(f"{label[:60]}: {name}: {number} is not in {where}")
+    return checked, bad
+
+
 def test_every_captioned_report_table_holds_its_stores_numbers():
     checked, bad = mismatches(REPORT.read_text())
     assert checked >= 8  # Tables 1-4 and their readings: the check is not vacuous
     assert bad == []
+
+
+def test_every_other_mean_std_table_holds_its_stores_numbers():
+    checked, bad = loose_mismatches(REPORT.read_text())
+    assert checked >= 5  # the claims, readings, Table 3 negative, Tables 2 and 4 reduced ones
+    assert bad == []
+
+
+def test_the_loose_check_catches_a_swap_a_wrong_row_and_a_changed_number():
+    text = REPORT.read_text()
+    readings = next(line for line in text.splitlines() if line.startswith("| hopper traj 1 | H1 |"))
+    r0 = next(line for line in text.splitlines() if line.startswith("| hopper traj 1 | R0 |"))
+    bc, poil = _cells(readings)[2], _cells(readings)[4]
+    swapped = readings.replace(bc, "\0").replace(poil, bc).replace("\0", poil)
+    assert len(loose_mismatches(text.replace(readings, swapped))[1]) == 2
+    # R0's numbers in H1's row: the same task and columns, another row key
+    wrong_row = r0.replace("| R0 |", "| H1 |")
+    assert len(loose_mismatches(text.replace(readings, wrong_row))[1]) == 3
+    claims = "2936.9 ± 19.3 against 2992.0 ± 20.6"  # a number in a claims cell
+    assert claims in text
+    changed = text.replace(claims, claims.replace("2936.9", "2963.9"))
+    bad = loose_mismatches(changed)[1]
+    assert len(bad) == 1 and bad[0].startswith("POIL is data-efficient") and "2963.9" in bad[0]
 
 
 def test_the_check_catches_a_number_or_a_row_that_differs():
