@@ -74,6 +74,7 @@ queue() {  # the experiments in order; "$@": the executor's options
   "${poil[@]}" reproduce table3 --scale full "${common[@]}"
   # The rest of the beyond-paper settings, at the reduced scale first
   "${poil[@]}" reproduce table1_prefs --scale reduced "${common[@]}"
+  "${poil[@]}" reproduce table1_prefs_reading --scale reduced "${common[@]}"
   "${poil[@]}" reproduce table1_tqc --scale reduced "${common[@]}"
   "${poil[@]}" reproduce table3_negative --scale full "${common[@]}"
 }

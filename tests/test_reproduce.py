@@ -57,6 +57,23 @@ def test_beyond_the_paper_matrices_share_the_papers_runs():
     assert len(bc_poil) == 18
     assert bc_poil <= dirs["table1_heads"] and bc_poil <= dirs["table1_prefs"]
     assert len(dirs["table1_heads"] - dirs["table1"]) == 18  # the tanh groups are new
+    # The preference losses under H1ε: each on the tanh head with H1ε's clamp, each sampled
+    # negative detached as POIL's is; traj 1's BC and POIL are the readings study's groups.
+    prefs = ex.get_experiment("table1_prefs_reading")
+    assert len(ex.groups(prefs.cells)) == 72 and len(dirs["table1_prefs_reading"]) == 72
+    assert len(dirs["table1_prefs_reading"] & dirs["readings"]) == 6
+    by_algo = {c.algo: c for c in prefs.cells}
+    assert set(by_algo) == {"bc", "poil", "simpo", "slic_hf", "rrhf", "orpo", "dpo", "bc_ent"}
+    assert all(c.head == "tanh" and dict(c.options)["tanh_eps"] == 1e-3 for c in prefs.cells)
+    assert {a for a, c in by_algo.items() if dict(c.options).get("negative_grad") == "detach"} == {
+        "poil",
+        "simpo",
+        "slic_hf",
+        "rrhf",
+        "orpo",
+        "dpo",
+    }
+    assert dict(by_algo["dpo"].hparams) == {"beta": 0.2}
     # Figure 2's traj-1 POIL group has another grid than Table 1's: never the same directory.
     assert not dirs["fig2"] & dirs["table1"]
     tqc = ex.get_experiment("table1_tqc")

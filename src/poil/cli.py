@@ -230,7 +230,8 @@ class ExperimentArgs:
 
     experiment: Annotated[str, tyro.conf.Positional]
     """The paper's table1, table2, table3, table4 or fig2; beyond it, table1_heads (both policy
-    heads), table1_prefs (the preference-loss family), table1_tqc (the TQC experts' data),
+    heads), table1_prefs and table1_prefs_reading (the preference-loss family, under R0 and
+    the chosen reading), table1_tqc (the TQC experts' data),
     readings (the paper's unstated choices), table1_reading, table3_reading, table4_reading,
     fig2_reading (the chosen reading), table3_negative (its mean negative detached),
     table1_reading_h1, table3_reading_h1 (the first choice, H1) and table1_mechanism (H1's

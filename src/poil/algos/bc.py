@@ -120,5 +120,5 @@ BC_ENT = Algorithm(
     init=init,
     update=update_entropy,
     policy_params=lambda state: state.params,
-    summary="behaviour cloning with an entropy bonus (tests 'POIL = BC + entropy')",
+    summary="behaviour cloning with an entropy bonus, no negative (tests 'POIL = BC + entropy')",
 )

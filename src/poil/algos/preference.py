@@ -154,7 +154,7 @@ def update(cfg: Config, state: RefState, batch: Batch, hp: Hparams) -> tuple[Ref
     return RefState(policy, ref_params), metrics
 
 
-def _algorithm(kind: Kind, summary: str, **defaults: float) -> Algorithm:
+def _algorithm(kind: Kind, loss: str, reference: str = "none", **defaults: float) -> Algorithm:
     return Algorithm(
         name=kind,
         config_cls=Config,
@@ -162,7 +162,7 @@ def _algorithm(kind: Kind, summary: str, **defaults: float) -> Algorithm:
         init=init,
         update=update,
         policy_params=lambda state: state.policy.params,
-        summary=summary,
+        summary=f"{loss}; negative: a policy sample; reference model: {reference}",
         presets={"defaults": defaults},
         hparam_defaults=defaults,
         config_defaults={"kind": kind},
@@ -170,8 +170,8 @@ def _algorithm(kind: Kind, summary: str, **defaults: float) -> Algorithm:
 
 
 # Defaults: the methods' own papers where they transfer (SimPO gamma/beta = 0.5, ORPO lambda 0.1).
-SIMPO = _algorithm("simpo", "SimPO: length-normalised margin, reference-free", beta=2.0, margin=1.0)
-SLIC_HF = _algorithm("slic_hf", "SLiC-HF: hinge on the log-prob margin + BC", margin=1.0, lam=1.0)
-RRHF = _algorithm("rrhf", "RRHF: ranking hinge on normalised log-probs + BC", lam=1.0)
-ORPO = _algorithm("orpo", "ORPO: BC + odds-ratio term (box-probability odds)", lam=0.1)
-DPO = _algorithm("dpo", "DPO with a frozen BC-pretrained reference (SPIN-like)", beta=0.2, lam=0.0)
+SIMPO = _algorithm("simpo", "SimPO: length-normalised margin", beta=2.0, margin=1.0)
+SLIC_HF = _algorithm("slic_hf", "SLiC-HF: log-prob margin hinge + BC", margin=1.0, lam=1.0)
+RRHF = _algorithm("rrhf", "RRHF: normalised log-prob ranking hinge + BC", lam=1.0)
+ORPO = _algorithm("orpo", "ORPO: BC + odds ratio (box-probability odds)", lam=0.1)
+DPO = _algorithm("dpo", "DPO", "the policy frozen after BC pretraining", beta=0.2, lam=0.0)

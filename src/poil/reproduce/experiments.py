@@ -310,17 +310,23 @@ def _table1_heads() -> Experiment:
     )
 
 
+PREFERENCE_METHODS = (
+    ("SimPO", "simpo", _hp()),
+    ("SLiC-HF", "slic_hf", _hp()),
+    ("RRHF", "rrhf", _hp()),
+    ("ORPO", "orpo", _hp()),
+    ("DPO (BC reference)", "dpo", _hp(beta=0.2)),
+)
+"""Beyond the paper: the reference-free preference losses of the paper's first version and DPO
+with a frozen BC reference (label, algorithm, hyper-parameters). DPO takes POIL's beta (0.2);
+the others keep their own defaults (their beta scales another quantity: poil.algos.preference)."""
+
+
 def _table1_preferences() -> Experiment:
-    """Beyond the paper: the reference-free preference losses of the paper's first version, DPO
-    with a frozen BC reference, and BC with an entropy bonus, on Table 1's setting. POIL and DPO
-    take the paper's beta (0.2); the others keep their own defaults (their beta scales another
-    quantity: poil.algos.preference)."""
+    """Beyond the paper: the preference losses (``PREFERENCE_METHODS``) and BC with an entropy
+    bonus on Table 1's setting, beside Table 1's BC and POIL."""
     methods = [m for m in TABLE1_METHODS if m[1] in ("bc", "poil")] + [
-        ("SimPO", "simpo", _hp(), _opt()),
-        ("SLiC-HF", "slic_hf", _hp(), _opt()),
-        ("RRHF", "rrhf", _hp(), _opt()),
-        ("ORPO", "orpo", _hp(), _opt()),
-        ("DPO (BC reference)", "dpo", _hp(beta=0.2), _opt()),
+        *((m, a, hp, _opt()) for m, a, hp in PREFERENCE_METHODS),
         ("BC + entropy", "bc_ent", _hp(), _opt()),
     ]
     cells = _single_demo_cells("table1_prefs", methods)
@@ -529,6 +535,40 @@ def _table1_reading(
     )
 
 
+def _table1_preferences_reading(reading: str = CHOSEN_READING) -> Experiment:
+    """``table1_prefs`` under a reading (by default the chosen one): every loss on the
+    reading's head with its policy options, each policy-sampled negative as the reading draws
+    POIL's (DPO's reference is its own BC pretraining, so under the reading too); BC and POIL
+    on traj 1 are the readings study's groups."""
+    r = READING_BY_NAME[reading]
+    methods = _reading_methods(r, 0.2) + [
+        *((m, a, _hp(**dict(hp), **dict(r.hparams)), _poil_options(r))
+          for m, a, hp in PREFERENCE_METHODS),
+        ("BC + entropy", "bc_ent", _hp(**dict(r.hparams)), _opt(**dict(r.policy))),
+    ]  # fmt: skip
+    data = dict(r.mujoco)
+    cells = tuple(
+        Cell("table1_prefs_reading", with_head(m, r.name), a, task, data[task], traj=traj,
+             hparams=hp, options=opt, head=r.head)
+        for task in MUJOCO
+        for traj in (1, 2, 3)
+        for m, a, hp, opt in methods
+    )  # fmt: skip
+    return Experiment(
+        "table1_prefs_reading",
+        "4.1",
+        f"Preference losses and BC + entropy on Table 1's setting, under reading {r.name}",
+        cells,
+        notes=(f"Beyond the paper. {r.name}: {r.summary} (the readings study's choice).",),
+        reference=with_head("POIL λ=0", r.name),
+        comparisons=tuple(
+            (with_head(m, r.name), with_head("BC", r.name))
+            for m in ("POIL λ=0", *(m for m, _, _ in PREFERENCE_METHODS), "BC + entropy")
+        ),
+        paper_numbers="table1",
+    )
+
+
 def _table3_reading(
     name: str = "table3_reading",
     reading: str = CHOSEN_READING,
@@ -695,6 +735,7 @@ EXPERIMENTS: dict[str, Experiment] = {
         _figure2(),
         _table1_heads(),
         _table1_preferences(),
+        _table1_preferences_reading(),
         _table1_tqc(),
         _readings(),
         _table1_reading(),
