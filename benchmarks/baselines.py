@@ -9,20 +9,20 @@ finishes what is missing. Hopper: traj 1, 100k steps, beta 0.2 for POIL and DPO;
 100 demonstrations, 20k steps, beta 1 (the paper's Adroit setting). POIL appears twice
 (lambda 0 and 1, the paper's two rows). The table is rewritten after every run from the run
 directories: last-10 return and normalised score (mean +- std over seeds) and the wall time
-(training + evaluation, summed from timing.jsonl; see ``poil.train.run.wall_seconds``).
+(training + evaluation, summed from the run's timings: ``poil.train.run_dir.RunDir.wall_seconds``).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 
 from poil.algos import REGISTRY
 from poil.devices import configure_cpu
 from poil.io import atomic_write_text
-from poil.train.run import TrainConfig, train, wall_seconds
+from poil.train.run import TrainConfig, train
+from poil.train.run_dir import RunDir
 
 TASKS = {
     "hopper": {"selection": {"traj": 1}, "steps": 100_000, "beta": 0.2, "label": "Hopper, traj 1"},
@@ -50,13 +50,13 @@ def table(runs: Path, tasks: list[str]) -> str:
         cells = []
         for task in tasks:
             run_dir = runs / task / label
-            summary = run_dir / "summary.json"
-            if not summary.exists():
+            run = RunDir(run_dir)
+            if not run.is_finished():
                 cells.append("not run" if not run_dir.exists() else "unfinished")
                 continue
-            g = json.loads(summary.read_text())["groups"][0]
+            g = run.read_summary()["groups"][0]
             r, s = g["last10_return"], g.get("last10_score")
-            wall = wall_seconds(run_dir)
+            wall = run.wall_seconds()
             cell = f"{r['mean']:.1f} ± {r['std']:.1f}"
             if s:
                 cell += f" ({s['mean']:.1f} ± {s['std']:.1f})"

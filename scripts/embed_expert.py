@@ -8,7 +8,6 @@ deterministic episodes, and write the data card (card.json + DATA_CARD.md) with 
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 from pathlib import Path
 
@@ -21,6 +20,7 @@ from poil.expert.train import export_run
 from poil.io import atomic_write_text, file_sha256
 from poil.provenance import provenance
 from poil.tasks import get_task
+from poil.train.run_dir import RunDir
 
 
 def main() -> None:
@@ -52,10 +52,9 @@ def main() -> None:
     returns = demos.episode_returns()
     lengths = np.diff(np.append(demos.episode_starts, demos.num_transitions))
     task = get_task(args.task)
-    with open(run / "eval.csv") as f:
-        curve = [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]
+    curve = [{k: float(v) for k, v in row.items()} for row in RunDir(run).eval_rows()]
     best = max(curve, key=lambda r: r["return_mean"])
-    run_config = json.loads((run / "config.json").read_text())
+    run_config = RunDir(run).record()
     mean = float(np.mean(returns))
     card = {
         "name": args.name,

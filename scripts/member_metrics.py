@@ -18,18 +18,19 @@ import statistics
 from collections import defaultdict
 from pathlib import Path
 
-from poil.train.run import SUMMARY_FILE, is_finished, read_summary
+from poil.train.run_dir import RunDir
 
 
 def member_table(run_dir: Path, window: int, keys: list[str] | None) -> list[str]:
     """Markdown rows: seed, hyper-parameters, each metric's mean over the last ``window``
     logged steps, last-10 return; one row per member in the run's order."""
-    metrics_path = run_dir / "metrics.jsonl"
-    if not is_finished(run_dir):
-        raise SystemExit(f"{run_dir / SUMMARY_FILE}: file not found (a finished run's output)")
+    run = RunDir(run_dir)
+    metrics_path = run.metrics_path
+    if not run.is_finished():
+        raise SystemExit(f"{run.summary_path}: file not found (a finished run's output)")
     if not metrics_path.is_file():
         raise SystemExit(f"{metrics_path}: file not found (a finished run's output)")
-    members = read_summary(run_dir)["members"]
+    members = run.read_summary()["members"]
     logged: dict[int, dict[int, dict[str, float]]] = defaultdict(dict)
     for n, line in enumerate(metrics_path.read_text().splitlines(), 1):
         try:

@@ -1212,7 +1212,7 @@ def test_a_deadline_counts_the_data_preparation_still_ahead(tiny, monkeypatch):
         prepare_s_left,
         train_core_s_left,
     )
-    from poil.train.run import prepare_seconds, wall_seconds
+    from poil.train.run_dir import RunDir
 
     data = ex.get_experiment("tiny").cells[0].data
     cell = ex.Cell("prep", "MCNN", "mcnn", "hopper", data, traj=1)
@@ -1225,9 +1225,9 @@ def test_a_deadline_counts_the_data_preparation_still_ahead(tiny, monkeypatch):
     # The memories' build time: one timing record of its own, apart from the training's.
     lines = [json.loads(x) for x in (run_dir / "timing.jsonl").read_text().splitlines()]
     assert [sorted(t) for t in lines if "step" not in t] == [["prepare_s"]]
-    measured = prepare_seconds(run_dir)
+    measured = RunDir(run_dir).prepare_seconds()
     assert done.prepare_s > 0 and done.prepare_s == pytest.approx(measured, abs=0.05)
-    assert wall_seconds(run_dir) == pytest.approx(
+    assert RunDir(run_dir).wall_seconds() == pytest.approx(
         sum(t["train_s"] + t.get("eval_s", 0.0) for t in lines if "step" in t), rel=0.5
     )
     prov = json.loads((tiny["results"] / "prep" / "smoke" / "provenance.json").read_text())

@@ -3,6 +3,7 @@
 import csv
 import json
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -152,9 +153,9 @@ def test_a_run_directory_trains_in_one_process_at_a_time(demo_path, tmp_path):
 
 
 def test_wall_seconds_counts_a_redone_chunk_once_and_caps_pauses(tmp_path):
-    from poil.train.run import wall_seconds
+    from poil.train.run_dir import RunDir
 
-    assert wall_seconds(tmp_path) is None
+    assert RunDir(tmp_path).wall_seconds() is None
     records = [
         {"step": 1000, "train_s": 50.0},  # compilation
         {"step": 2000, "train_s": 2.0, "eval_s": 1.0},
@@ -164,4 +165,30 @@ def test_wall_seconds_counts_a_redone_chunk_once_and_caps_pauses(tmp_path):
     ]
     (tmp_path / "timing.jsonl").write_text("".join(json.dumps(r) + "\n" for r in records))
     # train: 50 counts as the median 2.5, + 3 + 2 + 2 (the redone chunk once); eval: 1 + 1
-    assert wall_seconds(tmp_path) == 11.5
+    assert RunDir(tmp_path).wall_seconds() == 11.5
+
+
+def test_only_the_run_directory_module_spells_a_run_files_name():
+    """One home per run file: a second spelling of a name drifts from the first."""
+    import poil.train.run_dir as run_dir
+
+    names = [
+        run_dir.CONFIG_FILE,
+        run_dir.CHECKPOINT_FILE,
+        run_dir.METRICS_FILE,
+        run_dir.EVAL_FILE,
+        run_dir.SUMMARY_FILE,
+        run_dir.PREPARED_FILE,
+        run_dir.TIMING_FILE,
+        run_dir.EVAL_LATEST_FILE,
+        *run_dir.POLICY_FILES.values(),
+    ]
+    src = Path(run_dir.__file__).parents[1]
+    spelled = [
+        f"{path.relative_to(src)}: {name}"
+        for path in sorted(src.rglob("*.py"))
+        if path != Path(run_dir.__file__)
+        for name in names
+        if name in path.read_text()
+    ]
+    assert spelled == []

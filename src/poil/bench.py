@@ -307,7 +307,7 @@ def startup_times() -> dict[str, Any]:
     compilation cache: time to the first line on screen, first chunk (with compilation), wall
     time and peak RSS of each (module docstring)."""
     from poil.embedded import demos_path
-    from poil.train.run import TIMING_FILE
+    from poil.train.run_dir import RunDir
 
     poil = [sys.executable, "-m", "poil.cli"]
     t0 = time.perf_counter()
@@ -335,8 +335,7 @@ def startup_times() -> dict[str, Any]:
                     first_line = time.perf_counter() - t0
             if proc.wait():
                 raise RuntimeError(f"poil train exited with status {proc.returncode}")
-            lines = (Path(tmp) / run / TIMING_FILE).read_text().splitlines()
-            timing = [t for t in map(json.loads, lines) if "train_s" in t]  # chunks only
+            timing = [t for t in RunDir(Path(tmp) / run).timings() if "train_s" in t]  # chunks
             rss = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
             out[f"train_{run}_run"] = {
                 "first_output_s": first_line,

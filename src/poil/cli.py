@@ -34,7 +34,7 @@ class RunOutput:
     progress: bool = True
     """Show a progress bar."""
     log: Literal["none", "tensorboard", "wandb"] = "none"
-    """Also send the scalars (metrics.jsonl is always written) to TensorBoard event files in the
+    """Also send the scalars (the metrics file is always written) to TensorBoard event files in the
     run directory, or to Weights & Biases (offline unless WANDB_MODE=online)."""
 
 
@@ -202,7 +202,7 @@ class ExpertTrainArgs(ExpertConfig):
     """Train an expert with TD3 or SAC (poil.expert.td3 / .sac) for any task; resumable."""
 
     out: str = dataclasses.field(kw_only=True)
-    """Run directory (config.json, eval.csv, curve.png, best_actor.npz, checkpoint.npz)."""
+    """Run directory (its record, evaluations, learning curve, best actor and checkpoint)."""
     resume: bool = False
     """Continue the run in --out from its last checkpoint."""
     progress: bool = True

@@ -11,7 +11,6 @@ writes ``learning_curves.png`` beside the runs.
 
 from __future__ import annotations
 
-import csv
 import time
 from collections import defaultdict
 from pathlib import Path
@@ -22,6 +21,7 @@ import numpy as np
 from poil import embedded, plotting
 from poil.tasks import get_task
 from poil.train.run import TrainConfig, train
+from poil.train.run_dir import RunDir
 
 DEMO_SET = "hopper"
 METHODS = (
@@ -33,9 +33,8 @@ METHODS = (
 def _curve(run_dir: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(steps, mean, std over members) of the per-member mean evaluation return."""
     per_member: dict[int, dict[int, list[float]]] = defaultdict(lambda: defaultdict(list))
-    with open(run_dir / "eval.csv") as f:
-        for row in csv.DictReader(f):
-            per_member[int(row["step"])][int(row["member"])].append(float(row["return"]))
+    for row in RunDir(run_dir).eval_rows():
+        per_member[int(row["step"])][int(row["member"])].append(float(row["return"]))
     steps = np.array(sorted(per_member))
     means = [[np.mean(v) for v in per_member[s].values()] for s in steps]
     return steps, np.array([np.mean(m) for m in means]), np.array([np.std(m) for m in means])

@@ -1,7 +1,7 @@
 """The ``poil-policy/1`` file: every member's policy parameters and what rebuilds the policy
-(``np.load(path, allow_pickle=False)``, plain arrays only). ``poil train`` writes it
-(``policies.npz`` at every checkpoint, ``policies_best.npz`` for each member's best-evaluated
-one); :mod:`poil.policy` loads, acts with and exports it.
+(``np.load(path, allow_pickle=False)``, plain arrays only). ``poil train`` writes it into its run
+directory (at every checkpoint, and for each member's best-evaluated policy:
+``poil.train.run_dir.POLICY_FILES``); :mod:`poil.policy` loads, acts with and exports it.
 
 * ``format`` = "poil-policy/1"; ``meta``: a JSON string with ``algo``, ``task``, ``env_id``,
   ``obs_dim``, ``act_dim``, ``config`` (the run's ``TrainConfig``, which rebuilds the policy's
@@ -28,8 +28,6 @@ from poil.data.dataset import DataError
 from poil.io import atomic_write_bytes, json_text
 
 FORMAT = "poil-policy/1"
-LAST_FILE = "policies.npz"
-BEST_FILE = "policies_best.npz"
 
 
 def _flatten(tree: Any, prefix: str = "params") -> dict[str, np.ndarray]:

@@ -29,7 +29,6 @@ from poil import plotting
 from poil.evaluate.rollout import Evaluator
 from poil.expert import sac, td3
 from poil.expert.config import ExpertConfig
-from poil.io import atomic_write_text, csv_text
 from poil.nets.policy import PolicySpec
 from poil.provenance import provenance
 from poil.tasks import env_spaces, get_task
@@ -131,8 +130,7 @@ def _write_evaluations(
 
     if eval_rows[-1]["return_mean"] == max(r["return_mean"] for r in eval_rows):
         export_actor(spec, actor, out / "best_actor.npz")
-    atomic_write_text(out / "eval.csv", csv_text(eval_rows))
-    atomic_write_text(out / "metrics.jsonl", "".join(json.dumps(r) + "\n" for r in metric_rows))
+    RunDir(out).write_records(metric_rows, eval_rows)
     _curve_png(
         out / "curve.png", eval_rows, f"{cfg.algo.upper()} on {task.env_id}, seed {cfg.seed}"
     )
@@ -141,8 +139,9 @@ def _write_evaluations(
 def train_expert(
     cfg: ExpertConfig, out: str | Path, *, resume: bool = False, progress: bool = True
 ):
-    """Run TD3 or SAC; returns the evaluation rows. Writes config.json, eval.csv, metrics.jsonl,
-    curve.png, best_actor.npz and checkpoint.npz into ``out``."""
+    """Run TD3 or SAC; returns the evaluation rows. Writes into ``out`` a run directory
+    (``poil.train.run_dir``: record, metrics, evaluations, checkpoint), ``curve.png`` and
+    ``best_actor.npz``."""
     cfg.validate()
     run = RunDir(out, "an expert run")
     setup = _setup(cfg)
@@ -259,11 +258,10 @@ def export_run(
     from poil.expert.export import export_actor
 
     run_dir = Path(run_dir)
-    from poil.data.policy_file import LAST_FILE
-
-    record = run_dir / "config.json"
-    if (run_dir / LAST_FILE).exists() or (
-        record.exists() and "dataset" in json.loads(record.read_text()).get("config", {})
+    run = RunDir(run_dir)
+    record = run.record()
+    if run.policies_path("last").exists() or (
+        record is not None and "dataset" in record.get("config", {})
     ):
         raise ValueError(
             f"{run_dir}: a `poil train` run, not an expert run: use `poil export {run_dir} "
@@ -277,16 +275,13 @@ def export_run(
         shutil.copyfile(best, out)
         return Path(out)
     cfg = ExpertConfig(
-        **{
-            k: tuple(v) if isinstance(v, list) else v
-            for k, v in json.loads((run_dir / "config.json").read_text())["config"].items()
-        }
+        **{k: tuple(v) if isinstance(v, list) else v for k, v in run.record()["config"].items()}
     )
     _, spec, algo, acfg, hp, stats = _setup(cfg)
     template = (
         algo.init(jax.random.PRNGKey(0), acfg, hp, stats),
         _empty_buffer(cfg.buffer_size, spec.obs_dim, spec.act_dim),
     )
-    (state, _), _ = load_checkpoint(run_dir / "checkpoint.npz", template)
+    (state, _), _ = load_checkpoint(run.checkpoint_path, template)
     export_actor(spec, state.actor, out)
     return Path(out)

@@ -1,10 +1,10 @@
 """A trained policy as a product: load it, act with it, export it (``poil-policy/1``).
 
-``poil train`` keeps every member's policy beside its checkpoint (``policies.npz``, at every
-checkpoint) and each member's best-evaluated one (``policies_best.npz``), so a run directory
-needs no dataset to be evaluated, loaded or exported. :func:`load_policy` reads a run directory
-or an exported file; ``Policy.act`` takes numpy observations and returns numpy actions inside
-the action bounds (state normalisation, head and bounds are inside the policy).
+``poil train`` keeps every member's latest policy beside its checkpoint, and each member's
+best-evaluated one (``poil.train.run_dir.POLICY_FILES``), so a run directory needs no dataset
+to be evaluated, loaded or exported. :func:`load_policy` reads a run directory or an exported
+file; ``Policy.act`` takes numpy observations and returns numpy actions inside the action
+bounds (state normalisation, head and bounds are inside the policy).
 
 The file format is :mod:`poil.data.policy_file`.
 """
@@ -20,7 +20,8 @@ from typing import Any
 import numpy as np
 
 from poil.data.dataset import DataError
-from poil.data.policy_file import BEST_FILE, FORMAT, LAST_FILE, read_policies, save_policies
+from poil.data.policy_file import FORMAT, read_policies, save_policies
+from poil.train.run_dir import RunDir
 
 
 @dataclass
@@ -132,10 +133,8 @@ def choose_member(
 
 
 def _policy_file(path: Path, which: str) -> Path:
-    if which not in ("last", "best"):
-        raise ValueError(f"which: expected 'last' or 'best', got {which!r}")
+    file = RunDir(path).policies_path(which)  # the check of ``which`` for a file too
     if path.is_dir():
-        file = path / (LAST_FILE if which == "last" else BEST_FILE)
         if not file.is_file():
             raise DataError(
                 f"{path}: no {file.name}: a run trained before poil kept its policies "

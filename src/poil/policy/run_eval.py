@@ -3,18 +3,18 @@ files, or, for a run made before poil kept them, from its dataset and checkpoint
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 from typing import Any, NamedTuple
 
-from poil.data.policy_file import LAST_FILE, read_policies
+from poil.data.policy_file import read_policies
 from poil.evaluate.rollout import Evaluator
 from poil.io import atomic_write_text, json_text
 from poil.policy import Policy, evaluate_policies, load_policy, member_result
 from poil.tasks import get_task
 from poil.train.checkpoint import load_checkpoint
 from poil.train.run import TrainConfig, prepare_data, trainer_for
+from poil.train.run_dir import RunDir
 
 
 class LoadedRun(NamedTuple):
@@ -31,25 +31,27 @@ class LoadedRun(NamedTuple):
 
 
 def load_run(run_dir: Path) -> LoadedRun:
-    """Rebuild a run from ``config.json`` (its data, trainer and members) and load the latest
+    """Rebuild a run from its record (its data, trainer and members) and load the latest
     checkpoint into it."""
-    record = json.loads((run_dir / "config.json").read_text())
+    run = RunDir(run_dir)
+    record = run.record()
     cfg = TrainConfig.from_json(record["config"])
     task = get_task(cfg.task)
     data = prepare_data(cfg, task, record)
-    trainer, members, spec = trainer_for(cfg, data, task, run_dir)
-    state, meta = load_checkpoint(run_dir / "checkpoint.npz", trainer.init())
+    trainer, members, spec = trainer_for(cfg, data, task, run)
+    state, meta = load_checkpoint(run.checkpoint_path, trainer.init())
     return LoadedRun(cfg, task, data, trainer, members, spec, state, meta)
 
 
 def load_run_policies(run_dir: Path) -> tuple[TrainConfig, Any, Any, list[Policy]]:
     """A run directory's config, task, data (checked to be the data it was trained on) and each
     member's latest policy, without building its trainer."""
-    record = json.loads((run_dir / "config.json").read_text())
+    run = RunDir(run_dir)
+    record = run.record()
     cfg = TrainConfig.from_json(record["config"])
     task = get_task(cfg.task)
     data = prepare_data(cfg, task, record)
-    _, meta = read_policies(run_dir / LAST_FILE)
+    _, meta = read_policies(run.policies_path("last"))
     return cfg, task, data, [load_policy(run_dir, member=m) for m in range(len(meta["members"]))]
 
 
@@ -60,10 +62,10 @@ def evaluate_run(
     which: str = "last",
     deterministic: bool = True,
 ) -> dict[str, Any]:
-    """Roll out every member of the run's latest (or best) policies; writes
-    ``eval_latest.json``. The run's ``policies.npz`` needs no dataset; a run made before poil
-    kept it is rebuilt from its dataset and checkpoint."""
-    if (run_dir / LAST_FILE).exists() or which == "best":
+    """Roll out every member of the run's latest (or best) policies and keep the result in the
+    run directory. Its policy files need no dataset; a run made before poil kept them is
+    rebuilt from its dataset and checkpoint."""
+    if RunDir(run_dir).policies_path("last").exists() or which == "best":
         out = evaluate_policies(run_dir, episodes, eval_seed, which=which,
                                 deterministic=deterministic)  # fmt: skip
         out["run"] = str(run_dir)
@@ -93,10 +95,10 @@ def evaluate_run(
 def _write_latest(run_dir: Path, out: dict[str, Any]) -> dict[str, Any]:
     text = json_text(out, indent=2)
     try:
-        atomic_write_text(run_dir / "eval_latest.json", text)
+        atomic_write_text(RunDir(run_dir).eval_latest_path, text)
     except OSError as e:  # a read-only run: the evaluation is kept, on screen
         print(
-            f"poil: could not write {run_dir / 'eval_latest.json'} ({e.strerror}); the result "
+            f"poil: could not write {RunDir(run_dir).eval_latest_path} ({e.strerror}); the result "
             "is printed below",
             file=sys.stderr,
         )

@@ -25,7 +25,7 @@ from poil.io import pack_dir, try_lock, unpack_dir
 from poil.reproduce.experiments import Group, Scale
 from poil.reproduce.runner import collect_all, group_id, run_group, scaled_dataset_id
 from poil.reproduce.storage import Storage, StorageSpec, write_node_record
-from poil.train.run import wall_seconds
+from poil.train.run_dir import RunDir
 from poil.validation import ConfigError
 
 NODE_DIR_ENV = "POIL_NODE_DIR"
@@ -199,7 +199,7 @@ def run_on_cluster(
     for i, gid in enumerate(gids):
         if storage is not None and storage.finished(scale.name, gid):
             storage.pull(scale.name, gid, Path(dirs[i]))
-            finished(i, wall_seconds(dirs[i]) or 0.0)
+            finished(i, RunDir(dirs[i]).wall_seconds() or 0.0)
         else:
             left.append(i)
     datasets = collect_all([todo[i].cells[0] for i in left], scale, experts, data_root)

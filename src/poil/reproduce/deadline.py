@@ -28,7 +28,7 @@ from poil.reproduce.status import (
     scale_statuses,
     train_core_s_left,
 )
-from poil.train.run import PREPARED_FILE
+from poil.train.run_dir import RunDir
 
 MARGIN = 1.25
 """The training estimate times this: the rates leave out compilation, and a resume repeats up
@@ -75,13 +75,13 @@ def deadline_check(
     cores = cores or available_cores()
 
     def check(group: Group) -> str | None:
-        # The last step timing.jsonl records; a resume starts from the checkpoint, at most one
+        # The last step the run's timings record; a resume starts from the checkpoint, at most one
         # evaluation interval earlier (a tenth of a full-scale run: within MARGIN).
         run_dir = group_dir(Path(work), scale, group)
         step = last_step(run_dir)
         state = "started" if step else "queued"
         status = GroupStatus(group, state, step, sc.steps, members_of(group, sc.seeds), None,
-                             None, prepared=(run_dir / PREPARED_FILE).exists())  # fmt: skip
+                             None, prepared=RunDir(run_dir).prepared_path.exists())  # fmt: skip
         train = train_core_s_left(status, rates)
         if train is None:
             return None

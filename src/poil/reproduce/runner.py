@@ -46,8 +46,8 @@ from poil.reproduce.store import (
     write_store,
 )
 from poil.tasks import get_task
-from poil.train.run import TrainConfig, prepare_seconds, read_summary, train, wall_seconds
-from poil.train.run_dir import RunLockedError
+from poil.train.run import TrainConfig, train
+from poil.train.run_dir import RunDir, RunLockedError
 
 
 def group_id(group: Group) -> str:
@@ -490,15 +490,16 @@ def refresh_results(
                 entries[group.key] = _current_entry(borrowed[1], group)
             continue
         rows.extend(finished_rows)
-        record = json.loads((run_dir / "config.json").read_text())
-        wall = wall_seconds(run_dir)
-        prepare_s = prepare_seconds(run_dir)
+        run = RunDir(run_dir)
+        record = run.record()
+        wall = run.wall_seconds()
+        prepare_s = run.prepare_seconds()
         task = get_task(group.cells[0].task)
         entries[group.key] = {
             "run_dir": str(run_dir),
             "wall_s": None if wall is None else round(wall, 1),
             **({} if prepare_s is None else {"prepare_s": round(prepare_s, 1)}),
-            "cpu_cores": read_summary(run_dir).get("cpu_cores", 1),
+            "cpu_cores": run.read_summary().get("cpu_cores", 1),
             "env_id": task.env_id,
             "reference_scores": task.reference_scores,
             "dataset": record["config"]["dataset"],

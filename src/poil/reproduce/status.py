@@ -7,7 +7,6 @@ trained shows as started, with the time since its run directory last logged a ch
 
 from __future__ import annotations
 
-import json
 import math
 import shutil
 import tempfile
@@ -19,7 +18,7 @@ from typing import Literal
 from poil.reproduce.experiments import SCALES, Group, Scale, get_experiment, groups
 from poil.reproduce.runner import group_dir, group_id, holds, stored_groups
 from poil.reproduce.storage import Storage, node_name, read_node_record
-from poil.train.run import PREPARED_FILE, TIMING_FILE, is_finished, prepare_seconds, wall_seconds
+from poil.train.run_dir import RunDir
 
 State = Literal["done", "started", "queued"]
 
@@ -39,7 +38,7 @@ class GroupStatus:
     prepare_s: float | None = None
     """Done: seconds its data preparation took (MCNN's memories; None: none recorded)."""
     prepared: bool = False
-    """Its data preparation is behind it (done, or ``prepared.npz`` in its run directory)."""
+    """Its data preparation is behind it (done, or its prepared data in its run directory)."""
     node: str | None = None
     """Started on a Ray cluster: the node its run directory last named (``NODE_FILE``)."""
 
@@ -53,16 +52,9 @@ def members_of(group: Group, seeds: int) -> int:
 
 
 def last_step(run_dir: Path) -> int:
-    """The highest step timing.jsonl records (a line being appended right now is skipped)."""
-    path = run_dir / TIMING_FILE
-    step = 0
-    if path.exists():
-        for line in path.read_text().splitlines():
-            try:
-                step = max(step, int(json.loads(line)["step"]))
-            except (ValueError, KeyError, TypeError):
-                continue
-    return step
+    """The highest step the run's timings record (a line being appended now is skipped)."""
+    steps = [t["step"] for t in RunDir(run_dir).timings() if isinstance(t.get("step"), int)]
+    return max(steps, default=0)
 
 
 def experiment_status(
@@ -111,24 +103,24 @@ def _group_status(
 ) -> GroupStatus:
     members = members_of(group, sc.seeds)
     entry = _stored_entry(group, run_dir, own, stores)
-    if entry is not None or is_finished(run_dir):
+    run = RunDir(run_dir)
+    if entry is not None or run.is_finished():
         if entry is not None and entry.get("wall_s") is not None:
             core_s = entry["wall_s"] * entry.get("cpu_cores", 1)
         else:
-            core_s = wall_seconds(run_dir)
+            core_s = run.wall_seconds()
         prepare_s = entry.get("prepare_s") if entry is not None else None
         if prepare_s is None:
-            prepare_s = prepare_seconds(run_dir)
+            prepare_s = run.prepare_seconds()
         return GroupStatus(group, "done", sc.steps, sc.steps, members, core_s, None,
                            prepare_s, prepared=True)  # fmt: skip
     if run_dir.exists():
-        timing = run_dir / TIMING_FILE
-        last = timing if timing.exists() else run_dir
+        last = run.timing_path if run.timing_path.exists() else run_dir
         node = read_node_record(run_dir)
         return GroupStatus(
             group, "started", last_step(run_dir), sc.steps, members,
-            wall_seconds(run_dir), max(0.0, now - last.stat().st_mtime),
-            prepared=(run_dir / PREPARED_FILE).exists(),
+            run.wall_seconds(), max(0.0, now - last.stat().st_mtime),
+            prepared=run.prepared_path.exists(),
             node=None if node is None else node_name(node),
         )  # fmt: skip
     return GroupStatus(group, "queued", 0, sc.steps, members, None, None)

@@ -16,7 +16,7 @@ from typing import Any
 
 from poil.io import atomic_write_text
 from poil.reproduce.experiments import Cell, Experiment, Group
-from poil.train.run import is_finished, read_summary
+from poil.train.run_dir import RunDir
 
 COLUMNS = (
     "experiment",
@@ -43,18 +43,18 @@ def cell_for(group: Group, hparams: dict[str, float]) -> Cell | None:
 
 def group_rows(exp: Experiment, scale: str, group: Group, run_dir: Path) -> list[dict[str, Any]]:
     """Rows of one finished group's run directory (none if it has not finished)."""
-    if not is_finished(run_dir):
+    run = RunDir(run_dir)
+    if not run.is_finished():
         return []
-    record = json.loads((Path(run_dir) / "config.json").read_text())
+    record = run.record()
     members = record["members"]
     cells = [cell_for(group, m["hparams"]) for m in members]
     per_step: dict[tuple[int, int], dict[str, list[float]]] = defaultdict(lambda: defaultdict(list))
-    with open(Path(run_dir) / "eval.csv") as f:
-        for row in csv.DictReader(f):
-            key = (int(row["member"]), int(row["step"]))
-            per_step[key]["return"].append(float(row["return"]))
-            if row.get("score") not in (None, ""):
-                per_step[key]["score"].append(float(row["score"]))
+    for row in run.eval_rows():
+        key = (int(row["member"]), int(row["step"]))
+        per_step[key]["return"].append(float(row["return"]))
+        if row.get("score") not in (None, ""):
+            per_step[key]["score"].append(float(row["score"]))
     rows: list[dict[str, Any]] = []
 
     def add(member: int, step: int, metric: str, value: float) -> None:
@@ -80,7 +80,7 @@ def group_rows(exp: Experiment, scale: str, group: Group, run_dir: Path) -> list
     for (member, step), metrics in sorted(per_step.items()):
         for metric, values in metrics.items():
             add(member, step, metric, sum(values) / len(values))
-    summary = read_summary(run_dir)
+    summary = run.read_summary()
     final = max(step for _, step in per_step) if per_step else 0
     for m in summary["members"]:
         add(m["member"], final, "last10_return", m["last10_return"])

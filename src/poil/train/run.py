@@ -1,13 +1,6 @@
-"""A training run: config -> run directory with checkpoints, metrics, evaluations and a summary.
-
-A run directory holds ``config.json``, ``metrics.jsonl`` (chunk means per member),
-``eval.csv`` (one row per step x member x episode), ``checkpoint.npz`` (the whole training state
-and every record so far, written atomically at each evaluation), ``timing.jsonl`` (wall time of
-each chunk and evaluation, and of the data preparation), ``prepared.npz`` for algorithms that
-build something from the data first (MCNN's memories) and, when finished, ``summary.json``.
-``metrics.jsonl`` and ``eval.csv`` are rewritten from the checkpoint's records, so an
-interrupted run resumed with ``resume=True`` ends with the same files and numbers as an
-uninterrupted one.
+"""A training run: config -> run directory (:mod:`poil.train.run_dir`) with checkpoints,
+metrics, evaluations and a summary. An interrupted run resumed with ``resume=True`` ends with the
+same files and numbers as an uninterrupted one.
 """
 
 from __future__ import annotations
@@ -33,7 +26,6 @@ from poil.data import policy_file as policy_files
 from poil.data.dataset import ExpertDataset
 from poil.data.loaders import load_dataset
 from poil.evaluate.rollout import Evaluator, evaluation_steps
-from poil.io import atomic_write_text, csv_text, json_text
 from poil.nets.policy import PolicySpec
 from poil.provenance import provenance
 from poil.tasks import Task, env_spaces, get_task
@@ -44,13 +36,6 @@ from poil.train.sinks import Sinks, check_log
 from poil.types import DataStats
 from poil.validation import ConfigError, flag
 
-SUMMARY_FILE = "summary.json"
-"""Written last: a run directory holding it has finished (``is_finished``, ``read_summary``)."""
-PREPARED_FILE = "prepared.npz"
-"""The algorithm's prepared data (MCNN's memories), kept so a resumed run does not build it."""
-TIMING_FILE = "timing.jsonl"
-"""Wall times, apart from the reproducible records: ``{"step", "train_s"[, "eval_s"]}`` per
-chunk, and ``{"prepare_s"}`` once the data preparation was built (not read from its cache)."""
 CHECKPOINT_EVERY_S = 300.0
 """Longest stretch of training between checkpoints (big groups run minutes per chunk)."""
 
@@ -118,7 +103,7 @@ class DataChangedError(RunExistsError):
 
 
 def prepare_data(cfg: TrainConfig, task: Task, recorded: dict[str, Any] | None = None):
-    """The selected, validated data of ``cfg``; with ``recorded`` (a run's ``config.json``), it
+    """The selected, validated data of ``cfg``; with ``recorded`` (a run's record), it
     must be the data that run was trained on (same content: ``ExpertDataset.digest``)."""
     data = load_dataset(cfg.dataset).select(traj=cfg.traj, demos=cfg.demos)
     data.validate_for(task)
@@ -148,10 +133,10 @@ def policy_spec(cfg: TrainConfig, obs_dim: int, act_dim: int) -> PolicySpec:
 
 
 def trainer_for(
-    cfg: TrainConfig, data: ExpertDataset, task: Task, run_dir: Path | None = None
+    cfg: TrainConfig, data: ExpertDataset, task: Task, run: RunDir | None = None
 ) -> tuple[Trainer, list[Member], PolicySpec]:
     """The trainer, its members and the policy spec that ``cfg`` describes for ``data``
-    (with ``run_dir``, the algorithm's prepared data is cached there as ``prepared.npz``)."""
+    (with ``run``, the algorithm's prepared data is cached in the run directory)."""
     algo = get_algorithm(cfg.algo)
     spec = policy_spec(cfg, data.obs_dim, data.act_dim)
     members = expand_members(algo, cfg)
@@ -171,7 +156,7 @@ def trainer_for(
         arrays,
         data_stats(cfg, data, task),
         cfg.batch_size,
-        prepare_cache=None if run_dir is None else Path(run_dir) / PREPARED_FILE,
+        prepare_cache=None if run is None else run.prepared_path,
     )
     return trainer, members, spec
 
@@ -290,11 +275,10 @@ def train(
     task = get_task(cfg.task)
     run = RunDir(out if out is not None else cfg.default_run_dir())
     record = run.record()
-    summary_path = run.path / SUMMARY_FILE
     same = None if record is None else TrainConfig.from_json(record["config"]) == cfg
-    run.check(same, resume, finished=summary_path.exists())
-    if record is not None and summary_path.exists():
-        return json.loads(summary_path.read_text())
+    run.check(same, resume, finished=run.is_finished())
+    if record is not None and run.is_finished():
+        return run.read_summary()
 
     data = prepare_data(cfg, task, record)  # read and checked before the run directory is made
     run.create()
@@ -318,7 +302,7 @@ def _report_evaluation(sinks: Sinks, task: Task, step: int, result: Any) -> None
 def _run_record(
     cfg: TrainConfig, trainer: Trainer, members: list[Member], task: Task, data: ExpertDataset
 ) -> dict[str, Any]:
-    """What ``config.json`` records: the config, the members, the task and the data."""
+    """What the run's record holds: the config, the members, the task and the data."""
     return {
         "config": cfg.to_json(),
         "algo_config": repr(trainer.config),
@@ -378,10 +362,10 @@ def _train(
     """``train`` once the run directory is this process's (locked)."""
     saved = on_checkpoint or (lambda: None)
     run_dir = run.path
-    trainer, members, spec = trainer_for(cfg, data, task, run_dir)
+    trainer, members, spec = trainer_for(cfg, data, task, run)
     run.write_record(_run_record(cfg, trainer, members, task, data))
     if trainer.prepare_s is not None:  # what a deadline check adds for a group not yet started
-        _append_timing(run_dir, {"prepare_s": round(trainer.prepare_s, 4)})
+        run.append_timing({"prepare_s": round(trainer.prepare_s, 4)})
 
     state, step, metrics_rows, eval_rows = _start(trainer, run)
     evals = evaluation_steps(cfg.steps, cfg.eval_every, cfg.eval_dense_every, cfg.eval_dense_window)
@@ -392,17 +376,14 @@ def _train(
     bar = _progress(cfg.steps, step, progress)
     saved_step, saved_at = step, time.monotonic()
     compiled = False
-    policies = PolicyKeeper(run_dir, cfg, task, spec, members, eval_rows)
+    policies = PolicyKeeper(run, cfg, task, spec, members, eval_rows)
     sinks = Sinks(log, run_dir, len(members), cfg.to_json(), resume_step=step)
 
     def save() -> None:
         nonlocal saved_step, saved_at
         run.save(state, {"step": step, "metrics": metrics_rows, "eval": eval_rows})
         policies.save(trainer.policy_params(state), step)
-        atomic_write_text(
-            run_dir / "metrics.jsonl", "".join(json_text(r) + "\n" for r in metrics_rows)
-        )
-        atomic_write_text(run_dir / "eval.csv", csv_text(eval_rows))
+        run.write_records(metrics_rows, eval_rows)
         saved_step, saved_at = step, time.monotonic()
         saved()
 
@@ -437,27 +418,26 @@ def _train(
             elif time.monotonic() - saved_at >= checkpoint_every_s:
                 save()
             sinks.flush()
-            _append_timing(run_dir, timing)
+            run.append_timing(timing)
     finally:
         bar.close()
         evaluator.close()
         sinks.close()
 
     summary = {**summarize(cfg, task, members, eval_rows, metrics_rows), **provenance()}
-    atomic_write_text(run_dir / SUMMARY_FILE, json_text(summary, indent=2))
+    run.write_summary(summary)
     saved()
     return summary
 
 
 class PolicyKeeper:
-    """Keeps every member's policy beside the checkpoint (``policies.npz``) and each member's
-    best-evaluated one (``policies_best.npz``, by mean evaluation return), in the
-    ``poil-policy/1`` format of :mod:`poil.policy`: the run needs no dataset to be evaluated,
-    loaded or exported."""
+    """Keeps every member's policy beside the checkpoint and each member's best-evaluated one
+    (by mean evaluation return), in the ``poil-policy/1`` format of :mod:`poil.policy`: the run
+    needs no dataset to be evaluated, loaded or exported."""
 
-    def __init__(self, run_dir: Path, cfg: TrainConfig, task: Task, spec: PolicySpec,
+    def __init__(self, run: RunDir, cfg: TrainConfig, task: Task, spec: PolicySpec,
                  members: list[Member], eval_rows: list[dict[str, Any]]) -> None:  # fmt: skip
-        self.run_dir = run_dir
+        self.run = run
         self.meta = {
             "algo": cfg.algo,
             "task": cfg.task,
@@ -480,7 +460,7 @@ class PolicyKeeper:
                 if np.mean(values) > self.best[m]:
                     self.best[m], self.best_steps[m] = float(np.mean(values)), s
         self.best_params = None
-        best_file = run_dir / policy_files.BEST_FILE
+        best_file = run.policies_path("best")
         if best_file.exists() and any(s is not None for s in self.best_steps):
             self.best_params, _ = policy_files.read_policies(best_file)
         self.dirty = False
@@ -506,7 +486,7 @@ class PolicyKeeper:
     def save(self, params: Any, step: int) -> None:
         n = len(self.meta["members"])
         policy_files.save_policies(
-            self.run_dir / policy_files.LAST_FILE,
+            self.run.policies_path("last"),
             jax.tree.map(np.asarray, params),
             {**self.meta, "which": "last", "steps": [step] * n},
         )
@@ -514,69 +494,12 @@ class PolicyKeeper:
             for m in np.flatnonzero(self.better):
                 self.best_steps[m] = step
             policy_files.save_policies(
-                self.run_dir / policy_files.BEST_FILE,
+                self.run.policies_path("best"),
                 self.best_params,
                 {**self.meta, "which": "best", "steps": self.best_steps,
                  "best_returns": self.best.tolist()},
             )  # fmt: skip
             self.dirty = False
-
-
-def is_finished(run_dir: str | Path) -> bool:
-    """Whether the run in ``run_dir`` trained to the end (its summary is written last)."""
-    return (Path(run_dir) / SUMMARY_FILE).exists()
-
-
-def read_summary(run_dir: str | Path) -> dict[str, Any]:
-    """The summary of a finished run (``is_finished``)."""
-    return json.loads((Path(run_dir) / SUMMARY_FILE).read_text())
-
-
-def _append_timing(run_dir: Path, record: dict[str, Any]) -> None:
-    # Wall times vary between runs, so they live apart from the reproducible records.
-    with (run_dir / TIMING_FILE).open("a") as f:
-        f.write(json.dumps(record) + "\n")
-
-
-def prepare_seconds(run_dir: str | Path) -> float | None:
-    """Seconds the run's data preparation took when it was built (None: none recorded)."""
-    path = Path(run_dir) / TIMING_FILE
-    if not path.exists():
-        return None
-    found = None
-    for line in path.read_text().splitlines():
-        try:
-            found = float(json.loads(line)["prepare_s"])
-        except (ValueError, KeyError, TypeError):
-            continue
-    return found
-
-
-def wall_seconds(run_dir: str | Path) -> float | None:
-    """Training + evaluation seconds summed from timing.jsonl (the data preparation apart:
-    :func:`prepare_seconds`). A chunk that took more than 3x the run's median chunk (the process
-    was paused with SIGSTOP for a measurement; the first chunk's compilation) counts as the
-    median, so that pauses do not inflate the figure."""
-    path = Path(run_dir) / TIMING_FILE
-    if not path.exists():
-        return None
-    train: dict[int, float] = {}
-    evals: dict[int, float] = {}
-    for line in path.read_text().splitlines():
-        t = json.loads(line)
-        if "step" not in t:
-            continue
-        train[t["step"]] = t["train_s"]  # a resumed chunk counts once
-        if "eval_s" in t:
-            evals[t["step"]] = t["eval_s"]
-
-    def robust_sum(values: list[float]) -> float:
-        if not values:
-            return 0.0
-        median = float(np.median(values))
-        return sum(v if v <= 3 * median else median for v in values)
-
-    return robust_sum(list(train.values())) + robust_sum(list(evals.values()))
 
 
 def _compiling_line(members: int) -> str:

@@ -1,7 +1,7 @@
-"""Where a run's scalars go besides ``metrics.jsonl`` (always written): TensorBoard event files
+"""Where a run's scalars go besides its metrics file (always written): TensorBoard event files
 under the run directory, or Weights & Biases (offline unless ``WANDB_MODE=online``).
 
-The same values as ``metrics.jsonl`` and the evaluations, per member, under namespaced tags
+The same values as the metrics file and the evaluations, per member, under namespaced tags
 (:func:`tag`): ``loss/total``, ``pref/accuracy``, ``pref/logp_expert``, ``policy/log_std``,
 ``eval/return``, ``eval/score``, ``eval/length``, and ``train/<name>`` for any other metric.
 A sink that cannot start (its package missing) is an error before training starts; one that
@@ -28,7 +28,7 @@ TAGS = {
 
 
 def tag(name: str) -> str:
-    """The namespaced tag of a ``metrics.jsonl`` field."""
+    """The namespaced tag of a metrics-file field."""
     return TAGS.get(name, f"train/{name}")
 
 
@@ -131,7 +131,7 @@ class Sinks:
                 self.sinks.remove(sink)
 
     def metrics(self, row: dict[str, Any]) -> None:
-        """A ``metrics.jsonl`` row (step, member, chunk means)."""
+        """A metrics-file row (step, member, chunk means)."""
         values = {tag(k): float(v) for k, v in row.items() if k not in ("step", "member")}
         self._each("log", row["step"], row["member"], values)
 
