@@ -180,12 +180,12 @@ def test_the_cli_choices_are_those_of_the_modules_behind_them():
     a command runs); they must stay the choices those modules accept."""
     import typing
 
-    import poil.cli as cli
+    import poil.cli.reproduce as cli
     from poil.reproduce.compare_stores import METRICS
     from poil.reproduce.experiments import SCALES
 
     def choices(cls: type, field: str) -> tuple:
-        return typing.get_args(typing.get_type_hints(cls, vars(cli))[field])
+        return typing.get_args(typing.get_type_hints(cls)[field])
 
     assert choices(cli.CompareArgs, "metric") == METRICS
     assert set(choices(cli.ExperimentArgs, "scale")) == set(SCALES)

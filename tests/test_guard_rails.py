@@ -174,7 +174,7 @@ def test_json_never_holds_nan(demo_path, tmp_path, capsys):
         json.loads(line, parse_constant=_no_constants)
     assert any(m["diverged"] for m in summary["members"])
     assert all(g["diverged_seeds"] for g in summary["groups"])
-    from poil.cli import format_summary
+    from poil.cli.train import format_summary
 
     assert "diverged: seed(s)" in format_summary(summary)  # the table says so
 

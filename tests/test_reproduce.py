@@ -1268,7 +1268,7 @@ def test_a_deadline_counts_the_data_preparation_still_ahead(tiny, monkeypatch):
 
 
 def test_the_recorded_command_leaves_the_deadline_out():
-    from poil.cli import _without_deadline
+    from poil.cli.reproduce import _without_deadline
 
     argv = ["reproduce", "table2", "--deadline", "2h", "--scale", "full", "--deadline=3h",
             "--resumable"]  # fmt: skip

@@ -1,0 +1,167 @@
+"""The ``poil`` command: train, eval, export, collect, bench, reproduce, status, table, compare,
+plot; and ``poil expert train | export`` for experts of your own (``poil expert --help``)."""
+
+from __future__ import annotations
+
+import sys
+from typing import Annotated
+
+import tyro
+
+from poil.cli.bench import BenchArgs, run_bench
+from poil.cli.collect import (
+    CollectArgs,
+    ExpertExportArgs,
+    ExpertTrainArgs,
+    run_collect,
+    run_expert_export,
+    run_expert_train,
+)
+from poil.cli.reproduce import (
+    CompareArgs,
+    PlotArgs,
+    ReproduceArgs,
+    StatusArgs,
+    TableArgs,
+    run_compare,
+    run_plot,
+    run_reproduce,
+    run_status,
+    run_table,
+)
+from poil.cli.train import (
+    EvalArgs,
+    ExportArgs,
+    RunOutput,
+    TrainArgs,
+    algorithm_args,
+    run_eval,
+    run_export,
+    run_train,
+)
+
+ExpertCommands = (
+    Annotated[ExpertTrainArgs, tyro.conf.subcommand("train")]
+    | Annotated[ExpertExportArgs, tyro.conf.subcommand("export")]
+)
+
+
+Commands = (
+    Annotated[TrainArgs, tyro.conf.subcommand("train")]
+    | Annotated[EvalArgs, tyro.conf.subcommand("eval")]
+    | Annotated[ExportArgs, tyro.conf.subcommand("export")]
+    | Annotated[CollectArgs, tyro.conf.subcommand("collect")]
+    | Annotated[BenchArgs, tyro.conf.subcommand("bench")]
+    | Annotated[ReproduceArgs, tyro.conf.subcommand("reproduce")]
+    | Annotated[StatusArgs, tyro.conf.subcommand("status")]
+    | Annotated[TableArgs, tyro.conf.subcommand("table")]
+    | Annotated[CompareArgs, tyro.conf.subcommand("compare")]
+    | Annotated[PlotArgs, tyro.conf.subcommand("plot")]
+)
+
+
+DEBUG_VAR = "POIL_DEBUG"
+"""Set to 1 for tyro's full boxed messages and Python tracebacks instead of one-line errors."""
+
+
+def _parse(argv: list[str]):
+    """tyro's parse of ``argv``; its boxed error message, when the arguments do not parse,
+    becomes one line (``POIL_DEBUG=1`` keeps the box)."""
+    import contextlib
+    import io
+    import os
+
+    from poil.algos.fields import FIELDS
+
+    def cli():
+        if argv[:1] == ["expert"]:
+            return tyro.cli(ExpertCommands, args=argv[1:], prog="poil expert")
+        if argv[:1] == ["train"] and len(argv) > 1 and argv[1] in FIELDS:
+            cls = algorithm_args(argv[1])
+            return tyro.cli(cls, args=argv[2:], prog=f"poil train {argv[1]}",
+                            description=cls.__doc__)  # fmt: skip
+        return tyro.cli(Commands, args=argv, description=__doc__)
+
+    if os.environ.get(DEBUG_VAR):
+        return cli()
+    captured = io.StringIO()
+    try:
+        with contextlib.redirect_stderr(captured):
+            args = cli()
+    except SystemExit as e:
+        if e.code in (0, None):
+            sys.stderr.write(captured.getvalue())
+            raise
+        print(f"poil: error: {_one_line(captured.getvalue())}", file=sys.stderr)
+        raise SystemExit(2) from None
+    sys.stderr.write(captured.getvalue())  # warnings, if any
+    return args
+
+
+def _one_line(boxed: str) -> str:
+    """The message inside tyro's box (up to its first rule), as one line."""
+    inner = []
+    for line in boxed.splitlines()[1:]:
+        text = line.strip().strip("│").strip()
+        if not text or set(text) <= set("─╰╯"):
+            if inner:
+                break
+            continue
+        inner.append(text)
+    if inner:
+        return " ".join(inner)
+    return boxed.strip().splitlines()[-1] if boxed.strip() else "the arguments do not parse"
+
+
+COMPILING = (RunOutput, EvalArgs, ExportArgs, ReproduceArgs)
+"""Commands that compile XLA programs: they get the persistent compilation cache."""
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Entry point of the ``poil`` console script. Arguments are parsed before anything heavy
+    is imported, so that ``--help`` and argument errors answer at once."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args = _parse(argv)
+
+    from poil.devices import configure_cpu
+
+    configure_cpu()  # before any JAX array exists
+    if isinstance(args, COMPILING):
+        from poil.compile_cache import enable_compile_cache
+
+        enable_compile_cache()
+    from poil.algos import UnknownAlgorithmError
+    from poil.data.dataset import DataError
+    from poil.reproduce.experiments import UnknownExperimentError
+    from poil.tasks import UnknownTaskError
+    from poil.train.run_dir import RunExistsError
+
+    handlers = {
+        ExpertTrainArgs: run_expert_train,
+        ExpertExportArgs: run_expert_export,
+        TrainArgs: run_train,
+        EvalArgs: run_eval,
+        ExportArgs: run_export,
+        CollectArgs: run_collect,
+        BenchArgs: run_bench,
+        ReproduceArgs: run_reproduce,
+        StatusArgs: run_status,
+        TableArgs: run_table,
+        CompareArgs: run_compare,
+        PlotArgs: run_plot,
+    }
+    try:
+        if hasattr(args, "validate"):
+            args.validate()
+        handlers[TrainArgs if isinstance(args, RunOutput) else type(args)](args)
+    except (
+        DataError,
+        UnknownTaskError,
+        UnknownAlgorithmError,
+        UnknownExperimentError,
+        RunExistsError,
+        FileNotFoundError,
+        ValueError,
+    ) as e:
+        print(f"poil: error: {e}", file=sys.stderr)
+        raise SystemExit(2) from e

@@ -1,0 +1,5 @@
+"""``python -m poil.cli``: the ``poil`` command."""
+
+from poil.cli import main
+
+main()

@@ -1,0 +1,106 @@
+"""``poil collect`` and ``poil expert train | export``: demonstrations from an expert
+policy, and experts of your own."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass
+from typing import Annotated, Literal
+
+import tyro
+
+from poil.cli.train import fields_of
+from poil.expert.config import ExpertConfig
+from poil.validation import require_int
+
+
+@dataclass(frozen=True)
+class CollectArgs:
+    """Roll an expert policy out and write the demonstrations as a Minari dataset."""
+
+    expert: str
+    """Expert weights (.npz, formats in ../shared/experts/*/README.md)."""
+    task: str
+    """Task name (see `poil train --help`)."""
+    out: str
+    """Minari dataset id to write, e.g. poil/hopper/expert-v0, or a path ending in .npz for
+    poil's one-file npz format."""
+    episodes: int = 10
+    """Episodes to roll out."""
+    actions: Literal["sample", "mean"] = "mean"
+    """'mean': deterministic expert actions; 'sample': from the expert's Gaussian, clipped."""
+    seed: int = 0
+    """Episode i resets with seed + i; its action noise uses default_rng([seed, i])."""
+    root: str | None = None
+    """Minari root to write into (default: MINARI_DATASETS_PATH or ~/.minari/datasets)."""
+    workers: int = 1
+    """Parallel rollout processes."""
+    overwrite: bool = False
+    """Replace an existing dataset with the same id."""
+    progress: bool = True
+    """Show a progress bar."""
+
+    def validate(self) -> None:
+        require_int("episodes", self.episodes, 1)
+        require_int("seed", self.seed, 0)
+        require_int("workers", self.workers, 1)
+
+
+@dataclass(frozen=True)
+class ExpertTrainArgs(ExpertConfig):
+    """Train an expert with TD3 or SAC (poil.expert.td3 / .sac) for any task; resumable."""
+
+    out: str = dataclasses.field(kw_only=True)
+    """Run directory (its record, evaluations, learning curve, best actor and checkpoint)."""
+    resume: bool = False
+    """Continue the run in --out from its last checkpoint."""
+    progress: bool = True
+    """Show a progress bar."""
+
+    def config(self) -> ExpertConfig:
+        return ExpertConfig(**fields_of(self, ExpertConfig))
+
+
+@dataclass(frozen=True)
+class ExpertExportArgs:
+    """Export an expert run's actor as a poil-actor/1 npz that `poil collect` reads."""
+
+    run: Annotated[str, tyro.conf.Positional]
+    """Expert run directory."""
+    out: str
+    """Output .npz path."""
+    which: Literal["best", "last"] = "best"
+    """best: the actor of the best evaluation so far; last: the latest checkpoint's."""
+
+
+def run_collect(args: CollectArgs) -> None:
+    import poil.policy  # noqa: F401  (registers "poil-policy/1": a trained policy as the expert)
+    from poil.data.collect import collect, collect_npz
+
+    how = {
+        "episodes": args.episodes,
+        "actions": args.actions,
+        "seed": args.seed,
+        "workers": args.workers,
+        "progress": args.progress,
+        "overwrite": args.overwrite,
+    }
+    if args.out.endswith(".npz"):
+        print(collect_npz(args.expert, args.task, args.out, **how))
+        return
+    path = collect(args.expert, args.task, dataset_id=args.out, root=args.root, **how)
+    print(path)
+
+
+def run_expert_train(args: ExpertTrainArgs) -> None:
+    from poil.expert.train import train_expert
+
+    rows = train_expert(args.config(), args.out, resume=args.resume, progress=args.progress)
+    print(json.dumps(rows[-1] if rows else {}))
+
+
+def run_expert_export(args: ExpertExportArgs) -> None:
+    from poil.expert.train import export_run
+
+    print(export_run(args.run, args.out, args.which))

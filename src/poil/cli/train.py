@@ -1,0 +1,229 @@
+"""``poil train | eval | export``: their arguments, what they run, and the summary table
+a finished run prints."""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Annotated, Literal
+
+import tyro
+
+from poil.train.config import RunSettings, TrainConfig
+from poil.validation import ConfigError, require_int
+
+
+def fields_of(obj: object, cls: type) -> dict:
+    """``obj``'s values of the dataclass ``cls``'s fields (``obj`` an instance of a subclass)."""
+    return {f.name: getattr(obj, f.name) for f in dataclasses.fields(cls)}
+
+
+@dataclass(frozen=True)
+class RunOutput:
+    """Where a training run goes and how it reports."""
+
+    out: str | None = None
+    """Run directory (default: runs/<algo>_<task>_<selection>_<config hash>)."""
+    resume: bool = False
+    """Continue an interrupted run in --out from its last checkpoint."""
+    progress: bool = True
+    """Show a progress bar."""
+    log: Literal["none", "tensorboard", "wandb"] = "none"
+    """Also send the scalars (the metrics file is always written) to TensorBoard event files in the
+    run directory, or to Weights & Biases (offline unless WANDB_MODE=online)."""
+
+
+@dataclass(frozen=True)
+class TrainArgs(RunOutput, TrainConfig):
+    """Train on expert demonstrations; seeds x hyper-parameters train as one program. This form
+    takes every algorithm's fields under their shared names (--lam is POIL's BC weight, O-DICE's
+    Lambda and MCNN's distance scale); `poil train NAME --help` shows one algorithm's own fields,
+    names and defaults (NAME: bc, bc_ent, bc_mse, dpo, iq_learn, mcnn, odice, orpo, poil, rrhf,
+    simpo, slic_hf, valuedice)."""
+
+    def config(self) -> TrainConfig:
+        return TrainConfig(**fields_of(self, TrainConfig))
+
+
+@dataclass(frozen=True)
+class AlgorithmTrainArgs(RunOutput, RunSettings):
+    """``poil train NAME``: the run's settings plus one algorithm's own fields (added by
+    :func:`algorithm_args`); the same ``TrainConfig`` as ``poil train --algo NAME``."""
+
+    def config(self) -> TrainConfig:
+        from poil.algos.fields import FIELDS
+
+        own = {}
+        for f in FIELDS[self.algo]:  # type: ignore[attr-defined]
+            value, default = getattr(self, f.flag), (f.default,) if f.traced else f.default
+            # The default stays unset, as in `--algo NAME`: one run directory for both forms.
+            own[f.name] = None if value == default else value
+        return TrainConfig(algo=self.algo, **fields_of(self, RunSettings), **own)  # type: ignore[attr-defined]
+
+    def validate(self) -> None:
+        self.config().validate()
+
+
+def algorithm_args(name: str) -> type[AlgorithmTrainArgs]:
+    """The arguments of ``poil train NAME``: :class:`AlgorithmTrainArgs` with the algorithm's
+    hyper-parameters (several values each: members of one program) and options."""
+    from poil.algos.fields import FIELDS
+
+    own = [
+        (f.flag, Annotated[tuple[float, ...] if f.traced else f.kind, tyro.conf.arg(help=f.help)],
+         dataclasses.field(default=(f.default,) if f.traced else f.default))
+        for f in FIELDS[name]
+    ]  # fmt: skip
+    doc = f"Train {name} on expert demonstrations; seeds x hyper-parameters train as one program."
+    return dataclasses.make_dataclass(
+        f"Train_{name}", own, bases=(AlgorithmTrainArgs,), frozen=True,
+        namespace={"algo": name, "__doc__": doc},
+    )  # fmt: skip
+
+
+@dataclass(frozen=True)
+class EvalArgs:
+    """Evaluate a run directory's policies, or an exported policy file, and print a table (no
+    dataset needed)."""
+
+    run: str | None = None
+    """Run directory written by `poil train` (every member)."""
+    policy: str | None = None
+    """A poil-policy/1 file (`poil export`), instead of --run."""
+    task: str | None = None
+    """The task to evaluate on (default: the one the policy was trained on)."""
+    episodes: int = 10
+    """Evaluation episodes per member."""
+    eval_seed: int | None = None
+    """First evaluation seed (default: the run's)."""
+    which: Literal["last", "best"] = "last"
+    """last: the latest checkpoint's policies; best: each member's best-evaluated one."""
+    stochastic: bool = False
+    """Sampled actions (fresh noise at every step) instead of the deterministic ones."""
+    json: bool = False
+    """Print the evaluation as JSON instead of the table."""
+    video: str | None = None
+    """Write an MP4 per member into this folder (its first --video-episodes episodes, rendered
+    offscreen; MUJOCO_GL=egl unless set)."""
+    video_episodes: int = 1
+    """Episodes per member in each video."""
+
+    def validate(self) -> None:
+        require_int("video_episodes", self.video_episodes, 1)
+        if self.video is not None:
+            from poil.evaluate.video import check_video
+
+            check_video()
+        if (self.run is None) == (self.policy is None):
+            raise ConfigError("eval: expected one of --run RUN or --policy FILE")
+        if self.run is not None and self.task is not None:
+            raise ConfigError("--task: only with --policy (a run evaluates on its own task)")
+        require_int("episodes", self.episodes, 1)
+        require_int("eval_seed", self.eval_seed, 0, optional=True)
+
+
+@dataclass(frozen=True)
+class ExportArgs:
+    """Export one member's policy of a `poil train` run as a self-contained poil-policy/1 file
+    (plain arrays), read by poil.load_policy, `poil eval --policy` and `poil collect --expert`."""
+
+    run: Annotated[str, tyro.conf.Positional]
+    """Run directory written by `poil train`."""
+    out: str
+    """Output .npz path."""
+    member: int | None = None
+    """Member index (default: 0, or the one --seed names)."""
+    seed: int | None = None
+    """The member with this seed (with several hyper-parameter settings, use --member)."""
+    which: Literal["last", "best"] = "last"
+    """last: the latest checkpoint's policy; best: the member's best-evaluated one."""
+
+    def validate(self) -> None:
+        require_int("member", self.member, 0, optional=True)
+        if not self.out.endswith(".npz"):
+            raise ConfigError(f"--out: expected a path ending in .npz, got {self.out!r}")
+
+
+def format_summary(summary: dict) -> str:
+    """A small markdown table: one row per hyper-parameter setting."""
+    source = summary["reference_scores"]["source"]
+    lines = [
+        f"{summary['algo']} on {summary['task']} ({summary['env_id']}); "
+        + (f"scores normalised with {source}" if source else "no reference scores for this task"),
+        "",
+        "| hparams | seeds | last-10 return | last-10 score | final return | best return |",
+        "|---|---|---|---|---|---|",
+    ]
+
+    def cell(entry, key):
+        v = entry.get(key)
+        return "n/a" if v is None else f"{v['mean']:.1f} ± {v['std']:.1f}"
+
+    for g in summary["groups"]:
+        hp = ", ".join(f"{k}={v:g}" for k, v in g["hparams"].items())
+        diverged = g.get("diverged_seeds") or []
+        lines.append(
+            f"| {hp} | {len(g['seeds'])} | {cell(g, 'last10_return')} | {cell(g, 'last10_score')} "
+            f"| {cell(g, 'final_return')} | {cell(g, 'best_return')} |"
+            + (f" diverged: seed(s) {', '.join(map(str, diverged))}" if diverged else "")
+        )
+    return "\n".join(lines)
+
+
+def run_train(args: TrainArgs | AlgorithmTrainArgs) -> None:
+    from poil.train.run import train
+
+    out = args.out if args.out is not None else str(args.config().default_run_dir())
+    summary = train(args.config(), out, resume=args.resume, progress=args.progress,
+                    log=args.log)  # fmt: skip
+    print(format_summary(summary))
+    if args.progress:
+        print(f"poil: finished; run directory {out}", file=sys.stderr)
+
+
+def run_eval(args: EvalArgs) -> None:
+    if args.video is not None:
+        from poil.evaluate.video import use_offscreen_gl
+
+        use_offscreen_gl()  # before MuJoCo is imported
+    from poil.io import json_text
+    from poil.policy import evaluate_policies, format_evaluation
+    from poil.policy.run_eval import evaluate_run
+
+    deterministic = not args.stochastic
+    if args.run is not None:
+        out = evaluate_run(Path(args.run), args.episodes, args.eval_seed, args.which,
+                           deterministic)  # fmt: skip
+    else:
+        out = evaluate_policies(args.policy, args.episodes, args.eval_seed, task=args.task,
+                                deterministic=deterministic)  # fmt: skip
+    print(json_text(out, indent=2) if args.json or "algo" not in out else format_evaluation(out))
+    if args.video is not None:
+        film(args, out)
+
+
+def film(args: EvalArgs, out: dict) -> None:
+    """One MP4 per member of the evaluation ``out`` into ``args.video``."""
+    from poil.evaluate.video import record
+    from poil.policy import load_policy
+    from poil.tasks import get_task
+
+    task = get_task(out["task"])
+    source = args.run if args.run is not None else args.policy
+    for i, m in enumerate(out["members"]):
+        policy = load_policy(source, i, which=args.which)
+        name = "member{}_seed{}{}.mp4".format(
+            i, m["seed"], "".join(f"_{k}{v:g}" for k, v in sorted(m["hparams"].items()))
+        )
+        info = record(policy, task, Path(args.video) / name, args.video_episodes,
+                      out["eval_seed"], not args.stochastic)  # fmt: skip
+        print(f"{info['file']}: {info['frames']} frames {info['width']}x{info['height']} at "
+              f"{info['fps']} fps, returns {[round(r, 1) for r in info['returns']]}")  # fmt: skip
+
+
+def run_export(args: ExportArgs) -> None:
+    from poil.policy import export_policy
+
+    print(export_policy(args.run, args.out, args.member, seed=args.seed, which=args.which))
