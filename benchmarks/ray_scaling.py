@@ -42,7 +42,8 @@ def register(groups: int, steps: int) -> ex.Scale:
 
 
 def measure(nodes: int, base: Path, args: argparse.Namespace, token: str) -> dict:
-    from poil.reproduce.runner import ensure_data, reproduce
+    from poil.reproduce.data import ensure_data
+    from poil.reproduce.runner import reproduce
 
     scale = register(args.groups, args.steps)
     dataset = ensure_data(ex.EXPERIMENTS[NAME].cells[0], scale, base / "experts", base / "minari")

@@ -12,8 +12,8 @@ from pathlib import Path
 
 from poil.io import atomic_write_text
 from poil.reproduce.experiments import EXPERIMENTS
+from poil.reproduce.portable import portable_provenance
 from poil.reproduce.render import write_table
-from poil.reproduce.runner import portable_provenance
 
 
 def main(results: Path) -> None:

@@ -171,8 +171,8 @@ def s3_kill(base: Path) -> dict:
     from moto.server import ThreadedMotoServer
 
     from poil.reproduce.experiments import get_experiment, groups
-    from poil.reproduce.runner import group_id
     from poil.reproduce.storage import StorageSpec
+    from poil.reproduce.work import group_id
 
     prepare(base)
     server = ThreadedMotoServer(ip_address="127.0.0.1", port=5055, verbose=False)

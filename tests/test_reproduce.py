@@ -13,8 +13,9 @@ import pytest
 from poil import embedded
 from poil.reproduce import experiments as ex
 from poil.reproduce.render import render
-from poil.reproduce.runner import group_dir, reproduce, train_config
+from poil.reproduce.runner import reproduce, train_config
 from poil.reproduce.store import COLUMNS, read_store, write_store
+from poil.reproduce.work import group_dir
 from poil.train.run import train
 
 
@@ -177,7 +178,7 @@ def test_reproduce_resumes_without_lost_or_duplicated_rows(tiny):
     first = ex.groups(exp.cells)[0]
     # Interrupt the first group half-way, as a kill would.
     dataset_root = tiny["data_root"]
-    from poil.reproduce.runner import ensure_data
+    from poil.reproduce.data import ensure_data
 
     sc = ex.SCALES["smoke"]
     dataset = ensure_data(first.cells[0], sc, tiny["experts"], dataset_root)
@@ -537,7 +538,7 @@ def test_a_group_another_process_trains_is_left_to_it(tiny):
 
 
 def test_data_a_kill_cut_off_is_collected_again(tiny):
-    from poil.reproduce.runner import collected, ensure_data
+    from poil.reproduce.data import collected, ensure_data
 
     cell = ex.get_experiment("tiny").cells[0]
     sc = ex.SCALES["smoke"]
@@ -555,7 +556,7 @@ def test_data_a_kill_cut_off_is_collected_again(tiny):
 def _hold_data_lock(dataset_dir: Path):
     """Hold the lock a process collecting ``dataset_dir`` holds."""
     from poil.io import try_lock
-    from poil.reproduce.runner import data_lock_path
+    from poil.reproduce.data import data_lock_path
 
     held = try_lock(data_lock_path(dataset_dir))
     assert held is not None
@@ -589,7 +590,7 @@ def _wait_for(condition, worker, seconds: float = 120.0) -> None:
 def test_processes_of_one_queue_collect_different_datasets_at_once(tiny, monkeypatch):
     import threading
 
-    from poil.reproduce.runner import collect_all, collected, ensure_data
+    from poil.reproduce.data import collect_all, collected, ensure_data
 
     sc = ex.SCALES["smoke"]
     busy, free = _two_datasets(monkeypatch)
@@ -782,7 +783,7 @@ def test_the_readme_form_of_a_table_keeps_the_columns_asked_for(tmp_path):
 def test_status_reports_each_group_without_touching_the_runs(tiny, capsys):
     from dataclasses import replace
 
-    from poil.reproduce.runner import ensure_data
+    from poil.reproduce.data import ensure_data
     from poil.reproduce.status import (
         estimate_rates,
         experiment_status,
@@ -1082,7 +1083,7 @@ def test_provenance_holds_no_machine_path():
     named by their role (<work>, <data-root>): commands anyone can rerun."""
     import shlex
 
-    from poil.reproduce.runner import portable_command, portable_path
+    from poil.reproduce.portable import portable_command, portable_path
 
     assert portable_path("/x/runs/reproduce/full/abc123") == "<work>/full/abc123"
     assert portable_path("/home/u/.minari/datasets/poil-reproduce/door/d-v0") == (
@@ -1281,7 +1282,7 @@ def test_a_collected_dataset_is_used_only_with_the_expert_that_made_it(tmp_path)
     import hashlib
 
     from poil.data.dataset import DataError
-    from poil.reproduce.runner import check_expert
+    from poil.reproduce.data import check_expert
 
     expert = tmp_path / "expert.npz"
     expert.write_bytes(b"the expert's bytes")

@@ -188,7 +188,8 @@ def test_the_claims_script_decides_each_claim_from_the_stores(tmp_path):
         write_store(store_path(tmp_path, experiment, "full"), store)
     # Table 1's provenance: BC and O-DICE on hopper traj 1 done, 3 members x 100k steps each
     from poil.reproduce import experiments as ex
-    from poil.reproduce.runner import group_dir, scale_settings
+    from poil.reproduce.refresh import scale_settings
+    from poil.reproduce.work import group_dir
 
     hopper = {g.cells[0].algo: g for g in ex.groups(ex.get_experiment("table1").cells)
               if g.cells[0].task == "hopper" and g.cells[0].traj == 1}  # fmt: skip

@@ -265,7 +265,7 @@ def run_table(args: TableArgs) -> None:
     from poil.reproduce.render import write_table
 
     if args.refresh:
-        from poil.reproduce.runner import refresh_store
+        from poil.reproduce.refresh import refresh_store
 
         refresh_store(args.experiment, args.scale, args.work, args.results)
     print(write_table(args.experiment, args.scale, args.results).read_text())

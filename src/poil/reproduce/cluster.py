@@ -22,9 +22,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from poil.io import pack_dir, try_lock, unpack_dir
+from poil.reproduce.data import collect_all, scaled_dataset_id
 from poil.reproduce.experiments import Group, Scale
-from poil.reproduce.runner import collect_all, group_id, run_group, scaled_dataset_id
+from poil.reproduce.runner import run_group
 from poil.reproduce.storage import Storage, StorageSpec, write_node_record
+from poil.reproduce.work import group_id
 from poil.train.run_dir import RunDir
 from poil.validation import ConfigError
 

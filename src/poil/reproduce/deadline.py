@@ -17,7 +17,6 @@ from pathlib import Path
 
 from poil.devices import available_cores
 from poil.reproduce.experiments import SCALES, Group
-from poil.reproduce.runner import group_dir
 from poil.reproduce.status import (
     GroupStatus,
     estimate_rates,
@@ -28,6 +27,7 @@ from poil.reproduce.status import (
     scale_statuses,
     train_core_s_left,
 )
+from poil.reproduce.work import group_dir
 from poil.train.run_dir import RunDir
 
 MARGIN = 1.25

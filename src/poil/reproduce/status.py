@@ -16,8 +16,9 @@ from pathlib import Path
 from typing import Literal
 
 from poil.reproduce.experiments import SCALES, Group, Scale, get_experiment, groups
-from poil.reproduce.runner import group_dir, group_id, holds, stored_groups
+from poil.reproduce.refresh import holds, stored_groups
 from poil.reproduce.storage import Storage, node_name, read_node_record
+from poil.reproduce.work import group_dir, group_id
 from poil.train.run_dir import RunDir
 
 State = Literal["done", "started", "queued"]
