@@ -13,9 +13,9 @@ if __name__ == "__main__":
     cells = (
         ex.Cell("tiny", "BC", "bc", "hopper", data, traj=1),
         ex.Cell("tiny", "POIL λ=1", "poil", "hopper", data, traj=1,
-                hparams=ex._hp(beta=0.2, lam=1.0)),
+                hparams=ex.hp_items(beta=0.2, lam=1.0)),
         ex.Cell("tiny", "POIL λ=0", "poil", "hopper", data, traj=1,
-                hparams=ex._hp(beta=0.2, lam=0.0)),
+                hparams=ex.hp_items(beta=0.2, lam=0.0)),
     )  # fmt: skip
     ex.EXPERIMENTS["tiny"] = ex.Experiment("tiny", "-", "tiny", cells)
     ex.SCALES["smoke"] = ex.Scale("smoke", 120, 2, 20, 20, 20, 1, max_demos=1)

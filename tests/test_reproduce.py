@@ -105,8 +105,8 @@ def test_cells_group_into_members():
     # Settings that are not a product train separately (no member nobody asked for).
     data = ex.MUJOCO["hopper"]
     cells = [
-        ex.Cell("x", "a", "poil", "hopper", data, traj=1, hparams=ex._hp(beta=0.1, lam=0.0)),
-        ex.Cell("x", "b", "poil", "hopper", data, traj=1, hparams=ex._hp(beta=0.2, lam=1.0)),
+        ex.Cell("x", "a", "poil", "hopper", data, traj=1, hparams=ex.hp_items(beta=0.1, lam=0.0)),
+        ex.Cell("x", "b", "poil", "hopper", data, traj=1, hparams=ex.hp_items(beta=0.2, lam=1.0)),
     ]
     assert [len(x.cells) for x in ex.groups(cells)] == [1, 1]
 
@@ -152,7 +152,7 @@ def tiny(monkeypatch, tmp_path):
     experts.mkdir(parents=True)
     shutil.copy(embedded.expert_path("hopper"), experts / "hopper.npz")
     data = ex.DataSpec("mujoco/hopper.npz", "hopper", 1, "mean")
-    lam1, lam0 = ex._hp(beta=0.2, lam=1.0), ex._hp(beta=0.2, lam=0.0)
+    lam1, lam0 = ex.hp_items(beta=0.2, lam=1.0), ex.hp_items(beta=0.2, lam=0.0)
     cells = (
         ex.Cell("tiny", "BC", "bc", "hopper", data, traj=1),
         ex.Cell("tiny", "POIL λ=1", "poil", "hopper", data, traj=1, hparams=lam1),
@@ -901,7 +901,7 @@ def test_cells_that_set_a_hyper_parameter_others_leave_default_group_apart():
     data = ex.MUJOCO["hopper"]
 
     def cell(method, **hp):
-        return ex.Cell("x", method, "poil", "hopper", data, traj=1, hparams=ex._hp(**hp))
+        return ex.Cell("x", method, "poil", "hopper", data, traj=1, hparams=ex.hp_items(**hp))
 
     cells = [
         cell("λ=0", beta=0.2, lam=0.0),
