@@ -56,6 +56,7 @@ def main() -> None:
     args = parser.parse_args()
 
     from poil.data import collect as collect_module
+    from poil.data import expert_rollout
     from poil.data.experts import load_expert
     from poil.tasks import get_task
 
@@ -63,10 +64,10 @@ def main() -> None:
     task.make_env().close()  # imports and registration, paid once
     expert = load_expert(args.expert)
     buffers: list = []
-    collect_module._rollout(task, expert, range(args.episodes), "sample", 0, buffers.extend,
+    expert_rollout.rollout_episodes(task, expert, range(args.episodes), "sample", 0, buffers.extend,
                             False)  # fmt: skip
     with tempfile.TemporaryDirectory() as tmp, collect_module._minari_datasets_path(Path(tmp)):
-        write = collect_module._Writer("bench/writer-v0", task, dict(algorithm_name="bench"))
+        write = collect_module.DatasetWriter("bench/writer-v0", task, dict(algorithm_name="bench"))
         write(buffers[:1])  # creation apart
         t0 = time.perf_counter()
         write(buffers[1:])
@@ -74,13 +75,13 @@ def main() -> None:
 
     def expert_us(rows: int, calls: int = 3000) -> float:
         obs, noise = np.zeros((rows, expert.obs_dim)), np.zeros((rows, expert.act_dim))
-        lanes = [collect_module._Lane(None, 1) for _ in range(rows)]
+        lanes = [expert_rollout._Lane(None, 1) for _ in range(rows)]
         for j, lane in enumerate(lanes):
             lane.rng = np.random.default_rng([0, j])
         space = task.make_env().action_space
         t0 = time.perf_counter()
         for _ in range(calls):
-            collect_module._expert_actions(expert, "sample", obs, lanes, noise, space)
+            expert_rollout._expert_actions(expert, "sample", obs, lanes, noise, space)
         return (time.perf_counter() - t0) / calls * 1e6
 
     out = {

@@ -349,10 +349,10 @@ def test_collect_equals_a_plain_step_loop(hopper_expert, tmp_path, monkeypatch, 
     reset-info keys (zeros on the reset row) and the expert's Gaussian."""
     import minari
 
-    from poil.data import collect as collect_module
+    from poil.data import expert_rollout
 
-    monkeypatch.setattr(collect_module, "ENVS_PER_WORKER", envs)
-    monkeypatch.setattr(collect_module, "FLUSH_EPISODES", 2)  # several writes
+    monkeypatch.setattr(expert_rollout, "ENVS_PER_WORKER", envs)
+    monkeypatch.setattr(expert_rollout, "FLUSH_EPISODES", 2)  # several writes
     kw = dict(episodes=5, actions="sample", seed=7, root=str(tmp_path), progress=False)
     out = collect(hopper_expert, "hopper", dataset_id="test/s-v0", **kw)
     expert, task = load_expert(hopper_expert), get_task("hopper")
@@ -418,14 +418,12 @@ def test_a_failing_collection_worker_stops_the_collection(hopper_expert, tmp_pat
     """A worker that fails reports its traceback and the collection raises (never hangs)."""
     import dataclasses
 
-    from poil.data import collect as collect_module
+    from poil.data.collect_workers import collect_in_workers
 
     expert = dataclasses.replace(load_expert(hopper_expert), path=tmp_path / "gone.npz")
     writes = []
     with pytest.raises(RuntimeError, match="a worker failed: .*gone.npz: file not found"):
-        collect_module._collect_parallel(
-            get_task("hopper"), expert, 4, "mean", 0, writes.append, 2, False
-        )
+        collect_in_workers(get_task("hopper"), expert, 4, "mean", 0, writes.append, 2, False)
     assert writes == []
 
 

@@ -2,54 +2,43 @@
 
 Written with Minari's own API (``create_dataset_from_buffers``, with the arrays, infos and episode
 attrs its ``DataCollector(record_infos=True)`` records), so ``minari.load_dataset(dataset_id)``
-reads it and :func:`poil.data.loaders.load_dataset` flattens it. Episode ``i`` always uses
-``env.reset(seed=seed + i)`` and action noise from ``np.random.default_rng([seed, i])``, so the
-data does not depend on how many environments a worker steps together, nor on the number of
-workers. The cost is the simulator's: a worker steps ``ENVS_PER_WORKER`` environments with one
-batched expert call per step and records into preallocated arrays (``poil bench`` measures it
-against bare ``env.step`` on the same episodes).
+reads it and :func:`poil.data.loaders.load_dataset` flattens it. The episodes are rolled out by
+:mod:`poil.data.expert_rollout`, across worker processes by :mod:`poil.data.collect_workers`.
 """
 
 from __future__ import annotations
 
 import contextlib
-import importlib.metadata
 import json
-import multiprocessing as mp
 import os
 import shlex
 import shutil
 import tempfile
-import warnings
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
-import numpy as np
-
-from poil.adroit_batch import AdroitBatch, adroit_kind
+from poil.data.collect_workers import collect_in_workers
 from poil.data.dataset import DataError
+from poil.data.expert_rollout import ActionMode, quiet_minari, rollout_episodes
 from poil.data.experts import ExpertPolicy, load_expert_for
 from poil.data.loaders import minari_root
-from poil.io import check_writable, file_sha256
+from poil.io import check_writable
+from poil.provenance import package_versions
 from poil.tasks import Task, get_task
 
-ActionMode = Literal["sample", "mean"]
 VERSIONED_PACKAGES = ("gymnasium", "gymnasium-robotics", "mujoco", "minari", "numpy", "poil")
+
+
 # Pinned in the dataset's `requirements`, which minari checks in recover_environment().
 REQUIRED_PACKAGES = ("gymnasium", "gymnasium-robotics", "mujoco")
-SAMPLE_INFO_KEYS = ("action_mean", "action_log_std")
 
 
 def _versions() -> dict[str, str]:
-    out = {}
-    for name in VERSIONED_PACKAGES:
-        try:
-            out[name] = importlib.metadata.version(name)
-        except importlib.metadata.PackageNotFoundError:
-            out[name] = "not installed"
-    return out
+    """The versions a dataset records: the packages that decide its numbers."""
+    installed = package_versions()
+    return {name: installed.get(name) or "not installed" for name in VERSIONED_PACKAGES}
 
 
 @contextlib.contextmanager
@@ -66,292 +55,7 @@ def _minari_datasets_path(root: Path) -> Iterator[None]:
             os.environ["MINARI_DATASETS_PATH"] = old
 
 
-@contextlib.contextmanager
-def _quiet_minari() -> Iterator[None]:
-    # minari warns for every optional metadata field left empty (author, email, permalink,
-    # eval_env); the provenance that matters is in `description` and the "poil" metadata.
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", message=r".*is set to None", category=UserWarning)
-        yield
-
-
-ENVS_PER_WORKER = 8
-"""Episodes a worker steps together: one expert call per step for all of them (door: 59 us for
-8 rows against 38 for one). Interleaved, they step about 2% slower than one environment, and
-each costs its making (about 30 ms for door), which a long collection amortises
-(``benchmarks/collect_overhead.py``)."""
-FLUSH_EPISODES = 256
-"""Finished episodes held in memory before they are written (in episode order)."""
-
-
-class _Lane:
-    """One environment and the episode it is in, recorded into preallocated arrays: what
-    minari's DataCollector would record (observations from the reset on, actions, rewards,
-    terminations, truncations, infos)."""
-
-    def __init__(self, env, horizon: int, batch: AdroitBatch | None = None, slot: int = 0) -> None:
-        """``batch``: the :class:`AdroitBatch` that steps ``env`` (its environment ``slot``)."""
-        self.env = env
-        self.horizon = max(1, horizon)
-        self.index = -1
-        self.batch, self.slot = batch, slot
-
-    def start(self, index: int, seed: int, extra: dict[str, np.ndarray]) -> np.ndarray:
-        """Reset for episode ``index``; returns its first observation."""
-        self.index = index
-        self.rng = np.random.default_rng([seed, index])
-        if self.batch is not None:
-            obs, info = self.batch.reset_one(self.slot, seed + index)
-        else:
-            obs, info = self.env.reset(seed=seed + index)
-        # The info structure of the whole episode: the reset info's numeric keys, then the
-        # expert's Gaussian when sampling; zeros on the reset row (as poil's callback wrote).
-        template = {
-            k: np.zeros_like(np.asarray(v))
-            for k, v in info.items()
-            if np.asarray(v).dtype.kind in "biuf"
-        }
-        template.update(extra)
-        self.env_keys = [(k, z.dtype, z.shape) for k, z in template.items() if k not in extra]
-        rows = self.horizon + 1
-        obs = np.asarray(obs)
-        self.observations = np.empty((rows, *obs.shape), obs.dtype)
-        self.observations[0] = obs
-        space = self.env.action_space
-        self.actions = np.empty((rows - 1, *space.shape), space.dtype)
-        self.rewards: list[Any] = []
-        self.terminations: list[bool] = []
-        self.truncations: list[bool] = []
-        self.infos = {k: np.zeros((rows, *z.shape), z.dtype) for k, z in template.items()}
-        self.t = 0
-        return obs
-
-    def _grow(self) -> None:
-        """Double the arrays (an episode longer than the task's time limit: a bare gym id)."""
-        self.horizon *= 2
-
-        def grown(a: np.ndarray, rows: int) -> np.ndarray:
-            out = np.zeros((rows, *a.shape[1:]), a.dtype)
-            out[: len(a)] = a
-            return out
-
-        self.observations = grown(self.observations, self.horizon + 1)
-        self.actions = grown(self.actions, self.horizon)
-        self.infos = {k: grown(v, self.horizon + 1) for k, v in self.infos.items()}
-
-    def step(self, action: np.ndarray, gaussians: dict[str, np.ndarray], row: int) -> bool:
-        """One ``env.step`` (the new observation in ``self.obs``), recording row ``row`` of
-        each of ``gaussians``; True when the episode ended."""
-        return self.record(action, gaussians, row, *self.env.step(action))
-
-    def record(
-        self,
-        action: np.ndarray,
-        gaussians: dict[str, np.ndarray],
-        row: int,
-        obs: np.ndarray,
-        reward: Any,
-        terminated: bool,
-        truncated: bool,
-        info: dict[str, Any],
-    ) -> bool:
-        """Record one step's outcome (from ``env.step`` or the batch); True when the episode
-        ended."""
-        if self.t == self.horizon:
-            self._grow()
-        t = self.t = self.t + 1
-        for k, dtype, shape in self.env_keys:
-            if k in info:
-                self.infos[k][t] = np.asarray(info[k], dtype=dtype).reshape(shape)
-        for k, v in gaussians.items():
-            self.infos[k][t] = v[row]
-        self.obs = obs
-        self.observations[t] = obs
-        self.actions[t - 1] = action
-        self.rewards.append(reward)
-        self.terminations.append(bool(terminated))
-        self.truncations.append(bool(truncated))
-        return bool(terminated or truncated)
-
-    def buffer(self, seed: int):
-        from minari.data_collector import EpisodeBuffer
-
-        t = self.t
-        return EpisodeBuffer(
-            seed=seed + self.index,
-            observations=self.observations[: t + 1],
-            actions=self.actions[:t],
-            rewards=np.asarray(self.rewards),
-            terminations=np.asarray(self.terminations),
-            truncations=np.asarray(self.truncations),
-            infos={k: v[: t + 1] for k, v in self.infos.items()},
-        )
-
-
-def _progress_bar(task_name: str, total: int, progress: bool, position: int) -> Any:
-    """The tqdm bar of one rollout: a worker's (``position`` > 0) is labelled and not left."""
-    from tqdm.auto import tqdm
-
-    return tqdm(
-        total=total,
-        desc=f"collect {task_name}" + (f" [{position}]" if position else ""),
-        unit="ep",
-        disable=not progress,
-        position=position,
-        leave=position == 0,
-    )
-
-
-def _start_lanes(
-    lanes: list[_Lane],
-    todo: Iterator[int],
-    obs: np.ndarray,
-    seed: int,
-    extra: dict[str, np.ndarray],
-) -> list[_Lane]:
-    """Start the first episodes of ``todo``, one per lane; returns the lanes that got one (their
-    first observations in the rows of ``obs``)."""
-    live: list[_Lane] = []
-    for lane in lanes:
-        if (i := next(todo, None)) is not None:
-            obs[len(live)] = lane.start(i, seed, extra)
-            live.append(lane)
-    return live
-
-
-def _expert_actions(
-    expert: ExpertPolicy,
-    mode: ActionMode,
-    obs: np.ndarray,
-    live: list[_Lane],
-    noise: np.ndarray,
-    space: Any,
-) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-    """One batched expert call for the live lanes (``obs``, a row each): their clipped actions
-    and, when sampling, the Gaussians to record, a row per lane (none for ``"mean"``)."""
-    n = len(live)
-    gaussians: dict[str, np.ndarray] = {}
-    if mode == "sample":
-        pre, log_std = expert.gaussian(obs)
-        for j, lane in enumerate(live):
-            lane.rng.standard_normal(out=noise[j])
-        actions = expert.to_action(pre + np.exp(log_std) * noise[:n])
-        means = expert.to_action(pre) if expert.squash else pre
-        gaussians = {
-            "action_mean": means.astype(np.float32),
-            "action_log_std": log_std.astype(np.float32),
-        }
-    else:
-        actions = expert.mean_action(obs)
-    # np.clip's values (NaN included) at a third of its cost per call on one row.
-    return np.minimum(np.maximum(actions.astype(space.dtype), space.low), space.high), gaussians
-
-
-def _step_lanes(
-    live: list[_Lane],
-    actions: np.ndarray,
-    gaussians: dict[str, np.ndarray],
-    obs: np.ndarray,
-    todo: Iterator[int],
-    done: dict[int, Any],
-    seed: int,
-    extra: dict[str, np.ndarray],
-    bar: Any,
-) -> list[_Lane]:
-    """Step each live lane once; a finished episode goes to ``done`` and its lane starts the next
-    index of ``todo``. Returns the lanes still live, their observations in the rows of ``obs``."""
-    still: list[_Lane] = []
-    batch = live[0].batch
-    if batch is not None:  # live lanes are in slot order, as the batch returns its rows
-        active = np.zeros(len(batch.envs), bool)
-        active[[lane.slot for lane in live]] = True
-        full = np.zeros((len(batch.envs), *actions.shape[1:]), actions.dtype)
-        full[active] = actions
-        outcome = batch.step(full, active)
-    for j, lane in enumerate(live):
-        if batch is not None:
-            o, r, term, trunc = (part[j] for part in outcome)
-            ended = lane.record(actions[j], gaussians, j, o, r, bool(term), bool(trunc), {})
-        else:
-            ended = lane.step(actions[j], gaussians, j)
-        if not ended:
-            obs[len(still)] = lane.obs
-            still.append(lane)
-            continue
-        done[lane.index] = lane.buffer(seed)
-        bar.update(1)
-        if (i := next(todo, None)) is not None:
-            obs[len(still)] = lane.start(i, seed, extra)
-            still.append(lane)
-    return still
-
-
-def _release_in_order(
-    order: list[int], next_out: int, done: dict[int, Any], ready: list[Any]
-) -> int:
-    """Move the finished episodes of ``done`` that follow the last released one onto ``ready``,
-    in episode order; returns the position in ``order`` of the next one to release."""
-    while next_out < len(order) and order[next_out] in done:
-        ready.append(done.pop(order[next_out]))
-        next_out += 1
-    return next_out
-
-
-def _rollout(
-    task: Task,
-    expert: ExpertPolicy,
-    indices: Sequence[int],
-    mode: ActionMode,
-    seed: int,
-    write: Callable[[list[Any]], None],
-    progress: bool,
-    position: int = 0,
-    envs: int | None = None,
-    flush: int | None = None,
-) -> None:
-    """Roll episodes ``indices`` out, ``envs`` at a time (default ``ENVS_PER_WORKER``), and hand
-    them to ``write`` in the order of ``indices``, ``flush`` at a time (default
-    ``FLUSH_EPISODES``; minari EpisodeBuffers).
-
-    Every live environment is stepped once per round, with one batched expert call for all of
-    them; an environment whose episode ended starts the next index. Episode ``i`` resets with
-    ``seed + i`` and draws its noise from ``default_rng([seed, i])`` alone, so the data is the
-    same whatever ``envs`` is (and whatever the split into workers)."""
-    order = [int(i) for i in indices]
-    extra = (
-        {k: np.zeros(expert.act_dim, np.float32) for k in SAMPLE_INFO_KEYS}
-        if mode == "sample"
-        else {}
-    )
-    count = max(1, min(envs or ENVS_PER_WORKER, len(order)))
-    made = [task.make_env() for _ in range(count)]
-    # Adroit: stepped as one batch, the same numbers as env.step (poil.adroit_batch).
-    batch = AdroitBatch(made, threads=1) if adroit_kind(made[0]) else None  # a worker: a core
-    lanes = [_Lane(env, task.max_episode_steps, batch, j) for j, env in enumerate(made)]
-    space = lanes[0].env.action_space
-    obs = np.zeros((count, expert.obs_dim))  # each live lane's current observation, a row
-    noise = np.zeros((count, expert.act_dim))
-    bar = _progress_bar(task.name, len(order), progress, position)
-    todo = iter(order)
-    done: dict[int, Any] = {}  # finished, waiting for the episodes before them
-    ready: list[Any] = []  # in episode order, not yet written
-    next_out = 0
-    try:
-        live = _start_lanes(lanes, todo, obs, seed, extra)
-        while live:
-            actions, gaussians = _expert_actions(expert, mode, obs[: len(live)], live, noise, space)
-            live = _step_lanes(live, actions, gaussians, obs, todo, done, seed, extra, bar)
-            next_out = _release_in_order(order, next_out, done, ready)
-            if len(ready) >= (flush or FLUSH_EPISODES) or (ready and next_out == len(order)):
-                write(ready)
-                ready = []
-    finally:
-        bar.close()
-        for lane in lanes:
-            lane.env.close()
-
-
-class _Writer:
+class DatasetWriter:
     """Appends episode buffers to one minari dataset, created with the first of them, and keeps
     each episode's attrs as minari's DataCollector writes them (its reward statistics and the
     reset seed) for :meth:`finish`."""
@@ -381,44 +85,6 @@ class _Writer:
 
     def finish(self) -> None:
         self.dataset.storage.update_episode_metadata(self.metadata)
-
-
-WORKER_BATCH = 16
-"""Episodes a collection worker sends the writer at a time."""
-
-
-def _collect_part(
-    expert: ExpertPolicy,
-    task_name: str,
-    indices: list[int],
-    mode: ActionMode,
-    seed: int,
-    queue: Any,
-    progress: bool,
-    position: int,
-) -> None:
-    """Worker: roll ``indices`` out and put ``("episodes", [(index, buffer), ...])`` on
-    ``queue`` as they finish, then ``("done", position)``; ``("error", text)`` if it fails."""
-    import traceback
-
-    try:
-        # The parent's expert, pickled: a format a higher layer registered needs no import here.
-        if not Path(expert.path).is_file():
-            raise DataError(f"{expert.path}: file not found")
-        if file_sha256(Path(expert.path)) != expert.sha256:
-            raise DataError(f"{expert.path}: expert changed while collecting (sha256 differs)")
-
-        def send(buffers: list[Any]) -> None:
-            queue.put(("episodes", [(b.seed - seed, b) for b in buffers]))
-
-        task = get_task(task_name)
-        with _quiet_minari():
-            _rollout(task, expert, indices, mode, seed, send, progress, position,
-                     flush=WORKER_BATCH)  # fmt: skip
-        queue.put(("done", position))
-    except BaseException:
-        queue.put(("error", traceback.format_exc()))
-        raise
 
 
 def _check_dataset_id(dataset_id: str) -> None:
@@ -608,12 +274,12 @@ def collect(
     )
 
     try:
-        with _minari_datasets_path(base), _quiet_minari():
-            write = _Writer(dataset_id, task, create_kwargs)
+        with _minari_datasets_path(base), quiet_minari():
+            write = DatasetWriter(dataset_id, task, create_kwargs)
             if workers == 1:
-                _rollout(task, expert, range(episodes), actions, seed, write, progress)
+                rollout_episodes(task, expert, range(episodes), actions, seed, write, progress)
             else:
-                _collect_parallel(task, expert, episodes, actions, seed, write, workers, progress)
+                collect_in_workers(task, expert, episodes, actions, seed, write, workers, progress)
             write.finish()
             dataset = minari.load_dataset(dataset_id)
             dataset.storage.update_metadata(provenance.metadata())
@@ -663,7 +329,7 @@ def collect_npz(
         data = load_minari(directory)
         import minari
 
-        with _minari_datasets_path(Path(tmp)), _quiet_minari():
+        with _minari_datasets_path(Path(tmp)), quiet_minari():
             description = minari.load_dataset("poil/collected-v0").storage.metadata["description"]
     command = " ".join(
         ["poil", "collect", "--expert", shlex.quote(str(expert_path)), "--task", task_name]
@@ -680,76 +346,3 @@ def collect_npz(
         save_npz(replace(data, source=description), kept)
         raise DataError(f"{path}: not written ({e.strerror}); the data is kept in {kept}") from e
     return str(path)
-
-
-def _collect_parallel(
-    task: Task,
-    expert: ExpertPolicy,
-    episodes: int,
-    actions: ActionMode,
-    seed: int,
-    write: _Writer,
-    workers: int,
-    progress: bool,
-) -> None:
-    """Episodes rolled out by ``workers`` spawned processes (episode i by worker i mod workers,
-    so that they finish at about the same pace) and written here, in episode order, as they
-    arrive: nothing is written twice, and the writer holds only the episodes that wait for an
-    earlier one."""
-    import queue as queues
-
-    ctx = mp.get_context("spawn")  # not fork: the parent may hold jax / MuJoCo threads
-    channel = ctx.Queue(maxsize=4 * workers)  # a lagging writer holds the workers back
-    procs = [
-        ctx.Process(
-            target=_collect_part,
-            args=(
-                expert,
-                task.name,
-                list(range(k, episodes, workers)),
-                actions,
-                seed,
-                channel,
-                progress,
-                k,
-            ),
-            daemon=True,
-        )  # fmt: skip
-        for k in range(workers)
-    ]
-    for proc in procs:
-        proc.start()
-    waiting: dict[int, Any] = {}
-    ready: list[Any] = []
-    next_index, finished = 0, 0
-    try:
-        while next_index < episodes or finished < workers:
-            try:
-                kind, payload = channel.get(timeout=1.0)
-            except queues.Empty:
-                dead = [p for p in procs if p.exitcode not in (None, 0)]
-                if dead:
-                    raise RuntimeError(
-                        f"collect: a worker process died (exit code {dead[0].exitcode}). Spawned "
-                        "workers re-import the main module: a script that calls "
-                        "collect(workers>1) must do so under `if __name__ == '__main__':`"
-                    ) from None
-                continue
-            if kind == "error":
-                last = payload.strip().splitlines()[-1]
-                raise RuntimeError(f"collect: a worker failed: {last}\n{payload}")
-            if kind == "done":
-                finished += 1
-                continue
-            waiting.update(payload)
-            while next_index in waiting:
-                ready.append(waiting.pop(next_index))
-                next_index += 1
-            if len(ready) >= FLUSH_EPISODES or (ready and next_index == episodes):
-                write(ready)
-                ready = []
-    finally:
-        for proc in procs:
-            if proc.is_alive():
-                proc.terminate()
-            proc.join()
