@@ -9,7 +9,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal, get_args
 
@@ -203,3 +203,11 @@ class TrainConfig(RunSettings, AlgorithmChoice):
     def default_run_dir(self, root: str | Path = "runs") -> Path:
         sel = selection_label(self.traj, self.demos)
         return Path(root) / f"{self.algo}_{self.task}_{sel}_{self.digest()}"
+
+
+@dataclass
+class Member:
+    """One member of a run's program: a seed and its setting of the traced hyper-parameters."""
+
+    seed: int
+    hparams: dict[str, float] = field(default_factory=dict)

@@ -11,7 +11,6 @@ import json
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -22,15 +21,15 @@ import numpy as np
 from poil.algos import get_algorithm
 from poil.algos.base import Algorithm
 from poil.algos.fields import HPARAM_FIELDS, OPTION_FIELDS
-from poil.data import policy_file as policy_files
 from poil.data.dataset import ExpertDataset
 from poil.data.loaders import load_dataset
 from poil.evaluate.rollout import Evaluator, evaluation_steps
 from poil.nets.policy import PolicySpec
 from poil.provenance import provenance
 from poil.tasks import Task, env_spaces, get_task
-from poil.train.config import TrainConfig, selection_label
+from poil.train.config import Member, TrainConfig, selection_label
 from poil.train.loop import Trainer
+from poil.train.policy_keeper import PolicyKeeper
 from poil.train.run_dir import RunDir, RunExistsError
 from poil.train.sinks import Sinks, check_log
 from poil.types import DataStats
@@ -38,12 +37,6 @@ from poil.validation import ConfigError, flag
 
 CHECKPOINT_EVERY_S = 300.0
 """Longest stretch of training between checkpoints (big groups run minutes per chunk)."""
-
-
-@dataclass
-class Member:
-    seed: int
-    hparams: dict[str, float] = field(default_factory=dict)
 
 
 def expand_members(algo: Algorithm, cfg: TrainConfig) -> list[Member]:
@@ -428,78 +421,6 @@ def _train(
     run.write_summary(summary)
     saved()
     return summary
-
-
-class PolicyKeeper:
-    """Keeps every member's policy beside the checkpoint and each member's best-evaluated one
-    (by mean evaluation return), in the ``poil-policy/1`` format of :mod:`poil.policy`: the run
-    needs no dataset to be evaluated, loaded or exported."""
-
-    def __init__(self, run: RunDir, cfg: TrainConfig, task: Task, spec: PolicySpec,
-                 members: list[Member], eval_rows: list[dict[str, Any]]) -> None:  # fmt: skip
-        self.run = run
-        self.meta = {
-            "algo": cfg.algo,
-            "task": cfg.task,
-            "env_id": task.env_id,
-            "obs_dim": spec.obs_dim,
-            "act_dim": spec.act_dim,
-            "config": cfg.to_json(),
-            "members": [dataclasses.asdict(m) for m in members],
-            "provenance": provenance(),
-        }
-        n = len(members)
-        self.best = np.full(n, -np.inf)
-        self.best_steps: list[int | None] = [None] * n
-        for m in range(n):  # a resumed run: its evaluations so far
-            by_step: dict[int, list[float]] = {}
-            for r in eval_rows:
-                if r["member"] == m:
-                    by_step.setdefault(r["step"], []).append(r["return"])
-            for s, values in sorted(by_step.items()):
-                if np.mean(values) > self.best[m]:
-                    self.best[m], self.best_steps[m] = float(np.mean(values)), s
-        self.best_params = None
-        best_file = run.policies_path("best")
-        if best_file.exists() and any(s is not None for s in self.best_steps):
-            self.best_params, _ = policy_files.read_policies(best_file)
-        self.dirty = False
-
-    def evaluated(self, params: Any, returns: np.ndarray) -> None:
-        """After an evaluation at the current step: members that beat their best so far."""
-        better = np.asarray(returns) > self.best
-        if not better.any():
-            return
-        current = jax.tree.map(np.asarray, params)
-        if self.best_params is None:
-            self.best_params = jax.tree.map(np.copy, current)
-        else:
-            self.best_params = jax.tree.map(
-                lambda b, c: np.where(better.reshape((-1,) + (1,) * (c.ndim - 1)), c, b),
-                self.best_params,
-                current,
-            )
-        self.best = np.where(better, returns, self.best)
-        self.better = better
-        self.dirty = True
-
-    def save(self, params: Any, step: int) -> None:
-        n = len(self.meta["members"])
-        policy_files.save_policies(
-            self.run.policies_path("last"),
-            jax.tree.map(np.asarray, params),
-            {**self.meta, "which": "last", "steps": [step] * n},
-        )
-        if self.dirty:
-            for m in np.flatnonzero(self.better):
-                self.best_steps[m] = step
-            policy_files.save_policies(
-                self.run.policies_path("best"),
-                self.best_params,
-                {**self.meta, "which": "best", "steps": self.best_steps,
-                 "best_returns": self.best.tolist()},
-            )  # fmt: skip
-            self.dirty = False
 
 
 def _compiling_line(members: int) -> str:
