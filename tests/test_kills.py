@@ -30,7 +30,11 @@ def newest(root: Path, pattern: str = "checkpoint.npz") -> int:
     """The newest modification time (ns) of a file named ``pattern`` under ``root`` (a
     checkpoint, by default); 0 while there is none."""
     times = [0]
-    for path in root.rglob(pattern):
+    try:
+        paths = list(root.rglob(pattern))
+    except FileNotFoundError:  # a folder removed while it was listed (a start clearing it)
+        return 0
+    for path in paths:
         with contextlib.suppress(FileNotFoundError):  # replaced between listing and stat
             times.append(path.stat().st_mtime_ns)
     return max(times)

@@ -18,6 +18,7 @@ import os
 import tempfile
 import warnings
 from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -114,6 +115,76 @@ def configure_cpu(count: int | None = None) -> int | None:
 
 
 SINGLE_THREAD_FLAG = "--xla_cpu_multi_thread_eigen=false"
+
+
+@dataclass(frozen=True)
+class CpuLayout:
+    """What of the machine decides a CPU run's numbers: the JAX CPU devices its members split
+    across and the threads XLA's CPU matmuls use (their reductions round in another order with
+    another count). Same seed, same layout: the same numbers on any machine."""
+
+    devices: int
+    xla_threads: int
+    """1: XLA's intra-op thread pool off (``SINGLE_THREAD_FLAG``); N: the N cores the process
+    may use."""
+
+    def to_json(self) -> dict[str, int]:
+        return {"cpu_devices": self.devices, "xla_threads": self.xla_threads}
+
+    @classmethod
+    def from_json(cls, record: Mapping[str, int]) -> CpuLayout:
+        return cls(int(record["cpu_devices"]), int(record["xla_threads"]))
+
+    def describe(self) -> str:
+        return (f"{self.devices} JAX CPU device{'s' * (self.devices > 1)}, "
+                f"{self.xla_threads} XLA thread{'s' * (self.xla_threads > 1)}")  # fmt: skip
+
+
+ONE_CORE = CpuLayout(1, 1)
+"""``poil reproduce``'s layout: one core per group (the other cores take other groups)."""
+
+
+def current_layout() -> CpuLayout | None:
+    """This process's layout (None where JAX does not run on the CPU)."""
+    import jax
+
+    if jax.default_backend() != "cpu":
+        return None
+    single = SINGLE_THREAD_FLAG in os.environ.get("XLA_FLAGS", "").split()
+    return CpuLayout(jax.local_device_count(), 1 if single else available_cores())
+
+
+def recorded_layout(record: Mapping) -> CpuLayout | None:
+    """The layout a run's provenance (its summary, a store's group entry) records; for records
+    made before poil recorded it, what their core count implies (one core: one device, one
+    thread); None where neither says."""
+    if record.get("layout"):
+        return CpuLayout.from_json(record["layout"])
+    return ONE_CORE if record.get("cpu_cores") == 1 else None
+
+
+def apply_layout(layout: CpuLayout) -> None:
+    """Give this process ``layout`` before JAX creates its backend: the device count, and XLA's
+    thread count (one: its thread pool off; N: the process pinned to N of its cores). Refuses
+    a thread count above the cores this process may use."""
+    if not backend_is_cpu():
+        return
+    if layout.xla_threads == 1:
+        flags = os.environ.get("XLA_FLAGS", "")
+        if SINGLE_THREAD_FLAG not in flags.split():
+            os.environ["XLA_FLAGS"] = f"{flags} {SINGLE_THREAD_FLAG}".strip()
+    else:
+        flags = os.environ.get("XLA_FLAGS", "").split()
+        os.environ["XLA_FLAGS"] = " ".join(f for f in flags if f != SINGLE_THREAD_FLAG)
+        allowed = sorted(os.sched_getaffinity(0))
+        if len(allowed) < layout.xla_threads:
+            raise ValueError(
+                f"the layout {layout.describe()} needs {layout.xla_threads} cores; this process "
+                f"may use {len(allowed)}"
+            )
+        os.sched_setaffinity(0, allowed[: layout.xla_threads])
+    configure_cpu(layout.devices)
+
 
 _claimed: list[int] = []  # the locks' files stay open (and locked) until the process exits
 _lock_files: list = []

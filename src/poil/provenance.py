@@ -56,7 +56,7 @@ def git_commit() -> str | None:
 def provenance() -> dict:
     import jax
 
-    from poil.devices import available_cores
+    from poil.devices import available_cores, current_layout
 
     # XLA's CPU matmuls round differently with another intra-op thread count (the cores this
     # process may use) or XLA_FLAGS: same seed, same numbers holds for the same layout.
@@ -66,4 +66,5 @@ def provenance() -> dict:
         "devices": [str(d) for d in jax.local_devices()],
         "cpu_cores": available_cores(),
         "xla_flags": " ".join(os.environ.get("XLA_FLAGS", "").split()),
+        "layout": None if (layout := current_layout()) is None else layout.to_json(),
     }

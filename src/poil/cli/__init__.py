@@ -123,13 +123,6 @@ def main(argv: list[str] | None = None) -> None:
     argv = sys.argv[1:] if argv is None else list(argv)
     args = _parse(argv)
 
-    from poil.devices import configure_cpu
-
-    configure_cpu()  # before any JAX array exists
-    if isinstance(args, COMPILING):
-        from poil.compile_cache import enable_compile_cache
-
-        enable_compile_cache()
     from poil.algos import UnknownAlgorithmError
     from poil.data.dataset import DataError
     from poil.reproduce.experiments import UnknownExperimentError
@@ -150,9 +143,21 @@ def main(argv: list[str] | None = None) -> None:
         CompareArgs: run_compare,
         PlotArgs: run_plot,
     }
+    from poil.compile_cache import enable_compile_cache
+    from poil.devices import apply_layout, configure_cpu
+
     try:
         if hasattr(args, "validate"):
             args.validate()
+        # Before any JAX array exists (the imports above start no backend): the layout a store
+        # or a run recorded, else the machine's.
+        layout = args.layout() if hasattr(args, "layout") else None
+        if layout is not None:
+            apply_layout(layout)
+        else:
+            configure_cpu()
+        if isinstance(args, COMPILING):
+            enable_compile_cache()
         handlers[TrainArgs if isinstance(args, RunOutput) else type(args)](args)
     except (
         DataError,

@@ -73,8 +73,17 @@ class ReproduceArgs(StorageArgs, ExperimentArgs):
     address: str | None = None
     """Ray cluster address (default: start a local instance)."""
     task_cpus: int = 1
-    """Ray: CPUs (and JAX CPU devices) per group; one group per CPU uses a machine's cores best
-    for groups of few members."""
+    """Ray: CPUs per group (at least the layout's threads: --devices); one group per CPU uses
+    a machine's cores best for groups of few members."""
+    devices: int | None = None
+    """Train each group on N JAX CPU devices over N cores (XLA multi-threaded) instead of the
+    store's recorded layout (a new store: one device, one XLA thread per group, the same
+    numbers on any machine). Numbers differ between layouts, so a store holds one: another N
+    needs another --results."""
+    check: str | None = None
+    """Rerun one stored group (its run directory's name in provenance.json, e.g. 3f9c0a1b2d4e)
+    in a scratch work directory, with the store's layout, and report whether its rows equal
+    the store's, row by row; the store is left as it is."""
     task_gpus: float = 0.0
     """Ray: GPUs per group (0.5: two groups share one), on a cluster with GPU nodes
     (pip install poil[cuda12] on them; docs/usage.md, "GPU")."""
@@ -92,8 +101,25 @@ class ReproduceArgs(StorageArgs, ExperimentArgs):
     finish before it start too, after all the ones that would (an interrupted group resumes
     from its checkpoint in a later sitting)."""
 
+    def layout(self):
+        """The layout the groups train with: ``--devices``, else the store's, else one device
+        and one XLA thread; another than the store's is refused (``poil.devices.CpuLayout``)."""
+        from poil.devices import ONE_CORE, CpuLayout
+        from poil.reproduce.refresh import store_layout
+        from poil.reproduce.runner import check_layout
+
+        if self.devices is None:
+            return store_layout(self.results, self.experiment, self.scale) or ONE_CORE
+        asked = CpuLayout(self.devices, self.devices)
+        check_layout(self.results, self.experiment, self.scale, asked)
+        return asked
+
     def validate(self) -> None:
         require_int("task_cpus", self.task_cpus, 1)
+        if self.devices is not None:
+            require_int("devices", self.devices, 1)
+        if self.check is not None and self.executor != "local":
+            raise ValueError("--check: with the local executor only")
         if not self.task_gpus >= 0:
             raise ValueError(f"--task-gpus: expected a number >= 0, got {self.task_gpus}")
         if self.task_gpus and self.executor != "ray":
@@ -180,8 +206,12 @@ def _without_deadline(argv: list[str]) -> list[str]:
 def run_reproduce(args: ReproduceArgs) -> None:
     from poil.reproduce.deadline import deadline_check, parse_deadline
     from poil.reproduce.plot import SUFFIXES
-    from poil.reproduce.runner import reproduce
+    from poil.reproduce.runner import check_group, reproduce
 
+    if args.check is not None:
+        same = check_group(args.experiment, args.scale, args.check, experts=args.experts,
+                           results=args.results, data_root=args.data_root)  # fmt: skip
+        raise SystemExit(0 if same else 1)
     fits = None
     if args.deadline is not None:
         at = parse_deadline(args.deadline)
@@ -206,6 +236,7 @@ def run_reproduce(args: ReproduceArgs) -> None:
         render_each=True,
         fits=fits,
         resumable=args.resumable,
+        layout=args.layout(),
     )
     print(store)  # the table and plots beside it were written with it (render_each)
     print((store.parent / "table.md").read_text())

@@ -34,6 +34,21 @@ class RunOutput:
     """Also send the scalars (the metrics file is always written) to TensorBoard event files in the
     run directory, or to Weights & Biases (offline unless WANDB_MODE=online)."""
 
+    def layout(self):
+        """With --resume: the layout the run recorded (``poil.devices.CpuLayout``), so that it
+        goes on with the same numbers on another machine; else None (the machine's)."""
+        from poil.train.run_dir import RunDir
+
+        if not self.resume:
+            return None
+        out = self.out if self.out is not None else self.config().default_run_dir()  # type: ignore[attr-defined]
+        record = RunDir(out).record()
+        if not record or not record.get("layout"):
+            return None
+        from poil.devices import CpuLayout
+
+        return CpuLayout.from_json(record["layout"])
+
 
 @dataclass(frozen=True)
 class TrainArgs(RunOutput, TrainConfig):

@@ -21,6 +21,7 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
+from poil.devices import ONE_CORE, CpuLayout
 from poil.io import pack_dir, try_lock, unpack_dir
 from poil.reproduce.data import collect_all, scaled_dataset_id
 from poil.reproduce.experiments import Group, Scale
@@ -128,7 +129,7 @@ class NodeJob:
     that a node's copy is resumed only by the run it belongs to (not by another driver's, or
     another work directory's, group of the same id)."""
     storage: StorageSpec | None
-    task_cpus: int
+    layout: CpuLayout | None
     pin: bool
 
 
@@ -156,7 +157,7 @@ def run_on_node(job: NodeJob, dataset: bytes) -> tuple[bytes, float]:
         job.scale,
         job.dataset_id,
         str(run_dir),
-        job.task_cpus,
+        job.layout,
         job.pin,
         on_checkpoint=push,
     )
@@ -189,6 +190,7 @@ def run_on_cluster(
     pin: bool,
     storage: Storage | None,
     task_gpus: float = 0.0,
+    layout: CpuLayout | None = ONE_CORE,
 ) -> None:
     """Train ``todo`` (run directories ``dirs`` in ``--work``) on the cluster ``connect``
     joined. The groups storage holds finished are copied back without a task (a driver rerun
@@ -231,7 +233,7 @@ def run_on_cluster(
             sha,
             node_dir,
             spec,
-            task_cpus,
+            layout,
             pin,
         )
         pending[task.remote(job, ref)] = i

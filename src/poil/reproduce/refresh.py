@@ -8,6 +8,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+from poil.devices import CpuLayout, recorded_layout
 from poil.io import atomic_write_text, try_lock
 from poil.provenance import provenance
 from poil.reproduce.experiments import (
@@ -30,6 +31,9 @@ from poil.reproduce.store import (
 from poil.reproduce.work import group_dir
 from poil.tasks import get_task
 from poil.train.run_dir import RunDir
+from poil.validation import ConfigError
+
+PROVENANCE_FILE = "provenance.json"
 
 
 def scale_settings(scale: str) -> dict[str, Any]:
@@ -41,8 +45,31 @@ def _current_entry(entry: dict[str, Any], group: Group) -> dict[str, Any]:
     """A kept provenance entry in today's form: older code recorded only the reference
     scores' source (a string), today's records hold the task's min, max and source."""
     if isinstance(entry.get("reference_scores"), str):
-        return {**entry, "reference_scores": get_task(group.cells[0].task).reference_scores}
+        entry = {**entry, "reference_scores": get_task(group.cells[0].task).reference_scores}
+    if "layout" not in entry and (layout := recorded_layout(entry)) is not None:
+        entry = {**entry, "layout": layout.to_json()}
     return entry
+
+
+def common_layout(entries: dict[str, Any], where: Path) -> CpuLayout | None:
+    """The one layout ``entries`` (a store's groups) were trained with; a store that mixes
+    layouts is refused (its numbers would not be one experiment's)."""
+    layouts = {recorded_layout(e) for e in entries.values()} - {None}
+    if len(layouts) > 1:
+        raise ConfigError(
+            f"{where}: groups: trained with {len(layouts)} layouts ("
+            + "; ".join(sorted(x.describe() for x in layouts))
+            + "), expected one"
+        )
+    return next(iter(layouts), None)
+
+
+def store_layout(results: str | Path, experiment: str, scale: str) -> CpuLayout | None:
+    """The layout a store's groups were trained with (None: no store yet, or none recorded)."""
+    path = store_dir(results, experiment, scale) / PROVENANCE_FILE
+    if not path.exists():
+        return None
+    return common_layout(json.loads(path.read_text()).get("groups", {}), path)
 
 
 def refresh_results(
@@ -55,7 +82,7 @@ def refresh_results(
     provenance, as long as the scale's settings are those it was trained with. The top-level
     ``poil_commit`` is the code that wrote the store; each group records the code that trained
     it."""
-    prov_path = out / "provenance.json"
+    prov_path = out / PROVENANCE_FILE
     prov: dict[str, Any] = json.loads(prov_path.read_text()) if prov_path.exists() else {}
     settings = scale_settings(scale)
     same_settings = prov.get("scale_settings") == settings
@@ -88,20 +115,25 @@ def refresh_results(
         rows.extend(finished_rows)
         run = RunDir(run_dir)
         record = run.record()
+        summary = run.read_summary()
         wall = run.wall_seconds()
         prepare_s = run.prepare_seconds()
+        layout = recorded_layout(summary)
         task = get_task(group.cells[0].task)
         entries[group.key] = {
             "run_dir": str(run_dir),
             "wall_s": None if wall is None else round(wall, 1),
             **({} if prepare_s is None else {"prepare_s": round(prepare_s, 1)}),
-            "cpu_cores": run.read_summary().get("cpu_cores", 1),
+            "cpu_cores": summary.get("cpu_cores", 1),
+            **({} if layout is None else {"layout": layout.to_json()}),
             "env_id": task.env_id,
             "reference_scores": task.reference_scores,
             "dataset": record["config"]["dataset"],
             "poil_commit": record.get("poil_commit"),  # the code that trained it
         }
     prov["groups"] = entries
+    layout = common_layout(entries, prov_path)  # the groups', not the refreshing process's
+    prov["layout"] = None if layout is None else layout.to_json()
     write_store(csv_path, rows)
     atomic_write_text(prov_path, json.dumps(portable_provenance(prov), indent=2))
     return set(entries)

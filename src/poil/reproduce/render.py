@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from poil.devices import ONE_CORE, recorded_layout
 from poil.io import atomic_write_text
 from poil.reproduce.aggregate import aggregates, compare, format_ci, pairwise
 from poil.reproduce.experiments import (
@@ -125,6 +126,7 @@ def _header(exp: Experiment, scale: str, prov: dict[str, Any]) -> list[str]:
         "Made with "
         + (", ".join(f"`{c}`" for c in prov.get("commands", []))
            or f"`poil reproduce {exp.name} --scale {scale}`")
+        + layout_note(prov)
         + f"; compute {sum(core_seconds) / 3600:.2f} core-hours (training and evaluation time "
         f"× cores, compilation and pauses left out, summed over {len(core_seconds)} finished "
         "group(s)"
@@ -132,6 +134,15 @@ def _header(exp: Experiment, scale: str, prov: dict[str, Any]) -> list[str]:
         + ").",
         *(f"Note: {n}" for n in exp.notes),
     ]  # fmt: skip
+
+
+def layout_note(prov: dict) -> str:
+    """What a reader must have for the same numbers: the store's layout."""
+    layout = recorded_layout({"layout": prov.get("layout")}) if prov.get("layout") else None
+    if layout is None:
+        return ""
+    how = "(its default)" if layout == ONE_CORE else f"(`--devices {layout.devices}`)"
+    return f", each group on {layout.describe()}: `poil reproduce` gives these numbers {how}"
 
 
 def paper_number(key: tuple, col: str, paper: dict) -> tuple[float, float | None] | None:

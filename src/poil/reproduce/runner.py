@@ -19,7 +19,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from poil.devices import claim_cores, configure_cpu
+from poil.devices import ONE_CORE, CpuLayout, apply_layout, claim_cores, current_layout
 from poil.reproduce.data import ensure_data
 from poil.reproduce.experiments import (
     SCALES,
@@ -28,14 +28,13 @@ from poil.reproduce.experiments import (
     get_experiment,
     groups,
 )
-from poil.reproduce.refresh import refresh_store
+from poil.reproduce.refresh import PROVENANCE_FILE, refresh_store, store_layout
 from poil.reproduce.storage import StorageSpec
-from poil.reproduce.store import (
-    store_path,
-)
+from poil.reproduce.store import store_dir, store_path
 from poil.reproduce.work import group_dir
 from poil.train.run import TrainConfig, train
 from poil.train.run_dir import RunLockedError
+from poil.validation import ConfigError
 
 
 def train_config(group: Group, scale: Scale, dataset: str) -> TrainConfig:
@@ -66,19 +65,19 @@ def run_group(
     scale: Scale,
     dataset: str,
     run_dir: str,
-    cpu_devices: int | None = None,
+    layout: CpuLayout | None = None,
     pin: bool = False,
     on_checkpoint: Callable[[], None] | None = None,
 ) -> float:
     """Train one group to the end (resuming it if it was interrupted); returns the wall time.
-    The unit of work of both executors. ``cpu_devices``: set JAX's CPU device count first (a
-    fresh Ray worker), so that members split as they would in the driver; ``pin``: first pin
-    the process to that many free cores (``poil.devices.claim_cores``); ``on_checkpoint``:
-    see ``poil.train.run.train``."""
-    if pin and cpu_devices is not None:
-        claim_cores(cpu_devices)
-    if cpu_devices is not None:
-        configure_cpu(cpu_devices)
+    The unit of work of both executors. ``layout``: give this process that layout first (a
+    fresh Ray worker: ``poil.devices.apply_layout``), so that the group's numbers are the
+    store's; ``pin``: first pin the process to as many free cores as the layout's threads
+    (``poil.devices.claim_cores``); ``on_checkpoint``: see ``poil.train.run.train``."""
+    if layout is not None:
+        if pin:
+            claim_cores(layout.xla_threads)
+        apply_layout(layout)
     t0 = time.perf_counter()
     train(
         train_config(group, scale, dataset),
@@ -174,15 +173,20 @@ def reproduce(
     render_each: bool = False,
     fits: Callable[[Group], str | None] | None = None,
     resumable: bool = False,
+    layout: CpuLayout | None = None,
 ) -> Path:
     """Run every group of ``experiment`` at ``scale`` (finished groups are skipped, interrupted
     ones resume); returns the results store's path. ``render_each``: rewrite the table and the
     plots with the store after every group, so that results/ stays consistent mid-run.
 
+    ``layout`` (``poil.devices.CpuLayout``): what every group trains with, the store's own
+    (a store is refused another: the device count and XLA's threads change rounding in the
+    last float bits, which a long run turns into other numbers). The local executor trains in
+    this process, which must have it (``poil reproduce`` gives it one first; default: the
+    layout it has); Ray tasks are given it (default: one device, one thread).
+
     ``executor="ray"``: each group is a Ray task on the cluster at ``address`` (None: a local
-    instance, or the one already initialised), with ``task_cpus`` CPUs and as many JAX CPU
-    devices per task (the device count changes rounding in the last float bits, so the local
-    executor's numbers are matched by ``task_cpus`` equal to its device count). The nodes need
+    instance, or the one already initialised), with ``task_cpus`` CPUs. The nodes need
     share no disk with this process (``poil.reproduce.cluster``: what moves where); ``storage``
     keeps every group's run directory where any node resumes it. The cluster and the storage
     are checked before any data is collected or any group starts. ``task_gpus``: GPUs per
@@ -203,6 +207,18 @@ def reproduce(
     if storage is not None and executor != "ray":
         raise ValueError(
             "--storage: with --executor ray only (the local executor's run directories are --work)"
+        )
+    if layout is None:
+        layout = ONE_CORE if executor == "ray" else current_layout()
+    elif executor == "local" and layout != (here := current_layout()):
+        raise ValueError(
+            f"layout: this process has {here.describe() if here else 'no CPU backend'}, asked "
+            f"{layout.describe()} (poil.devices.apply_layout before JAX starts)"
+        )
+    check_layout(results, experiment, scale, layout)
+    if executor == "ray" and layout is not None and task_cpus < layout.xla_threads:
+        raise ValueError(
+            f"--task-cpus {task_cpus}: the layout {layout.describe()} needs {layout.xla_threads}"
         )
     sc = SCALES[scale]
     todo = select(groups(exp.cells), exp.name, only_tasks, only_methods)
@@ -240,6 +256,88 @@ def reproduce(
         from poil.reproduce.cluster import run_on_cluster
 
         run_on_cluster(
-            todo, dirs, sc, Path(experts), root, finished, task_cpus, pin, opened, task_gpus
+            todo,
+            dirs,
+            sc,
+            Path(experts),
+            root,
+            finished,
+            task_cpus,
+            pin,
+            opened,
+            task_gpus,
+            layout,
         )
     return store_path(results, experiment, scale)
+
+
+def check_layout(
+    results: str | Path, experiment: str, scale: str, layout: CpuLayout | None
+) -> None:
+    """Refuse to add groups of another layout to a store (before any work)."""
+    stored = store_layout(results, experiment, scale)
+    if stored is not None and layout is not None and stored != layout:
+        raise ConfigError(
+            f"{store_dir(results, experiment, scale) / PROVENANCE_FILE}: layout: its groups "
+            f"trained with {stored.describe()}, this run would use {layout.describe()}; "
+            "numbers of two layouts differ, so write it to another --results"
+        )
+
+
+def check_group(
+    experiment: str,
+    scale: str,
+    gid: str,
+    *,
+    experts: str | Path = "../shared/experts",
+    results: str | Path = "results",
+    data_root: str | Path | None = None,
+    out: Callable[[str], None] = print,
+) -> bool:
+    """Rerun the stored group whose run directory is named ``gid`` in a scratch work directory,
+    in this process (which has the store's layout: ``poil reproduce --check``), and compare its
+    rows with the store's, row by row; returns whether all are equal. The store is not
+    touched."""
+    import tempfile
+
+    from poil.reproduce.refresh import rows_of
+    from poil.reproduce.store import group_rows, read_store
+    from poil.reproduce.work import group_id
+
+    exp = get_experiment(experiment)
+    found = [g for g in groups(exp.cells) if group_id(g) == gid]
+    if not found:
+        raise ValueError(
+            f"--check {gid}: no group of {experiment} has that run directory name "
+            f"(provenance.json's groups name theirs: expected one of "
+            f"{sorted(group_id(g) for g in groups(exp.cells))[:6]} ...)"
+        )
+    (group,) = found
+    stored = sorted(
+        rows_of(group, read_store(store_path(results, experiment, scale))), key=_row_key
+    )
+    if not stored:
+        raise ValueError(
+            f"--check {gid}: {store_path(results, experiment, scale)} has no rows of it"
+        )
+    sc = SCALES[scale]
+    dataset = ensure_data(
+        group.cells[0], sc, Path(experts), None if data_root is None else Path(data_root)
+    )
+    with tempfile.TemporaryDirectory(prefix="poil-check-") as tmp:
+        run_dir = group_dir(Path(tmp), scale, group)
+        run_group(group, sc, dataset, str(run_dir))
+        again = sorted(group_rows(exp, scale, group, run_dir), key=_row_key)
+    by_key = {_row_key(r): r for r in again}
+    differ = [r for r in stored if by_key.get(_row_key(r), {}).get("value") != r["value"]]
+    extra = "" if len(again) == len(stored) else f" (the rerun has {len(again)} rows)"
+    out(f"{group.key}: {len(stored) - len(differ)} of {len(stored)} rows equal the store's{extra}")
+    for r in differ[:10]:
+        got = by_key.get(_row_key(r), {}).get("value", "missing")
+        where = f"{r['method']} seed {r['seed']} step {r['step']} {r['metric']}"
+        out(f"  {where}: store {r['value']}, rerun {got}")
+    return not differ and len(again) == len(stored)
+
+
+def _row_key(row: dict) -> tuple:
+    return (row["method"], str(row["seed"]), str(row["hparams"]), int(row["step"]), row["metric"])

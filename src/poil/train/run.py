@@ -23,6 +23,7 @@ from poil.algos.base import Algorithm
 from poil.algos.fields import HPARAM_FIELDS, OPTION_FIELDS
 from poil.data.dataset import ExpertDataset
 from poil.data.loaders import load_dataset
+from poil.devices import CpuLayout, current_layout
 from poil.evaluate.rollout import Evaluator, evaluation_steps
 from poil.nets.policy import PolicySpec
 from poil.provenance import provenance
@@ -272,6 +273,8 @@ def train(
     run.check(same, resume, finished=run.is_finished())
     if record is not None and run.is_finished():
         return run.read_summary()
+    if record is not None:
+        _check_layout(record, run)
 
     data = prepare_data(cfg, task, record)  # read and checked before the run directory is made
     run.create()
@@ -280,6 +283,19 @@ def train(
     with run.locked():
         return _train(
             cfg, task, data, run, progress, stop_after, checkpoint_every_s, log, on_checkpoint
+        )
+
+
+def _check_layout(record: dict[str, Any], run: RunDir) -> None:
+    """A run goes on in the layout it started in (another would give other numbers)."""
+    if not record.get("layout"):
+        return  # a run made before poil recorded it
+    recorded, here = CpuLayout.from_json(record["layout"]), current_layout()
+    if here is not None and here != recorded:
+        raise RunExistsError(
+            f"{run.config_path}: layout: the run started with {recorded.describe()}, this "
+            f"process has {here.describe()}: resume it with `poil train --resume` (which "
+            "takes the recorded layout) or call poil.devices.apply_layout first"
         )
 
 
