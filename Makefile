@@ -2,7 +2,8 @@
 PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV := .venv
 BIN := $(VENV)/bin
-# Test processes (pytest-xdist): one per core by default, `make test TEST_WORKERS=1` for one.
+# Test processes (pytest-xdist, idle ones take queued tests from busy ones): one per core by
+# default, `make test TEST_WORKERS=1` for one.
 TEST_WORKERS ?= auto
 
 .PHONY: demo test lint clean
@@ -26,7 +27,7 @@ test: $(VENV)/.installed-test
 	$(BIN)/ruff check src tests benchmarks scripts
 	$(BIN)/ruff format --check src tests benchmarks scripts
 	$(BIN)/lint-imports
-	$(BIN)/python -m pytest -q -n $(TEST_WORKERS)
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist worksteal
 
 lint: $(VENV)/.installed-test
 	$(BIN)/ruff check src tests benchmarks scripts

@@ -87,8 +87,9 @@ def no_shared_disk(base: Path) -> dict:
     local = poil(["reproduce", *EXPERIMENT, *common(base, "local")], env)
     report: dict = {"local_rc": local.returncode, "local_err": local.stderr[-3000:]}
     with LocalCluster() as cluster:
-        cluster.start_head(cpus=1)
-        cluster.add_node(cpus=1, hide=[Path("/tmp")])
+        # One core each, as two one-core machines: a task pins itself to its node's first core.
+        cluster.start_head(cpus=1, cores="0")
+        cluster.add_node(cpus=1, hide=[Path("/tmp")], cores="1")
         (worker,) = node_ids(cluster)
         report["worker_sees_driver_folders"] = sees(cluster, worker, base)
         ray_args = [*EXPERIMENT, "--executor", "ray", "--address", cluster.address,
@@ -185,8 +186,8 @@ def s3_kill(base: Path) -> dict:
                            capture_output=True, text=True)  # fmt: skip
     report: dict = {"local_rc": local.returncode, "local_err": local.stderr[-3000:]}
     with LocalCluster(env=S3_ENV) as cluster:
-        cluster.start_head(cpus=1)
-        node = cluster.add_node(cpus=1, hide=[Path("/tmp")])
+        cluster.start_head(cpus=1, cores="0")
+        node = cluster.add_node(cpus=1, hide=[Path("/tmp")], cores="1")
         (worker,) = node_ids(cluster)
         args = [*DRIVER, "reproduce", *EXPERIMENT, "--executor", "ray", "--address",
                 cluster.address, "--task-cpus", "1", "--no-pin", "--storage", STORAGE,

@@ -113,4 +113,5 @@ def test_a_run_resumes_only_in_the_layout_it_started_in(tmp_path):
         train(cfg, out, resume=True, progress=False)
     from poil.cli.train import TrainArgs
 
-    assert TrainArgs(**{**cfg.__dict__, "out": str(out), "resume": True}).layout() == ONE_CORE
+    resumed = TrainArgs(**{**cfg.__dict__, "out": str(out), "resume": True})
+    assert resumed.process_layout() == ONE_CORE

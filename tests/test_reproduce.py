@@ -6,7 +6,6 @@ import json
 import shutil
 from pathlib import Path
 
-import jax
 import numpy as np
 import pytest
 
@@ -475,6 +474,8 @@ def test_figure2_is_drawn_from_the_grid(tmp_path, monkeypatch):
 
 def test_ray_executor_gives_the_local_rows(tiny, tmp_path, monkeypatch):
     ray = pytest.importorskip("ray")
+    from poil.devices import current_layout
+
     # Ray starts its workers at nice 15, which starves them on a busy 2-core machine.
     monkeypatch.setenv("RAY_worker_niceness", "0")
     local = read_store(
@@ -483,13 +484,13 @@ def test_ray_executor_gives_the_local_rows(tiny, tmp_path, monkeypatch):
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
         remote = {**tiny, "work": tmp_path / "ray-work", "results": tmp_path / "ray-results"}
+        here = current_layout()  # the local run's: its devices on this process's cores
         store = reproduce(
             "tiny",
             "smoke",
             executor="ray",
-            # The local run's layout: its device count, and unpinned (a pinned one-core worker
-            # runs one XLA thread, whose matmuls round differently).
-            task_cpus=jax.local_device_count(),
+            layout=here,
+            task_cpus=here.xla_threads,
             pin=False,
             progress=False,
             **{k: str(v) for k, v in remote.items()},

@@ -120,13 +120,14 @@ SINGLE_THREAD_FLAG = "--xla_cpu_multi_thread_eigen=false"
 @dataclass(frozen=True)
 class CpuLayout:
     """What of the machine decides a CPU run's numbers: the JAX CPU devices its members split
-    across and the threads XLA's CPU matmuls use (their reductions round in another order with
-    another count). Same seed, same layout: the same numbers on any machine."""
+    across and the cores XLA's CPU runtime may use (it sizes its thread pools by them, and its
+    reductions then round in another order; the single-thread flag alone does not undo that:
+    measured, ``docs/reproducing.md``). Same seed, same layout: the same numbers on any
+    machine."""
 
     devices: int
     xla_threads: int
-    """1: XLA's intra-op thread pool off (``SINGLE_THREAD_FLAG``); N: the N cores the process
-    may use."""
+    """The cores the process may use (pinned to them): XLA's threads."""
 
     def to_json(self) -> dict[str, int]:
         return {"cpu_devices": self.devices, "xla_threads": self.xla_threads}
@@ -150,8 +151,7 @@ def current_layout() -> CpuLayout | None:
 
     if jax.default_backend() != "cpu":
         return None
-    single = SINGLE_THREAD_FLAG in os.environ.get("XLA_FLAGS", "").split()
-    return CpuLayout(jax.local_device_count(), 1 if single else available_cores())
+    return CpuLayout(jax.local_device_count(), available_cores())
 
 
 def recorded_layout(record: Mapping) -> CpuLayout | None:
@@ -163,26 +163,27 @@ def recorded_layout(record: Mapping) -> CpuLayout | None:
     return ONE_CORE if record.get("cpu_cores") == 1 else None
 
 
-def apply_layout(layout: CpuLayout) -> None:
-    """Give this process ``layout`` before JAX creates its backend: the device count, and XLA's
-    thread count (one: its thread pool off; N: the process pinned to N of its cores). Refuses
-    a thread count above the cores this process may use."""
+def apply_layout(layout: CpuLayout, claim: bool = True, lock_dir: str | Path | None = None) -> None:
+    """Give this process ``layout`` before JAX creates its backend: pinned to as many cores as
+    its threads (``claim``: cores no other poil process holds where enough are free,
+    :func:`claim_cores`; else its first allowed ones), with XLA's intra-op thread pool off on
+    one core, and the device count. Refuses more threads than the cores this process may
+    use."""
     if not backend_is_cpu():
         return
-    if layout.xla_threads == 1:
-        flags = os.environ.get("XLA_FLAGS", "")
-        if SINGLE_THREAD_FLAG not in flags.split():
-            os.environ["XLA_FLAGS"] = f"{flags} {SINGLE_THREAD_FLAG}".strip()
-    else:
-        flags = os.environ.get("XLA_FLAGS", "").split()
-        os.environ["XLA_FLAGS"] = " ".join(f for f in flags if f != SINGLE_THREAD_FLAG)
-        allowed = sorted(os.sched_getaffinity(0))
-        if len(allowed) < layout.xla_threads:
-            raise ValueError(
-                f"the layout {layout.describe()} needs {layout.xla_threads} cores; this process "
-                f"may use {len(allowed)}"
-            )
+    allowed = sorted(os.sched_getaffinity(0))
+    if len(allowed) < layout.xla_threads:
+        raise ValueError(
+            f"the layout {layout.describe()} needs {layout.xla_threads} cores; this process "
+            f"may use {len(allowed)}"
+        )
+    cores = claim_cores(layout.xla_threads, lock_dir) if claim else None
+    if cores is None or len(cores) != layout.xla_threads:
         os.sched_setaffinity(0, allowed[: layout.xla_threads])
+    flags = [f for f in os.environ.get("XLA_FLAGS", "").split() if f != SINGLE_THREAD_FLAG]
+    if layout.xla_threads == 1:
+        flags.append(SINGLE_THREAD_FLAG)
+    os.environ["XLA_FLAGS"] = " ".join(flags)
     configure_cpu(layout.devices)
 
 

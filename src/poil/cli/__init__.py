@@ -151,7 +151,7 @@ def main(argv: list[str] | None = None) -> None:
             args.validate()
         # Before any JAX array exists (the imports above start no backend): the layout a store
         # or a run recorded, else the machine's.
-        layout = args.layout() if hasattr(args, "layout") else None
+        layout = args.process_layout() if hasattr(args, "process_layout") else None
         if layout is not None:
             apply_layout(layout)
         else:

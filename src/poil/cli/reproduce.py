@@ -88,8 +88,8 @@ class ReproduceArgs(StorageArgs, ExperimentArgs):
     """Ray: GPUs per group (0.5: two groups share one), on a cluster with GPU nodes
     (pip install poil[cuda12] on them; docs/usage.md, "GPU")."""
     pin: bool = True
-    """Ray: pin each group's worker process to --task-cpus cores no other group holds (with
-    one XLA thread when that is 1 core)."""
+    """Ray: pin each group's worker process to cores no other group holds (as many as the
+    layout's threads); --no-pin: to its node's first cores."""
     progress: bool = True
     """Show progress bars."""
     deadline: str | None = None
@@ -100,6 +100,11 @@ class ReproduceArgs(StorageArgs, ExperimentArgs):
     """With --deadline: the work directory outlives this sitting, so the groups that would not
     finish before it start too, after all the ones that would (an interrupted group resumes
     from its checkpoint in a later sitting)."""
+
+    def process_layout(self):
+        """The layout this process takes: the groups' where it trains them itself (the local
+        executor, ``--check``); None for a Ray driver (its tasks are given it)."""
+        return self.layout() if self.executor == "local" else None
 
     def layout(self):
         """The layout the groups train with: ``--devices``, else the store's, else one device

@@ -34,7 +34,7 @@ class RunOutput:
     """Also send the scalars (the metrics file is always written) to TensorBoard event files in the
     run directory, or to Weights & Biases (offline unless WANDB_MODE=online)."""
 
-    def layout(self):
+    def process_layout(self):
         """With --resume: the layout the run recorded (``poil.devices.CpuLayout``), so that it
         goes on with the same numbers on another machine; else None (the machine's)."""
         from poil.train.run_dir import RunDir

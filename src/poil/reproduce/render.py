@@ -142,7 +142,7 @@ def layout_note(prov: dict) -> str:
     if layout is None:
         return ""
     how = "(its default)" if layout == ONE_CORE else f"(`--devices {layout.devices}`)"
-    return f", each group on {layout.describe()}: `poil reproduce` gives these numbers {how}"
+    return f"; each group on {layout.describe()}: `poil reproduce` gives these numbers {how}"
 
 
 def paper_number(key: tuple, col: str, paper: dict) -> tuple[float, float | None] | None:

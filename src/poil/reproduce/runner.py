@@ -19,7 +19,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from poil.devices import ONE_CORE, CpuLayout, apply_layout, claim_cores, current_layout
+from poil.devices import ONE_CORE, CpuLayout, apply_layout, current_layout
 from poil.reproduce.data import ensure_data
 from poil.reproduce.experiments import (
     SCALES,
@@ -72,12 +72,10 @@ def run_group(
     """Train one group to the end (resuming it if it was interrupted); returns the wall time.
     The unit of work of both executors. ``layout``: give this process that layout first (a
     fresh Ray worker: ``poil.devices.apply_layout``), so that the group's numbers are the
-    store's; ``pin``: first pin the process to as many free cores as the layout's threads
-    (``poil.devices.claim_cores``); ``on_checkpoint``: see ``poil.train.run.train``."""
+    store's, pinned to cores no other group holds (``pin``) or to its first allowed ones;
+    ``on_checkpoint``: see ``poil.train.run.train``."""
     if layout is not None:
-        if pin:
-            claim_cores(layout.xla_threads)
-        apply_layout(layout)
+        apply_layout(layout, claim=pin)
     t0 = time.perf_counter()
     train(
         train_config(group, scale, dataset),
