@@ -137,8 +137,10 @@ class CpuLayout:
         return cls(int(record["cpu_devices"]), int(record["xla_threads"]))
 
     def describe(self) -> str:
-        return (f"{self.devices} JAX CPU device{'s' * (self.devices > 1)}, "
-                f"{self.xla_threads} XLA thread{'s' * (self.xla_threads > 1)}")  # fmt: skip
+        return (
+            f"{self.devices} JAX CPU device{'s' * (self.devices > 1)}, "
+            f"{self.xla_threads} XLA thread{'s' * (self.xla_threads > 1)}"
+        )
 
 
 ONE_CORE = CpuLayout(1, 1)

@@ -214,8 +214,14 @@ def run_reproduce(args: ReproduceArgs) -> None:
     from poil.reproduce.runner import check_group, reproduce
 
     if args.check is not None:
-        same = check_group(args.experiment, args.scale, args.check, experts=args.experts,
-                           results=args.results, data_root=args.data_root)  # fmt: skip
+        same = check_group(
+            args.experiment,
+            args.scale,
+            args.check,
+            experts=args.experts,
+            results=args.results,
+            data_root=args.data_root,
+        )
         raise SystemExit(0 if same else 1)
     fits = None
     if args.deadline is not None:
