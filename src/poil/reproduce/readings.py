@@ -186,16 +186,24 @@ def _table1_reading(
         for task in tasks
         for m, a, hp, opt in _reading_methods(r, 0.2)
     )  # fmt: skip
+    title = f"Single demonstration, MuJoCo (beta 0.2), under reading {r.name}"
+    note = f"{r.name}: {r.summary} ({note})."
+    return _table1_setting(name, title, r, cells, note, ("POIL λ=0", "POIL λ=1"))
+
+
+def _table1_setting(
+    name: str, title: str, r: Reading, cells: tuple, note: str, against_bc: tuple[str, ...]
+) -> Experiment:
+    """An experiment on Table 1's setting under reading ``r``: POIL λ=0 the reference, each of
+    ``against_bc`` compared with BC on the reading's head."""
     return Experiment(
         name,
         "4.1",
-        f"Single demonstration, MuJoCo (beta 0.2), under reading {r.name}",
+        title,
         cells,
-        notes=(f"{r.name}: {r.summary} ({note}).",),
+        notes=(note,),
         reference=with_head("POIL λ=0", r.name),
-        comparisons=tuple(
-            (with_head(m, r.name), with_head("BC", r.name)) for m in ("POIL λ=0", "POIL λ=1")
-        ),
+        comparisons=tuple((with_head(m, r.name), with_head("BC", r.name)) for m in against_bc),
         paper_numbers="table1",
     )
 
@@ -219,19 +227,10 @@ def _table1_preferences_reading(reading: str = CHOSEN_READING) -> Experiment:
         for traj in (1, 2, 3)
         for m, a, hp, opt in methods
     )  # fmt: skip
-    return Experiment(
-        "table1_prefs_reading",
-        "4.1",
-        f"Preference losses and BC + entropy on Table 1's setting, under reading {r.name}",
-        cells,
-        notes=(f"Beyond the paper. {r.name}: {r.summary} (the readings study's choice).",),
-        reference=with_head("POIL λ=0", r.name),
-        comparisons=tuple(
-            (with_head(m, r.name), with_head("BC", r.name))
-            for m in ("POIL λ=0", *(m for m, _, _ in PREFERENCE_METHODS), "BC + entropy")
-        ),
-        paper_numbers="table1",
-    )
+    title = f"Preference losses and BC + entropy on Table 1's setting, under reading {r.name}"
+    note = f"Beyond the paper. {r.name}: {r.summary} (the readings study's choice)."
+    losses = ("POIL λ=0", *(m for m, _, _ in PREFERENCE_METHODS), "BC + entropy")
+    return _table1_setting("table1_prefs_reading", title, r, cells, note, losses)
 
 
 def _table3_reading(
