@@ -61,9 +61,11 @@ def main() -> None:
     for name in ("door", "hammer", "pen", "relocate"):
         full, physics = python_share(name)
         batched, plain = evaluation_rates(name)
-        print(f"{name}: env.step {full:.0f} us, physics {physics:.0f} us "
-              f"(python {100 * (full - physics) / full:.1f}%); evaluation {batched:.0f} against "
-              f"{plain:.0f} steps/s ({batched / plain:.2f} x)")  # fmt: skip
+        print(
+            f"{name}: env.step {full:.0f} us, physics {physics:.0f} us "
+            f"(python {100 * (full - physics) / full:.1f}%); evaluation {batched:.0f} against "
+            f"{plain:.0f} steps/s ({batched / plain:.2f} x)"
+        )
 
 
 if __name__ == "__main__":

@@ -22,8 +22,9 @@ from pathlib import Path
 import numpy as np
 
 
-def interleaved(task_name: str, actions: list[np.ndarray], counts: tuple[int, ...],
-                repeats: int) -> dict[int, float]:  # fmt: skip
+def interleaved(
+    task_name: str, actions: list[np.ndarray], counts: tuple[int, ...], repeats: int
+) -> dict[int, float]:
     """Best replay time of ``actions`` (one array per episode) through each count of
     environments stepped in turn, against one environment's."""
     from poil.tasks import get_task
@@ -64,8 +65,9 @@ def main() -> None:
     task.make_env().close()  # imports and registration, paid once
     expert = load_expert(args.expert)
     buffers: list = []
-    expert_rollout.rollout_episodes(task, expert, range(args.episodes), "sample", 0, buffers.extend,
-                            False)  # fmt: skip
+    expert_rollout.rollout_episodes(
+        task, expert, range(args.episodes), "sample", 0, buffers.extend, False
+    )
     with tempfile.TemporaryDirectory() as tmp, collect_module._minari_datasets_path(Path(tmp)):
         write = collect_module.DatasetWriter("bench/writer-v0", task, dict(algorithm_name="bench"))
         write(buffers[:1])  # creation apart
@@ -90,7 +92,7 @@ def main() -> None:
         "steps": int(sum(len(b.rewards) for b in buffers)),
         "interleaved": interleaved(
             args.task, [b.actions for b in buffers], (1, 2, 4, 8), args.repeats
-        ),  # fmt: skip
+        ),
         "writer_ms_per_episode": writer_ms,
         "expert_us": {n: expert_us(n) for n in (1, 8)},
     }

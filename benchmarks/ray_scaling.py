@@ -59,9 +59,19 @@ def measure(nodes: int, base: Path, args: argparse.Namespace, token: str) -> dic
 
         work = base / f"work-{nodes}"
         t0 = time.perf_counter()
-        reproduce(NAME, "smoke", experts=base / "experts", work=work,
-                  results=base / f"results-{nodes}", data_root=base / "minari", executor="ray",
-                  address=cluster.address, task_cpus=1, pin=True, progress=False)  # fmt: skip
+        reproduce(
+            NAME,
+            "smoke",
+            experts=base / "experts",
+            work=work,
+            results=base / f"results-{nodes}",
+            data_root=base / "minari",
+            executor="ray",
+            address=cluster.address,
+            task_cpus=1,
+            pin=True,
+            progress=False,
+        )
         wall = time.perf_counter() - t0
         ray.shutdown()
     run_dirs = sorted((work / "smoke").iterdir())

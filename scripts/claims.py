@@ -30,30 +30,53 @@ from poil.reproduce.status import experiment_status, member_step_rates
 from poil.reproduce.store import read_store, store_path
 
 COMPARISONS = (
-    ("Table 1 (§4.1), chosen reading: POIL λ=0 against BC on the same head",
-     f"table1_reading:full:POIL λ=0 · {R}", [f"table1_reading:full:BC · {R}"]),
-    ("Table 1 (§4.1), chosen reading: POIL λ=0 against the baselines (Gaussian head)",
-     f"table1_reading:full:POIL λ=0 · {R}", ["table1:full"]),
+    (
+        "Table 1 (§4.1), chosen reading: POIL λ=0 against BC on the same head",
+        f"table1_reading:full:POIL λ=0 · {R}",
+        [f"table1_reading:full:BC · {R}"],
+    ),
+    (
+        "Table 1 (§4.1), chosen reading: POIL λ=0 against the baselines (Gaussian head)",
+        f"table1_reading:full:POIL λ=0 · {R}",
+        ["table1:full"],
+    ),
     ("Table 1 (§4.1), R0: POIL λ=0 against BC", "table1:full:POIL λ=0", ["table1:full:BC"]),
     # Why POIL beats BC under H1: its weighting of the pairs (the stopped negative keeps only
     # that) or its negative (table1_mechanism).
-    ("Table 1 under H1: POIL λ=0 with its negative stopped against POIL λ=0 and BC",
-     f"table1_mechanism:full:{STOPPED_NEGATIVE} · H1",
-     ["table1_mechanism:full:POIL λ=0 · H1", "table1_mechanism:full:BC · H1"]),
-    ("Table 2 (§4.2), chosen reading: POIL against the baselines on Adroit",
-     f"table3_reading:full:POIL · {R}", ["table2:full"]),
-    ("Table 2 (§4.2), R0: POIL λ=0 against the baselines", "table2:full:POIL λ=0",
-     ["table2:full"]),
-    ("Table 3 (§4.3.1), chosen reading: POIL against BC and its ablations",
-     f"table3_reading:full:POIL · {R}", ["table3_reading:full"]),
+    (
+        "Table 1 under H1: POIL λ=0 with its negative stopped against POIL λ=0 and BC",
+        f"table1_mechanism:full:{STOPPED_NEGATIVE} · H1",
+        ["table1_mechanism:full:POIL λ=0 · H1", "table1_mechanism:full:BC · H1"],
+    ),
+    (
+        "Table 2 (§4.2), chosen reading: POIL against the baselines on Adroit",
+        f"table3_reading:full:POIL · {R}",
+        ["table2:full"],
+    ),
+    ("Table 2 (§4.2), R0: POIL λ=0 against the baselines", "table2:full:POIL λ=0", ["table2:full"]),
+    (
+        "Table 3 (§4.3.1), chosen reading: POIL against BC and its ablations",
+        f"table3_reading:full:POIL · {R}",
+        ["table3_reading:full"],
+    ),
     # Swamy et al. (2025, Theorem 2.4): linear POIL ("w/o sigmoid") converges to BC's gradient.
-    ("§4.3.1 and Swamy et al., chosen reading: linear POIL (w/o sigmoid) against BC",
-     f"table3_reading:full:POIL w/o sigmoid · {R}", [f"table3_reading:full:BC · {R}"]),
-    ("§4.3.1 and Swamy et al., R0: linear POIL (w/o sigmoid) against BC",
-     "table3:full:POIL w/o sigmoid · gauss", ["table3:full:BC · gauss"]),
-    ("Table 4 (§4.3.3), chosen reading: POIL against MCNN+MLP over every number of "
-     "demonstrations", f"table4_reading:full:POIL · {R}", ["table4_reading:full:MCNN+MLP"]),
-)  # fmt: skip
+    (
+        "§4.3.1 and Swamy et al., chosen reading: linear POIL (w/o sigmoid) against BC",
+        f"table3_reading:full:POIL w/o sigmoid · {R}",
+        [f"table3_reading:full:BC · {R}"],
+    ),
+    (
+        "§4.3.1 and Swamy et al., R0: linear POIL (w/o sigmoid) against BC",
+        "table3:full:POIL w/o sigmoid · gauss",
+        ["table3:full:BC · gauss"],
+    ),
+    (
+        "Table 4 (§4.3.3), chosen reading: POIL against MCNN+MLP over every number of "
+        "demonstrations",
+        f"table4_reading:full:POIL · {R}",
+        ["table4_reading:full:MCNN+MLP"],
+    ),
+)
 
 
 def comparison(title: str, a: str, b: list[str], results: Path) -> list[str]:
@@ -101,19 +124,27 @@ def table4_lines(results: Path) -> list[str]:
     lines = ["### Table 4 (§4.3.3): POIL above MCNN+MLP at each number of demonstrations", ""]
     for experiment, scale, poil, others in TABLE4_STORES:
         # the tables' seed-mean of each (task, demonstrations) row and method
-        mean = {k: c["mean"] for k, c in aggregate(experiment, _rows(results, experiment, scale)
-                                                   or []).items()}  # fmt: skip
+        mean = {
+            k: c["mean"]
+            for k, c in aggregate(experiment, _rows(results, experiment, scale) or []).items()
+        }
         if not mean:
             lines.append(f"{experiment}:{scale}: pending: no run of it yet")
             continue
         cells = []
         for other in others:
             for task in sorted({key[0] for key, _ in mean}):
-                rows = [(mean[(key, poil)], mean[(key, other)]) for key, m in mean
-                        if m == poil and key[0] == task and (key, other) in mean]  # fmt: skip
+                rows = [
+                    (mean[(key, poil)], mean[(key, other)])
+                    for key, m in mean
+                    if m == poil and key[0] == task and (key, other) in mean
+                ]
                 above = sum(a > b for a, b in rows)
-                cells.append(f"{task} above {other} at {above} of {len(rows)}" if rows
-                             else f"{task} against {other} pending")  # fmt: skip
+                cells.append(
+                    f"{task} above {other} at {above} of {len(rows)}"
+                    if rows
+                    else f"{task} against {other} pending"
+                )
         lines.append(f"{experiment}:{scale}: {poil}: " + "; ".join(cells))
     return lines
 
@@ -194,23 +225,27 @@ def _cell_means(
 ) -> dict[tuple[float, float], float]:
     """Each (β, λ) cell's mean over its seeds, or over ``seeds`` (a draw, repeats allowed):
     the tables' seed-mean (fsum, so the seeds' order does not change it)."""
-    return {cell: statistics.fmean(by_seed.values() if seeds is None else
-                                   [by_seed[s] for s in seeds])
-            for cell, by_seed in cells.items()}  # fmt: skip
+    return {
+        cell: statistics.fmean(by_seed.values() if seeds is None else [by_seed[s] for s in seeds])
+        for cell, by_seed in cells.items()
+    }
 
 
 def _lam0_best(mean: dict[tuple[float, float], float]) -> int:
     """At how many β λ = 0 is the best λ."""
     betas = {b for b, _ in mean}
-    return sum(max((lam for bb, lam in mean if bb == b), key=lambda lam: mean[(b, lam)]) == 0.0
-               for b in betas)  # fmt: skip
+    return sum(
+        max((lam for bb, lam in mean if bb == b), key=lambda lam: mean[(b, lam)]) == 0.0
+        for b in betas
+    )
 
 
 def _beta02_best(mean: dict[tuple[float, float], float]) -> int:
     """At how many λ β = 0.2 is the best β."""
     lams = {lam for _, lam in mean}
-    return sum(max((b for b, ll in mean if ll == lam), key=lambda b: mean[(b, lam)]) == 0.2
-               for lam in lams)  # fmt: skip
+    return sum(
+        max((b for b, ll in mean if ll == lam), key=lambda b: mean[(b, lam)]) == 0.2 for lam in lams
+    )
 
 
 def _lam3_worse(mean: dict[tuple[float, float], float]) -> list[bool]:
@@ -262,8 +297,9 @@ def figure2_verdict(means: dict[str, dict[tuple[float, float], float]]) -> str:
     held = {t: _statements_held(m) for t, m in complete.items()}
     per_task = {k: [t for t in held if k in held[t]] for k in FIGURE2_NEEDED}
     holds = [k for k, n in FIGURE2_NEEDED.items() if len(per_task[k]) >= n]
-    fails = [k for k, n in FIGURE2_NEEDED.items()
-             if len(complete) - len(per_task[k]) > FIGURE2_TASKS - n]  # fmt: skip
+    fails = [
+        k for k, n in FIGURE2_NEEDED.items() if len(complete) - len(per_task[k]) > FIGURE2_TASKS - n
+    ]
     if len(complete) < FIGURE2_TASKS:
         pending = f"verdict pending ({cells} of {FIGURE2_TASKS * FIGURE2_CELLS} cells)"
         if not complete:
@@ -281,8 +317,10 @@ def figure2_verdict(means: dict[str, dict[tuple[float, float], float]]) -> str:
         outcomes = dict.fromkeys(
             _verdict_word(n) for n in range(len(holds), len(FIGURE2_NEEDED) - len(fails) + 1)
         )
-        return (f"{pending}; on the complete {', '.join(complete)}: {', '.join(decided)}; "
-                f"so {' or '.join(outcomes)}")  # fmt: skip
+        return (
+            f"{pending}; on the complete {', '.join(complete)}: {', '.join(decided)}; "
+            f"so {' or '.join(outcomes)}"
+        )
     told = ", ".join(f"({k}) {', '.join(per_task[k]) or 'no task'}" for k in per_task)
     held_line = _numbered(holds, "holds", "hold") if holds else "no statement holds"
     return f"verdict {_verdict_word(len(holds))}: {held_line}; each holds on {told}"
@@ -307,8 +345,9 @@ def _figure2_cell(mean: dict[tuple[float, float], float]) -> str:
         parts.append(f"ρ(λ, return) median {statistics.median(rhos):+.2f} over {len(rhos)} β")
     lam_trend = falling_trend_p(mean)
     if lam_trend is not None:
-        parts.append(f"Page's test of return falling with λ p = {lam_trend[0]:.3g} "
-                     f"({lam_trend[1]} β)")  # fmt: skip
+        parts.append(
+            f"Page's test of return falling with λ p = {lam_trend[0]:.3g} ({lam_trend[1]} β)"
+        )
     parts.append(f"β=0.2 best at {beta02_best} of {len(lams)} λ")
     beta_trend = falling_trend_p({(lam, b): v for (b, lam), v in mean.items()})
     if beta_trend is not None:
@@ -318,8 +357,10 @@ def _figure2_cell(mean: dict[tuple[float, float], float]) -> str:
         parts.append(f"(β=0.2, λ=0) ranks {rank} of {len(mean)}")
     ratio, lam = ratio_pairs(mean)
     if ratio and lam:
-        parts.append(f"cells of equal λ/β differ by {statistics.fmean(ratio):.0f} ({len(ratio)} "
-                     f"pairs), of equal λ by {statistics.fmean(lam):.0f} ({len(lam)})")  # fmt: skip
+        parts.append(
+            f"cells of equal λ/β differ by {statistics.fmean(ratio):.0f} ({len(ratio)} "
+            f"pairs), of equal λ by {statistics.fmean(lam):.0f} ({len(lam)})"
+        )
     return ", ".join(parts)
 
 
@@ -362,8 +403,10 @@ def stability_lines(results: Path) -> list[str]:
     """'Enhances ... stability' (abstract): each method's spread over seeds, the seeds'
     population std of the last-10 return over its mean's magnitude, median over the slices
     (Table 1 at full scale, under R0 and under the chosen reading)."""
-    lines = ["### Stability (abstract): seeds' std / |mean| of the last-10 return, median over "
-             "slices", ""]  # fmt: skip
+    lines = [
+        "### Stability (abstract): seeds' std / |mean| of the last-10 return, median over slices",
+        "",
+    ]
     for experiment in STABILITY_STORES:
         spread: dict[str, list[float]] = defaultdict(list)
         for (_, method), cell in aggregate(experiment, _rows(results, experiment) or []).items():
@@ -390,9 +433,10 @@ def cost_lines(results: Path, work: Path) -> list[str]:
     lines = ["### Computational cost (§1): core-ms per member-step, training and evaluation", ""]
     for experiment in COST_STORES:
         statuses = [
-            s for s in experiment_status(experiment, "full", work, results)
+            s
+            for s in experiment_status(experiment, "full", work, results)
             if s.state == "done" and s.core_s
-        ]  # fmt: skip
+        ]
         rates = {k[0]: v for k, v in member_step_rates(statuses).items() if k[1:] == ("",)}
         if not rates:
             lines.append(f"{experiment}:full: pending (no finished group with its time)")
@@ -414,8 +458,12 @@ def cost_lines(results: Path, work: Path) -> list[str]:
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--results", type=Path, default=Path("results"))
-    p.add_argument("--work", type=Path, default=Path("runs/reproduce"),
-                   help="run directories of groups finished but not yet stored")  # fmt: skip
+    p.add_argument(
+        "--work",
+        type=Path,
+        default=Path("runs/reproduce"),
+        help="run directories of groups finished but not yet stored",
+    )
     args = p.parse_args()
     results = args.results
     lines = [f"Chosen reading: {R}.", ""]

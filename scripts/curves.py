@@ -22,14 +22,18 @@ def curve_rows(rows: list[dict], task: str | None, steps: list[int]) -> list[str
     curves = learning_curves([r for r in rows if task is None or r["task"] == task])
     head = ["task", "method", "data", *(f"{s}" for s in steps), "max (step)"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    flat = {(t, m, sel): by_step for (t, sel), by_method in curves.items()
-            for m, by_step in by_method.items()}  # fmt: skip
+    flat = {
+        (t, m, sel): by_step
+        for (t, sel), by_method in curves.items()
+        for m, by_step in by_method.items()
+    }
     for (t, method, selection), by_step in sorted(flat.items()):
         mean = {s: statistics.fmean(v) for s, v in by_step.items()}
         at = [f"{mean[s]:.1f}" if s in mean else "—" for s in steps]
         top = max(mean, key=mean.__getitem__)
-        lines.append(f"| {t} | {method} | {selection} | {' | '.join(at)} | "
-                     f"{mean[top]:.1f} ({top}) |")  # fmt: skip
+        lines.append(
+            f"| {t} | {method} | {selection} | {' | '.join(at)} | {mean[top]:.1f} ({top}) |"
+        )
     return lines
 
 

@@ -24,14 +24,18 @@ def summary(label: str, data: ExpertDataset, below: float | None = None) -> str:
     and the mean of the rest."""
     r, length = data.episode_returns(), data.episode_lengths
     short = length < length.max()
-    line = (f"{label}: {len(r)} episodes, return {r.mean():.1f} ± {r.std():.1f} (median "
-            f"{np.median(r):.1f}), length {length.mean():.1f} ({100 * short.mean():.1f}% end "
-            f"before {length.max()} steps)")  # fmt: skip
+    line = (
+        f"{label}: {len(r)} episodes, return {r.mean():.1f} ± {r.std():.1f} (median "
+        f"{np.median(r):.1f}), length {length.mean():.1f} ({100 * short.mean():.1f}% end "
+        f"before {length.max()} steps)"
+    )
     if below is not None:
         low = r < below
         rest = f"{r[~low].mean():.1f}" if (~low).any() else "none"
-        line += (f"; return < {below:g}: {100 * low.mean():.1f}% ({100 * (low & ~short).mean():.1f}"
-                 f"% running the full {length.max()} steps), the rest {rest}")  # fmt: skip
+        line += (
+            f"; return < {below:g}: {100 * low.mean():.1f}% ({100 * (low & ~short).mean():.1f}"
+            f"% running the full {length.max()} steps), the rest {rest}"
+        )
     return line
 
 

@@ -48,13 +48,17 @@ def member_table(run_dir: Path, window: int, keys: list[str] | None) -> list[str
         by_step = logged.get(m["member"], {})
         last = [by_step[s] for s in sorted(by_step)[-window:]]
         cells = [
-            f"{statistics.fmean(r[k] for r in last):.3g}" if last and all(k in r for r in last)
+            f"{statistics.fmean(r[k] for r in last):.3g}"
+            if last and all(k in r for r in last)
             else "—"
             for k in names
-        ]  # fmt: skip
+        ]
         hps = [f"{m['hparams'][k]:g}" if k in m["hparams"] else "—" for k in hp_names]
-        lines.append(f"| {m['member']} | {m['seed']} | " + " | ".join([*hps, *cells])
-                     + f" | {m['last10_return']:.1f} |")  # fmt: skip
+        lines.append(
+            f"| {m['member']} | {m['seed']} | "
+            + " | ".join([*hps, *cells])
+            + f" | {m['last10_return']:.1f} |"
+        )
     return lines
 
 

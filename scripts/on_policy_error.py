@@ -66,9 +66,14 @@ def rollout(
 
 
 def member_row(
-    policy: Policy, expert: ExpertPolicy, env: gym.Env, demo: np.ndarray, demo_actions: np.ndarray,
-    episodes: int, far: float,
-) -> dict[str, object]:  # fmt: skip
+    policy: Policy,
+    expert: ExpertPolicy,
+    env: gym.Env,
+    demo: np.ndarray,
+    demo_actions: np.ndarray,
+    episodes: int,
+    far: float,
+) -> dict[str, object]:
     def scaled(a: np.ndarray) -> np.ndarray:
         return np.asarray(normalize_action(policy.params, a))
 
@@ -134,9 +139,19 @@ def main() -> None:
         demo_actions = np.asarray(data.actions, np.float64)
         for policy in policies:
             row = member_row(policy, expert, env, demo, demo_actions, a.episodes, a.far)
-            print(json.dumps({"run": run_dir.name, "algo": cfg.algo, "task": cfg.task,
-                              "head": cfg.head, "tanh_eps": cfg.tanh_eps,
-                              "seed": policy.member["seed"], **row}))  # fmt: skip
+            print(
+                json.dumps(
+                    {
+                        "run": run_dir.name,
+                        "algo": cfg.algo,
+                        "task": cfg.task,
+                        "head": cfg.head,
+                        "tanh_eps": cfg.tanh_eps,
+                        "seed": policy.member["seed"],
+                        **row,
+                    }
+                )
+            )
 
 
 if __name__ == "__main__":

@@ -67,14 +67,22 @@ def main() -> None:
             total = float(np.sum(weight))
             for count in np.unique(at_bound):
                 rows = at_bound == count
-                print(json.dumps({
-                    "run": run_dir.name, "head": cfg.head, "tanh_eps": cfg.tanh_eps,
-                    **member.hparams, "seed": member.seed, "at_bound": int(count),
-                    "states": round(float(np.mean(rows)), 3),
-                    "margin": round(float(np.mean(margin[:, rows])), 2),
-                    "weight": round(float(np.mean(weight[rows])), 4),
-                    "weight_share": round(float(np.sum(weight[rows])) / total, 3),
-                }))  # fmt: skip
+                print(
+                    json.dumps(
+                        {
+                            "run": run_dir.name,
+                            "head": cfg.head,
+                            "tanh_eps": cfg.tanh_eps,
+                            **member.hparams,
+                            "seed": member.seed,
+                            "at_bound": int(count),
+                            "states": round(float(np.mean(rows)), 3),
+                            "margin": round(float(np.mean(margin[:, rows])), 2),
+                            "weight": round(float(np.mean(weight[rows])), 4),
+                            "weight_share": round(float(np.sum(weight[rows])) / total, 3),
+                        }
+                    )
+                )
 
 
 if __name__ == "__main__":

@@ -75,8 +75,9 @@ def refresh(report: Path, root: Path) -> list[str]:
         prov = json.loads((root / path).with_name("provenance.json").read_text())
         caption = text.rfind(path, 0, start)
         head = text[caption:start]
-        head = re.sub(r"`, \d+ of (\d+) groups\)", f"`, {len(prov['groups'])} of \\1 groups)", head,
-                      count=1)  # fmt: skip
+        head = re.sub(
+            r"`, \d+ of (\d+) groups\)", f"`, {len(prov['groups'])} of \\1 groups)", head, count=1
+        )
         text = text[:caption] + head + text[start:]
         done.append(f"{path}: refreshed ({len(lines) - 2} rows)")
     atomic_write_text(report, text)  # a stop mid-write leaves the old report whole

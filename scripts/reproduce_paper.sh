@@ -3,7 +3,7 @@
 # (the main question), then the reduced experiments (cheap, every table filled), then the
 # expensive rest. Resumable: rerun it after any stop and it continues.
 #
-#   scripts/reproduce_paper.sh            # EXPERTS, WORK, DATA_ROOT, LANES, DEADLINE, RESUMABLE may be set
+#   scripts/reproduce_paper.sh            # EXPERTS (else POIL_EXPERTS), WORK, DATA_ROOT, LANES, DEADLINE, RESUMABLE may be set
 #   scripts/reproduce_paper.sh --status   # where each experiment stands (one `poil status`), any time
 #
 # DEADLINE (any time `date -d` reads: "02:40", "now + 150 minutes"): the end of this sitting;
@@ -25,7 +25,7 @@
 # Table 4 (reduced) 2.6, Figure 2 (reduced) 3.3 (the last three measured: results/*/reduced).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-EXPERTS=${EXPERTS:-../shared/experts}
+EXPERTS=${EXPERTS:-${POIL_EXPERTS:-}}  # the experts folder: docs/experts.md
 WORK=${WORK:-runs/reproduce}
 LANES=${LANES:-0}
 if [ -n "${DEADLINE:-}" ]; then  # absolute once, so every later command has the same one
@@ -36,7 +36,8 @@ poil=(poil)
 if [ -x .venv/bin/poil ]; then poil=(.venv/bin/poil); fi
 
 queue() {  # the experiments in order; "$@": the executor's options
-  local common=(--experts "$EXPERTS" --work "$WORK" --results results --no-progress "$@")
+  local common=(--work "$WORK" --results results --no-progress "$@")
+  if [ -n "$EXPERTS" ]; then common+=(--experts "$EXPERTS"); fi
   if [ -n "${DATA_ROOT:-}" ]; then common+=(--data-root "$DATA_ROOT"); fi
   if [ -n "${DEADLINE:-}" ] && [ "${1:-}" != --executor ]; then
     common+=(--deadline "$DEADLINE")

@@ -54,8 +54,11 @@ def main() -> None:
                 if terminated or truncated:
                     break
             returns[start] = round(total, 1)
-        print(json.dumps({"member": m, **members[m].hparams, "seed": members[m].seed,
-                          "returns": returns}))  # fmt: skip
+        print(
+            json.dumps(
+                {"member": m, **members[m].hparams, "seed": members[m].seed, "returns": returns}
+            )
+        )
 
 
 if __name__ == "__main__":

@@ -44,9 +44,17 @@ def run_nodes(work: Path) -> dict[str, str | None]:
 
 
 def common(base: Path, name: str) -> list[str]:
-    return ["--experts", str(base / "experts"), "--data-root", str(base / "minari"),
-            "--work", str(base / name / "work"), "--results", str(base / name / "results"),
-            "--no-progress"]  # fmt: skip
+    return [
+        "--experts",
+        str(base / "experts"),
+        "--data-root",
+        str(base / "minari"),
+        "--work",
+        str(base / name / "work"),
+        "--results",
+        str(base / name / "results"),
+        "--no-progress",
+    ]
 
 
 def prepare(base: Path) -> None:
@@ -71,11 +79,18 @@ def sees(cluster: LocalCluster, node_id: str, path: Path) -> bool:
 
 
 def node_ids(cluster: LocalCluster) -> list[str]:
-    probe = ("import sys, ray; ray.init(address=sys.argv[1], logging_level='ERROR'); "
-             "print(' '.join(n['NodeID'] for n in ray.nodes() if n['Alive'] and not "
-             "n['Resources'].get('node:__internal_head__')))")  # fmt: skip
-    out = subprocess.run([sys.executable, "-c", probe, cluster.address], env=cluster.environ(),
-                         capture_output=True, text=True, check=True)  # fmt: skip
+    probe = (
+        "import sys, ray; ray.init(address=sys.argv[1], logging_level='ERROR'); "
+        "print(' '.join(n['NodeID'] for n in ray.nodes() if n['Alive'] and not "
+        "n['Resources'].get('node:__internal_head__')))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", probe, cluster.address],
+        env=cluster.environ(),
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     return out.stdout.split()
 
 
@@ -92,12 +107,24 @@ def no_shared_disk(base: Path) -> dict:
         cluster.add_node(cpus=1, hide=[Path("/tmp")], cores="1")
         (worker,) = node_ids(cluster)
         report["worker_sees_driver_folders"] = sees(cluster, worker, base)
-        ray_args = [*EXPERIMENT, "--executor", "ray", "--address", cluster.address,
-                    "--task-cpus", "1", "--no-pin"]  # fmt: skip
+        ray_args = [
+            *EXPERIMENT,
+            "--executor",
+            "ray",
+            "--address",
+            cluster.address,
+            "--task-cpus",
+            "1",
+            "--no-pin",
+        ]
         t0 = time.monotonic()
         remote = poil(["reproduce", *ray_args, *common(base, "ray")], cluster.environ())
-        report.update(ray_rc=remote.returncode, ray_err=remote.stderr[-3000:],
-                      ray_s=time.monotonic() - t0, worker=worker)  # fmt: skip
+        report.update(
+            ray_rc=remote.returncode,
+            ray_err=remote.stderr[-3000:],
+            ray_s=time.monotonic() - t0,
+            worker=worker,
+        )
         if remote.returncode == 0:
             report["nodes"] = run_nodes(base / "ray" / "work")
             report["ray_rows"] = store_rows(base / "ray" / "results")
@@ -119,7 +146,7 @@ def no_shared_disk(base: Path) -> dict:
                     *common(base, "bad"),
                 ],
                 cluster.environ(),
-            ),  # fmt: skip
+            ),
         }
         report["bad"] = {k: [p.returncode, p.stderr.strip()] for k, p in bad.items()}
         report["bad_left_work"] = (base / "bad" / "work").exists()
@@ -182,23 +209,39 @@ def s3_kill(base: Path) -> dict:
     boto3.client("s3").create_bucket(Bucket="poil-runs")
     storage = StorageSpec(STORAGE).open()
     env = {**os.environ, "POIL_CPU_DEVICES": "1"}
-    local = subprocess.run([*DRIVER, "reproduce", *EXPERIMENT, *common(base, "local")], env=env,
-                           capture_output=True, text=True)  # fmt: skip
+    local = subprocess.run(
+        [*DRIVER, "reproduce", *EXPERIMENT, *common(base, "local")],
+        env=env,
+        capture_output=True,
+        text=True,
+    )
     report: dict = {"local_rc": local.returncode, "local_err": local.stderr[-3000:]}
     with LocalCluster(env=S3_ENV) as cluster:
         cluster.start_head(cpus=1, cores="0")
         node = cluster.add_node(cpus=1, hide=[Path("/tmp")], cores="1")
         (worker,) = node_ids(cluster)
-        args = [*DRIVER, "reproduce", *EXPERIMENT, "--executor", "ray", "--address",
-                cluster.address, "--task-cpus", "1", "--no-pin", "--storage", STORAGE,
-                *common(base, "ray")]  # fmt: skip
+        args = [
+            *DRIVER,
+            "reproduce",
+            *EXPERIMENT,
+            "--executor",
+            "ray",
+            "--address",
+            cluster.address,
+            "--task-cpus",
+            "1",
+            "--no-pin",
+            "--storage",
+            STORAGE,
+            *common(base, "ray"),
+        ]
         log = open(base / "driver1.log", "w")  # noqa: SIM115
         first = subprocess.Popen(args, env=cluster.environ(), stdout=log, stderr=log)
         gids = [
             group_id(g)
             for g in groups(get_experiment("table1").cells)
             if g.cells[0].task == "hopper" and g.cells[0].algo == "bc" and g.cells[0].traj in (1, 2)
-        ]  # fmt: skip (cluster_driver's Table 1)
+        ]
 
         def on_worker_mid_group():
             for gid in gids:
@@ -222,13 +265,28 @@ def s3_kill(base: Path) -> dict:
         first.kill()  # the driver dies too, mid-group: Ray ends its tasks
         first.wait()
         report["driver_killed_at"] = in_storage(storage, gid)
-        status = subprocess.run([*DRIVER, "status", "table1", "--scale", "smoke", "--storage",
-                                 STORAGE, *common(base, "ray")[4:8]], env=env,
-                                capture_output=True, text=True)  # fmt: skip
+        status = subprocess.run(
+            [
+                *DRIVER,
+                "status",
+                "table1",
+                "--scale",
+                "smoke",
+                "--storage",
+                STORAGE,
+                *common(base, "ray")[4:8],
+            ],
+            env=env,
+            capture_output=True,
+            text=True,
+        )
         report.update(status=status.stdout, status_err=status.stderr[-2000:])
         second = subprocess.run(args, env=cluster.environ(), capture_output=True, text=True)
-        report.update(ray_rc=second.returncode, ray_err=second.stderr[-3000:],
-                      driver1=(base / "driver1.log").read_text()[-3000:])  # fmt: skip
+        report.update(
+            ray_rc=second.returncode,
+            ray_err=second.stderr[-3000:],
+            driver1=(base / "driver1.log").read_text()[-3000:],
+        )
     if second.returncode == 0:
         report["ray_rows"] = store_rows(base / "ray" / "results")
         report["nodes"] = run_nodes(base / "ray" / "work")

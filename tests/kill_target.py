@@ -12,11 +12,25 @@ if __name__ == "__main__":
     data = ex.DataSpec("mujoco/hopper.npz", "hopper", 1, "mean")
     cells = (
         ex.Cell("tiny", "BC", "bc", "hopper", data, traj=1),
-        ex.Cell("tiny", "POIL λ=1", "poil", "hopper", data, traj=1,
-                hparams=ex.hp_items(beta=0.2, lam=1.0)),
-        ex.Cell("tiny", "POIL λ=0", "poil", "hopper", data, traj=1,
-                hparams=ex.hp_items(beta=0.2, lam=0.0)),
-    )  # fmt: skip
+        ex.Cell(
+            "tiny",
+            "POIL λ=1",
+            "poil",
+            "hopper",
+            data,
+            traj=1,
+            hparams=ex.hp_items(beta=0.2, lam=1.0),
+        ),
+        ex.Cell(
+            "tiny",
+            "POIL λ=0",
+            "poil",
+            "hopper",
+            data,
+            traj=1,
+            hparams=ex.hp_items(beta=0.2, lam=0.0),
+        ),
+    )
     ex.EXPERIMENTS["tiny"] = ex.Experiment("tiny", "-", "tiny", cells)
     ex.SCALES["smoke"] = ex.Scale("smoke", 120, 2, 20, 20, 20, 1, max_demos=1)
     main(["reproduce", "tiny", "--scale", "smoke", "--no-progress", *sys.argv[1:]])

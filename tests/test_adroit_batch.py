@@ -63,8 +63,9 @@ def _compare(
 def test_batch_matches_env_step_with_random_actions(task_name, threads):
     rng = np.random.default_rng(0)
     dim = get_task(task_name).make_env().action_space.shape[0]
-    terminated = _compare(task_name, lambda j, obs: rng.uniform(-1.3, 1.3, dim), n=4,
-                          threads=threads)  # fmt: skip
+    terminated = _compare(
+        task_name, lambda j, obs: rng.uniform(-1.3, 1.3, dim), n=4, threads=threads
+    )
     if task_name == "pen":
         assert terminated > 0  # random actions drop the pen: PenDropTermination's branch
 

@@ -56,8 +56,18 @@ def test_collect_overhead_script_measures_each_part():
     from poil.embedded import expert_path
 
     script = Path(__file__).resolve().parents[1] / "benchmarks" / "collect_overhead.py"
-    args = [sys.executable, str(script), "--expert", str(expert_path("hopper")), "--task",
-            "hopper", "--episodes", "2", "--repeats", "1"]  # fmt: skip
+    args = [
+        sys.executable,
+        str(script),
+        "--expert",
+        str(expert_path("hopper")),
+        "--task",
+        "hopper",
+        "--episodes",
+        "2",
+        "--repeats",
+        "1",
+    ]
     out = json.loads(subprocess.run(args, capture_output=True, text=True, check=True).stdout)
     assert out["task"] == "hopper" and out["steps"] > 0
     assert out["interleaved"]["1"] == 1.0 and set(out["interleaved"]) == {"1", "2", "4", "8"}
@@ -78,7 +88,6 @@ def test_json_records_the_device_it_trained_on(monkeypatch, capsys, tmp_path):
     for name in ("eval_throughput", "startup_times"):
         monkeypatch.setattr(bench, name, dict)
     monkeypatch.setattr(bench, "collect_throughput", lambda experts: {})
-    monkeypatch.setattr(bench, "_shared_bench", lambda: tmp_path / "bench")  # no peers
     bench.main(as_json=True, members=(1, 3))
     out = json.loads(capsys.readouterr().out)
     assert out["platform"] == jax.default_backend() == "cpu"

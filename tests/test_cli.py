@@ -158,20 +158,36 @@ def test_each_algorithm_has_a_command_of_its_own(demo_path, tmp_path, capsys):
         (["poil", "--bc-weight", "0", "1"], ["--algo", "poil", "--lam", "0", "1"]),
         (["poil", "--beta", "0.2"], ["--algo", "poil"]),  # a default is left unset
         (["mcnn", "--distance-scale", "0.5"], ["--algo", "mcnn", "--lam", "0.5"]),
-        (["odice", "--residual-weight", "0.3", "--backward-weight", "2"],
-         ["--algo", "odice", "--lam", "0.3", "--eta", "2"]),
-        (["poil", "--no-sigmoid", "--negative-grad", "detach"],
-         ["--algo", "poil", "--sigmoid", "False", "--negative-grad", "detach"]),
+        (
+            ["odice", "--residual-weight", "0.3", "--backward-weight", "2"],
+            ["--algo", "odice", "--lam", "0.3", "--eta", "2"],
+        ),
+        (
+            ["poil", "--no-sigmoid", "--negative-grad", "detach"],
+            ["--algo", "poil", "--sigmoid", "False", "--negative-grad", "detach"],
+        ),
         (["iq_learn", "--temperature", "0.1"], ["--algo", "iq_learn", "--alpha", "0.1"]),
-    ]  # fmt: skip
+    ]
     for own, flat in pairs:
         mine = _parse(["train", *own, *common]).config()
         theirs = _parse(["train", *flat, *common])
         assert isinstance(theirs, TrainArgs)
         assert mine == theirs.config() and mine.digest() == theirs.config().digest(), own
     out = tmp_path / "run"
-    main(["train", "bc", *common, "--eval-every", "20", "--seeds", "1", "--no-progress",
-          "--out", str(out)])  # fmt: skip
+    main(
+        [
+            "train",
+            "bc",
+            *common,
+            "--eval-every",
+            "20",
+            "--seeds",
+            "1",
+            "--no-progress",
+            "--out",
+            str(out),
+        ]
+    )
     assert json.loads((out / "config.json").read_text())["config"]["algo"] == "bc"
 
 

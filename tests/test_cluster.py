@@ -61,8 +61,20 @@ def _reproduce(tmp_path: Path, *args: str) -> subprocess.CompletedProcess:
     """``poil reproduce table1 --tasks hopper --executor ray`` with ``args``, writing under
     ``tmp_path`` only."""
     poil = str(Path(sys.executable).with_name("poil"))
-    argv = [poil, "reproduce", "table1", "--tasks", "hopper", "--executor", "ray",
-            "--work", str(tmp_path / "w"), "--results", str(tmp_path / "r"), *args]  # fmt: skip
+    argv = [
+        poil,
+        "reproduce",
+        "table1",
+        "--tasks",
+        "hopper",
+        "--executor",
+        "ray",
+        "--work",
+        str(tmp_path / "w"),
+        "--results",
+        str(tmp_path / "r"),
+        *args,
+    ]
     return subprocess.run(argv, capture_output=True, text=True, timeout=120)
 
 
@@ -148,6 +160,16 @@ def test_docs_cluster_md_shows_the_commands_these_tests_run():
     cluster = LocalCluster(port=6390, token="-", temp_dir=Path("/tmp/ray-XXXX"))
     for command in (cluster.head_command(1), cluster.node_command(1)):
         assert " ".join(["ray", *command[1:]]) in shown
-    reproduce = ["poil", "reproduce", *EXPERIMENT, "--executor", "ray", "--address",
-                 cluster.address, "--task-cpus", "1", "--no-pin"]  # fmt: skip
+    reproduce = [
+        "poil",
+        "reproduce",
+        *EXPERIMENT,
+        "--executor",
+        "ray",
+        "--address",
+        cluster.address,
+        "--task-cpus",
+        "1",
+        "--no-pin",
+    ]
     assert " ".join(reproduce) in shown

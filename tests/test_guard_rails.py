@@ -79,13 +79,24 @@ def test_a_bad_argument_is_one_line_before_any_work(
 
 def test_integer_actions_are_refused_naming_the_field(tmp_path, capsys):
     ds = controller_demonstrations(episodes=1)
-    names = ("observations", "next_observations", "rewards", "terminations", "truncations",
-             "episode_starts")  # fmt: skip
+    names = (
+        "observations",
+        "next_observations",
+        "rewards",
+        "terminations",
+        "truncations",
+        "episode_starts",
+    )
     arrays = {k: getattr(ds, k) for k in names}
     path = tmp_path / "ints.npz"
-    np.savez(path, format=np.array("poil-dataset/1"), source=np.array("t"),
-             selection=np.array("all"), actions=np.round(ds.actions).astype(np.int64),
-             **arrays)  # fmt: skip
+    np.savez(
+        path,
+        format=np.array("poil-dataset/1"),
+        source=np.array("t"),
+        selection=np.array("all"),
+        actions=np.round(ds.actions).astype(np.int64),
+        **arrays,
+    )
     code, err = run_cli(train_args(str(path), tmp_path / "run"), capsys)
     assert code == 2 and "field 'actions': expected shape" in err and "dtype int64" in err
 
@@ -249,19 +260,33 @@ def test_random_arguments_and_files_give_a_run_or_one_line(demo_path, tmp_path, 
 @pytest.mark.parametrize(
     "args, message",
     [
-        (["collect", "--expert", "e.npz", "--task", "hopper", "--out", "a/b-v0", "--workers",
-          "0"], "--workers: expected an integer >= 1, got 0"),
+        (
+            [
+                "collect",
+                "--expert",
+                "e.npz",
+                "--task",
+                "hopper",
+                "--out",
+                "a/b-v0",
+                "--workers",
+                "0",
+            ],
+            "--workers: expected an integer >= 1, got 0",
+        ),
         (["eval", "--run", "r", "--episodes", "0"], "--episodes: expected an integer >= 1, got 0"),
         (["expert", "train", "--out", "x", "--lr", "-1"], "--lr: expected a finite number > 0"),
         (["reproduce", "table1", "--task-cpus", "0"], "--task-cpus: expected an integer >= 1"),
         (["reproduce", "table1", "--deadline", "soon"], "deadline: expected an ISO-8601 time"),
-        (["reproduce", "table1", "--deadline", "2h", "--executor", "ray"],
-         "--deadline: the local executor only"),
+        (
+            ["reproduce", "table1", "--deadline", "2h", "--executor", "ray"],
+            "--deadline: the local executor only",
+        ),
         (["reproduce", "table1", "--resumable"], "--resumable: only with --deadline"),
         (["train", "--dataset", "d.npz", "--head", "box"], "invalid choice 'box' for argument"),
         (["train", "--steps", "1.5"], "Error parsing --steps"),
     ],
-)  # fmt: skip
+)
 def test_every_command_checks_its_arguments_first(tmp_path, capsys, args, message, monkeypatch):
     monkeypatch.chdir(tmp_path)
     code, err = run_cli(args, capsys)

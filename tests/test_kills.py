@@ -49,9 +49,13 @@ class Kills:
 
 
 def kill_and_finish(
-    cmd: list[str], rng: np.random.Generator, kills: int, span: tuple, watch: Path | None = None,
+    cmd: list[str],
+    rng: np.random.Generator,
+    kills: int,
+    span: tuple,
+    watch: Path | None = None,
     pattern: str = "checkpoint.npz",
-) -> Kills:  # fmt: skip
+) -> Kills:
     """Start ``cmd`` again and again, each time killing it after a random delay in ``span``
     seconds, until ``kills`` kills were made (a start that finishes before its kill counts
     none); then once more to the end.
@@ -70,8 +74,7 @@ def kill_and_finish(
         delay, after = float(rng.uniform(*span)), float(rng.uniform(0.0, 0.1))
         mid_run = watch is not None and bool(rng.random() < 0.75)
         before = 0 if watch is None else newest(watch, pattern)
-        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                                cwd=HERE)  # fmt: skip
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=HERE)
         kill_at = time.monotonic() + (60.0 if mid_run else delay)
         progressed = False
         while proc.poll() is None and time.monotonic() < kill_at:
@@ -103,8 +106,13 @@ def test_train_killed_eight_times_resumes_to_the_uninterrupted_run(demo_path, tm
         return a
 
     subprocess.run([*POIL, *args(tmp_path / "full")], check=True, capture_output=True)
-    kills = kill_and_finish([*POIL, *args(tmp_path / "cut")], np.random.default_rng(8), 8,
-                            (1.5, 6.0), watch=tmp_path / "cut")  # fmt: skip
+    kills = kill_and_finish(
+        [*POIL, *args(tmp_path / "cut")],
+        np.random.default_rng(8),
+        8,
+        (1.5, 6.0),
+        watch=tmp_path / "cut",
+    )
     assert kills.made == 8 and kills.mid_run >= 6  # rng 8 draws 6 mid-run starts of 8
     for name in ("eval.csv", "metrics.jsonl", "summary.json"):
         full, cut = (tmp_path / d / name for d in ("full", "cut"))
@@ -121,18 +129,40 @@ def test_collect_killed_six_times_gives_the_uninterrupted_dataset(tmp_path):
     expert = write(tmp_path / "hopper.npz", berkeley_arrays())
 
     def cmd(root):
-        return [*POIL, "collect", "--expert", expert, "--task", "hopper", "--episodes", "400",
-                "--actions", "sample", "--seed", "4", "--out", "test/k-v0",
-                "--root", str(root)]  # fmt: skip
+        return [
+            *POIL,
+            "collect",
+            "--expert",
+            expert,
+            "--task",
+            "hopper",
+            "--episodes",
+            "400",
+            "--actions",
+            "sample",
+            "--seed",
+            "4",
+            "--out",
+            "test/k-v0",
+            "--root",
+            str(root),
+        ]
 
     subprocess.run(cmd(tmp_path / "full"), check=True, capture_output=True)
     # Some kills land after episodes reached the dataset's file (the first flush), so that the
     # next start has a half-written dataset to clear.
-    kills = kill_and_finish(cmd(tmp_path / "cut"), np.random.default_rng(6), 6, (1.0, 5.0),
-                            watch=tmp_path / "cut", pattern="*.hdf5")  # fmt: skip
+    kills = kill_and_finish(
+        cmd(tmp_path / "cut"),
+        np.random.default_rng(6),
+        6,
+        (1.0, 5.0),
+        watch=tmp_path / "cut",
+        pattern="*.hdf5",
+    )
     assert kills.made == 6 and kills.mid_run >= 2, kills
-    one, two = (minari.MinariDataset(tmp_path / d / "test" / "k-v0" / "data") for d in
-                ("full", "cut"))  # fmt: skip
+    one, two = (
+        minari.MinariDataset(tmp_path / d / "test" / "k-v0" / "data") for d in ("full", "cut")
+    )
     assert one.total_episodes == two.total_episodes == 400
     for a, b in zip(one.iterate_episodes(), two.iterate_episodes(), strict=True):
         for name in ("observations", "actions", "rewards", "terminations", "truncations"):
@@ -148,10 +178,18 @@ def test_reproduce_killed_six_times_keeps_every_row_once(tmp_path):
 
     def cmd(name):
         run = tmp_path / name
-        return [sys.executable, str(HERE / "kill_target.py"),
-                "--experts", str(tmp_path / "experts"), "--work", str(run / "work"),
-                "--results", str(run / "results"),
-                "--data-root", str(tmp_path / "minari")]  # fmt: skip
+        return [
+            sys.executable,
+            str(HERE / "kill_target.py"),
+            "--experts",
+            str(tmp_path / "experts"),
+            "--work",
+            str(run / "work"),
+            "--results",
+            str(run / "results"),
+            "--data-root",
+            str(tmp_path / "minari"),
+        ]
 
     subprocess.run(cmd("full"), check=True, capture_output=True, cwd=HERE)
     kills = kill_and_finish(cmd("cut"), np.random.default_rng(7), 6, (1.5, 7.0), tmp_path / "cut")
@@ -161,8 +199,10 @@ def test_reproduce_killed_six_times_keeps_every_row_once(tmp_path):
         with open(tmp_path / name / "results" / "tiny" / "smoke" / "results.csv") as f:
             import csv
 
-            return [(r["method"], r["seed"], r["step"], r["metric"], r["value"])
-                    for r in csv.DictReader(f)]  # fmt: skip
+            return [
+                (r["method"], r["seed"], r["step"], r["metric"], r["value"])
+                for r in csv.DictReader(f)
+            ]
 
     full, cut = rows("full"), rows("cut")
     assert len(cut) == len(set(cut)) and sorted(cut) == sorted(full)

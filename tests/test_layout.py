@@ -36,8 +36,16 @@ def tiny_store(tmp_path_factory):
     experts = base / "experts" / "mujoco"
     experts.mkdir(parents=True)
     shutil.copy(embedded.expert_path("hopper"), experts / "hopper.npz")
-    args = ["--experts", str(base / "experts"), "--work", str(base / "work"), "--results",
-            str(base / "results"), "--data-root", str(base / "minari")]  # fmt: skip
+    args = [
+        "--experts",
+        str(base / "experts"),
+        "--work",
+        str(base / "work"),
+        "--results",
+        str(base / "results"),
+        "--data-root",
+        str(base / "minari"),
+    ]
     env = {**os.environ, "POIL_CPU_DEVICES": "2"}
     subprocess.run([*TINY, *args], check=True, capture_output=True, env=env, cwd=HERE)
     return base / "results" / "tiny" / "smoke", args, env
@@ -57,8 +65,9 @@ def test_check_reruns_a_stored_group_to_the_stores_rows(tiny_store):
     store, args, env = tiny_store
     prov = json.loads((store / "provenance.json").read_text())
     gid = Path(next(iter(prov["groups"].values()))["run_dir"]).name
-    done = subprocess.run([*TINY, *args, "--check", gid], capture_output=True, text=True,
-                          env=env, cwd=HERE)  # fmt: skip
+    done = subprocess.run(
+        [*TINY, *args, "--check", gid], capture_output=True, text=True, env=env, cwd=HERE
+    )
     assert done.returncode == 0, done.stderr[-2000:]
     line = next(x for x in done.stdout.splitlines() if "rows equal the store's" in x)
     n = int(line.split(" of ")[1].split()[0])
@@ -71,8 +80,9 @@ def test_check_reruns_a_stored_group_to_the_stores_rows(tiny_store):
     changed = text.replace(target["value"], str(float(target["value"]) + 1.0), 1)
     try:
         csv_path.write_text(changed)
-        bad = subprocess.run([*TINY, *args, "--check", gid], capture_output=True, text=True,
-                             env=env, cwd=HERE)  # fmt: skip
+        bad = subprocess.run(
+            [*TINY, *args, "--check", gid], capture_output=True, text=True, env=env, cwd=HERE
+        )
     finally:
         csv_path.write_text(text)
     assert bad.returncode == 1
@@ -81,8 +91,9 @@ def test_check_reruns_a_stored_group_to_the_stores_rows(tiny_store):
 
 def test_another_layout_is_refused_in_the_same_store(tiny_store):
     store, args, env = tiny_store
-    done = subprocess.run([*TINY, *args, "--devices", "2"], capture_output=True, text=True,
-                          env=env, cwd=HERE)  # fmt: skip
+    done = subprocess.run(
+        [*TINY, *args, "--devices", "2"], capture_output=True, text=True, env=env, cwd=HERE
+    )
     assert done.returncode == 2
     assert f"{store / 'provenance.json'}: layout: its groups trained with 1 JAX CPU device" in (
         done.stderr

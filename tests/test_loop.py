@@ -122,8 +122,10 @@ def test_members_split_across_devices_equal_one_device(data, members, mode):
         np.testing.assert_allclose(m_split[k], m_one[k], rtol=1e-5, atol=1e-6)
 
 
-@pytest.mark.parametrize("members,devices,length", [(3, 2, 1000), (27, 2, 1000), (5, 3, 7),
-                                                     (2, 2, 10), (4, 4, 3), (7, 1, 5)])  # fmt: skip
+@pytest.mark.parametrize(
+    "members,devices,length",
+    [(3, 2, 1000), (27, 2, 1000), (5, 3, 7), (2, 2, 10), (4, 4, 3), (7, 1, 5)],
+)
 def test_wrap_schedule_balances_the_devices_and_runs_every_update_once(members, devices, length):
     plans = wrap_schedule(members, devices, length)
     assert len(plans) == devices

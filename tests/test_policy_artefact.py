@@ -37,8 +37,17 @@ def _observations(n: int = 6) -> np.ndarray:
 @pytest.mark.parametrize("head", ["gauss", "tanh"])
 @pytest.mark.parametrize("algo", sorted(REGISTRY))
 def test_load_and_export_act_as_the_checkpoint(demo_path, tmp_path, algo, head):
-    cfg = tiny_config(demo_path, algo=algo, head=head, steps=20, chunk=20, eval_every=20,
-                      seeds=2, hidden=(8,), eval_episodes=1)  # fmt: skip
+    cfg = tiny_config(
+        demo_path,
+        algo=algo,
+        head=head,
+        steps=20,
+        chunk=20,
+        eval_every=20,
+        seeds=2,
+        hidden=(8,),
+        eval_episodes=1,
+    )
     run = tmp_path / "run"
     train(cfg, run, progress=False)
     loaded = load_run(run)  # the checkpoint, rebuilt with the dataset
@@ -85,8 +94,7 @@ def test_a_run_needs_no_dataset_after_training(demo_path, tmp_path, capsys):
     with pytest.raises(SystemExit):  # the expert exporter sends a train run to `poil export`
         main(["expert", "export", str(run), "--out", str(tmp_path / "e.npz")])
     assert "use `poil export" in capsys.readouterr().err
-    main(["eval", "--policy", str(tmp_path / "p.npz"), "--episodes", "3", "--stochastic",
-          "--json"])  # fmt: skip
+    main(["eval", "--policy", str(tmp_path / "p.npz"), "--episodes", "3", "--stochastic", "--json"])
     out = json.loads(capsys.readouterr().out)
     assert out["members"][0]["seed"] == 1 and not out["deterministic"]
 
@@ -98,8 +106,21 @@ def test_collect_rolls_out_an_exported_policy(demo_path, tmp_path, capsys):
     train(tiny_config(demo_path, steps=20, chunk=20, eval_every=20), run, progress=False)
     file = tmp_path / "policy.npz"
     main(["export", str(run), "--out", str(file)])
-    main(["collect", "--expert", str(file), "--task", DEMO_TASK, "--episodes", "2",
-          "--out", "test/p-v0", "--root", str(tmp_path / "minari")])  # fmt: skip
+    main(
+        [
+            "collect",
+            "--expert",
+            str(file),
+            "--task",
+            DEMO_TASK,
+            "--episodes",
+            "2",
+            "--out",
+            "test/p-v0",
+            "--root",
+            str(tmp_path / "minari"),
+        ]
+    )
     capsys.readouterr()
     ds = minari.MinariDataset(tmp_path / "minari" / "test" / "p-v0" / "data")
     policy = poil.load_policy(file)
@@ -115,8 +136,7 @@ def test_stochastic_evaluation_draws_fresh_noise_at_every_step(demo_path, tmp_pa
     from poil.policy import evaluate_policies
 
     run = tmp_path / "run"
-    train(tiny_config(demo_path, steps=20, chunk=20, eval_every=20, seeds=1), run,
-          progress=False)  # fmt: skip
+    train(tiny_config(demo_path, steps=20, chunk=20, eval_every=20, seeds=1), run, progress=False)
     mean = evaluate_policies(run, 4)["members"][0]
     one = evaluate_policies(run, 4, deterministic=False)["members"][0]
     two = evaluate_policies(run, 4, deterministic=False)["members"][0]
@@ -146,8 +166,15 @@ def test_the_evaluator_hands_the_policy_a_fresh_key_at_every_step():
             return jnp.zeros(obs.shape[:-1] + (act_dim,))
 
         spec = PolicySpec(obs_dim, act_dim, hidden=(4,))
-        evaluator = Evaluator(task, spec, members=2, episodes=1, deterministic=deterministic,
-                              policy=policy, batched=False)  # fmt: skip
+        evaluator = Evaluator(
+            task,
+            spec,
+            members=2,
+            episodes=1,
+            deterministic=deterministic,
+            policy=policy,
+            batched=False,
+        )
         result = evaluator(jnp.zeros(2), key)
         evaluator.close()
         assert len(seen) == 2 * int(result.lengths.max())  # one key per member per step

@@ -19,8 +19,11 @@ def test_the_policy_example_runs(tmp_path, monkeypatch, capsys):
     demo = tmp_path / "demo.npz"
     save_npz(controller_demonstrations(episodes=1), demo)
     monkeypatch.chdir(tmp_path)
-    train(tiny_config(str(demo), steps=20, chunk=20, eval_every=20), "runs/hopper-poil",
-          progress=False)  # fmt: skip
+    train(
+        tiny_config(str(demo), steps=20, chunk=20, eval_every=20),
+        "runs/hopper-poil",
+        progress=False,
+    )
     exec(compile(block, "README.md", "exec"), {})
     printed = capsys.readouterr().out
     assert printed.startswith("Policy(poil on InvertedPendulum-v5, member {'seed': 0")

@@ -22,8 +22,13 @@ def test_the_paper_matrices():
     t1 = ex.get_experiment("table1")
     assert len(t1.cells) == 3 * 3 * 6  # tasks x trajectories x methods
     assert {c.method for c in t1.cells} == {
-        "BC", "IQ-Learn", "MCNN", "O-DICE", "POIL λ=1", "POIL λ=0"
-    }  # fmt: skip
+        "BC",
+        "IQ-Learn",
+        "MCNN",
+        "O-DICE",
+        "POIL λ=1",
+        "POIL λ=0",
+    }
     assert all(dict(c.hparams).get("beta") == 0.2 for c in t1.cells if c.algo == "poil")
     t2 = ex.get_experiment("table2")
     assert all(c.demos == 5000 and c.data.actions == "sample" for c in t2.cells)
@@ -192,8 +197,11 @@ def test_reproduce_resumes_without_lost_or_duplicated_rows(tiny):
     keys = [_key(r) for r in rows]
     assert len(keys) == len(set(keys))  # no duplicates
     # Every row of an uninterrupted run, per-step ones included, with its numbers ...
-    fresh = {**tiny, "work": tiny["work"].with_name("fresh-work"),
-             "results": tiny["results"].with_name("fresh-results")}  # fmt: skip
+    fresh = {
+        **tiny,
+        "work": tiny["work"].with_name("fresh-work"),
+        "results": tiny["results"].with_name("fresh-results"),
+    }
     reference = read_store(
         reproduce("tiny", "smoke", progress=False, **{k: str(v) for k, v in fresh.items()})
     )
@@ -237,11 +245,21 @@ def test_table_rendering_against_a_hand_made_store(tmp_path):
         ("MCNN", (2000.0, 2000.0)),
     ):
         for seed, v in enumerate(values):
-            rows.append({
-                "experiment": "table1", "scale": "full", "method": method, "task": "hopper",
-                "dataset": "d", "selection": "traj1", "seed": seed, "hparams": "{}",
-                "step": 100000, "metric": "last10_return", "value": v,
-            })  # fmt: skip
+            rows.append(
+                {
+                    "experiment": "table1",
+                    "scale": "full",
+                    "method": method,
+                    "task": "hopper",
+                    "dataset": "d",
+                    "selection": "traj1",
+                    "seed": seed,
+                    "hparams": "{}",
+                    "step": 100000,
+                    "metric": "last10_return",
+                    "value": v,
+                }
+            )
     write_store(tmp_path / "table1" / "full" / "results.csv", rows)
     markdown, text = render("table1", "full", tmp_path)
     line = next(x for x in markdown.splitlines() if x.startswith("| hopper | traj1 |"))
@@ -264,11 +282,21 @@ def test_a_reduced_table_states_its_own_steps_only(tmp_path):
     # The scale line gives the steps; a title naming the paper's 100k would contradict it.
     for name in ex.EXPERIMENTS:
         assert "steps" not in ex.get_experiment(name).title, name
-    rows = [{
-        "experiment": "table1", "scale": "reduced", "method": "BC", "task": "hopper",
-        "dataset": "d", "selection": "traj1", "seed": 0, "hparams": "{}",
-        "step": 20000, "metric": "last10_return", "value": 1000.0,
-    }]  # fmt: skip
+    rows = [
+        {
+            "experiment": "table1",
+            "scale": "reduced",
+            "method": "BC",
+            "task": "hopper",
+            "dataset": "d",
+            "selection": "traj1",
+            "seed": 0,
+            "hparams": "{}",
+            "step": 20000,
+            "metric": "last10_return",
+            "value": 1000.0,
+        }
+    ]
     write_store(tmp_path / "table1" / "reduced" / "results.csv", rows)
     markdown, _ = render("table1", "reduced", tmp_path)
     assert "20000 steps" in markdown and "100k" not in markdown and "100000" not in markdown
@@ -293,10 +321,15 @@ def test_iqm_bootstrap_and_probability_of_improvement():
 def _scores(method: str, task: str, values: list[float]) -> list[dict]:
     """Store rows of one method's last-10 normalised scores on one task slice."""
     return [
-        {"metric": "last10_score", "method": method, "task": task, "selection": "traj=1",
-         "value": v}
+        {
+            "metric": "last10_score",
+            "method": method,
+            "task": task,
+            "selection": "traj=1",
+            "value": v,
+        }
         for v in values
-    ]  # fmt: skip
+    ]
 
 
 def test_aggregates_compare_methods_on_the_slices_all_of_them_have():
@@ -355,10 +388,17 @@ def test_head_to_head_pairs_compare_on_the_slices_both_have():
 
 def _store(results: Path, experiment: str, scale: str, scores: list[dict], dataset="d") -> None:
     rows = [
-        {"experiment": experiment, "scale": scale, "dataset": dataset, "seed": i, "hparams": "{}",
-         "step": 100000, **r}
+        {
+            "experiment": experiment,
+            "scale": scale,
+            "dataset": dataset,
+            "seed": i,
+            "hparams": "{}",
+            "step": 100000,
+            **r,
+        }
         for i, r in enumerate(scores)
-    ]  # fmt: skip
+    ]
     write_store(results / experiment / scale / "results.csv", rows)
 
 
@@ -383,8 +423,18 @@ def test_compare_crosses_stores_without_pooling_a_method_name_they_share(tmp_pat
     assert "| table1:full:BC | 1 | 35.0 [30.0, 40.0] | 20.0 [20.0, 20.0] | 1.00 |" in lines
     assert any(x.startswith("Note: table1:full:BC read other datasets") for x in lines)
     figure = tmp_path / "figures" / "a_vs_bc.png"
-    main(["compare", a, "table1:full:BC", "--results", str(tmp_path), "--json",
-          "--plot", str(figure)])  # fmt: skip
+    main(
+        [
+            "compare",
+            a,
+            "table1:full:BC",
+            "--results",
+            str(tmp_path),
+            "--json",
+            "--plot",
+            str(figure),
+        ]
+    )
     assert json.loads(capsys.readouterr().out)[0]["p_a_better"] == 1.0
     assert figure.stat().st_size > 0 and figure.with_suffix(".svg").is_file()
     for bad, message in (
@@ -419,11 +469,21 @@ def test_plots_are_written(tmp_path):
         for seed in range(2):
             for step in (100, 200):
                 for metric, v in (("return", base + step), ("score", (base + step) / 35)):
-                    rows.append({
-                        "experiment": "table1", "scale": "smoke", "method": method,
-                        "task": "hopper", "dataset": "d", "selection": "traj1", "seed": seed,
-                        "hparams": "{}", "step": step, "metric": metric, "value": v + seed,
-                    })  # fmt: skip
+                    rows.append(
+                        {
+                            "experiment": "table1",
+                            "scale": "smoke",
+                            "method": method,
+                            "task": "hopper",
+                            "dataset": "d",
+                            "selection": "traj1",
+                            "seed": seed,
+                            "hparams": "{}",
+                            "step": step,
+                            "metric": metric,
+                            "value": v + seed,
+                        }
+                    )
             rows.append({**rows[-1], "metric": "last10_score", "step": 200})
     write_store(tmp_path / "table1" / "smoke" / "results.csv", rows)
     paths = write_plots("table1", "smoke", tmp_path)
@@ -451,13 +511,24 @@ def test_figure2_is_drawn_from_the_grid(tmp_path, monkeypatch):
     monkeypatch.setattr(plotting, "save", keep)
 
     rows = [
-        {"experiment": "fig2", "scale": "smoke", "method": f"β={b:g} λ={lam:g}", "task": "hopper",
-         "dataset": "d", "selection": "traj1", "seed": seed, "step": 200,
-         "hparams": json.dumps({"beta": b, "lam": lam}), "metric": metric,
-         "value": 1000.0 * lam + 10 * seed + b}
-        for b in (0.2, 1.0) for lam in (0.0, 1.0) for seed in range(2)
+        {
+            "experiment": "fig2",
+            "scale": "smoke",
+            "method": f"β={b:g} λ={lam:g}",
+            "task": "hopper",
+            "dataset": "d",
+            "selection": "traj1",
+            "seed": seed,
+            "step": 200,
+            "hparams": json.dumps({"beta": b, "lam": lam}),
+            "metric": metric,
+            "value": 1000.0 * lam + 10 * seed + b,
+        }
+        for b in (0.2, 1.0)
+        for lam in (0.0, 1.0)
+        for seed in range(2)
         for metric in ("return", "last10_return")
-    ]  # fmt: skip
+    ]
     write_store(tmp_path / "fig2" / "smoke" / "results.csv", rows)
     names = {p.name for p in write_plots("fig2", "smoke", tmp_path)}
     assert {"figure2.png", "figure2.svg"} <= names
@@ -505,8 +576,9 @@ def test_ray_executor_gives_the_local_rows(tiny, tmp_path, monkeypatch):
 
 def test_running_some_methods_keeps_the_others_rows(tiny):
     args = {k: str(v) for k, v in tiny.items()}
-    first = reproduce("tiny", "smoke", only_methods=("BC",), progress=False, render_each=True,
-                      **args)  # fmt: skip
+    first = reproduce(
+        "tiny", "smoke", only_methods=("BC",), progress=False, render_each=True, **args
+    )
     # Rendered with the store after the group, before any other method has run.
     table = (first.parent / "table.md").read_text()
     assert "| BC | POIL λ=1 | POIL λ=0 |" in table and "not run" in table
@@ -552,6 +624,37 @@ def test_data_a_kill_cut_off_is_collected_again(tiny):
     assert not collected(target, 1)
     assert Path(ensure_data(cell, sc, tiny["experts"], tiny["data_root"])) == target
     assert collected(target, 1)
+
+
+def test_experts_come_from_the_flag_else_poil_experts_and_only_data_to_collect_needs_them(
+    tiny, monkeypatch, capsys
+):
+    from poil.data.dataset import DataError
+    from poil.data.experts import experts_folder
+    from poil.reproduce.data import ensure_data, scaled_dataset_id
+
+    cell = ex.get_experiment("tiny").cells[0]
+    sc = ex.SCALES["smoke"]
+    monkeypatch.delenv("POIL_EXPERTS", raising=False)
+    with pytest.raises(DataError) as raised:
+        reproduce(
+            "tiny",
+            "smoke",
+            progress=False,
+            work=str(tiny["work"]),
+            results=str(tiny["results"]),
+            data_root=str(tiny["data_root"]),
+        )
+    assert str(raised.value) == (
+        f"collecting {scaled_dataset_id(cell, sc)} for hopper: no folder of expert weights "
+        "(pass --experts DIR or set POIL_EXPERTS=DIR; neither is set)"
+    )
+    assert not (tiny["data_root"] / scaled_dataset_id(cell, sc)).exists()
+    # From the environment variable; then, the data collected, no experts at all.
+    monkeypatch.setenv("POIL_EXPERTS", str(tiny["experts"]))
+    target = ensure_data(cell, sc, experts_folder(None), tiny["data_root"])
+    monkeypatch.delenv("POIL_EXPERTS")
+    assert ensure_data(cell, sc, experts_folder(None), tiny["data_root"]) == target
 
 
 def _hold_data_lock(dataset_dir: Path):
@@ -691,11 +794,18 @@ def test_a_group_another_experiments_store_holds_is_not_trained_again(tiny, monk
     import poil.reproduce.runner as runner
 
     heads = tuple(
-        ex.Cell("tiny_heads", ex.with_head(c.method, "gauss"), c.algo, c.task, c.data,
-                traj=c.traj, hparams=c.hparams)
+        ex.Cell(
+            "tiny_heads",
+            ex.with_head(c.method, "gauss"),
+            c.algo,
+            c.task,
+            c.data,
+            traj=c.traj,
+            hparams=c.hparams,
+        )
         for c in ex.get_experiment("tiny").cells
         if not c.missing
-    )  # fmt: skip
+    )
     monkeypatch.setitem(
         ex.EXPERIMENTS, "tiny_heads", ex.Experiment("tiny_heads", "-", "tiny heads", heads)
     )
@@ -971,9 +1081,9 @@ def test_the_chosen_reading_at_full_scale_shares_the_runs_it_can():
     sampled = [c for c in chosen if c.algo == "poil" and dict(c.options).get("negative") is None]
     assert sampled and {dict(c.options)["negative_grad"] for c in sampled} == {"detach"}
     assert {c.method for g in t3.values() for c in g.cells} == {
-        f"{m} · H1ε" for m in ("BC", "POIL", "POIL w/o sigmoid", "POIL w/o stochastic",
-                               "POIL w/o both")
-    }  # fmt: skip
+        f"{m} · H1ε"
+        for m in ("BC", "POIL", "POIL w/o sigmoid", "POIL w/o stochastic", "POIL w/o both")
+    }
     # The screen's traj-1 and door / pen groups are the same programs at another scale only.
     assert not set(t1) & set(keyed("table1_heads"))
     h1, h3 = keyed("table1_reading_h1"), keyed("table3_reading_h1")
@@ -987,8 +1097,14 @@ def test_the_chosen_reading_at_full_scale_shares_the_runs_it_can():
     assert len(mcnn) == 12 and {g.cells[0].head for g in mcnn} == {"gauss"}
     assert set(g.key for g in mcnn) <= set(keyed("table4"))  # MCNN as the paper ran it
     assert len(f2) == 15 and all(len(g.cells) == 7 for g in f2.values())  # one per task and β
-    for e in ("table1_reading", "table3_reading", "table4_reading", "fig2_reading",
-              "table1_reading_h1", "table3_reading_h1"):  # fmt: skip
+    for e in (
+        "table1_reading",
+        "table3_reading",
+        "table4_reading",
+        "fig2_reading",
+        "table1_reading_h1",
+        "table3_reading_h1",
+    ):
         for g in ex.groups(ex.get_experiment(e).cells):
             train_config(g, ex.SCALES["smoke"], "d")
 
@@ -1040,22 +1156,37 @@ def test_the_readings_table_puts_each_slices_readings_together(tmp_path):
     from poil.tasks import get_task
 
     def row(m, task, v, sel="traj1", seed=0, metric="last10_return"):
-        return {"experiment": "readings", "scale": "reduced", "method": m, "task": task,
-                "dataset": "d", "selection": sel, "seed": seed, "hparams": "{}",
-                "step": 20000, "metric": metric, "value": v}  # fmt: skip
+        return {
+            "experiment": "readings",
+            "scale": "reduced",
+            "method": m,
+            "task": task,
+            "dataset": "d",
+            "selection": sel,
+            "seed": seed,
+            "hparams": "{}",
+            "step": 20000,
+            "metric": metric,
+            "value": v,
+        }
 
-    rows = [row("BC · R0", "hopper", 3000.0), row("POIL λ=0 · H1", "hopper", 500.0),
-            row("BC · H4", "hopper-v4", 1500.0)]  # fmt: skip
+    rows = [
+        row("BC · R0", "hopper", 3000.0),
+        row("POIL λ=0 · H1", "hopper", 500.0),
+        row("BC · H4", "hopper-v4", 1500.0),
+    ]
     # H1: POIL λ=0 beats BC on both seeds of hopper; "w/o both" collapses on door and pen
     for seed, (bc, poil) in enumerate(((10.0, 40.0), (12.0, 44.0))):
         rows += [
             row("BC · H1", "hopper", bc, seed=seed, metric="last10_score"),
             row("POIL λ=0 · H1", "hopper", poil, seed=seed, metric="last10_score"),
         ]
-    rows += [row("POIL w/o both · H1", "door", -52.7, sel="demos5000"),
-             row("POIL w/o both · H1", "pen", 2000.0, sel="demos5000"),
-             row("POIL w/o both · R0", "door", -50.0, sel="demos5000"),
-             row("POIL w/o both · R0", "pen", 200.0, sel="demos5000")]  # fmt: skip
+    rows += [
+        row("POIL w/o both · H1", "door", -52.7, sel="demos5000"),
+        row("POIL w/o both · H1", "pen", 2000.0, sel="demos5000"),
+        row("POIL w/o both · R0", "door", -50.0, sel="demos5000"),
+        row("POIL w/o both · R0", "pen", 200.0, sel="demos5000"),
+    ]
     write_store(tmp_path / "readings" / "reduced" / "results.csv", rows)
     markdown, _ = render("readings", "reduced", tmp_path)
     lines = [x for x in markdown.splitlines() if x.startswith("| hopper")]
@@ -1150,8 +1281,13 @@ def test_a_deadline_leaves_the_groups_that_would_not_finish(tiny, monkeypatch, c
 
     args = {k: str(v) for k, v in tiny.items()}
     # BC finishes first and measures its time per member-step; POIL's two-λ group is refused.
-    reproduce("tiny", "smoke", fits=lambda g: "no time" if g.cells[0].algo == "poil" else None,
-              progress=False, **args)  # fmt: skip
+    reproduce(
+        "tiny",
+        "smoke",
+        fits=lambda g: "no time" if g.cells[0].algo == "poil" else None,
+        progress=False,
+        **args,
+    )
     assert "left to a later run" in capsys.readouterr().out
     bc, poil = experiment_status("tiny", "smoke", tiny["work"], tiny["results"])
     assert (bc.state, poil.state) == ("done", "queued")
@@ -1164,13 +1300,21 @@ def test_a_deadline_leaves_the_groups_that_would_not_finish(tiny, monkeypatch, c
     (later,) = ex.groups((cell,))
     need = MARGIN * bc.core_s / (2 * 40) * (2 * 40) + SLACK_S
     for spare, fits in ((+1.0, True), (-1.0, False)):
-        check = deadline_check(1000.0 + need + spare, "later", "smoke", tiny["work"],
-                               tiny["results"], cores=1, clock=lambda: 1000.0)  # fmt: skip
+        check = deadline_check(
+            1000.0 + need + spare,
+            "later",
+            "smoke",
+            tiny["work"],
+            tiny["results"],
+            cores=1,
+            clock=lambda: 1000.0,
+        )
         assert (check(later) is None) == fits
         # An algorithm no finished group measured starts whatever the deadline.
         assert check(poil.group) is None
-    refused = deadline_check(1000.0, "later", "smoke", tiny["work"], tiny["results"], cores=1,
-                             clock=lambda: 1000.0)(later)  # fmt: skip
+    refused = deadline_check(
+        1000.0, "later", "smoke", tiny["work"], tiny["results"], cores=1, clock=lambda: 1000.0
+    )(later)
     assert refused is not None and "min to finish from step 0" in refused
     with pytest.raises(ValueError, match="local executor only"):
         reproduce("tiny", "smoke", executor="ray", fits=lambda g: None, **args)
@@ -1247,10 +1391,16 @@ def test_a_deadline_counts_the_data_preparation_still_ahead(tiny, monkeypatch):
     on_300 = replace(queued, group=replace(queued.group, cells=(replace(later, demos=300),)))
     assert prepare_s_left(on_300, per_demo2) == pytest.approx(9 * done.prepare_s)
     # From the largest count measured: a small count's time is mostly fixed costs.
-    on_20 = replace(with_demos, group=replace(done.group, cells=(replace(cell, demos=20),)),
-                    prepare_s=done.prepare_s)  # fmt: skip
-    on_200 = replace(with_demos, group=replace(done.group, cells=(replace(cell, demos=200),)),
-                     prepare_s=2 * done.prepare_s)  # fmt: skip
+    on_20 = replace(
+        with_demos,
+        group=replace(done.group, cells=(replace(cell, demos=20),)),
+        prepare_s=done.prepare_s,
+    )
+    on_200 = replace(
+        with_demos,
+        group=replace(done.group, cells=(replace(cell, demos=200),)),
+        prepare_s=2 * done.prepare_s,
+    )
     both = preparation_rates([on_20, on_200])
     assert both[(PREPARE, "mcnn", "hopper")] == pytest.approx(2 * done.prepare_s / 200**2)
     assert prepare_s_left(on_300, both) == pytest.approx(2 * done.prepare_s * 1.5**2)
@@ -1260,20 +1410,38 @@ def test_a_deadline_counts_the_data_preparation_still_ahead(tiny, monkeypatch):
     check = deadline_check(0.0, "prep_later", "smoke", tiny["work"], tiny["results"], cores=1)
     assert check(group) is not None
     statuses = experiment_status("prep", "smoke", tiny["work"], tiny["results"])
-    train_s = train_core_s_left(queued, preparation_rates(statuses) | {("mcnn", "hopper"):
-                                done.core_s / (done.members * done.total)})  # fmt: skip
+    train_s = train_core_s_left(
+        queued,
+        preparation_rates(statuses)
+        | {("mcnn", "hopper"): done.core_s / (done.members * done.total)},
+    )
     need = MARGIN * train_s + done.prepare_s + SLACK_S
     for spare, fits in ((+1.0, True), (-1.0, False)):
-        check = deadline_check(1000.0 + need + spare, "prep_later", "smoke", tiny["work"],
-                               tiny["results"], cores=1, clock=lambda: 1000.0)  # fmt: skip
+        check = deadline_check(
+            1000.0 + need + spare,
+            "prep_later",
+            "smoke",
+            tiny["work"],
+            tiny["results"],
+            cores=1,
+            clock=lambda: 1000.0,
+        )
         assert (check(group) is None) == fits
 
 
 def test_the_recorded_command_leaves_the_deadline_out():
     from poil.cli.reproduce import _without_deadline
 
-    argv = ["reproduce", "table2", "--deadline", "2h", "--scale", "full", "--deadline=3h",
-            "--resumable"]  # fmt: skip
+    argv = [
+        "reproduce",
+        "table2",
+        "--deadline",
+        "2h",
+        "--scale",
+        "full",
+        "--deadline=3h",
+        "--resumable",
+    ]
     assert _without_deadline(argv) == ["reproduce", "table2", "--scale", "full"]
 
 

@@ -59,9 +59,17 @@ def test_action_saturation_reports_each_member_against_the_expert(tmp_path):
 def test_preference_weights_split_each_member_by_expert_components_at_the_bound(tmp_path):
     demo = controller_demonstrations(episodes=2)
     save_npz(demo, tmp_path / "demo.npz")
-    cfg = tiny_config(str(tmp_path / "demo.npz"), steps=200, hidden=(32, 32), batch_size=64,
-                      chunk=100, eval_every=200, eval_episodes=1, head="tanh",
-                      negative_grad="detach")  # fmt: skip
+    cfg = tiny_config(
+        str(tmp_path / "demo.npz"),
+        steps=200,
+        hidden=(32, 32),
+        batch_size=64,
+        chunk=100,
+        eval_every=200,
+        eval_episodes=1,
+        head="tanh",
+        negative_grad="detach",
+    )
     train(cfg, tmp_path / "run", progress=False)
 
     def run(*args: str) -> subprocess.CompletedProcess:
@@ -142,11 +150,21 @@ def test_the_claims_script_decides_each_claim_from_the_stores(tmp_path):
 
     def rows(experiment, method, task, values, metric="last10_score", sel="traj1", hp="{}"):
         return [
-            {"experiment": experiment, "scale": "full", "method": method, "task": task,
-             "dataset": "d", "selection": sel, "seed": i, "hparams": hp, "step": 100000,
-             "metric": metric, "value": v}
+            {
+                "experiment": experiment,
+                "scale": "full",
+                "method": method,
+                "task": task,
+                "dataset": "d",
+                "selection": sel,
+                "seed": i,
+                "hparams": hp,
+                "step": 100000,
+                "metric": metric,
+                "value": v,
+            }
             for i, v in enumerate(values)
-        ]  # fmt: skip
+        ]
 
     stores = {
         "table1": rows("table1", "BC", "hopper", [50.0, 60.0])
@@ -165,7 +183,7 @@ def test_the_claims_script_decides_each_claim_from_the_stores(tmp_path):
                 ("MCNN+MLP", "demos500", 3010.0),
             )
             for r in rows("table4_reading", method, "door", [v], metric="last10_return", sel=sel)
-        ],  # fmt: skip
+        ],
         "fig2_reading": [
             r
             for beta, lam, v in (
@@ -182,7 +200,7 @@ def test_the_claims_script_decides_each_claim_from_the_stores(tmp_path):
                 metric="last10_return",
                 hp=json.dumps({"beta": beta, "lam": lam}),
             )
-        ],  # fmt: skip
+        ],
     }
     for experiment, store in stores.items():
         write_store(store_path(tmp_path, experiment, "full"), store)
@@ -191,16 +209,30 @@ def test_the_claims_script_decides_each_claim_from_the_stores(tmp_path):
     from poil.reproduce.refresh import scale_settings
     from poil.reproduce.work import group_dir
 
-    hopper = {g.cells[0].algo: g for g in ex.groups(ex.get_experiment("table1").cells)
-              if g.cells[0].task == "hopper" and g.cells[0].traj == 1}  # fmt: skip
-    entries = {hopper[a].key: {"run_dir": str(group_dir(tmp_path / "w", "full", hopper[a])),
-                               "wall_s": wall, "cpu_cores": 1}
-               for a, wall in (("bc", 1200.0), ("odice", 7200.0))}  # fmt: skip
+    hopper = {
+        g.cells[0].algo: g
+        for g in ex.groups(ex.get_experiment("table1").cells)
+        if g.cells[0].task == "hopper" and g.cells[0].traj == 1
+    }
+    entries = {
+        hopper[a].key: {
+            "run_dir": str(group_dir(tmp_path / "w", "full", hopper[a])),
+            "wall_s": wall,
+            "cpu_cores": 1,
+        }
+        for a, wall in (("bc", 1200.0), ("odice", 7200.0))
+    }
     (tmp_path / "table1" / "full" / "provenance.json").write_text(
         json.dumps({"scale_settings": scale_settings("full"), "groups": entries})
     )
-    claims = [sys.executable, str(SCRIPTS / "claims.py"), "--results", str(tmp_path),
-              "--work", str(tmp_path / "w")]  # fmt: skip
+    claims = [
+        sys.executable,
+        str(SCRIPTS / "claims.py"),
+        "--results",
+        str(tmp_path),
+        "--work",
+        str(tmp_path / "w"),
+    ]
     out = subprocess.run(claims, capture_output=True, text=True, check=True).stdout
     assert (
         f"| table1_reading:full:BC · {R} | 1 | 75.0 [70.0, 80.0] | 50.0 [10.0, 90.0] | 0.50 |"
@@ -240,23 +272,45 @@ def test_curves_prints_each_methods_seed_mean_return_at_the_steps_asked(tmp_path
     from poil.reproduce.store import store_path, write_store
 
     rows = [
-        {"experiment": "table1", "scale": "full", "method": m, "task": t, "dataset": "d",
-         "selection": "traj1", "seed": seed, "hparams": "{}", "step": step, "metric": metric,
-         "value": v + seed}
+        {
+            "experiment": "table1",
+            "scale": "full",
+            "method": m,
+            "task": t,
+            "dataset": "d",
+            "selection": "traj1",
+            "seed": seed,
+            "hparams": "{}",
+            "step": step,
+            "metric": metric,
+            "value": v + seed,
+        }
         for m, t in (("BC", "hopper"), ("MCNN", "walker2d"))
         for seed in (0, 2)
         for step, v in ((1000, 100.0), (2000, 300.0), (3000, 200.0))
         for metric in ("return", "score")
-    ]  # fmt: skip
+    ]
     write_store(store_path(tmp_path, "table1", "full"), rows)
-    cmd = [sys.executable, str(SCRIPTS / "curves.py"), "table1:full", "--task", "hopper",
-           "--steps", "1000", "3000", "5000", "--results", str(tmp_path)]  # fmt: skip
+    cmd = [
+        sys.executable,
+        str(SCRIPTS / "curves.py"),
+        "table1:full",
+        "--task",
+        "hopper",
+        "--steps",
+        "1000",
+        "3000",
+        "5000",
+        "--results",
+        str(tmp_path),
+    ]
     out = subprocess.run(cmd, capture_output=True, text=True, check=True).stdout
     # seeds 0 and 2 add 0 and 2: means 101, 201; the maximum 301 at step 2000; no step 5000
     assert "| hopper | BC | traj1 | 101.0 | 201.0 | — | 301.0 (2000) |" in out
     assert "walker2d" not in out
-    missing = subprocess.run(cmd[:3] + ["--results", str(tmp_path / "none")],
-                             capture_output=True, text=True)  # fmt: skip
+    missing = subprocess.run(
+        cmd[:3] + ["--results", str(tmp_path / "none")], capture_output=True, text=True
+    )
     assert missing.returncode == 2 and "no results store" in missing.stderr
 
 
@@ -268,8 +322,20 @@ def test_action_noise_rolls_out_the_expert_under_each_sigma(tmp_path):
     expert = tmp_path / MUJOCO["hopper"].expert
     expert.parent.mkdir(parents=True)
     export_actor(spec, init_policy(jax.random.PRNGKey(0), spec), expert)
-    cmd = [sys.executable, str(SCRIPTS / "action_noise.py"), "--experts", str(tmp_path),
-           "--tasks", "hopper", "--episodes", "2", "--sigmas", "0", "0", "0.3"]  # fmt: skip
+    cmd = [
+        sys.executable,
+        str(SCRIPTS / "action_noise.py"),
+        "--experts",
+        str(tmp_path),
+        "--tasks",
+        "hopper",
+        "--episodes",
+        "2",
+        "--sigmas",
+        "0",
+        "0",
+        "0.3",
+    ]
     lines = subprocess.run(cmd, capture_output=True, text=True, check=True).stdout.splitlines()
     assert [x.split(":")[0] for x in lines] == ["hopper sigma 0"] * 2 + ["hopper sigma 0.3"]
     returns = [float(x.split(": ")[1].split(" ± ")[0]) for x in lines]
@@ -285,8 +351,18 @@ def test_action_noise_rolls_out_the_expert_under_each_sigma(tmp_path):
     pen = PolicySpec(45, 24, hidden=(8,), head="tanh")
     (tmp_path / ADROIT["pen"].expert).parent.mkdir(parents=True, exist_ok=True)
     export_actor(pen, init_policy(jax.random.PRNGKey(0), pen), tmp_path / ADROIT["pen"].expert)
-    cmd = [sys.executable, str(SCRIPTS / "action_noise.py"), "--experts", str(tmp_path),
-           "--tasks", "pen", "--episodes", "1", "--sigmas", "0"]  # fmt: skip
+    cmd = [
+        sys.executable,
+        str(SCRIPTS / "action_noise.py"),
+        "--experts",
+        str(tmp_path),
+        "--tasks",
+        "pen",
+        "--episodes",
+        "1",
+        "--sigmas",
+        "0",
+    ]
     lines = subprocess.run(cmd, capture_output=True, text=True, check=True).stdout.splitlines()
     assert [x.split(":")[0] for x in lines] == ["pen sigma 0"]
 
@@ -296,8 +372,15 @@ def test_dataset_returns_summarises_each_selection_and_refuses_a_bad_one(tmp_pat
     demo.rewards[: demo.episode_starts[1]] *= 0.5  # episodes of unequal return
     save_npz(demo, tmp_path / "demo.npz")
     returns = demo.episode_returns()
-    cmd = [sys.executable, str(SCRIPTS / "dataset_returns.py"), str(tmp_path / "demo.npz"),
-           "--demos", "1", "--traj", "2"]  # fmt: skip
+    cmd = [
+        sys.executable,
+        str(SCRIPTS / "dataset_returns.py"),
+        str(tmp_path / "demo.npz"),
+        "--demos",
+        "1",
+        "--traj",
+        "2",
+    ]
     lines = subprocess.run(cmd, capture_output=True, text=True, check=True).stdout.splitlines()
     assert [x.split(":")[0] for x in lines] == ["all", "demos 1", "traj 2"]
     assert f"3 episodes, return {returns.mean():.1f} ± {returns.std():.1f}" in lines[0]
@@ -306,8 +389,9 @@ def test_dataset_returns_summarises_each_selection_and_refuses_a_bad_one(tmp_pat
     out = subprocess.run(cmd[:3] + ["--demos", "4"], capture_output=True, text=True)
     assert out.returncode == 2 and "expected demos in 1..3" in out.stderr
     below = float(np.median(returns))  # the first episode returns less
-    out = subprocess.run([*cmd[:3], "--below", str(below)], capture_output=True, text=True,
-                         check=True).stdout  # fmt: skip
+    out = subprocess.run(
+        [*cmd[:3], "--below", str(below)], capture_output=True, text=True, check=True
+    ).stdout
     rest = returns[returns >= below].mean()
     assert f"return < {below:g}: 33.3% (33.3% running the full" in out
     assert f"the rest {rest:.1f}" in out and "(0.0% end before" in out
@@ -321,14 +405,29 @@ def test_on_policy_error_is_zero_against_the_policy_itself_and_refuses_a_wrong_e
 
     demo = controller_demonstrations(episodes=2)
     save_npz(demo, tmp_path / "demo.npz")
-    cfg = tiny_config(str(tmp_path / "demo.npz"), algo="bc", steps=300, hidden=(32, 32),
-                      batch_size=64, chunk=300, eval_every=300, eval_episodes=1)  # fmt: skip
+    cfg = tiny_config(
+        str(tmp_path / "demo.npz"),
+        algo="bc",
+        steps=300,
+        hidden=(32, 32),
+        batch_size=64,
+        chunk=300,
+        eval_every=300,
+        eval_episodes=1,
+    )
     train(cfg, tmp_path / "run", progress=False)
     expert = export_policy(tmp_path / "run", tmp_path / "member0.npz", member=0)
 
     def run(expert_path: Path) -> subprocess.CompletedProcess:
-        cmd = [sys.executable, str(SCRIPTS / "on_policy_error.py"), str(tmp_path / "run"),
-               "--expert", str(expert_path), "--episodes", "2"]  # fmt: skip
+        cmd = [
+            sys.executable,
+            str(SCRIPTS / "on_policy_error.py"),
+            str(tmp_path / "run"),
+            "--expert",
+            str(expert_path),
+            "--episodes",
+            "2",
+        ]
         return subprocess.run(cmd, capture_output=True, text=True)
 
     out = run(expert)
@@ -349,8 +448,13 @@ def test_figure2_pairs_cells_of_equal_lambda_over_beta_apart_from_equal_lambda()
     spec = importlib.util.spec_from_file_location("claims", SCRIPTS / "claims.py")
     claims = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(claims)
-    mean = {(0.1, 0.2): 1000.0, (0.2, 0.4): 1100.0, (0.5, 1.0): 900.0, (0.2, 0.2): 1500.0,
-            (0.2, 0.0): 3000.0}  # fmt: skip
+    mean = {
+        (0.1, 0.2): 1000.0,
+        (0.2, 0.4): 1100.0,
+        (0.5, 1.0): 900.0,
+        (0.2, 0.2): 1500.0,
+        (0.2, 0.0): 3000.0,
+    }
     ratio, same_lam = claims.ratio_pairs(mean)
     assert sorted(ratio) == [100.0, 100.0, 200.0]  # λ/β = 2 thrice; λ = 0 left out
     assert same_lam == [500.0]  # λ = 0.2 at β = 0.1 and 0.2
@@ -361,8 +465,9 @@ def test_figure2_trend_test_reads_a_grid_that_falls_with_its_columns():
     claims = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(claims)
     lams = (0.0, 0.2, 0.4, 1.0, 3.0)
-    falling = {(b, lam): 4000.0 - 300 * i + b for b in (0.1, 0.2, 0.5, 1.0) for i, lam in
-               enumerate(lams)}  # fmt: skip
+    falling = {
+        (b, lam): 4000.0 - 300 * i + b for b in (0.1, 0.2, 0.5, 1.0) for i, lam in enumerate(lams)
+    }
     p, blocks = claims.falling_trend_p(falling)
     assert blocks == 4 and p < 0.01
     rising = {(b, lam): -v for (b, lam), v in falling.items()}
@@ -412,12 +517,18 @@ def test_figure2_seed_lines_tell_a_column_of_failing_seeds_from_one_that_falls()
     spec.loader.exec_module(claims)
     # at λ > 0 seed 0 fails at every β, seeds 1 and 2 hold their λ = 0 return
     rows = [
-        {"task": "hopper", "seed": seed, "metric": metric,
-         "hparams": json.dumps({"beta": b, "lam": lam}),
-         "value": 1000.0 if lam > 0 and seed == 0 else 3000.0 + seed + b}
-        for b in (0.2, 1.0) for lam in (0.0, 1.0) for seed in range(3)
+        {
+            "task": "hopper",
+            "seed": seed,
+            "metric": metric,
+            "hparams": json.dumps({"beta": b, "lam": lam}),
+            "value": 1000.0 if lam > 0 and seed == 0 else 3000.0 + seed + b,
+        }
+        for b in (0.2, 1.0)
+        for lam in (0.0, 1.0)
+        for seed in range(3)
         for metric in ("return", "last10_return")
-    ]  # fmt: skip
+    ]
     per_lam, per_seed = claims.lam_seed_lines(rows)
     # λ = 1's median seed is λ = 0's; its lowest is seed 0's failure
     assert per_lam == "hopper seeds per λ (median / lowest): λ=0 3002 / 3000, λ=1 3002 / 1000"
@@ -442,11 +553,19 @@ def test_figure2_seed_resampling_counts_the_draws_a_statement_survives():
         )
 
     rows = [
-        {"task": task, "seed": seed, "metric": "last10_return",
-         "hparams": json.dumps({"beta": b, "lam": lam}), "value": value(b, lam, seed)}
-        for task in ("hopper", "walker2d") for b in betas for lam in lams for seed in range(3)
+        {
+            "task": task,
+            "seed": seed,
+            "metric": "last10_return",
+            "hparams": json.dumps({"beta": b, "lam": lam}),
+            "value": value(b, lam, seed),
+        }
+        for task in ("hopper", "walker2d")
+        for b in betas
+        for lam in lams
+        for seed in range(3)
         if task == "hopper" or b < 1.0  # walker2d incomplete: left out
-    ]  # fmt: skip
+    ]
     # (β = 0.2, λ = 0) stays the best cell only in the 2³ draws without seed 0
     assert claims.seed_resampling_lines(rows) == [
         "hopper statements held over 27 seed resamplings: (1) 27, (2) 27, (3) 27, (4) 8"
@@ -458,22 +577,37 @@ def test_member_metrics_puts_each_members_training_scalars_beside_its_return(tmp
     save_npz(demo, tmp_path / "demo.npz")
     train(tiny_config(str(tmp_path / "demo.npz")), tmp_path / "run", progress=False)
     script = str(SCRIPTS / "member_metrics.py")
-    out = subprocess.run([sys.executable, script, str(tmp_path / "run"), "--window", "2",
-                          "--keys", "log_std", "nope"], capture_output=True, text=True)  # fmt: skip
+    out = subprocess.run(
+        [
+            sys.executable,
+            script,
+            str(tmp_path / "run"),
+            "--window",
+            "2",
+            "--keys",
+            "log_std",
+            "nope",
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert out.returncode == 0, out.stderr
     rows = [line for line in out.stdout.splitlines() if re.match(r"\| \d", line)]
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())["members"]
-    logged = [json.loads(x) for x in (tmp_path / "run" / "metrics.jsonl").read_text().split("\n")
-              if x]  # fmt: skip
+    logged = [
+        json.loads(x) for x in (tmp_path / "run" / "metrics.jsonl").read_text().split("\n") if x
+    ]
     for row, member in zip(rows, summary, strict=True):
         cells = [c.strip() for c in row.strip("|").split("|")]
-        mine = sorted((r for r in logged if r["member"] == member["member"]),
-                      key=lambda r: r["step"])[-2:]  # fmt: skip
+        mine = sorted(
+            (r for r in logged if r["member"] == member["member"]), key=lambda r: r["step"]
+        )[-2:]
         assert cells[1] == str(member["seed"])
         assert float(cells[-3]) == float(f"{np.mean([r['log_std'] for r in mine]):.3g}")
         assert cells[-2] == "—"  # a metric the run did not log
         assert cells[-1] == f"{member['last10_return']:.1f}"
     (tmp_path / "run" / "metrics.jsonl").write_text("{broken\n")
-    bad = subprocess.run([sys.executable, script, str(tmp_path / "run")], capture_output=True,
-                         text=True)  # fmt: skip
+    bad = subprocess.run(
+        [sys.executable, script, str(tmp_path / "run")], capture_output=True, text=True
+    )
     assert bad.returncode != 0 and "metrics.jsonl: line 1: expected JSON" in bad.stderr

@@ -52,10 +52,15 @@ def test_tensorboard_events_hold_the_metrics(demo_path, tmp_path):
         for name in ("loss", "preference_accuracy", "logp_expert", "log_std"):
             assert events[tag(name)] == pytest.approx({r["step"]: r[name] for r in mine})
         returns = {
-            s: np.mean([float(r["return"]) for r in evals
-                        if int(r["member"]) == member and int(r["step"]) == s])
+            s: np.mean(
+                [
+                    float(r["return"])
+                    for r in evals
+                    if int(r["member"]) == member and int(r["step"]) == s
+                ]
+            )
             for s in (20, 40, 60)
-        }  # fmt: skip
+        }
         assert events["eval/return"] == pytest.approx(returns)
     assert tag("preference_accuracy") == "pref/accuracy" and tag("loss") == "loss/total"
 
@@ -79,8 +84,10 @@ def read_wandb_history(path: Path) -> dict[str, dict[int, float]]:
         record = wandb_internal_pb2.Record.FromString(parts)
         parts = b""
         if record.WhichOneof("record_type") == "history":
-            items = {i.key or "/".join(i.nested_key): json.loads(i.value_json)
-                     for i in record.history.item}  # fmt: skip
+            items = {
+                i.key or "/".join(i.nested_key): json.loads(i.value_json)
+                for i in record.history.item
+            }
             step = record.history.step.num if record.history.HasField("step") else items["_step"]
             for key, value in items.items():
                 if not key.startswith("_"):
@@ -105,10 +112,15 @@ def test_wandb_runs_offline_and_holds_the_metrics(demo_path, tmp_path, monkeypat
             got = history[f"member_{member}/{tag(name)}"]
             assert got == pytest.approx({r["step"]: r[name] for r in mine})
         returns = {
-            s: np.mean([float(r["return"]) for r in evals
-                        if int(r["member"]) == member and int(r["step"]) == s])
+            s: np.mean(
+                [
+                    float(r["return"])
+                    for r in evals
+                    if int(r["member"]) == member and int(r["step"]) == s
+                ]
+            )
             for s in (20, 40)
-        }  # fmt: skip
+        }
         assert history[f"member_{member}/eval/return"] == pytest.approx(returns)
 
 

@@ -61,8 +61,11 @@ def test_a_second_identical_run_compiles_from_the_cache(tmp_path):
         args[args.index("--no-progress")] = "--progress"
         out = subprocess.run(
             [sys.executable, "-m", "poil.cli", *args],
-            capture_output=True, text=True, env=env, check=True,
-        )  # fmt: skip
+            capture_output=True,
+            text=True,
+            env=env,
+            check=True,
+        )
         assert f"compiling the training program for 4 member(s) (cached in {cache}" in out.stderr
         entries.append(sorted(p.name for p in cache.iterdir()))
     assert any(name.startswith("jit_all_members") for name in entries[0])

@@ -22,9 +22,12 @@ def s3():
     boto3 = pytest.importorskip("boto3")
     from moto.server import ThreadedMotoServer
 
-    env = {"AWS_ACCESS_KEY_ID": "testing", "AWS_SECRET_ACCESS_KEY": "testing",
-           "AWS_DEFAULT_REGION": "us-east-1",
-           "AWS_ENDPOINT_URL": f"http://127.0.0.1:{S3_PORT}"}  # fmt: skip
+    env = {
+        "AWS_ACCESS_KEY_ID": "testing",
+        "AWS_SECRET_ACCESS_KEY": "testing",
+        "AWS_DEFAULT_REGION": "us-east-1",
+        "AWS_ENDPOINT_URL": f"http://127.0.0.1:{S3_PORT}",
+    }
     saved = {k: os.environ.get(k) for k in env}
     os.environ.update(env)
     server = ThreadedMotoServer(ip_address="127.0.0.1", port=S3_PORT, verbose=False)
@@ -67,16 +70,20 @@ def test_a_run_directory_goes_to_storage_and_comes_back_whole(tmp_path, kind, re
     (back / "stale.txt").write_text("a node's older copy")
     assert storage.pull("smoke", "g1", back)
     assert sorted(p.name for p in back.iterdir()) == [
-        "checkpoint.npz", "config.json", "summary.json", "timing.jsonl"
-    ]  # fmt: skip
+        "checkpoint.npz",
+        "config.json",
+        "summary.json",
+        "timing.jsonl",
+    ]
     assert (back / "checkpoint.npz").read_bytes() == b"state at 3"
     assert not storage.pull("smoke", "never-started", tmp_path / "x")
     # What poil status reads, with the storage's times.
     view = tmp_path / "view"
     storage.status_view("smoke", ["g1"], view)
     assert sorted(p.name for p in (view / "smoke" / "g1").iterdir()) == [
-        "summary.json", "timing.jsonl"
-    ]  # fmt: skip
+        "summary.json",
+        "timing.jsonl",
+    ]
     assert json.loads((view / "smoke" / "g1" / "timing.jsonl").read_text().splitlines()[-1]) == {
         "step": 3
     }

@@ -138,9 +138,17 @@ class AdroitBatch:
         door = qpos[:, b.door_hinge_addrs]
         door_open = np.where(door > 1.0, 1.0, -1.0)
         obs = np.concatenate(
-            [qpos[:, 1:-2], qpos[:, -1:], door[:, None], palm, handle, palm - handle,
-             door_open[:, None]], axis=1,
-        )  # fmt: skip
+            [
+                qpos[:, 1:-2],
+                qpos[:, -1:],
+                door[:, None],
+                palm,
+                handle,
+                palm - handle,
+                door_open[:, None],
+            ],
+            axis=1,
+        )
         reward = 0.1 * _row_norms(palm - handle)
         reward = reward + -0.1 * (door - 1.57) * (door - 1.57)
         reward = reward + -1e-5 * np.sum(qvel**2, axis=1)
@@ -160,9 +168,17 @@ class AdroitBatch:
         head, goal = sites[:, b.tool_site_id], sites[:, b.goal_site_id]
         nail_impact = np.clip(self.sensordata[idx, self.nail_sensor], -1.0, 1.0)
         obs = np.concatenate(
-            [qpos[:, :-6], np.clip(qvel, -1.0, 1.0)[:, -6:], palm, hammer, rotation, target,
-             nail_impact[:, None]], axis=1,
-        )  # fmt: skip
+            [
+                qpos[:, :-6],
+                np.clip(qvel, -1.0, 1.0)[:, -6:],
+                palm,
+                hammer,
+                rotation,
+                target,
+                nail_impact[:, None],
+            ],
+            axis=1,
+        )
         goal_distance = _row_norms(target - goal)
         reward = 0.1 * _row_norms(palm - hammer)
         reward = reward - _row_norms(head - target)
@@ -184,9 +200,17 @@ class AdroitBatch:
         obj_orien = (sites[:, b.obj_t_site_id] - sites[:, b.obj_b_site_id]) / pen_length
         desired_orien = (sites[:, b.tar_t_site_id] - sites[:, b.tar_b_site_id]) / tar_length
         obs = np.concatenate(
-            [qpos[:, :-6], obj, qvel[:, -6:], obj_orien, desired_orien, obj - desired,
-             obj_orien - desired_orien], axis=1,
-        )  # fmt: skip
+            [
+                qpos[:, :-6],
+                obj,
+                qvel[:, -6:],
+                obj_orien,
+                desired_orien,
+                obj - desired,
+                obj_orien - desired_orien,
+            ],
+            axis=1,
+        )
         goal_distance = _row_norms(obj - desired)
         similarity = _row_dots(obj_orien, desired_orien)
         reward = -goal_distance + similarity

@@ -16,14 +16,16 @@ Everything is measured in one process tree, at the same time, so ratios are mean
   resets, same actions, so the same physics work), each from imported modules and counting the
   making of its environments (Adroit's collection steps its environments as one batch,
   ``poil.adroit_batch``, with the numbers ``env.step`` gives): door from
-  ``../shared/experts`` when it is there, else Hopper from the embedded expert;
+  the experts folder (``--experts`` or ``$POIL_EXPERTS``) when it holds ``adroit/door.npz``,
+  else Hopper from the embedded expert;
 * start-up: ``poil --help`` wall time, and two identical small ``poil train`` runs with one
   fresh compilation cache (time to the first line on screen, first chunk with compilation,
   wall time, peak RSS of each);
 * peak resident memory;
-* the PyTorch peers when torch is importable: the eager one (``peer_torch_poil.py``, one member)
-  and the ``torch.func.vmap`` ensemble (``peer_torch_vmap.py``, 27 members); the 27-member ratio
-  is poil against the better of the two.
+* the PyTorch peers given with ``--peer``, when torch is importable: the eager one
+  (``peer_torch_poil.py``, one member) and the ``torch.func.vmap`` ensemble
+  (``peer_torch_vmap.py``, 27 members); the 27-member ratio is poil against the better of the
+  two.
 """
 
 from __future__ import annotations
@@ -43,6 +45,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from poil.algos import get_algorithm
+from poil.data.experts import experts_folder
 from poil.nets.policy import PolicySpec, act, init_policy
 from poil.train.loop import Trainer, member_devices
 from poil.types import DataStats
@@ -269,8 +272,15 @@ def collect_throughput(
 
         def timed_collect(name: str, n: int) -> tuple[float, str]:
             t0 = time.perf_counter()
-            path = collect(expert, task_name, dataset_id=f"bench/{name}-v0", root=tmp, **kw,
-                           workers=n, overwrite=True)  # fmt: skip
+            path = collect(
+                expert,
+                task_name,
+                dataset_id=f"bench/{name}-v0",
+                root=tmp,
+                **kw,
+                workers=n,
+                overwrite=True,
+            )
             return time.perf_counter() - t0, path
 
         one_s, path = timed_collect("one", 1)
@@ -321,14 +331,34 @@ def startup_times() -> dict[str, Any]:
         # it goes instead. The CPU backend ignores the variable.
         env.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
         for run in ("first", "second"):
-            args = [*poil, "train", "--algo", "poil", "--task", "hopper", "--dataset",
-                    str(demos_path("hopper")), "--steps", "2000", "--seeds", "3",
-                    "--eval-every", "0", "--eval-dense-window", "0", "--eval-episodes", "1",
-                    "--progress", "--out", str(Path(tmp) / run)]  # fmt: skip
+            args = [
+                *poil,
+                "train",
+                "--algo",
+                "poil",
+                "--task",
+                "hopper",
+                "--dataset",
+                str(demos_path("hopper")),
+                "--steps",
+                "2000",
+                "--seeds",
+                "3",
+                "--eval-every",
+                "0",
+                "--eval-dense-window",
+                "0",
+                "--eval-episodes",
+                "1",
+                "--progress",
+                "--out",
+                str(Path(tmp) / run),
+            ]
             before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
             t0 = time.perf_counter()
-            proc = subprocess.Popen(args, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL,
-                                    text=True, env=env)  # fmt: skip
+            proc = subprocess.Popen(
+                args, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True, env=env
+            )
             first_line = None
             for _line in proc.stderr:
                 if first_line is None:
@@ -360,10 +390,6 @@ def device_info() -> dict[str, Any]:
     }
 
 
-def _shared_bench() -> Path:
-    return Path(__file__).resolve().parents[3] / "shared" / "bench"
-
-
 def run_bench(
     peer: Path | None = None,
     members: tuple[int, ...] = (1, 3, 27),
@@ -384,18 +410,14 @@ def run_bench(
         "roofline_fraction": train[members[-1]]["member_steps_per_s"] * flops / (gflops * 1e9),
     }
     result.update(eval_throughput())
-    if experts is None:
-        experts = _shared_bench().parent / "experts"
-    result.update(collect_throughput(experts if experts.exists() else None))
+    experts = experts_folder(experts)
+    result.update(collect_throughput(experts if experts and experts.exists() else None))
     result.update(startup_times())
-    peers = {p.name: p for p in (peer, vmap_peer) if p is not None}
-    eager = peers.pop("peer_torch_poil.py", None) or _shared_bench() / "peer_torch_poil.py"
-    ensemble = peers.pop("peer_torch_vmap.py", None) or _shared_bench() / "peer_torch_vmap.py"
-    if peers:
-        raise ValueError(f"peer: expected peer_torch_poil.py or peer_torch_vmap.py, got {peers}")
-    result.update(peer_throughput(eager) if eager.exists() else {"peer_steps_per_s": None})
-    if ensemble.exists():
-        result.update(vmap_peer_throughput(ensemble, members=members[-1]))
+    if peer is not None and peer.name != "peer_torch_poil.py":
+        raise ValueError(f"peer: expected peer_torch_poil.py, got {peer}")
+    result.update(peer_throughput(peer) if peer is not None else {"peer_steps_per_s": None})
+    if vmap_peer is not None:
+        result.update(vmap_peer_throughput(vmap_peer, members=members[-1]))
     best = [
         v
         for v in (

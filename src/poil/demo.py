@@ -100,8 +100,14 @@ def run_demo(
         out, runs, expert["mean"], f"{task.env_id}: one demonstration, {seeds} seeds"
     )
     video = film_poil(runs[METHODS[0][0]], task, out)
-    return {"rows": rows, "expert": expert, "task": task, "figure": figure, "seeds": seeds,
-            "video": video}  # fmt: skip
+    return {
+        "rows": rows,
+        "expert": expert,
+        "task": task,
+        "figure": figure,
+        "seeds": seeds,
+        "video": video,
+    }
 
 
 VIDEO_STEPS = 300

@@ -37,14 +37,26 @@ def _lr(default: float, what: str = "") -> Field:
 
 
 _NEGATIVE = (
-    Field("negative", "negative", "sample", "The dispreferred action: drawn from the policy "
-          "('sample') or its mean ('mean': Table 3's 'w/o stochastic').", False,
-          Negative),
-    Field("negative_grad", "negative_grad", "reparam", "Gradients through the sampled negative "
-          "('reparam'), none through the sample ('detach', PyTorch's dist.sample()) or none "
-          "through its log-probability ('stop': BC weighted by the preference loss).", False,
-          NegativeGrad),
-)  # fmt: skip
+    Field(
+        "negative",
+        "negative",
+        "sample",
+        "The dispreferred action: drawn from the policy "
+        "('sample') or its mean ('mean': Table 3's 'w/o stochastic').",
+        False,
+        Negative,
+    ),
+    Field(
+        "negative_grad",
+        "negative_grad",
+        "reparam",
+        "Gradients through the sampled negative "
+        "('reparam'), none through the sample ('detach', PyTorch's dist.sample()) or none "
+        "through its log-probability ('stop': BC weighted by the preference loss).",
+        False,
+        NegativeGrad,
+    ),
+)
 
 
 def _preference(beta: float, bc_weight: float, margin: float, *extra: Field) -> tuple:
@@ -69,35 +81,79 @@ FIELDS: dict[str, tuple[Field, ...]] = {
         Field("beta", "beta", 0.2, "beta of Eq. 3: scale of the log-likelihood margin."),
         Field("lam", "bc_weight", 0.0, "lambda of Eq. 5: weight of the BC term."),
         _lr(3e-4),
-        Field("sigmoid", "sigmoid", True, "The log-sigmoid preference loss (Eq. 3), or the linear "
-              "loss of Eq. 6 (False: Table 3's 'w/o sigmoid').", False, bool),
+        Field(
+            "sigmoid",
+            "sigmoid",
+            True,
+            "The log-sigmoid preference loss (Eq. 3), or the linear "
+            "loss of Eq. 6 (False: Table 3's 'w/o sigmoid').",
+            False,
+            bool,
+        ),
         *_NEGATIVE,
     ),
     "odice": (
-        Field("lam", "residual_weight", 0.4, "O-DICE's Lambda: weight of the residual term "
-              "against (1 - Lambda) V(s)."),
+        Field(
+            "lam",
+            "residual_weight",
+            0.4,
+            "O-DICE's Lambda: weight of the residual term against (1 - Lambda) V(s).",
+        ),
         Field("eta", "backward_weight", 1.0, "O-DICE's eta: weight of the backward residual."),
         _lr(1e-4),
-        Field("weight_decay", "weight_decay", 1e-5, "L2 weight decay of the policy (PyTorch "
-              "Adam style)."),
+        Field(
+            "weight_decay",
+            "weight_decay",
+            1e-5,
+            "L2 weight decay of the policy (PyTorch Adam style).",
+        ),
     ),
     "iq_learn": (
         Field("alpha", "temperature", 0.01, "The soft actor's temperature (alpha)."),
         Field("actor_lr", "actor_lr", 3e-5, "The actor's learning rate."),
         _lr(3e-4, " of the critic"),
-        Field("q_bound", "q_bound", "tanh", "Bound Q by tanh(raw) / (1 - gamma) ('tanh') or "
-              "leave it unbounded ('none').", False, Literal["tanh", "none"]),
+        Field(
+            "q_bound",
+            "q_bound",
+            "tanh",
+            "Bound Q by tanh(raw) / (1 - gamma) ('tanh') or leave it unbounded ('none').",
+            False,
+            Literal["tanh", "none"],
+        ),
     ),
     "mcnn": (
-        Field("lam", "distance_scale", 1.0, "lambda in exp(-10 lambda d): how fast the action "
-              "leaves the nearest memory's with the distance d."),
+        Field(
+            "lam",
+            "distance_scale",
+            1.0,
+            "lambda in exp(-10 lambda d): how fast the action "
+            "leaves the nearest memory's with the distance d.",
+        ),
         _lr(3e-4),
-        Field("memory_frac", "memory_frac", 0.1, "Memories as a fraction of the training rows.",
-              False, float),
-        Field("lipschitz", "lipschitz", 1.0, "L, the bound on the network's part of the "
-              "action.", False, float),
-        Field("memory_seed", "memory_seed", 0, "Seed of the neural gas that builds the "
-              "memories.", False, int),
+        Field(
+            "memory_frac",
+            "memory_frac",
+            0.1,
+            "Memories as a fraction of the training rows.",
+            False,
+            float,
+        ),
+        Field(
+            "lipschitz",
+            "lipschitz",
+            1.0,
+            "L, the bound on the network's part of the action.",
+            False,
+            float,
+        ),
+        Field(
+            "memory_seed",
+            "memory_seed",
+            0,
+            "Seed of the neural gas that builds the memories.",
+            False,
+            int,
+        ),
     ),
     "valuedice": (
         _lr(1e-3, " of nu"),
@@ -106,13 +162,33 @@ FIELDS: dict[str, tuple[Field, ...]] = {
     "simpo": _preference(2.0, 1.0, 1.0),
     "slic_hf": _preference(1.0, 1.0, 1.0),
     "rrhf": _preference(1.0, 1.0, 0.0),
-    "orpo": _preference(1.0, 0.1, 0.0, Field(
-        "box_halfwidth", "box_halfwidth", 0.05, "Half-width of the action box whose probability "
-        "stands for an action's probability.", False, float)),
-    "dpo": _preference(0.2, 0.0, 0.0, Field(
-        "ref_steps", "ref_steps", 10_000, "BC updates before the policy is frozen as the "
-        "reference.", False, int)),
-}  # fmt: skip
+    "orpo": _preference(
+        1.0,
+        0.1,
+        0.0,
+        Field(
+            "box_halfwidth",
+            "box_halfwidth",
+            0.05,
+            "Half-width of the action box whose probability stands for an action's probability.",
+            False,
+            float,
+        ),
+    ),
+    "dpo": _preference(
+        0.2,
+        0.0,
+        0.0,
+        Field(
+            "ref_steps",
+            "ref_steps",
+            10_000,
+            "BC updates before the policy is frozen as the reference.",
+            False,
+            int,
+        ),
+    ),
+}
 
 HPARAM_FIELDS = tuple(dict.fromkeys(f.name for fs in FIELDS.values() for f in fs if f.traced))
 """Every ``TrainConfig`` field that is some algorithm's hyper-parameter."""

@@ -152,9 +152,22 @@ def _two_nearest(wt, alive, rank, x, acc):
 
 @numba.njit(cache=False)
 def _gas_epoch(
-    wt, alive, rank, error, nbr, rev, age, samples, step, neighbour_step, max_edge_age,
-    n_iter_before_neuron_added, split_decay, error_decay, block,
-):  # fmt: skip
+    wt,
+    alive,
+    rank,
+    error,
+    nbr,
+    rev,
+    age,
+    samples,
+    step,
+    neighbour_step,
+    max_edge_age,
+    n_iter_before_neuron_added,
+    split_decay,
+    error_decay,
+    block,
+):
     """One pass over ``samples``; nodes are stored in any order, ``rank`` is each one's index
     in neupy's order (what ties go by)."""
     D, M = wt.shape

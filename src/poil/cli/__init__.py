@@ -78,8 +78,9 @@ def _parse(argv: list[str]):
             return tyro.cli(ExpertCommands, args=argv[1:], prog="poil expert")
         if argv[:1] == ["train"] and len(argv) > 1 and argv[1] in FIELDS:
             cls = algorithm_args(argv[1])
-            return tyro.cli(cls, args=argv[2:], prog=f"poil train {argv[1]}",
-                            description=cls.__doc__)  # fmt: skip
+            return tyro.cli(
+                cls, args=argv[2:], prog=f"poil train {argv[1]}", description=cls.__doc__
+            )
         return tyro.cli(Commands, args=argv, description=__doc__)
 
     if os.environ.get(DEBUG_VAR):

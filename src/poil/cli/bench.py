@@ -12,13 +12,13 @@ class BenchArgs:
     json: bool = False
     """Print one JSON object instead of one line per figure."""
     peer: tuple[str, ...] = ()
-    """PyTorch peer scripts: peer_torch_poil.py (eager, one member) and/or peer_torch_vmap.py
-    (torch.func.vmap ensemble); each defaults to its file in ../shared/bench."""
+    """PyTorch peer scripts to measure against: peer_torch_poil.py (eager, one member) and/or
+    peer_torch_vmap.py (torch.func.vmap ensemble); none given, none measured."""
     members: tuple[int, ...] = (1, 3, 27)
     """Member counts of the training figures (the last is the one the peers are held to)."""
     experts: str | None = None
-    """Expert folder for the collection figures (door; default ../shared/experts, else the
-    embedded Hopper expert)."""
+    """Expert folder for the collection figures (its adroit/door.npz; default $POIL_EXPERTS,
+    else the embedded Hopper expert)."""
 
 
 def run_bench(args: BenchArgs) -> None:

@@ -57,8 +57,9 @@ class StorageArgs:
 class ReproduceArgs(StorageArgs, ExperimentArgs):
     """Run one of the paper's experiments as a matrix of cells, resumably (poil.reproduce)."""
 
-    experts: str = "../shared/experts"
-    """Folder of the expert policies the data is collected from."""
+    experts: str | None = None
+    """Folder of the expert policies the data is collected from (default: $POIL_EXPERTS; only
+    needed while a dataset is still to collect)."""
     work: str = "runs/reproduce"
     """Where the run directories (checkpoints) go."""
     data_root: str | None = None

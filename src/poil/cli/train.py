@@ -87,15 +87,21 @@ def algorithm_args(name: str) -> type[AlgorithmTrainArgs]:
     from poil.algos.fields import FIELDS
 
     own = [
-        (f.flag, Annotated[tuple[float, ...] if f.traced else f.kind, tyro.conf.arg(help=f.help)],
-         dataclasses.field(default=(f.default,) if f.traced else f.default))
+        (
+            f.flag,
+            Annotated[tuple[float, ...] if f.traced else f.kind, tyro.conf.arg(help=f.help)],
+            dataclasses.field(default=(f.default,) if f.traced else f.default),
+        )
         for f in FIELDS[name]
-    ]  # fmt: skip
+    ]
     doc = f"Train {name} on expert demonstrations; seeds x hyper-parameters train as one program."
     return dataclasses.make_dataclass(
-        f"Train_{name}", own, bases=(AlgorithmTrainArgs,), frozen=True,
+        f"Train_{name}",
+        own,
+        bases=(AlgorithmTrainArgs,),
+        frozen=True,
         namespace={"algo": name, "__doc__": doc},
-    )  # fmt: skip
+    )
 
 
 @dataclass(frozen=True)
@@ -191,8 +197,7 @@ def run_train(args: TrainArgs | AlgorithmTrainArgs) -> None:
     from poil.train.run import train
 
     out = args.out if args.out is not None else str(args.config().default_run_dir())
-    summary = train(args.config(), out, resume=args.resume, progress=args.progress,
-                    log=args.log)  # fmt: skip
+    summary = train(args.config(), out, resume=args.resume, progress=args.progress, log=args.log)
     print(format_summary(summary))
     if args.progress:
         print(f"poil: finished; run directory {out}", file=sys.stderr)
@@ -209,11 +214,11 @@ def run_eval(args: EvalArgs) -> None:
 
     deterministic = not args.stochastic
     if args.run is not None:
-        out = evaluate_run(Path(args.run), args.episodes, args.eval_seed, args.which,
-                           deterministic)  # fmt: skip
+        out = evaluate_run(Path(args.run), args.episodes, args.eval_seed, args.which, deterministic)
     else:
-        out = evaluate_policies(args.policy, args.episodes, args.eval_seed, task=args.task,
-                                deterministic=deterministic)  # fmt: skip
+        out = evaluate_policies(
+            args.policy, args.episodes, args.eval_seed, task=args.task, deterministic=deterministic
+        )
     print(json_text(out, indent=2) if args.json or "algo" not in out else format_evaluation(out))
     if args.video is not None:
         film(args, out)
@@ -232,10 +237,18 @@ def film(args: EvalArgs, out: dict) -> None:
         name = "member{}_seed{}{}.mp4".format(
             i, m["seed"], "".join(f"_{k}{v:g}" for k, v in sorted(m["hparams"].items()))
         )
-        info = record(policy, task, Path(args.video) / name, args.video_episodes,
-                      out["eval_seed"], not args.stochastic)  # fmt: skip
-        print(f"{info['file']}: {info['frames']} frames {info['width']}x{info['height']} at "
-              f"{info['fps']} fps, returns {[round(r, 1) for r in info['returns']]}")  # fmt: skip
+        info = record(
+            policy,
+            task,
+            Path(args.video) / name,
+            args.video_episodes,
+            out["eval_seed"],
+            not args.stochastic,
+        )
+        print(
+            f"{info['file']}: {info['frames']} frames {info['width']}x{info['height']} at "
+            f"{info['fps']} fps, returns {[round(r, 1) for r in info['returns']]}"
+        )
 
 
 def run_export(args: ExportArgs) -> None:

@@ -112,8 +112,11 @@ def is_complete(target: Path, episodes: int | None = None) -> bool:
     """Whether ``target`` holds a whole ``collect`` dataset (of ``episodes`` episodes, if
     given): its "poil" metadata is written last, after every episode."""
     meta = _metadata(target)
-    return (meta is not None and "poil" in meta
-            and (episodes is None or meta.get("total_episodes") == episodes))  # fmt: skip
+    return (
+        meta is not None
+        and "poil" in meta
+        and (episodes is None or meta.get("total_episodes") == episodes)
+    )
 
 
 def recorded_expert_sha256(target: Path) -> str | None:

@@ -45,8 +45,9 @@ def collect_part(
 
         task = get_task(task_name)
         with quiet_minari():
-            rollout_episodes(task, expert, indices, mode, seed, send, progress, position,
-                     flush=WORKER_BATCH)  # fmt: skip
+            rollout_episodes(
+                task, expert, indices, mode, seed, send, progress, position, flush=WORKER_BATCH
+            )
         queue.put(("done", position))
     except BaseException:
         queue.put(("error", traceback.format_exc()))
@@ -85,7 +86,7 @@ def collect_in_workers(
                 k,
             ),
             daemon=True,
-        )  # fmt: skip
+        )
         for k in range(workers)
     ]
     for proc in procs:

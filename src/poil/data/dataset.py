@@ -257,8 +257,15 @@ class ExpertDataset:
         """sha256 of the arrays training reads (their canonical dtypes, in order): the data's
         identity by content, whatever file or format it came from."""
         h = hashlib.sha256()
-        for name in ("observations", "actions", "next_observations", "rewards", "terminations",
-                     "truncations", "episode_starts"):  # fmt: skip
+        for name in (
+            "observations",
+            "actions",
+            "next_observations",
+            "rewards",
+            "terminations",
+            "truncations",
+            "episode_starts",
+        ):
             arr = np.ascontiguousarray(getattr(self, name))
             h.update(f"{name}{arr.dtype.str}{arr.shape}".encode())
             h.update(arr.tobytes())

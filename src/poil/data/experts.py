@@ -39,6 +39,28 @@ from poil.io import file_sha256
 from poil.tasks import Task, env_spaces
 
 TQC_LOG_STD_MIN, TQC_LOG_STD_MAX = -20.0, 2.0  # SB3's LOG_STD_MIN / LOG_STD_MAX
+EXPERTS_ENV = "POIL_EXPERTS"
+"""The environment variable naming the folder of expert weights when ``--experts`` is not given
+(``mujoco/*.npz`` and ``adroit/*.npz`` below it, as ``shared/experts`` is laid out)."""
+
+
+def experts_folder(flag: str | os.PathLike | None) -> Path | None:
+    """The folder of expert weights: ``flag`` (``--experts``) if given, else ``$POIL_EXPERTS``,
+    else None (a command that must collect data says so: :func:`require_experts`)."""
+    chosen = flag if flag is not None else os.environ.get(EXPERTS_ENV) or None
+    return None if chosen is None else Path(chosen)
+
+
+def require_experts(folder: Path | None, needed_for: str) -> Path:
+    """``folder``, or a one-line error naming both ways of giving it."""
+    if folder is None:
+        raise DataError(
+            f"{needed_for}: no folder of expert weights (pass --experts DIR or set "
+            f"{EXPERTS_ENV}=DIR; neither is set)"
+        )
+    return folder
+
+
 DAPG_SCALE_EPS = 1e-8  # mjrl FCNetwork: (x - in_shift) / (in_scale + 1e-8)
 
 _ACTIVATIONS: dict[str, Callable[[np.ndarray], np.ndarray]] = {

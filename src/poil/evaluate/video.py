@@ -74,5 +74,11 @@ def record(
                     returns.append(total)
     finally:
         env.close()
-    return {"file": str(out), "frames": frames, "width": width, "height": height, "fps": fps,
-            "returns": returns}  # fmt: skip
+    return {
+        "file": str(out),
+        "frames": frames,
+        "width": width,
+        "height": height,
+        "fps": fps,
+        "returns": returns,
+    }

@@ -48,8 +48,15 @@ class ExpertConfig:
 
     def validate(self) -> ExpertConfig:
         """Every field in its range (``ConfigError`` naming the first that is not)."""
-        for name in ("steps", "batch_size", "buffer_size", "update_every", "eval_every",
-                     "eval_episodes", "checkpoint_every"):  # fmt: skip
+        for name in (
+            "steps",
+            "batch_size",
+            "buffer_size",
+            "update_every",
+            "eval_every",
+            "eval_episodes",
+            "checkpoint_every",
+        ):
             require_int(name, getattr(self, name), 1)
         for name in ("seed", "start_steps", "eval_seed"):
             require_int(name, getattr(self, name), 0)

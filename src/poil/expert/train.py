@@ -154,8 +154,9 @@ def train_expert(
     run.check(same, resume)
     run.create()
     with run.locked():
-        run.write_record({"config": dataclasses.asdict(cfg), "env_id": setup[0].env_id,
-                          **provenance()})  # fmt: skip
+        run.write_record(
+            {"config": dataclasses.asdict(cfg), "env_id": setup[0].env_id, **provenance()}
+        )
         return _train_expert(cfg, run, progress, setup)
 
 
@@ -229,17 +230,23 @@ def _train_expert(
             if step % cfg.eval_every == 0 or step == cfg.steps:
                 result = evaluator(stack([state.actor]))
                 bar.set_description(f"return {result.returns.mean():.0f}")
-                eval_rows.append({
-                    "step": step,
-                    "return_mean": float(result.returns.mean()),
-                    "return_std": float(result.returns.std()),
-                    "length_mean": float(result.lengths.mean()),
-                    "wall_s": round(time.perf_counter() - t_block, 2),
-                })  # fmt: skip
+                eval_rows.append(
+                    {
+                        "step": step,
+                        "return_mean": float(result.returns.mean()),
+                        "return_std": float(result.returns.std()),
+                        "length_mean": float(result.lengths.mean()),
+                        "wall_s": round(time.perf_counter() - t_block, 2),
+                    }
+                )
                 _write_evaluations(cfg, out, task, spec, state.actor, eval_rows, metric_rows)
             if step % cfg.checkpoint_every == 0 or step == cfg.steps:
-                meta = {"step": step, "episode": episode + 1, "eval": eval_rows,
-                        "metrics": metric_rows}  # fmt: skip
+                meta = {
+                    "step": step,
+                    "episode": episode + 1,
+                    "eval": eval_rows,
+                    "metrics": metric_rows,
+                }
                 run.save((state, buf), meta)
     finally:
         bar.close()

@@ -236,8 +236,9 @@ def evaluate_policies(
 
     members = meta["members"]
     seed = TrainConfig.from_json(meta["config"]).eval_seed if eval_seed is None else eval_seed
-    evaluator = Evaluator(the_task, cfg.policy, len(members), episodes, seed,
-                          deterministic=deterministic, policy=one)  # fmt: skip
+    evaluator = Evaluator(
+        the_task, cfg.policy, len(members), episodes, seed, deterministic=deterministic, policy=one
+    )
     try:
         result = evaluator(jax.tree.map(np.asarray, params))
     finally:
@@ -319,8 +320,10 @@ def _as_expert(path: Path, reader: Any) -> Any:
     cfg = _algo_config(meta).policy
     net = {k: v for k, v in params["net"].items() if isinstance(v, dict)}
     names = sorted(net, key=lambda k: int(k.rsplit("_", 1)[1]))
-    layers = [(net[n]["kernel"][0].astype(np.float64), net[n]["bias"][0].astype(np.float64))
-              for n in names]  # fmt: skip
+    layers = [
+        (net[n]["kernel"][0].astype(np.float64), net[n]["bias"][0].astype(np.float64))
+        for n in names
+    ]
     act_dim = int(meta["act_dim"])
     W, b = layers[-1]
     log_std_head, log_std = None, None
@@ -328,8 +331,9 @@ def _as_expert(path: Path, reader: Any) -> Any:
         log_std_head = (W[:, act_dim:], b[act_dim:])
         layers[-1] = (W[:, :act_dim], b[:act_dim])
     else:
-        log_std = np.clip(params["net"]["log_std"][0].astype(np.float64), cfg.log_std_min,
-                          cfg.log_std_max)  # fmt: skip
+        log_std = np.clip(
+            params["net"]["log_std"][0].astype(np.float64), cfg.log_std_min, cfg.log_std_max
+        )
     low = params["action_low"][0].astype(np.float64)
     high = params["action_high"][0].astype(np.float64)
     squash = cfg.head == "tanh"
@@ -337,8 +341,10 @@ def _as_expert(path: Path, reader: Any) -> Any:
     if not squash:  # the expert adds noise in environment units: the std scales with the bounds
         half = (high - low) / 2
         if not np.allclose(half, half[0]):
-            raise DataError(f"{path}: a gauss-head policy with unequal action ranges: not an "
-                            "expert `poil collect` can sample")  # fmt: skip
+            raise DataError(
+                f"{path}: a gauss-head policy with unequal action ranges: not an "
+                "expert `poil collect` can sample"
+            )
         shift = float(np.log(half[0]))
         bounds = (bounds[0] + shift, bounds[1] + shift)
         if log_std_head is not None:

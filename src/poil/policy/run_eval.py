@@ -66,14 +66,22 @@ def evaluate_run(
     run directory. Its policy files need no dataset; a run made before poil kept them is
     rebuilt from its dataset and checkpoint."""
     if RunDir(run_dir).policies_path("last").exists() or which == "best":
-        out = evaluate_policies(run_dir, episodes, eval_seed, which=which,
-                                deterministic=deterministic)  # fmt: skip
+        out = evaluate_policies(
+            run_dir, episodes, eval_seed, which=which, deterministic=deterministic
+        )
         out["run"] = str(run_dir)
         return _write_latest(run_dir, out)
     cfg, task, _, trainer, members, spec, state, meta = load_run(run_dir)
     seed = cfg.eval_seed if eval_seed is None else eval_seed
-    evaluator = Evaluator(task, spec, len(members), episodes, seed, deterministic=deterministic,
-                          policy=trainer.act_fn(deterministic))  # fmt: skip
+    evaluator = Evaluator(
+        task,
+        spec,
+        len(members),
+        episodes,
+        seed,
+        deterministic=deterministic,
+        policy=trainer.act_fn(deterministic),
+    )
     try:
         result = evaluator(trainer.policy_params(state))
     finally:

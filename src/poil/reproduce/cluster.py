@@ -183,7 +183,7 @@ def run_on_cluster(
     todo: list[Group],
     dirs: list[str],
     scale: Scale,
-    experts: Path,
+    experts: Path | None,
     data_root: Path | None,
     finished: Callable[[int, float], None],
     task_cpus: int,

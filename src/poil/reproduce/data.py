@@ -10,6 +10,7 @@ import tempfile
 from pathlib import Path
 
 from poil.data.collect import collect, is_complete, recorded_expert_sha256
+from poil.data.experts import EXPERTS_ENV, require_experts
 from poil.data.loaders import minari_root
 from poil.devices import available_cores
 from poil.io import try_lock
@@ -38,10 +39,11 @@ def data_lock_path(dataset_dir: Path) -> Path:
 
 
 def ensure_data(
-    cell: Cell, scale: Scale, experts: Path, data_root: Path | None, wait: bool = True
+    cell: Cell, scale: Scale, experts: Path | None, data_root: Path | None, wait: bool = True
 ) -> str | None:
-    """The cell's dataset directory, collected from ``experts`` the first time; None, with
-    ``wait`` False, when another process is collecting it."""
+    """The cell's dataset directory, collected from ``experts`` the first time (a dataset
+    already there needs no experts); None, with ``wait`` False, when another process is
+    collecting it."""
     episodes = _episodes(cell, scale)
     spec = cell.data
     dataset_id = scaled_dataset_id(cell, scale)
@@ -56,8 +58,8 @@ def ensure_data(
             if target.exists():  # a collection a kill cut off: its cleanup never ran
                 shutil.rmtree(target)
             _collect(cell, episodes, experts, root, dataset_id)
-        else:
-            check_expert(target, Path(experts) / spec.expert)
+        elif experts is not None:
+            check_expert(target, experts / spec.expert)
     finally:
         lock.close()
     return str(target)
@@ -80,7 +82,7 @@ def check_expert(target: Path, expert: Path) -> None:
 
 
 def collect_all(
-    cells: list[Cell], scale: Scale, experts: Path, data_root: Path | None
+    cells: list[Cell], scale: Scale, experts: Path | None, data_root: Path | None
 ) -> list[str]:
     """Each cell's dataset directory (see ``ensure_data``). Datasets another process is
     collecting are passed over and waited for last, so that processes of one queue collect
@@ -97,14 +99,15 @@ def collected(target: Path, episodes: int) -> bool:
     return is_complete(target, episodes)
 
 
-def _collect(cell: Cell, episodes: int, experts: Path, root: Path, dataset_id: str) -> None:
+def _collect(cell: Cell, episodes: int, experts: Path | None, root: Path, dataset_id: str) -> None:
     """Roll the cell's expert out into ``root / dataset_id``."""
     spec = cell.data
-    expert = Path(experts) / spec.expert
+    folder = require_experts(experts, f"collecting {dataset_id} for {cell.task}")
+    expert = folder / spec.expert
     if not expert.is_file():
         raise FileNotFoundError(
-            f"{expert}: expert file for {cell.task} not found (pass --experts DIR, the "
-            "folder of ../shared/experts)"
+            f"{expert}: expert file for {cell.task} not found (--experts DIR or "
+            f"{EXPERTS_ENV}=DIR: the folder holding {spec.expert})"
         )
     collect(
         str(expert),

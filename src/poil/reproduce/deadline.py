@@ -70,8 +70,9 @@ def deadline_check(
     ones this process may run on), its data preparation's still ahead (one core) and SLACK_S."""
     sc = SCALES[scale]
     own = experiment_status(experiment, scale, work, results)
-    rates = estimate_rates(own + scale_statuses(scale, work, results),
-                           scale_statuses("*", work, results))  # fmt: skip
+    rates = estimate_rates(
+        own + scale_statuses(scale, work, results), scale_statuses("*", work, results)
+    )
     cores = cores or available_cores()
 
     def check(group: Group) -> str | None:
@@ -80,8 +81,16 @@ def deadline_check(
         run_dir = group_dir(Path(work), scale, group)
         step = last_step(run_dir)
         state = "started" if step else "queued"
-        status = GroupStatus(group, state, step, sc.steps, members_of(group, sc.seeds), None,
-                             None, prepared=RunDir(run_dir).prepared_path.exists())  # fmt: skip
+        status = GroupStatus(
+            group,
+            state,
+            step,
+            sc.steps,
+            members_of(group, sc.seeds),
+            None,
+            None,
+            prepared=RunDir(run_dir).prepared_path.exists(),
+        )
         train = train_core_s_left(status, rates)
         if train is None:
             return None

@@ -1,11 +1,12 @@
 """Every experiment by name: the paper's and their twins (:mod:`~poil.reproduce.paper_experiments`)
-and those of the readings (:mod:`~poil.reproduce.readings`), with the experiment model
+the readings study (:mod:`~poil.reproduce.readings`) and the experiments under a reading
+(:mod:`~poil.reproduce.under_reading`), with the experiment model
 (:mod:`~poil.reproduce.model`) and the experiments' building blocks re-exported, so that
 ``poil.reproduce.experiments`` is the one module a caller imports."""
 
 from __future__ import annotations
 
-from poil.reproduce import paper_experiments, readings
+from poil.reproduce import paper_experiments, readings, under_reading
 from poil.reproduce.model import (
     HEAD_SEP,
     SCALES,
@@ -30,13 +31,12 @@ from poil.reproduce.paper_experiments import (
 )
 from poil.reproduce.readings import (
     CHOSEN_READING,
-    MEAN_DETACHED_VARIANTS,
     READING_BY_NAME,
     READING_VARIANTS,
     READINGS,
-    STOPPED_NEGATIVE,
     Reading,
 )
+from poil.reproduce.under_reading import MEAN_DETACHED_VARIANTS, STOPPED_NEGATIVE
 
 __all__ = [
     "ADROIT",
@@ -70,7 +70,9 @@ __all__ = [
 ]
 
 EXPERIMENTS: dict[str, Experiment] = {
-    e.name: e for e in (*paper_experiments.experiments(), *readings.experiments())
+    e.name: e
+    for module in (paper_experiments, readings, under_reading)
+    for e in module.experiments()
 }
 
 

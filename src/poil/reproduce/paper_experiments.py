@@ -57,13 +57,22 @@ def _single_demo_cells(
     """Table 1's matrix: every task of ``data`` x traj 1-3 x method, and x head when ``heads``
     is given (the column then names the head)."""
     return tuple(
-        Cell(experiment, m if heads is None else with_head(m, head), algo, task, spec,
-             traj=traj, hparams=hp, options=opt, head=head)
+        Cell(
+            experiment,
+            m if heads is None else with_head(m, head),
+            algo,
+            task,
+            spec,
+            traj=traj,
+            hparams=hp,
+            options=opt,
+            head=head,
+        )
         for task, spec in data.items()
         for traj in (1, 2, 3)
         for m, algo, hp, opt in methods
         for head in heads or ("gauss",)
-    )  # fmt: skip
+    )
 
 
 def _table1() -> Experiment:

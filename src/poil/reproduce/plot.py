@@ -68,9 +68,15 @@ def _learning_curves(plt, exp: Experiment, rows: list[dict[str, Any]], out: Path
             mean = [v.mean() for v in values]
             std = [v.std() for v in values]
             plotting.band(
-                ax, steps, mean, std, label=method, alpha=0.15, marker_size=2.5,
+                ax,
+                steps,
+                mean,
+                std,
+                label=method,
+                alpha=0.15,
+                marker_size=2.5,
                 color=colors[method],
-            )  # fmt: skip
+            )
         ax.set(title=" ".join(key), xlabel="gradient steps", ylabel="return")
         ax.grid(alpha=0.3)
     for ax in axes.ravel()[len(panels) :]:

@@ -98,9 +98,15 @@ def _layout(exp: Experiment) -> tuple[list[tuple], list[str], dict[str, bool]]:
     cols: list[str] = []
     missing: dict[str, bool] = {}
     for cell in exp.cells:
-        key, col = _row_col(exp.layout, {"task": cell.task, "selection": cell.selection,
-                                         "method": cell.method,
-                                         "hparams": json.dumps(dict(cell.hparams))})  # fmt: skip
+        key, col = _row_col(
+            exp.layout,
+            {
+                "task": cell.task,
+                "selection": cell.selection,
+                "method": cell.method,
+                "hparams": json.dumps(dict(cell.hparams)),
+            },
+        )
         if key not in row_keys:
             row_keys.append(key)
         if col not in cols:
@@ -124,16 +130,16 @@ def _header(exp: Experiment, scale: str, prov: dict[str, Any]) -> list[str]:
         f"Scale **{scale}**: {sc.steps} steps, {sc.seeds} seed(s), {sc.eval_episodes} episodes "
         f"per evaluation; last-10 return, mean ± std over seeds; paper's number below ours. "
         "Made with "
-        + (", ".join(f"`{c}`" for c in prov.get("commands", []))
-           or f"`poil reproduce {exp.name} --scale {scale}`")
+        + (
+            ", ".join(f"`{c}`" for c in prov.get("commands", []))
+            or f"`poil reproduce {exp.name} --scale {scale}`"
+        )
         + layout_note(prov)
         + f"; compute {sum(core_seconds) / 3600:.2f} core-hours (training and evaluation time "
         f"× cores, compilation and pauses left out, summed over {len(core_seconds)} finished "
-        "group(s)"
-        + (f"; {untimed} more without timing records" if untimed else "")
-        + ").",
+        "group(s)" + (f"; {untimed} more without timing records" if untimed else "") + ").",
         *(f"Note: {n}" for n in exp.notes),
-    ]  # fmt: skip
+    ]
 
 
 def layout_note(prov: dict) -> str:
@@ -174,16 +180,18 @@ def _table_row(
         if (p := paper_number(key, c, paper)) is not None:
             text += f"<br>paper {_fmt(*p)}"
         cells.append(text)
-        csv_rows.append({
-            "task": key[0],
-            "row": "/".join(str(k) for k in key[1:]),
-            "column": c,
-            "mean": None if v is None else v["mean"],
-            "std": None if v is None else v["std"],
-            "seeds": None if v is None else v["seeds"],
-            "paper_mean": None if p is None else p[0],
-            "paper_std": None if p is None else p[1],
-        })  # fmt: skip
+        csv_rows.append(
+            {
+                "task": key[0],
+                "row": "/".join(str(k) for k in key[1:]),
+                "column": c,
+                "mean": None if v is None else v["mean"],
+                "std": None if v is None else v["std"],
+                "seeds": None if v is None else v["seeds"],
+                "paper_mean": None if p is None else p[0],
+                "paper_std": None if p is None else p[1],
+            }
+        )
     return "| " + " | ".join([*map(str, key), *cells]) + " |", csv_rows
 
 

@@ -19,6 +19,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+from poil.data.experts import experts_folder
 from poil.devices import ONE_CORE, CpuLayout, apply_layout, current_layout
 from poil.reproduce.data import ensure_data
 from poil.reproduce.experiments import (
@@ -109,11 +110,16 @@ def select(
 
 
 def _run_local(
-    todo: list[Group], dirs: list[str], sc: Scale, experts: Path, root: Path | None,
-    finished: Callable[[int, float], None], progress: bool,
+    todo: list[Group],
+    dirs: list[str],
+    sc: Scale,
+    experts: Path | None,
+    root: Path | None,
+    finished: Callable[[int, float], None],
+    progress: bool,
     fits: Callable[[Group], str | None] | None = None,
     resumable: bool = False,
-) -> None:  # fmt: skip
+) -> None:
     """Train ``todo`` here, one group after the other. Several processes may work through one
     queue (one per core): a group another process is training is left to it, and a group whose
     data another process is collecting waits until the groups whose data is free have run.
@@ -126,8 +132,11 @@ def _run_local(
         if check and fits is not None and (why := fits(todo[i])) is not None:
             if resumable:
                 after.append(i)
-                print(f"after the groups that fit: {todo[i].key} ({why}; it resumes in a "
-                      "later run from its checkpoint)", flush=True)  # fmt: skip
+                print(
+                    f"after the groups that fit: {todo[i].key} ({why}; it resumes in a "
+                    "later run from its checkpoint)",
+                    flush=True,
+                )
             else:
                 print(f"left to a later run: {todo[i].key} ({why})", flush=True)
             return True
@@ -154,7 +163,7 @@ def reproduce(
     experiment: str,
     scale: str = "smoke",
     *,
-    experts: str | Path = "../shared/experts",
+    experts: str | Path | None = None,
     work: str | Path = "runs/reproduce",
     results: str | Path = "results",
     data_root: str | Path | None = None,
@@ -249,7 +258,9 @@ def reproduce(
             print(f"done {todo[i].key} ({wall:.0f} s)", flush=True)
 
     if executor == "local":
-        _run_local(todo, dirs, sc, Path(experts), root, finished, progress, fits, resumable)
+        _run_local(
+            todo, dirs, sc, experts_folder(experts), root, finished, progress, fits, resumable
+        )
     else:
         from poil.reproduce.cluster import run_on_cluster
 
@@ -257,7 +268,7 @@ def reproduce(
             todo,
             dirs,
             sc,
-            Path(experts),
+            experts_folder(experts),
             root,
             finished,
             task_cpus,
@@ -287,7 +298,7 @@ def check_group(
     scale: str,
     gid: str,
     *,
-    experts: str | Path = "../shared/experts",
+    experts: str | Path | None = None,
     results: str | Path = "results",
     data_root: str | Path | None = None,
     out: Callable[[str], None] = print,
@@ -320,7 +331,7 @@ def check_group(
         )
     sc = SCALES[scale]
     dataset = ensure_data(
-        group.cells[0], sc, Path(experts), None if data_root is None else Path(data_root)
+        group.cells[0], sc, experts_folder(experts), None if data_root is None else Path(data_root)
     )
     with tempfile.TemporaryDirectory(prefix="poil-check-") as tmp:
         run_dir = group_dir(Path(tmp), scale, group)

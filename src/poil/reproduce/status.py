@@ -113,17 +113,23 @@ def _group_status(
         prepare_s = entry.get("prepare_s") if entry is not None else None
         if prepare_s is None:
             prepare_s = run.prepare_seconds()
-        return GroupStatus(group, "done", sc.steps, sc.steps, members, core_s, None,
-                           prepare_s, prepared=True)  # fmt: skip
+        return GroupStatus(
+            group, "done", sc.steps, sc.steps, members, core_s, None, prepare_s, prepared=True
+        )
     if run_dir.exists():
         last = run.timing_path if run.timing_path.exists() else run_dir
         node = read_node_record(run_dir)
         return GroupStatus(
-            group, "started", last_step(run_dir), sc.steps, members,
-            run.wall_seconds(), max(0.0, now - last.stat().st_mtime),
+            group,
+            "started",
+            last_step(run_dir),
+            sc.steps,
+            members,
+            run.wall_seconds(),
+            max(0.0, now - last.stat().st_mtime),
             prepared=run.prepared_path.exists(),
             node=None if node is None else node_name(node),
-        )  # fmt: skip
+        )
     return GroupStatus(group, "queued", 0, sc.steps, members, None, None)
 
 

@@ -21,8 +21,15 @@ class PolicyKeeper:
     (by mean evaluation return), in the ``poil-policy/1`` format of :mod:`poil.policy`: the run
     needs no dataset to be evaluated, loaded or exported."""
 
-    def __init__(self, run: RunDir, cfg: TrainConfig, task: Task, spec: PolicySpec,
-                 members: list[Member], eval_rows: list[dict[str, Any]]) -> None:  # fmt: skip
+    def __init__(
+        self,
+        run: RunDir,
+        cfg: TrainConfig,
+        task: Task,
+        spec: PolicySpec,
+        members: list[Member],
+        eval_rows: list[dict[str, Any]],
+    ) -> None:
         self.run = run
         self.meta = {
             "algo": cfg.algo,
@@ -82,7 +89,11 @@ class PolicyKeeper:
             policy_files.save_policies(
                 self.run.policies_path("best"),
                 self.best_params,
-                {**self.meta, "which": "best", "steps": self.best_steps,
-                 "best_returns": self.best.tolist()},
-            )  # fmt: skip
+                {
+                    **self.meta,
+                    "which": "best",
+                    "steps": self.best_steps,
+                    "best_returns": self.best.tolist(),
+                },
+            )
             self.dirty = False

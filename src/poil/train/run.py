@@ -122,8 +122,16 @@ def data_stats(cfg: TrainConfig, data: ExpertDataset, task: Task) -> DataStats:
 
 def policy_spec(cfg: TrainConfig, obs_dim: int, act_dim: int) -> PolicySpec:
     """The policy shape and head ``cfg`` describes, for these dimensions."""
-    return PolicySpec(obs_dim, act_dim, tuple(cfg.hidden), cfg.head, cfg.log_std_min,
-                      cfg.log_std_max, cfg.tanh_eps, cfg.log_std)  # fmt: skip
+    return PolicySpec(
+        obs_dim,
+        act_dim,
+        tuple(cfg.hidden),
+        cfg.head,
+        cfg.log_std_min,
+        cfg.log_std_max,
+        cfg.tanh_eps,
+        cfg.log_std,
+    )
 
 
 def trainer_for(
@@ -304,8 +312,13 @@ def _report_evaluation(sinks: Sinks, task: Task, step: int, result: Any) -> None
     for m in range(result.returns.shape[0]):
         mean_return = float(result.returns[m].mean())
         score = task.normalized_score(mean_return)
-        sinks.evaluation(step, m, mean_return, None if score is None else float(score),
-                         float(result.lengths[m].mean()))  # fmt: skip
+        sinks.evaluation(
+            step,
+            m,
+            mean_return,
+            None if score is None else float(score),
+            float(result.lengths[m].mean()),
+        )
 
 
 def _run_record(
@@ -328,7 +341,7 @@ def _run_record(
             "sha256": data.digest(),
         },
         **provenance(),
-    }  # fmt: skip
+    }
 
 
 def _start(trainer: Trainer, run: RunDir) -> tuple[Any, int, list, list]:
@@ -404,8 +417,9 @@ def _train(
                 if saved_step != step:
                     save()
                 return None
-            state, chunk_metrics, dt = _run_chunk(trainer, state, end - step, bar,
-                                                  not compiled, progress, len(members))  # fmt: skip
+            state, chunk_metrics, dt = _run_chunk(
+                trainer, state, end - step, bar, not compiled, progress, len(members)
+            )
             compiled = True
             for m in range(len(members)):
                 row = {"step": end, "member": m}

@@ -101,8 +101,10 @@ def check_log(kind: str) -> None:
     """``--log``'s value and its package, before anything is made."""
     if kind not in ("none", "tensorboard", "wandb"):
         raise ConfigError(f"--log: expected none, tensorboard or wandb, got {kind!r}")
-    package, extra = {"tensorboard": ("tensorboardX", "tensorboard"),
-                      "wandb": ("wandb", "wandb")}.get(kind, (None, None))  # fmt: skip
+    package, extra = {
+        "tensorboard": ("tensorboardX", "tensorboard"),
+        "wandb": ("wandb", "wandb"),
+    }.get(kind, (None, None))
     if package is not None:
         import importlib.util
 
@@ -113,8 +115,14 @@ def check_log(kind: str) -> None:
 class Sinks:
     """The sinks of one run (possibly none); errors while writing become a warning."""
 
-    def __init__(self, kind: LogKind, run_dir: Path, members: int, config: dict[str, Any],
-                 resume_step: int = 0) -> None:  # fmt: skip
+    def __init__(
+        self,
+        kind: LogKind,
+        run_dir: Path,
+        members: int,
+        config: dict[str, Any],
+        resume_step: int = 0,
+    ) -> None:
         check_log(kind)
         self.sinks: list[Any] = []
         if kind == "tensorboard":
@@ -135,8 +143,9 @@ class Sinks:
         values = {tag(k): float(v) for k, v in row.items() if k not in ("step", "member")}
         self._each("log", row["step"], row["member"], values)
 
-    def evaluation(self, step: int, member: int, ret: float, score: float | None,
-                   length: float) -> None:  # fmt: skip
+    def evaluation(
+        self, step: int, member: int, ret: float, score: float | None, length: float
+    ) -> None:
         values = {"eval/return": ret, "eval/length": length}
         if score is not None:
             values["eval/score"] = score
