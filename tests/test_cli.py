@@ -56,8 +56,8 @@ def train_args(demo_path, out, *extra):
 def test_train_then_eval(demo_path, tmp_path, capsys):
     main(train_args(demo_path, tmp_path / "run"))
     printed = capsys.readouterr().out
-    assert "| beta=0.2, lam=0, lr=0.0003 | 2 |" in printed
-    assert "| beta=0.5, lam=0, lr=0.0003 | 2 |" in printed
+    assert "| beta=0.2, bc_weight=0, lr=0.0003 | 2 |" in printed  # poil's own names
+    assert "| beta=0.5, bc_weight=0, lr=0.0003 | 2 |" in printed
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert len(summary["members"]) == 4
     main(["eval", "--run", str(tmp_path / "run"), "--episodes", "2", "--json"])
@@ -68,7 +68,7 @@ def test_train_then_eval(demo_path, tmp_path, capsys):
 @pytest.mark.parametrize(
     "change, message",
     [
-        (("--algo", "nope"), "unknown algorithm 'nope'"),
+        (("--algo", "nope"), "--algo nope: unknown algorithm"),
         (("--task", "nope"), "unknown task 'nope'"),
         (("--dataset", "/nonexistent/d.npz"), "/nonexistent/d.npz"),
         (("--traj", "7"), "traj=7"),

@@ -85,7 +85,7 @@ def test_a_run_needs_no_dataset_after_training(demo_path, tmp_path, capsys):
     assert out["step"] == 40 and len(out["members"]) == 2
     main(["eval", "--run", str(run), "--episodes", "2", "--which", "best"])
     table = capsys.readouterr().out
-    assert "best policies" in table and "| beta=0.2, lam=0, lr=0.0003 | 2 |" in table
+    assert "best policies" in table and "| beta=0.2, bc_weight=0, lr=0.0003 | 2 |" in table
     best = json.loads((run / "summary.json").read_text())["members"]
     meta = poil.load_policy(run, 0, which="best")
     assert meta.step == best[0]["best_step"]  # the step of the member's best evaluation

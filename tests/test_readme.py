@@ -26,4 +26,6 @@ def test_the_policy_example_runs(tmp_path, monkeypatch, capsys):
     )
     exec(compile(block, "README.md", "exec"), {})
     printed = capsys.readouterr().out
-    assert printed.startswith("Policy(poil on InvertedPendulum-v5, member {'seed': 0")
+    assert printed.startswith(
+        "Policy(poil on InvertedPendulum-v5, --hidden 16, member seed 0 (beta=0.2, bc_weight=0, "
+    )

@@ -20,6 +20,14 @@ def flag(name: str) -> str:
     return "--" + name.replace("_", "-")
 
 
+def did_you_mean(word: str, choices: Iterable[str]) -> str:
+    """`` (did you mean 'x'?)`` for the choice nearest ``word``, or nothing when none is near."""
+    import difflib
+
+    near = difflib.get_close_matches(word, list(choices), 1, cutoff=0.6)
+    return f" (did you mean {near[0]!r}?)" if near else ""
+
+
 def _fail(name: str, expected: str, value: Any) -> None:
     raise ConfigError(f"{flag(name)}: expected {expected}, got {value!r}")
 

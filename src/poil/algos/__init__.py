@@ -5,6 +5,8 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
+from poil.validation import did_you_mean
+
 if TYPE_CHECKING:
     from poil.algos.base import Algorithm
 
@@ -51,6 +53,7 @@ def get_algorithm(name: str) -> Algorithm:
     registry = _registry()
     if name not in registry:
         raise UnknownAlgorithmError(
-            f"unknown algorithm {name!r}: expected one of {sorted(registry)}"
+            f"unknown algorithm {name!r}{did_you_mean(name, registry)}: expected one of "
+            f"{sorted(registry)}"
         )
     return registry[name]

@@ -194,3 +194,10 @@ HPARAM_FIELDS = tuple(dict.fromkeys(f.name for fs in FIELDS.values() for f in fs
 """Every ``TrainConfig`` field that is some algorithm's hyper-parameter."""
 OPTION_FIELDS = tuple(dict.fromkeys(f.name for fs in FIELDS.values() for f in fs if not f.traced))
 """Every ``TrainConfig`` field that is some algorithm's option."""
+
+
+def own_flag(algo: str, name: str) -> str:
+    """The algorithm's own name (``poil train NAME``'s flag, without dashes) of the shared
+    ``TrainConfig`` field ``name``: ``lam`` is ``bc_weight`` for poil, ``distance_scale`` for
+    mcnn; a field the algorithm does not declare keeps its name."""
+    return next((f.flag for f in FIELDS.get(algo, ()) if f.name == name), name)

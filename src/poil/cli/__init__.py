@@ -4,6 +4,7 @@ plot; and ``poil expert train | export`` for experts of your own (``poil expert 
 from __future__ import annotations
 
 import sys
+import typing
 from typing import Annotated
 
 import tyro
@@ -29,6 +30,7 @@ from poil.cli.reproduce import (
     run_status,
     run_table,
 )
+from poil.cli.spelling import normalise, suggestion
 from poil.cli.train import (
     EvalArgs,
     ExportArgs,
@@ -39,6 +41,21 @@ from poil.cli.train import (
     run_export,
     run_train,
 )
+from poil.validation import did_you_mean, flag
+
+COMMAND_ARGS: dict[str, type] = {
+    "train": TrainArgs,
+    "eval": EvalArgs,
+    "export": ExportArgs,
+    "collect": CollectArgs,
+    "bench": BenchArgs,
+    "reproduce": ReproduceArgs,
+    "status": StatusArgs,
+    "table": TableArgs,
+    "compare": CompareArgs,
+    "plot": PlotArgs,
+}
+"""Each command's arguments, by the word that names it."""
 
 ExpertCommands = (
     Annotated[ExpertTrainArgs, tyro.conf.subcommand("train")]
@@ -46,18 +63,9 @@ ExpertCommands = (
 )
 
 
-Commands = (
-    Annotated[TrainArgs, tyro.conf.subcommand("train")]
-    | Annotated[EvalArgs, tyro.conf.subcommand("eval")]
-    | Annotated[ExportArgs, tyro.conf.subcommand("export")]
-    | Annotated[CollectArgs, tyro.conf.subcommand("collect")]
-    | Annotated[BenchArgs, tyro.conf.subcommand("bench")]
-    | Annotated[ReproduceArgs, tyro.conf.subcommand("reproduce")]
-    | Annotated[StatusArgs, tyro.conf.subcommand("status")]
-    | Annotated[TableArgs, tyro.conf.subcommand("table")]
-    | Annotated[CompareArgs, tyro.conf.subcommand("compare")]
-    | Annotated[PlotArgs, tyro.conf.subcommand("plot")]
-)
+Commands = typing.Union[  # noqa: UP007 (built from the table above)
+    tuple(Annotated[cls, tyro.conf.subcommand(name)] for name, cls in COMMAND_ARGS.items())
+]
 
 
 DEBUG_VAR = "POIL_DEBUG"
@@ -73,15 +81,27 @@ def _parse(argv: list[str]):
 
     from poil.algos.fields import FIELDS
 
+    algo = argv[1] if argv[:1] == ["train"] and len(argv) > 1 and argv[1] in FIELDS else None
+    if algo is not None:
+        cls: type | None = algorithm_args(algo)
+        renamed = {flag(f.name): flag(f.flag) for f in FIELDS[algo] if f.name != f.flag}
+        argv = argv[:2] + normalise(argv[2:], None, cls)
+    else:
+        cls = COMMAND_ARGS.get(argv[0]) if argv and argv[0] != "expert" else None
+        renamed = {}
+        argv = normalise(argv, argv[0] if argv else None, cls)
+        if argv[:1] == ["train"] and len(argv) > 1 and not argv[1].startswith("-"):
+            near = did_you_mean(argv[1], FIELDS)
+            if near:
+                print(f"poil: error: no algorithm {argv[1]!r}{near}", file=sys.stderr)
+                raise SystemExit(2)
+
     def cli():
         if argv[:1] == ["expert"]:
             return tyro.cli(ExpertCommands, args=argv[1:], prog="poil expert")
-        if argv[:1] == ["train"] and len(argv) > 1 and argv[1] in FIELDS:
-            cls = algorithm_args(argv[1])
-            return tyro.cli(
-                cls, args=argv[2:], prog=f"poil train {argv[1]}", description=cls.__doc__
-            )
-        return tyro.cli(Commands, args=argv, description=__doc__)
+        if algo is not None:
+            return tyro.cli(cls, args=argv[2:], prog=f"poil train {algo}", description=cls.__doc__)
+        return tyro.cli(Commands, args=argv, prog="poil", description=__doc__)
 
     if os.environ.get(DEBUG_VAR):
         return cli()
@@ -93,7 +113,10 @@ def _parse(argv: list[str]):
         if e.code in (0, None):
             sys.stderr.write(captured.getvalue())
             raise
-        print(f"poil: error: {_one_line(captured.getvalue())}", file=sys.stderr)
+        message = _one_line(captured.getvalue())
+        words = [*COMMAND_ARGS, "expert"] if len(argv) <= 1 else list(FIELDS)
+        hint = suggestion(argv[1:], message, cls, renamed, words)
+        print(f"poil: error: {message}" + (f" ({hint})" if hint else ""), file=sys.stderr)
         raise SystemExit(2) from None
     sys.stderr.write(captured.getvalue())  # warnings, if any
     return args

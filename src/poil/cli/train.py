@@ -12,7 +12,7 @@ from typing import Annotated, Literal
 import tyro
 
 from poil.train.config import RunSettings, TrainConfig
-from poil.validation import ConfigError, require_int
+from poil.validation import ConfigError, flag, require_int
 
 
 def fields_of(obj: object, cls: type) -> dict:
@@ -33,6 +33,10 @@ class RunOutput:
     log: Literal["none", "tensorboard", "wandb"] = "none"
     """Also send the scalars (the metrics file is always written) to TensorBoard event files in the
     run directory, or to Weights & Biases (offline unless WANDB_MODE=online)."""
+    reading: str | None = None
+    """Train under a reading of what the paper leaves unstated (docs/usage.md, "Readings"): R0,
+    H1, H1′, H1ε (the reading nearest the paper), H1ε0.01 or H5. config.json records the
+    fields it sets (head, clamp, negative, learning rate), not its name."""
 
     def process_layout(self):
         """With --resume: the layout the run recorded (``poil.devices.CpuLayout``), so that it
@@ -50,6 +54,31 @@ class RunOutput:
         return CpuLayout.from_json(record["layout"])
 
 
+def with_reading(cfg: TrainConfig, reading: str | None) -> TrainConfig:
+    """``cfg`` with the fields ``reading`` stands for (``poil.reproduce.readings``); a field
+    the user set to another value than the reading's is refused, not overridden."""
+    if reading is None:
+        return cfg
+    from poil.algos.fields import FIELDS
+    from poil.reproduce.readings import reading_fields
+
+    options = tuple(f.name for f in FIELDS.get(cfg.algo, ()) if not f.traced)
+    fields = reading_fields(reading, options)
+    defaults = TrainConfig()
+    for name, value in fields.items():
+        given = getattr(cfg, name)
+        if given not in (value, getattr(defaults, name)):
+            raise ConfigError(
+                f"{flag(name)} {_shown(given)}: --reading {reading} sets {flag(name)} "
+                f"{_shown(value)} (leave it out, or drop --reading)"
+            )
+    return dataclasses.replace(cfg, **fields)
+
+
+def _shown(value: object) -> str:
+    return " ".join(f"{v:g}" for v in value) if isinstance(value, tuple) else f"{value}"
+
+
 @dataclass(frozen=True)
 class TrainArgs(RunOutput, TrainConfig):
     """Train on expert demonstrations; seeds x hyper-parameters train as one program. This form
@@ -59,7 +88,7 @@ class TrainArgs(RunOutput, TrainConfig):
     simpo, slic_hf, valuedice)."""
 
     def config(self) -> TrainConfig:
-        return TrainConfig(**fields_of(self, TrainConfig))
+        return with_reading(TrainConfig(**fields_of(self, TrainConfig)), self.reading)
 
 
 @dataclass(frozen=True)
@@ -75,7 +104,8 @@ class AlgorithmTrainArgs(RunOutput, RunSettings):
             value, default = getattr(self, f.flag), (f.default,) if f.traced else f.default
             # The default stays unset, as in `--algo NAME`: one run directory for both forms.
             own[f.name] = None if value == default else value
-        return TrainConfig(algo=self.algo, **fields_of(self, RunSettings), **own)  # type: ignore[attr-defined]
+        cfg = TrainConfig(algo=self.algo, **fields_of(self, RunSettings), **own)  # type: ignore[attr-defined]
+        return with_reading(cfg, self.reading)
 
     def validate(self) -> None:
         self.config().validate()
@@ -168,13 +198,21 @@ class ExportArgs:
 
 
 def format_summary(summary: dict) -> str:
-    """A small markdown table: one row per hyper-parameter setting."""
+    """A small markdown table: one row per hyper-parameter setting, under the algorithm's own
+    names; the first line says what else sets the run apart (its head, clamp, negative)."""
+    from poil.train.config import hparams_label
+
     source = summary["reference_scores"]["source"]
+    setting = summary.get("setting")
+    evaluations = len(summary["members"][0]["eval_steps_in_last10"]) if summary["members"] else 0
+    last = f"last-{evaluations}"
     lines = [
-        f"{summary['algo']} on {summary['task']} ({summary['env_id']}); "
+        f"{summary['algo']} on {summary['task']} ({summary['env_id']})"
+        + (f", {setting}" if setting else "")
+        + "; "
         + (f"scores normalised with {source}" if source else "no reference scores for this task"),
         "",
-        "| hparams | seeds | last-10 return | last-10 score | final return | best return |",
+        f"| hparams | seeds | {last} return | {last} score | final return | best return |",
         "|---|---|---|---|---|---|",
     ]
 
@@ -183,13 +221,17 @@ def format_summary(summary: dict) -> str:
         return "n/a" if v is None else f"{v['mean']:.1f} ± {v['std']:.1f}"
 
     for g in summary["groups"]:
-        hp = ", ".join(f"{k}={v:g}" for k, v in g["hparams"].items())
+        hp = hparams_label(summary["algo"], g["hparams"])
         diverged = g.get("diverged_seeds") or []
         lines.append(
             f"| {hp} | {len(g['seeds'])} | {cell(g, 'last10_return')} | {cell(g, 'last10_score')} "
             f"| {cell(g, 'final_return')} | {cell(g, 'best_return')} |"
             + (f" diverged: seed(s) {', '.join(map(str, diverged))}" if diverged else "")
         )
+    lines += [
+        "",
+        f"(mean ± std over seeds; {last}: the mean of the last {evaluations} evaluations)",
+    ]
     return "\n".join(lines)
 
 

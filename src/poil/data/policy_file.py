@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import io
 import json
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -65,6 +66,8 @@ def read_policies(path: str | Path) -> tuple[dict[str, Any], dict[str, Any]]:
     path = Path(path)
     if not path.is_file():
         raise DataError(f"{path}: file not found")
+    if not zipfile.is_zipfile(path):
+        raise DataError(f"{path} is not a .npz archive (a {FORMAT} file: `poil export`)")
     try:
         with np.load(path, allow_pickle=False) as z:
             fmt = str(z["format"]) if "format" in z.files else None
@@ -75,7 +78,8 @@ def read_policies(path: str | Path) -> tuple[dict[str, Any], dict[str, Any]]:
     except DataError:
         raise
     except Exception as e:  # a damaged zip, a pickled array, broken JSON
-        raise DataError(f"{path}: not a readable {FORMAT} file: {e}") from e
+        why = "it holds pickled objects, never loaded" if "pickle" in str(e) else e
+        raise DataError(f"{path}: not a readable {FORMAT} file: {why}") from e
     for key in ("algo", "task", "obs_dim", "act_dim", "config", "members"):
         if key not in meta:
             raise DataError(f"{path}: field 'meta': missing key {key!r}")

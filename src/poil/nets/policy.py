@@ -137,6 +137,28 @@ def latent_log_prob(
     return logp - tanh_log_det(u) if spec.head == "tanh" else logp
 
 
+CLAMPED_WARNING_SHARE = 0.01
+"""The share of demonstrated action values clamped by the tanh head above which training warns."""
+
+
+def clamped_actions_warning(actions: np.ndarray, tanh_eps: float) -> str | None:
+    """A warning, before training, when more than :data:`CLAMPED_WARNING_SHARE` of the
+    demonstrations' (normalised) action values lie beyond the tanh head's clamp ±(1 - tanh_eps):
+    each then adds log(1 - a^2) at the clamp to log pi(a_E|s), a term set by ``tanh_eps`` alone
+    that can outweigh the rest of the loss (door: 16% of its values at ±1)."""
+    bound = 1.0 - tanh_eps
+    share = float(np.mean(np.abs(actions) > bound))
+    if share <= CLAMPED_WARNING_SHARE:
+        return None
+    per_dimension = float(np.log1p(-(bound**2)))
+    return (
+        f"{share:.0%} of the demonstrations' action values are at the bounds (beyond "
+        f"±{bound:g}); the tanh head clamps them there (latent {np.arctanh(bound):.2f}), where "
+        f"each adds log(1 - a²) = {per_dimension:.1f} to log pi(a_E|s): see --tanh-eps "
+        "(1e-3 is reading H1ε) or --head gauss"
+    )
+
+
 def action_to_latent(spec: PolicySpec, action: jnp.ndarray) -> jnp.ndarray:
     """The latent u of a normalised action (atanh after clipping by tanh_eps, for the tanh head)."""
     if spec.head == "tanh":

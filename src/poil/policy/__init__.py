@@ -43,6 +43,8 @@ class Policy:
     source: str = ""
     which: str = "last"
     step: int | None = None
+    setting: str = ""
+    """What sets its run apart beyond the hyper-parameters (``--head tanh --tanh-eps 0.001``)."""
 
     def __post_init__(self) -> None:
         import jax
@@ -80,9 +82,14 @@ class Policy:
         return out[0] if single else out
 
     def __repr__(self) -> str:
+        from poil.train.config import hparams_label
+
         return (
-            f"Policy({self.algo} on {self.task}, member {self.member}, {self.which} "
-            f"from {self.source})"
+            f"Policy({self.algo} on {self.task}"
+            + (f", {self.setting}" if self.setting else "")
+            + f", member seed {self.member['seed']}"
+            + (f" ({hparams_label(self.algo, hp)})" if (hp := self.member.get("hparams")) else "")
+            + f", {self.which} from {self.source})"
         )
 
 
@@ -133,8 +140,12 @@ def choose_member(
 
 
 def _policy_file(path: Path, which: str) -> Path:
-    file = RunDir(path).policies_path(which)  # the check of ``which`` for a file too
+    run = RunDir(path)
+    file = run.policies_path(which)  # the check of ``which`` for a file too
+    if not path.exists():
+        raise DataError(f"{path}: no such run directory or policy file")
     if path.is_dir():
+        run.required_record()
         if not file.is_file():
             raise DataError(
                 f"{path}: no {file.name}: a run trained before poil kept its policies "
@@ -164,6 +175,8 @@ def load_policy(
     of one member) or of an exported ``poil-policy/1`` file."""
     import jax
 
+    from poil.train.config import TrainConfig, setting_flags
+
     params, meta, i = _member_of(path, member, seed, hparams, which)
     one = jax.tree.map(lambda x: x[i], params)
     steps = meta.get("steps") or [None] * len(meta["members"])
@@ -180,6 +193,7 @@ def load_policy(
         source=str(path),
         which=meta.get("which", which),
         step=steps[i],
+        setting=setting_flags(TrainConfig.from_json(meta["config"])),
     )
 
 
@@ -220,7 +234,7 @@ def evaluate_policies(
     from poil.algos import get_algorithm
     from poil.evaluate.rollout import Evaluator
     from poil.tasks import env_spaces, get_task
-    from poil.train.config import TrainConfig
+    from poil.train.config import TrainConfig, setting_flags
 
     file = _policy_file(Path(path), which)
     params, meta = read_policies(file)
@@ -254,6 +268,7 @@ def evaluate_policies(
         "episodes": episodes,
         "eval_seed": seed,
         "deterministic": deterministic,
+        "setting": setting_flags(TrainConfig.from_json(meta["config"])),
         "members": [
             {**m, "step": steps[i], **member_result(the_task, result, i)}
             for i, m in enumerate(members)
@@ -276,31 +291,44 @@ def member_result(task: Any, result: Any, i: int) -> dict[str, Any]:
 
 def format_evaluation(out: dict[str, Any]) -> str:
     """The evaluation as the table ``poil train`` prints: one row per hyper-parameter setting,
-    mean ± std over its seeds of each seed's mean return (and score)."""
+    mean ± std over its seeds of each seed's mean return (and score); a setting of one member
+    (an exported policy) shows the spread over its episodes instead, and says so."""
+    from poil.train.config import hparams_label
+
     source = (out.get("reference_scores") or {}).get("source")
-    lines = [
-        f"{out['algo']} on {out['task']} ({out['env_id']}), {out['which']} policies, "
-        f"{out['episodes']} episode(s) per member from seed {out['eval_seed']}"
-        + ("" if out["deterministic"] else ", sampled actions")
-        + (f"; scores normalised with {source}" if source else "; no reference scores"),
-        "",
-        "| hparams | seeds | return | score | length |",
-        "|---|---|---|---|---|",
-    ]
+    setting = out.get("setting")
     groups: dict[str, list[dict[str, Any]]] = {}
     for m in out["members"]:
         groups.setdefault(json.dumps(m["hparams"], sort_keys=True), []).append(m)
+    over_episodes = all(len(ms) == 1 for ms in groups.values())
+    spread = f"std over {out['episodes']} episodes" if over_episodes else "std over seeds"
+    lines = [
+        f"{out['algo']} on {out['task']} ({out['env_id']})"
+        + (f", {setting}" if setting else "")
+        + f", {out['which']} policies, {out['episodes']} episode(s) per member from seed "
+        f"{out['eval_seed']}"
+        + ("" if out["deterministic"] else ", sampled actions")
+        + (f"; scores normalised with {source}" if source else "; no reference scores"),
+        "",
+        f"| hparams | seeds | return (± {spread}) | score | length |",
+        "|---|---|---|---|---|",
+    ]
 
     def cell(values: list[Any]) -> str:
         values = [v for v in values if v is not None]
         return f"{np.mean(values):.1f} ± {np.std(values):.1f}" if values else "n/a"
 
     for key, ms in groups.items():
-        hp = ", ".join(f"{k}={v:g}" for k, v in json.loads(key).items())
-        lines.append(
-            f"| {hp} | {len(ms)} | {cell([m['return_mean'] for m in ms])} | "
-            f"{cell([m['score'] for m in ms])} | {cell([m['length_mean'] for m in ms])} |"
-        )
+        hp = hparams_label(out["algo"], json.loads(key))
+        if over_episodes:
+            (m,) = ms
+            ret = f"{m['return_mean']:.1f} ± {m['return_std']:.1f}"
+            score = "n/a" if m["score"] is None else f"{m['score']:.1f}"
+            length = f"{m['length_mean']:.1f}"
+        else:
+            ret, score = cell([m["return_mean"] for m in ms]), cell([m["score"] for m in ms])
+            length = cell([m["length_mean"] for m in ms])
+        lines.append(f"| {hp} | {len(ms)} | {ret} | {score} | {length} |")
     return "\n".join(lines)
 
 

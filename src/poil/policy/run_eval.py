@@ -34,7 +34,7 @@ def load_run(run_dir: Path) -> LoadedRun:
     """Rebuild a run from its record (its data, trainer and members) and load the latest
     checkpoint into it."""
     run = RunDir(run_dir)
-    record = run.record()
+    record = run.required_record()
     cfg = TrainConfig.from_json(record["config"])
     task = get_task(cfg.task)
     data = prepare_data(cfg, task, record)
@@ -47,7 +47,7 @@ def load_run_policies(run_dir: Path) -> tuple[TrainConfig, Any, Any, list[Policy
     """A run directory's config, task, data (checked to be the data it was trained on) and each
     member's latest policy, without building its trainer."""
     run = RunDir(run_dir)
-    record = run.record()
+    record = run.required_record()
     cfg = TrainConfig.from_json(record["config"])
     task = get_task(cfg.task)
     data = prepare_data(cfg, task, record)

@@ -10,6 +10,7 @@ from typing import Any
 
 from poil.reproduce.model import Cell, DataSpec, Experiment, hp_items, opt_items, with_head
 from poil.reproduce.paper_experiments import ADROIT, MUJOCO, MUJOCO_TQC
+from poil.validation import did_you_mean
 
 
 @dataclass(frozen=True)
@@ -206,6 +207,48 @@ def _readings() -> Experiment:
 
 
 READING_BY_NAME = {r.name: r for r in READINGS}
+
+
+ASCII_READING_NAMES = {
+    r.name.replace("ε", e).replace("′", q): r.name
+    for r in READINGS
+    for e in ("e", "eps")
+    for q in ("'", "p")
+    if r.name.isascii() is False
+}
+"""Names typed without ε or ′: ``H1eps`` and ``H1e`` are H1ε, ``H1'`` and ``H1p`` H1′."""
+
+
+def reading_fields(name: str, option_names: tuple[str, ...]) -> dict[str, Any]:
+    """The ``TrainConfig`` fields a reading stands for, for an algorithm whose options are
+    ``option_names`` (``poil train --reading NAME``): the head, the policy's options, the
+    negative's (an algorithm with a sampled negative only) and the hyper-parameters, as the
+    readings study sets them (``poil_options``). A reading of the demonstrations sets none:
+    refused."""
+    name = ASCII_READING_NAMES.get(name, name)
+    if name not in READING_BY_NAME:
+        raise ValueError(
+            f"--reading {name}: unknown reading{did_you_mean(name, READING_BY_NAME)}: expected "
+            f"one of {', '.join(r.name for r in READINGS if _trains(r))}"
+        )
+    r = READING_BY_NAME[name]
+    if not _trains(r):
+        raise ValueError(
+            f"--reading {name}: a reading of the demonstrations ({r.summary}): give its data "
+            "as --dataset (`poil reproduce readings` collects it); it sets no training field"
+        )
+    negative = dict(r.negative) if "negative_grad" in option_names else {}
+    return {
+        "head": r.head,
+        **dict(r.policy),
+        **negative,
+        **{k: (v,) for k, v in r.hparams},
+    }
+
+
+def _trains(r: Reading) -> bool:
+    """Whether a reading is about training (not the demonstrations: those change the data)."""
+    return r.mujoco == tuple(MUJOCO.items()) and r.adroit
 
 
 CHOSEN_READING = "H1ε"

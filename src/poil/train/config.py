@@ -13,9 +13,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal, get_args
 
-from poil.algos.fields import Negative, NegativeGrad
+from poil.algos.fields import FIELDS, Negative, NegativeGrad
 from poil.validation import (
     ConfigError,
+    did_you_mean,
+    flag,
     require_bool,
     require_choice,
     require_float,
@@ -153,6 +155,11 @@ class TrainConfig(RunSettings, AlgorithmChoice):
         algorithm has is checked by ``poil.train.run.check_algorithm`` (it needs the registry)."""
         if not self.algo:
             raise ConfigError("--algo is required (see `poil train --help` for the list)")
+        if self.algo not in FIELDS:
+            raise ConfigError(
+                f"--algo {self.algo}: unknown algorithm{did_you_mean(self.algo, FIELDS)}: "
+                f"expected one of {', '.join(sorted(FIELDS))}"
+            )
         if not self.task:
             raise ConfigError("--task is required")
         if not self.dataset:
@@ -203,6 +210,53 @@ class TrainConfig(RunSettings, AlgorithmChoice):
     def default_run_dir(self, root: str | Path = "runs") -> Path:
         sel = selection_label(self.traj, self.demos)
         return Path(root) / f"{self.algo}_{self.task}_{sel}_{self.digest()}"
+
+
+_POLICY_FIELDS = (
+    "head",
+    "tanh_eps",
+    "log_std",
+    "log_std_min",
+    "log_std_max",
+    "hidden",
+    "normalize_obs",
+)
+
+
+def setting_flags(cfg: TrainConfig) -> str:
+    """What sets a run apart beyond its hyper-parameters, as the flags that give it: the policy
+    fields that differ from the defaults (the clamp with the tanh head only) and every option
+    the run sets, under the algorithm's own names (``--head tanh --tanh-eps 0.001
+    --negative-grad detach``); "" for the defaults."""
+    from poil.algos.fields import OPTION_FIELDS, own_flag
+
+    defaults = TrainConfig()
+    shown = []
+    for name in (*_POLICY_FIELDS, *OPTION_FIELDS):
+        value = getattr(cfg, name)
+        if name == "tanh_eps" and cfg.head != "tanh":
+            continue
+        if value is None or (name in _POLICY_FIELDS and value == getattr(defaults, name)):
+            continue
+        if isinstance(value, bool):
+            shown.append(flag(own_flag(cfg.algo, name)) + ("" if value else " false"))
+            continue
+        value = (
+            " ".join(map(str, value))
+            if isinstance(value, tuple)
+            else f"{value:g}"
+            if isinstance(value, float)
+            else value
+        )
+        shown.append(f"{flag(own_flag(cfg.algo, name))} {value}")
+    return " ".join(shown)
+
+
+def hparams_label(algo: str, hparams: dict[str, float]) -> str:
+    """A member's hyper-parameters under the algorithm's own names: ``beta=0.2, bc_weight=0``."""
+    from poil.algos.fields import own_flag
+
+    return ", ".join(f"{own_flag(algo, k)}={v:g}" for k, v in hparams.items())
 
 
 @dataclass

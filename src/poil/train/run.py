@@ -25,10 +25,10 @@ from poil.data.dataset import ExpertDataset
 from poil.data.loaders import load_dataset
 from poil.devices import CpuLayout, current_layout
 from poil.evaluate.rollout import Evaluator, evaluation_steps
-from poil.nets.policy import PolicySpec
+from poil.nets.policy import PolicySpec, clamped_actions_warning
 from poil.provenance import provenance
 from poil.tasks import Task, env_spaces, get_task
-from poil.train.config import Member, TrainConfig, selection_label
+from poil.train.config import Member, TrainConfig, selection_label, setting_flags
 from poil.train.loop import Trainer
 from poil.train.policy_keeper import PolicyKeeper
 from poil.train.run_dir import RunDir, RunExistsError
@@ -243,6 +243,7 @@ def summarize(
         "algo": cfg.algo,
         "task": cfg.task,
         "env_id": task.env_id,
+        "setting": setting_flags(cfg),
         "reference_scores": task.reference_scores,
         "headline": "last10_return: mean over the last 10 evaluations of the mean episode return",
         "std": "population std (ddof=0) over seeds",
@@ -285,6 +286,13 @@ def train(
         _check_layout(record, run)
 
     data = prepare_data(cfg, task, record)  # read and checked before the run directory is made
+    if cfg.head == "tanh":
+        _, _, low, high = env_spaces(task)
+        warning = clamped_actions_warning(
+            2.0 * (data.actions - low) / (high - low) - 1.0, cfg.tanh_eps
+        )
+        if warning is not None:
+            print(f"poil: warning: {warning}", file=sys.stderr)
     run.create()
     if progress:
         print(f"poil: run directory {run.path}", file=sys.stderr)

@@ -49,6 +49,10 @@ class RunExistsError(RuntimeError):
     """The run directory already holds a run with a different config, or needs --resume."""
 
 
+class RunNotFoundError(ValueError):
+    """A path given as a run directory holds no run."""
+
+
 class RunLockedError(RunExistsError):
     """Another process is training in the run directory now."""
 
@@ -79,6 +83,17 @@ class RunDir:
         if not self.config_path.exists():
             return None
         return json.loads(self.config_path.read_text())
+
+    def required_record(self) -> dict[str, Any]:
+        """The ``config.json`` record of a run that must be there (``poil eval``, ``poil
+        export``): a ``RunNotFoundError`` naming the path when it is not a run directory."""
+        record = self.record() if self.path.is_dir() else None
+        if record is None:
+            kind = "no such folder" if not self.path.exists() else f"no {CONFIG_FILE}"
+            if self.path.is_file():
+                kind = "a file"
+            raise RunNotFoundError(f"{self.path} is not {self.what} directory ({kind})")
+        return record
 
     def check(self, same_config: bool | None, resume: bool, finished: bool = False) -> None:
         """Refuse, before any work, a path that is a file, a record of another config
