@@ -272,6 +272,7 @@ def run_status(args: StatusArgs) -> None:
         render_status,
         scale_statuses,
     )
+    from poil.reproduce.store import store_path
 
     if not args.experiments:
         raise ValueError("status: name at least one experiment (e.g. table1 or table1:full)")
@@ -286,6 +287,7 @@ def run_status(args: StatusArgs) -> None:
     measured: dict[str, list] = {}  # scale -> the groups of every store at that scale
     every_scale = scale_statuses("*", args.work, args.results)
     parts = []
+    unstarted = 0
     spec = args.storage_spec()
     storage = None if spec is None else spec.open()
     for i, (experiment, scale) in enumerate(pairs):
@@ -296,12 +298,22 @@ def run_status(args: StatusArgs) -> None:
         rates = estimate_rates(statuses + measured[scale], every_scale)
         parts.append((scale, statuses, rates))
         text = render_status(experiment, scale, statuses, rates)
+        if not store_path(args.results, experiment, scale).is_file() and storage is None:
+            nothing = all(s.state == "queued" for s in statuses)
+            text = (
+                f"no results store {store_path(args.results, experiment, scale)} yet"
+                + (f" and no run directory of it in {args.work}" if nothing else "")
+                + f": {text}"
+            )
+            unstarted += nothing
         if args.brief:
             print(text.splitlines()[0])
         else:
             print(("\n" if i else "") + text, end="")
     if len(pairs) > 1:
         print(("" if args.brief else "\n") + queue_line(parts))
+    if unstarted == len(pairs):
+        raise SystemExit(2)  # nothing named has begun: most likely a wrong --results / --work
 
 
 def run_table(args: TableArgs) -> None:
@@ -311,6 +323,12 @@ def run_table(args: TableArgs) -> None:
         from poil.reproduce.refresh import refresh_store
 
         refresh_store(args.experiment, args.scale, args.work, args.results)
+    else:
+        from poil.reproduce.experiments import get_experiment
+        from poil.reproduce.store import require_store
+
+        get_experiment(args.experiment)  # an unknown name is said first
+        require_store(args.results, args.experiment, args.scale)
     print(write_table(args.experiment, args.scale, args.results).read_text())
 
 

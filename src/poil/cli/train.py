@@ -237,9 +237,17 @@ def format_summary(summary: dict) -> str:
 
 def run_train(args: TrainArgs | AlgorithmTrainArgs) -> None:
     from poil.train.run import train
+    from poil.train.run_dir import RunDir
 
     out = args.out if args.out is not None else str(args.config().default_run_dir())
+    finished = RunDir(out).is_finished()
     summary = train(args.config(), out, resume=args.resume, progress=args.progress, log=args.log)
+    if finished:
+        print(
+            f"poil: {out} already finished at step {args.config().steps}: nothing trained "
+            "(--out another folder to train again); its summary:",
+            file=sys.stderr,
+        )
     print(format_summary(summary))
     if args.progress:
         print(f"poil: finished; run directory {out}", file=sys.stderr)

@@ -15,7 +15,7 @@ from typing import Any
 
 from poil.reproduce.aggregate import compare, format_ci
 from poil.reproduce.experiments import SCALES, get_experiment
-from poil.reproduce.store import read_store, store_path
+from poil.reproduce.store import read_store, require_store, store_path
 
 METRICS = ("last10_score", "last10_return")
 
@@ -47,13 +47,7 @@ def parse_ref(spec: str, *, whole_store: bool) -> MethodRef:
 
 
 def _store_rows(ref: MethodRef, results: Path) -> list[dict[str, Any]]:
-    path = store_path(results, ref.experiment, ref.scale)
-    if not path.is_file():
-        raise FileNotFoundError(
-            f"compare: no results store {path} for {ref.experiment}:{ref.scale} "
-            f"(`poil reproduce {ref.experiment} --scale {ref.scale}` writes it)"
-        )
-    return read_store(path)
+    return read_store(require_store(results, ref.experiment, ref.scale))
 
 
 def _methods(rows: list[dict[str, Any]]) -> list[str]:

@@ -14,7 +14,7 @@ from poil import plotting
 from poil.reproduce.aggregate import aggregates
 from poil.reproduce.experiments import Cell, Experiment, get_experiment
 from poil.reproduce.render import figure2_returns, learning_curves
-from poil.reproduce.store import read_store, store_dir, store_path
+from poil.reproduce.store import read_store, require_store, store_dir
 
 SUFFIXES = (".png", ".svg")
 
@@ -170,7 +170,7 @@ def write_plots(experiment: str, scale: str, results: str | Path = "results") ->
     plt = plotting.pyplot()
     exp = get_experiment(experiment)
     out = store_dir(results, experiment, scale)
-    rows = read_store(store_path(results, experiment, scale))
+    rows = read_store(require_store(results, experiment, scale))
     paths = _learning_curves(plt, exp, rows, out)
     if exp.layout == "beta_lambda":
         paths += _figure2(plt, exp, rows, out)

@@ -103,6 +103,22 @@ def store_path(results: str | Path, experiment: str, scale: str) -> Path:
     return store_dir(results, experiment, scale) / STORE_FILE
 
 
+class NoStoreError(FileNotFoundError):
+    """An experiment at a scale has no results store yet."""
+
+
+def require_store(results: str | Path, experiment: str, scale: str) -> Path:
+    """The store's path, or a ``NoStoreError`` naming it and the command that writes it."""
+    path = store_path(results, experiment, scale)
+    if not path.is_file():
+        raise NoStoreError(
+            f"no results store {path} for {experiment} at scale {scale} "
+            f"(`poil reproduce {experiment} --scale {scale}` writes it; --results DIR if it is "
+            "elsewhere)"
+        )
+    return path
+
+
 def write_store(path: Path, rows: list[dict[str, Any]]) -> None:
     buf = io.StringIO()
     writer = csv.DictWriter(buf, fieldnames=COLUMNS)

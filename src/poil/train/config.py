@@ -212,6 +212,20 @@ class TrainConfig(RunSettings, AlgorithmChoice):
         return Path(root) / f"{self.algo}_{self.task}_{sel}_{self.digest()}"
 
 
+def config_differences(recorded: TrainConfig, given: TrainConfig) -> tuple[str, ...]:
+    """Each field two configs differ in, as ``--steps: 200 recorded, 400 given``."""
+
+    def shown(value: Any) -> str:
+        return " ".join(map(str, value)) if isinstance(value, tuple) else str(value)
+
+    return tuple(
+        f"{flag(f.name)}: {shown(getattr(recorded, f.name))} recorded, "
+        f"{shown(getattr(given, f.name))} given"
+        for f in dataclasses.fields(TrainConfig)
+        if getattr(recorded, f.name) != getattr(given, f.name)
+    )
+
+
 _POLICY_FIELDS = (
     "head",
     "tanh_eps",

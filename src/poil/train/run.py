@@ -28,7 +28,13 @@ from poil.evaluate.rollout import Evaluator, evaluation_steps
 from poil.nets.policy import PolicySpec, clamped_actions_warning
 from poil.provenance import provenance
 from poil.tasks import Task, env_spaces, get_task
-from poil.train.config import Member, TrainConfig, selection_label, setting_flags
+from poil.train.config import (
+    Member,
+    TrainConfig,
+    config_differences,
+    selection_label,
+    setting_flags,
+)
 from poil.train.loop import Trainer
 from poil.train.policy_keeper import PolicyKeeper
 from poil.train.run_dir import RunDir, RunExistsError
@@ -278,9 +284,12 @@ def train(
     task = get_task(cfg.task)
     run = RunDir(out if out is not None else cfg.default_run_dir())
     record = run.record()
-    same = None if record is None else TrainConfig.from_json(record["config"]) == cfg
-    run.check(same, resume, finished=run.is_finished())
+    recorded = None if record is None else TrainConfig.from_json(record["config"])
+    same = None if recorded is None else recorded == cfg
+    differences = () if recorded is None else config_differences(recorded, cfg)
+    run.check(same, resume, finished=run.is_finished(), differences=differences)
     if record is not None and run.is_finished():
+        prepare_data(cfg, task, record)  # refused if the data changed, as a resume is
         return run.read_summary()
     if record is not None:
         _check_layout(record, run)

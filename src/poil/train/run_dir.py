@@ -95,15 +95,23 @@ class RunDir:
             raise RunNotFoundError(f"{self.path} is not {self.what} directory ({kind})")
         return record
 
-    def check(self, same_config: bool | None, resume: bool, finished: bool = False) -> None:
+    def check(
+        self,
+        same_config: bool | None,
+        resume: bool,
+        finished: bool = False,
+        differences: tuple[str, ...] = (),
+    ) -> None:
         """Refuse, before any work, a path that is a file, a record of another config
-        (``same_config`` False: the caller compares, its config has its own equality) and an
-        unfinished run without ``resume`` (a finished one, ``finished``, is only read)."""
+        (``same_config`` False: the caller compares, its config has its own equality; the
+        message names its ``differences``) and an unfinished run without ``resume`` (a
+        finished one, ``finished``, is only read)."""
         if self.path.exists() and not self.path.is_dir():
             raise ConfigError(f"--out {self.path}: expected a run directory, found a file")
         if same_config is False:
+            which = f" ({'; '.join(differences)})" if differences else ""
             raise RunExistsError(
-                f"{self.path} holds {self.what} with a different config; use another --out"
+                f"{self.path} holds {self.what} with a different config{which}; use another --out"
             )
         if same_config and not finished and self.checkpoint_path.exists() and not resume:
             raise RunExistsError(

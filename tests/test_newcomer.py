@@ -142,3 +142,44 @@ def test_a_clamp_that_cuts_many_demonstrated_actions_is_warned_of_with_its_cost(
     assert clamped_actions_warning(actions[16:], 1e-6) is None  # none at the bounds
     actions[:2, 0], actions[2:, 0] = 1.0, 0.0  # 1%: not warned
     assert clamped_actions_warning(actions, 1e-6) is None
+
+
+def test_a_finished_run_rerun_says_nothing_was_trained_and_refuses_changed_data(tmp_path, capsys):
+    from pendulum import controller_demonstrations
+    from poil.data.loaders import save_npz
+    from test_cli import train_args
+
+    demo = tmp_path / "pendulum.npz"
+    save_npz(controller_demonstrations(episodes=1), demo)
+    run = tmp_path / "run"
+    main(train_args(str(demo), run))
+    capsys.readouterr()
+    main(train_args(str(demo), run))
+    said = capsys.readouterr()
+    assert said.err.splitlines() == [
+        f"poil: {run} already finished at step 40: nothing trained (--out another folder to "
+        "train again); its summary:"
+    ]
+    assert "| beta=0.2, bc_weight=0, lr=0.0003 | 2 |" in said.out
+    # Another config in the same folder: each differing field named.
+    line = refused([*train_args(str(demo), run), "--steps", "60", "--seeds", "3"], capsys)
+    assert "(--steps: 40 recorded, 60 given; --seeds: 2 recorded, 3 given); use another --out" in (
+        line
+    )
+    # The data at that path changed since: refused, as a resume is.
+    save_npz(controller_demonstrations(episodes=1, seed=5), demo)
+    assert "the data changed since the run was made" in refused(train_args(str(demo), run), capsys)
+
+
+def test_table_status_and_plot_on_a_store_that_is_not_there_exit_2_naming_it(tmp_path, capsys):
+    store = tmp_path / "table1" / "full" / "results.csv"
+    said = f"no results store {store} for table1 at scale full"
+    results = ["--results", str(tmp_path)]
+    assert said in refused(["table", "table1", "--scale", "full", *results], capsys)
+    assert said in refused(["plot", "table1", "--scale", "full", *results], capsys)
+    assert said in refused(["compare", "table1:full:BC", "table1:full", *results], capsys)
+    with pytest.raises(SystemExit) as e:
+        main(["status", "table1", "--scale", "full", *results, "--work", str(tmp_path / "w")])
+    assert e.value.code == 2
+    out = capsys.readouterr().out
+    assert out.startswith(f"no results store {store} yet and no run directory of it in ")
