@@ -27,10 +27,9 @@ from flax import struct
 
 from poil.algos.base import Algorithm
 from poil.losses import iq_chi2_loss
-from poil.nets.mlp import MLP
-from poil.nets.optim import ADAM, adam_step, soft_update, target_copy
+from poil.nets.critics import CriticConfig, critic_step, init_critics, q_value, td_target
+from poil.nets.optim import ADAM, adam_step, soft_update
 from poil.nets.policy import (
-    PolicySpec,
     distribution,
     init_policy,
     latent_log_prob,
@@ -43,17 +42,9 @@ from poil.types import Batch, DataStats, Metrics
 
 
 @dataclass(frozen=True)
-class Config:
-    policy: PolicySpec
-    critic_hidden: tuple[int, ...] = (256, 256)
-    gamma: float = 0.99
-    tau: float = 0.005
+class Config(CriticConfig):
     q_bound: Literal["tanh", "none"] = "tanh"
     """'tanh': Q = tanh(raw) / (1 - gamma) (official method.tanh); 'none': unbounded, as coded."""
-
-    @property
-    def critic(self) -> MLP:
-        return MLP((*self.critic_hidden, 1))
 
 
 @struct.dataclass
@@ -77,22 +68,21 @@ class State:
 def init(key: jax.Array, cfg: Config, hp: Hparams, stats: DataStats) -> State:
     k_pi, k_q, k_state = jax.random.split(key, 3)
     policy = init_policy(k_pi, cfg.policy, **stats.policy_kwargs())
-    dummy = jnp.zeros((1, cfg.policy.obs_dim + cfg.policy.act_dim))
-    critic = cfg.critic.init(k_q, dummy)["params"]
-    target = target_copy(critic)
+    critic, target, critic_opt = init_critics(cfg, k_q, twin=False)
     return State(
         policy,
         critic,
         target,
         ADAM.init(policy["net"]),
-        ADAM.init(critic),
+        critic_opt,
         k_state,
         jnp.zeros((), jnp.int32),
     )
 
 
-def q_value(cfg: Config, critic: dict, norm_obs: jnp.ndarray, action: jnp.ndarray) -> jnp.ndarray:
-    raw = cfg.critic.apply({"params": critic}, jnp.concatenate([norm_obs, action], -1))[..., 0]
+def bounded_q(cfg: Config, critic: dict, norm_obs: jnp.ndarray, action: jnp.ndarray) -> jnp.ndarray:
+    """Q(s, a), bounded by tanh(raw) / (1 - gamma) unless ``q_bound`` is 'none'."""
+    raw = q_value(cfg.critic, critic, norm_obs, action)
     return jnp.tanh(raw) / (1.0 - cfg.gamma) if cfg.q_bound == "tanh" else raw
 
 
@@ -112,20 +102,21 @@ def update(cfg: Config, state: State, batch: Batch, hp: Hparams) -> tuple[State,
     expert = normalize_action(pol, batch["actions"])
     a_cur, logp_cur = jax.lax.stop_gradient(_policy_sample(cfg, pol, obs, k_cur))
     a_next, logp_next = jax.lax.stop_gradient(_policy_sample(cfg, pol, next_obs, k_next))
-    v_next = q_value(cfg, state.target_critic, norm_next, a_next) - hp.alpha * logp_next
-    y = jax.lax.stop_gradient((1.0 - batch["terminations"]) * cfg.gamma * v_next)
+    v_next = bounded_q(cfg, state.target_critic, norm_next, a_next) - hp.alpha * logp_next
+    y = td_target(v_next, batch["terminations"], cfg.gamma)
 
     def critic_loss(critic):
-        q_e = q_value(cfg, critic, norm, expert)
-        v = q_value(cfg, critic, norm, a_cur) - hp.alpha * logp_cur
+        q_e = bounded_q(cfg, critic, norm, expert)
+        v = bounded_q(cfg, critic, norm, a_cur) - hp.alpha * logp_cur
         return iq_chi2_loss(q_e, v, y), q_e - y
 
-    (q_loss, r_hat), q_grads = jax.value_and_grad(critic_loss, has_aux=True)(state.critic)
-    critic, critic_opt = adam_step(state.critic, q_grads, state.critic_opt, hp.lr)
+    critic, critic_opt, q_loss, r_hat = critic_step(
+        critic_loss, state.critic, state.critic_opt, hp.lr
+    )
 
     def actor_loss(net):
         action, logp = _policy_sample(cfg, {**pol, "net": net}, obs, k_pi)
-        return jnp.mean(hp.alpha * logp - q_value(cfg, critic, norm, action)), logp
+        return jnp.mean(hp.alpha * logp - bounded_q(cfg, critic, norm, action)), logp
 
     (pi_loss, logp), pi_grads = jax.value_and_grad(actor_loss, has_aux=True)(pol["net"])
     net, policy_opt = adam_step(pol["net"], pi_grads, state.policy_opt, hp.actor_lr)

@@ -24,10 +24,9 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from poil.nets.mlp import MLP, apply_stacked, init_stacked
-from poil.nets.optim import ADAM, adam_step, soft_update, target_copy
+from poil.nets.critics import CriticConfig, init_critics, min_q, td_target, twin_td_step
+from poil.nets.optim import ADAM, adam_step, soft_update
 from poil.nets.policy import (
-    PolicySpec,
     act,
     distribution,
     init_policy,
@@ -39,17 +38,9 @@ from poil.types import Batch, DataStats, Metrics
 
 
 @dataclass(frozen=True)
-class Config:
-    policy: PolicySpec
-    critic_hidden: tuple[int, ...] = (256, 256)
-    gamma: float = 0.99
-    tau: float = 0.005
+class Config(CriticConfig):
     target_entropy: float | None = None
     """Default: -dim(A)."""
-
-    @property
-    def critic(self) -> MLP:
-        return MLP((*self.critic_hidden, 1))
 
 
 @struct.dataclass
@@ -75,26 +66,19 @@ class State:
 def init(key: jax.Array, cfg: Config, hp: Hparams, stats: DataStats) -> State:
     k_actor, k_critic, k_state = jax.random.split(key, 3)
     actor = init_policy(k_actor, cfg.policy, **stats.policy_kwargs())
-    critic = init_stacked(cfg.critic, k_critic, cfg.policy.obs_dim + cfg.policy.act_dim)
+    critic, target, critic_opt = init_critics(cfg, k_critic)
     log_alpha = jnp.zeros(())
-    target = target_copy(critic)
     return State(
         actor,
         critic,
         target,
         log_alpha,
         ADAM.init(actor["net"]),
-        ADAM.init(critic),
+        critic_opt,
         ADAM.init(log_alpha),
         k_state,
         jnp.zeros((), jnp.int32),
     )
-
-
-def q_values(cfg: Config, critic: dict, obs: jnp.ndarray, action: jnp.ndarray) -> jnp.ndarray:
-    """(2, B) Q-values of both critics for raw observations and normalised actions."""
-    x = jnp.concatenate([obs, action], axis=-1)
-    return apply_stacked(cfg.critic, critic, x)
 
 
 def explore(cfg: Config, actor: dict, obs: jnp.ndarray, key: jax.Array) -> jnp.ndarray:
@@ -111,29 +95,25 @@ def _sample(cfg: Config, actor: dict, obs: jnp.ndarray, key: jax.Array):
 def update(cfg: Config, state: State, batch: Batch, hp: Hparams) -> tuple[State, Metrics]:
     key, k_next, k_pi = jax.random.split(state.key, 3)
     obs, next_obs = batch["observations"], batch["next_observations"]
-    action = batch["actions"]  # already normalised to [-1, 1] (the buffer stores policy actions)
+    # The critics see raw observations and actions already normalised to [-1, 1] (the buffer
+    # stores policy actions).
+    action = batch["actions"]
     alpha = jnp.exp(state.log_alpha)
     target_entropy = (
         -float(cfg.policy.act_dim) if cfg.target_entropy is None else cfg.target_entropy
     )
 
     next_action, next_logp = _sample(cfg, state.actor, next_obs, k_next)
-    next_q = jnp.min(q_values(cfg, state.target_critic, next_obs, next_action), axis=0)
-    not_done = 1.0 - batch["terminations"]
-    target = batch["rewards"] + cfg.gamma * not_done * (next_q - alpha * next_logp)
-    target = jax.lax.stop_gradient(target)
-
-    def critic_loss(critic):
-        q = q_values(cfg, critic, obs, action)
-        return jnp.sum(jnp.mean((q - target) ** 2, axis=-1)), jnp.mean(q)
-
-    (q_loss, q_mean), q_grads = jax.value_and_grad(critic_loss, has_aux=True)(state.critic)
-    critic, critic_opt = adam_step(state.critic, q_grads, state.critic_opt, hp.critic_lr)
+    next_q = min_q(cfg.critic, state.target_critic, next_obs, next_action)
+    next_v = next_q - alpha * next_logp
+    target = td_target(next_v, batch["terminations"], cfg.gamma, batch["rewards"])
+    critic, critic_opt, q_loss, q_mean = twin_td_step(
+        cfg.critic, state.critic, state.critic_opt, hp.critic_lr, obs, action, target
+    )
 
     def actor_loss(net):
         new_action, logp = _sample(cfg, {**state.actor, "net": net}, obs, k_pi)
-        q = jnp.min(q_values(cfg, critic, obs, new_action), axis=0)
-        return jnp.mean(alpha * logp - q), logp
+        return jnp.mean(alpha * logp - min_q(cfg.critic, critic, obs, new_action)), logp
 
     (pi_loss, logp), pi_grads = jax.value_and_grad(actor_loss, has_aux=True)(state.actor["net"])
     net, actor_opt = adam_step(state.actor["net"], pi_grads, state.actor_opt, hp.actor_lr)

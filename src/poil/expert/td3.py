@@ -27,28 +27,27 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from poil.expert.sac import q_values
-from poil.nets.mlp import MLP, init_stacked
+from poil.nets.critics import (
+    CriticConfig,
+    first_critic,
+    init_critics,
+    min_q,
+    q_value,
+    td_target,
+    twin_td_step,
+)
 from poil.nets.optim import ADAM, adam_step, soft_update, target_copy
-from poil.nets.policy import PolicySpec, distribution, init_policy, to_env_action
+from poil.nets.policy import distribution, init_policy, to_env_action
 from poil.types import Batch, DataStats, Metrics
 
 
 @dataclass(frozen=True)
-class Config:
-    policy: PolicySpec
-    critic_hidden: tuple[int, ...] = (256, 256)
-    gamma: float = 0.99
-    tau: float = 0.005
+class Config(CriticConfig):
     target_noise: float = 0.2
     noise_clip: float = 0.5
     policy_delay: int = 2
     explore_noise: float = 0.1
     """Std of the Gaussian exploration noise, in normalised action units."""
-
-    @property
-    def critic(self) -> MLP:
-        return MLP((*self.critic_hidden, 1))
 
 
 @struct.dataclass
@@ -72,14 +71,14 @@ class State:
 def init(key: jax.Array, cfg: Config, hp: Hparams, stats: DataStats) -> State:
     k_actor, k_critic, k_state = jax.random.split(key, 3)
     actor = init_policy(k_actor, cfg.policy, **stats.policy_kwargs())
-    critic = init_stacked(cfg.critic, k_critic, cfg.policy.obs_dim + cfg.policy.act_dim)
+    critic, target_critic, critic_opt = init_critics(cfg, k_critic)
     return State(
         actor,
         target_copy(actor),
         critic,
-        target_copy(critic),
+        target_critic,
         ADAM.init(actor["net"]),
-        ADAM.init(critic),
+        critic_opt,
         k_state,
         jnp.zeros((), jnp.int32),
     )
@@ -106,25 +105,19 @@ def update(cfg: Config, state: State, batch: Batch, hp: Hparams) -> tuple[State,
     next_action = jnp.clip(
         deterministic_action(cfg, state.target_actor, next_obs) + noise, -1.0, 1.0
     )
-    next_q = jnp.min(q_values(cfg, state.target_critic, next_obs, next_action), axis=0)
-    target = batch["rewards"] + cfg.gamma * (1.0 - batch["terminations"]) * next_q
-    target = jax.lax.stop_gradient(target)
-
-    def critic_loss(critic):
-        q = q_values(cfg, critic, obs, action)
-        return jnp.sum(jnp.mean((q - target) ** 2, axis=-1)), jnp.mean(q)
-
-    (q_loss, q_mean), q_grads = jax.value_and_grad(critic_loss, has_aux=True)(state.critic)
-    critic, critic_opt = adam_step(state.critic, q_grads, state.critic_opt, hp.critic_lr)
+    next_q = min_q(cfg.critic, state.target_critic, next_obs, next_action)
+    target = td_target(next_q, batch["terminations"], cfg.gamma, batch["rewards"])
+    critic, critic_opt, q_loss, q_mean = twin_td_step(
+        cfg.critic, state.critic, state.critic_opt, hp.critic_lr, obs, action, target
+    )
 
     def actor_update(args):
         actor, target_actor, target_critic, actor_opt = args
-        q1 = jax.tree.map(lambda p: p[0], critic)
-        x = lambda a: jnp.concatenate([obs, a], axis=-1)  # noqa: E731
+        q1 = first_critic(critic)
 
         def actor_loss(net):
             a = deterministic_action(cfg, {**actor, "net": net}, obs)
-            return -jnp.mean(cfg.critic.apply({"params": q1}, x(a))[..., 0])
+            return -jnp.mean(q_value(cfg.critic, q1, obs, a))
 
         pi_loss, grads = jax.value_and_grad(actor_loss)(actor["net"])
         net, actor_opt = adam_step(actor["net"], grads, actor_opt, hp.actor_lr)
