@@ -5,8 +5,10 @@ Normalised score = 100 * (R - ref_min) / (ref_max - ref_min), with the D4RL cons
 (``d4rl/infos.py`` and ``d4rl/hand_manipulation_suite/__init__.py``). Every score poil reports
 carries ``ref_source`` so that a reader knows which reference it used.
 
-Any other registered gymnasium id (e.g. ``Ant-v5``) is accepted as a task of its own, with no
-reference scores (its normalised score is ``None``).
+On the command line a task's own gymnasium id (``Hopper-v5``, ``AdroitHandPen-v1``) means that
+task (:func:`resolve_task`); ``--raw-env`` keeps it, as any other registered gymnasium id (e.g.
+``Ant-v5``), as a task of its own: gymnasium's episode length and ending, no reference scores
+(its normalised score is ``None``).
 """
 
 from __future__ import annotations
@@ -48,6 +50,21 @@ class Task:
         if self.terminate_on_pen_drop:
             env = PenDropTermination(env)
         return env
+
+    @property
+    def protocol(self) -> str:
+        """How an episode runs and scores, in words: "100 steps, ends when the pen drops, D4RL
+        reference scores"."""
+        parts = [f"{self.max_episode_steps} steps"]
+        if self.terminate_on_pen_drop:
+            parts.append("ends when the pen drops")
+        if self.ref_source is None:
+            parts.append("no reference scores")
+        else:
+            parts.append(
+                "D4RL reference scores" if self.ref_source == D4RL_SOURCE else self.ref_source
+            )
+        return ", ".join(parts)
 
     @property
     def reference_scores(self) -> dict[str, Any]:
@@ -150,8 +167,16 @@ def _register_robotics() -> None:
     gym.register_envs(gymnasium_robotics)
 
 
+def register_task_envs() -> None:
+    """Make every task's environment id known to ``gym.make``: gymnasium registers the MuJoCo
+    ones itself, gymnasium-robotics the Adroit ones when it is first imported."""
+    if any(t.env_id not in gym.registry for t in TASKS.values()):
+        _register_robotics()
+
+
 def get_task(name: str) -> Task:
-    """The registered task ``name``, or a reference-free task for any gymnasium id."""
+    """The registered task ``name``, or a reference-free task for any gymnasium id (as
+    gymnasium registers it: see :func:`resolve_task` for what the command line does)."""
     if name in TASKS:
         return TASKS[name]
     _register_robotics()
@@ -161,6 +186,32 @@ def get_task(name: str) -> Task:
     raise UnknownTaskError(
         f"unknown task {name!r}: expected one of {sorted(TASKS)} or a registered gymnasium id"
     )
+
+
+def resolve_task(name: str, raw: bool = False) -> tuple[Task, str | None]:
+    """The task a ``--task`` value names, and a note to print when it is a task's gymnasium id.
+
+    A task's own gymnasium id is that task (the first registered with it: ``AdroitHandPen-v1``
+    is ``pen``, not ``pen-200``), so that it trains, evaluates and scores under the task's
+    protocol rather than gymnasium's plain one. ``raw`` (``--raw-env``) keeps the id as a task
+    of its own; it is for gymnasium ids only.
+    """
+    if name in TASKS:
+        if raw:
+            raise UnknownTaskError(
+                f"--raw-env: {name!r} is a poil task, not a gymnasium id (its environment as "
+                f"gymnasium registers it: --task {TASKS[name].env_id} --raw-env)"
+            )
+        return TASKS[name], None
+    plain = get_task(name)
+    task = None if raw else next((t for t in TASKS.values() if t.env_id == name), None)
+    if task is None:
+        return plain, None
+    note = (
+        f"{name} is task {task.name!r} ({task.protocol}): using it; --raw-env keeps "
+        f"gymnasium's {name} ({plain.protocol})"
+    )
+    return task, note
 
 
 def env_spaces(task: Task) -> tuple[int, int, np.ndarray, np.ndarray]:

@@ -10,6 +10,7 @@ from typing import Annotated, Literal
 
 import tyro
 
+from poil.cli.task_flag import RawEnv, task_name
 from poil.cli.train import fields_of
 from poil.expert.config import ExpertConfig
 from poil.validation import require_int
@@ -23,6 +24,9 @@ class CollectArgs:
     """Expert weights (.npz, formats in ../shared/experts/*/README.md)."""
     task: str
     """Task name (see `poil train --help`)."""
+    raw_env: bool = dataclasses.field(default=False, kw_only=True)
+    """Keep a gymnasium id given to --task as gymnasium registers it instead of the poil task
+    it is the environment of (see `poil train --help`)."""
     out: str
     """Minari dataset id to write, e.g. poil/hopper/expert-v0, or a path ending in .npz for
     poil's one-file npz format."""
@@ -48,7 +52,7 @@ class CollectArgs:
 
 
 @dataclass(frozen=True)
-class ExpertTrainArgs(ExpertConfig):
+class ExpertTrainArgs(RawEnv, ExpertConfig):
     """Train an expert with TD3 or SAC (poil.expert.td3 / .sac) for any task; resumable."""
 
     out: str = dataclasses.field(kw_only=True)
@@ -59,7 +63,8 @@ class ExpertTrainArgs(ExpertConfig):
     """Show a progress bar."""
 
     def config(self) -> ExpertConfig:
-        return ExpertConfig(**fields_of(self, ExpertConfig))
+        fields = fields_of(self, ExpertConfig)
+        return ExpertConfig(**{**fields, "task": task_name(self.task, self.raw_env)})
 
 
 @dataclass(frozen=True)
@@ -78,6 +83,7 @@ def run_collect(args: CollectArgs) -> None:
     import poil.policy  # noqa: F401  (registers "poil-policy/1": a trained policy as the expert)
     from poil.data.collect import collect, collect_npz
 
+    task = task_name(args.task, args.raw_env, announce=True)
     how = {
         "episodes": args.episodes,
         "actions": args.actions,
@@ -87,15 +93,16 @@ def run_collect(args: CollectArgs) -> None:
         "overwrite": args.overwrite,
     }
     if args.out.endswith(".npz"):
-        print(collect_npz(args.expert, args.task, args.out, **how))
+        print(collect_npz(args.expert, task, args.out, **how))
         return
-    path = collect(args.expert, args.task, dataset_id=args.out, root=args.root, **how)
+    path = collect(args.expert, task, dataset_id=args.out, root=args.root, **how)
     print(path)
 
 
 def run_expert_train(args: ExpertTrainArgs) -> None:
     from poil.expert.train import train_expert
 
+    task_name(args.task, args.raw_env, announce=True)
     rows = train_expert(args.config(), args.out, resume=args.resume, progress=args.progress)
     print(json.dumps(rows[-1] if rows else {}))
 

@@ -11,6 +11,7 @@ from typing import Annotated, Literal
 
 import tyro
 
+from poil.cli.task_flag import RawEnv, task_name
 from poil.train.config import RunSettings, TrainConfig
 from poil.validation import ConfigError, require_int
 
@@ -51,7 +52,7 @@ class RunOutput:
 
 
 @dataclass(frozen=True)
-class TrainArgs(RunOutput, TrainConfig):
+class TrainArgs(RunOutput, RawEnv, TrainConfig):
     """Train on expert demonstrations; seeds x hyper-parameters train as one program. This form
     takes every algorithm's fields under their shared names (--lam is POIL's BC weight, O-DICE's
     Lambda and MCNN's distance scale); `poil train NAME --help` shows one algorithm's own fields,
@@ -59,11 +60,12 @@ class TrainArgs(RunOutput, TrainConfig):
     simpo, slic_hf, valuedice)."""
 
     def config(self) -> TrainConfig:
-        return TrainConfig(**fields_of(self, TrainConfig))
+        fields = fields_of(self, TrainConfig)
+        return TrainConfig(**{**fields, "task": task_name(self.task, self.raw_env)})
 
 
 @dataclass(frozen=True)
-class AlgorithmTrainArgs(RunOutput, RunSettings):
+class AlgorithmTrainArgs(RunOutput, RawEnv, RunSettings):
     """``poil train NAME``: the run's settings plus one algorithm's own fields (added by
     :func:`algorithm_args`); the same ``TrainConfig`` as ``poil train --algo NAME``."""
 
@@ -75,7 +77,8 @@ class AlgorithmTrainArgs(RunOutput, RunSettings):
             value, default = getattr(self, f.flag), (f.default,) if f.traced else f.default
             # The default stays unset, as in `--algo NAME`: one run directory for both forms.
             own[f.name] = None if value == default else value
-        return TrainConfig(algo=self.algo, **fields_of(self, RunSettings), **own)  # type: ignore[attr-defined]
+        settings = {**fields_of(self, RunSettings), "task": task_name(self.task, self.raw_env)}
+        return TrainConfig(algo=self.algo, **settings, **own)  # type: ignore[attr-defined]
 
     def validate(self) -> None:
         self.config().validate()
@@ -115,6 +118,9 @@ class EvalArgs:
     """A poil-policy/1 file (`poil export`), instead of --run."""
     task: str | None = None
     """The task to evaluate on (default: the one the policy was trained on)."""
+    raw_env: bool = False
+    """Keep a gymnasium id given to --task as gymnasium registers it instead of the poil task
+    it is the environment of (see `poil train --help`)."""
     episodes: int = 10
     """Evaluation episodes per member."""
     eval_seed: int | None = None
@@ -141,6 +147,8 @@ class EvalArgs:
             raise ConfigError("eval: expected one of --run RUN or --policy FILE")
         if self.run is not None and self.task is not None:
             raise ConfigError("--task: only with --policy (a run evaluates on its own task)")
+        if self.raw_env and self.task is None:
+            raise ConfigError("--raw-env: only with --task (the gymnasium id to keep)")
         require_int("episodes", self.episodes, 1)
         require_int("eval_seed", self.eval_seed, 0, optional=True)
 
@@ -196,6 +204,7 @@ def format_summary(summary: dict) -> str:
 def run_train(args: TrainArgs | AlgorithmTrainArgs) -> None:
     from poil.train.run import train
 
+    task_name(args.task, args.raw_env, announce=True)
     out = args.out if args.out is not None else str(args.config().default_run_dir())
     summary = train(args.config(), out, resume=args.resume, progress=args.progress, log=args.log)
     print(format_summary(summary))
@@ -216,8 +225,9 @@ def run_eval(args: EvalArgs) -> None:
     if args.run is not None:
         out = evaluate_run(Path(args.run), args.episodes, args.eval_seed, args.which, deterministic)
     else:
+        task = None if args.task is None else task_name(args.task, args.raw_env, announce=True)
         out = evaluate_policies(
-            args.policy, args.episodes, args.eval_seed, task=args.task, deterministic=deterministic
+            args.policy, args.episodes, args.eval_seed, task=task, deterministic=deterministic
         )
     print(json_text(out, indent=2) if args.json or "algo" not in out else format_evaluation(out))
     if args.video is not None:

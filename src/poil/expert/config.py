@@ -14,7 +14,7 @@ class ExpertConfig:
     """An online RL run: TD3 or SAC on one task, one seed."""
 
     task: str = "hopper"
-    """Task name or gymnasium id."""
+    """Task name or gymnasium id (a task's own id is that task unless --raw-env)."""
     algo: Literal["td3", "sac"] = "td3"
     """td3: cheaper updates, the faster route on a CPU; sac: the stochastic-actor alternative."""
     steps: int = 1_000_000

@@ -161,9 +161,14 @@ def load_policy(
     which: str = "last",
 ) -> Policy:
     """The policy of a ``poil train`` run directory (its ``which`` = "last" or "best" policy
-    of one member) or of an exported ``poil-policy/1`` file."""
+    of one member) or of an exported ``poil-policy/1`` file. Every task's environment id is
+    then known to ``gym.make``, ``policy.env_id`` among them (the Adroit ones are registered
+    by gymnasium-robotics, which a plain ``import gymnasium`` does not import)."""
     import jax
 
+    from poil.tasks import register_task_envs
+
+    register_task_envs()
     params, meta, i = _member_of(path, member, seed, hparams, which)
     one = jax.tree.map(lambda x: x[i], params)
     steps = meta.get("steps") or [None] * len(meta["members"])

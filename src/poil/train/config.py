@@ -55,7 +55,8 @@ class RunSettings:
     network, the evaluation protocol."""
 
     task: str = "hopper"
-    """Task name (halfcheetah, hopper, walker2d, door, hammer, pen, relocate) or a gymnasium id."""
+    """Task name (halfcheetah, hopper, walker2d, door, hammer, pen, relocate) or a gymnasium id;
+    a task's own id (Hopper-v5, AdroitHandPen-v1) is that task unless --raw-env."""
     dataset: str = ""
     """Expert data: poil .npz, D4RL-layout .hdf5, Minari dataset directory, or local Minari id."""
     traj: int | None = None
