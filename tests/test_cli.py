@@ -68,7 +68,7 @@ def test_train_then_eval(demo_path, tmp_path, capsys):
 @pytest.mark.parametrize(
     "change, message",
     [
-        (("--algo", "nope"), "--algo nope: unknown algorithm"),
+        (("--algo", "nope"), "unknown algorithm 'nope'"),
         (("--task", "nope"), "unknown task 'nope'"),
         (("--dataset", "/nonexistent/d.npz"), "/nonexistent/d.npz"),
         (("--traj", "7"), "traj=7"),

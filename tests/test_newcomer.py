@@ -32,7 +32,7 @@ def test_the_documented_sigmoid_false_parses_in_both_forms(word):
         (["train", "--seed", "3"], "(did you mean --seeds?)"),
         (["train", "pol"], "poil: error: no algorithm 'pol' (did you mean 'poil'?)"),
         (["trian"], "(did you mean 'train'?)"),
-        (["train", "--algo", "pol", "--dataset", "x"], "--algo pol: unknown algorithm (did you"),
+        (["train", "--algo", "pol", "--dataset", "x"], "algorithm 'pol' (did you mean 'poil"),
     ],
 )
 def test_a_near_miss_gets_a_hint(argv, said, capsys):

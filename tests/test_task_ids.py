@@ -86,7 +86,10 @@ def test_a_pen_run_of_the_id_trains_and_evaluates_as_pen(tmp_path, capsys):
         + ["--no-progress"]
     )
     out = capsys.readouterr()
-    assert out.err.count(PEN_NOTE) == 1 and "poil on pen (AdroitHandPen-v1); scores" in out.out
+    assert (
+        out.err.count(PEN_NOTE) == 1
+        and "poil on pen (AdroitHandPen-v1), --hidden 8; scores" in out.out
+    )
     record = json.loads((run / "config.json").read_text())
     assert record["config"]["task"] == "pen" and record["max_episode_steps"] == 100
     main(["export", str(run), "--out", str(policy)])

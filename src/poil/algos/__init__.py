@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from typing import TYPE_CHECKING, Any
 
 from poil.validation import did_you_mean
@@ -49,11 +50,15 @@ class UnknownAlgorithmError(ValueError):
     """Raised for an algorithm name that is not registered."""
 
 
+def unknown_algorithm(name: str, known: Iterable[str]) -> UnknownAlgorithmError:
+    """The error for an algorithm ``name`` that is not among ``known``."""
+    return UnknownAlgorithmError(
+        f"unknown algorithm {name!r}{did_you_mean(name, known)}: expected one of {sorted(known)}"
+    )
+
+
 def get_algorithm(name: str) -> Algorithm:
     registry = _registry()
     if name not in registry:
-        raise UnknownAlgorithmError(
-            f"unknown algorithm {name!r}{did_you_mean(name, registry)}: expected one of "
-            f"{sorted(registry)}"
-        )
+        raise unknown_algorithm(name, registry)
     return registry[name]

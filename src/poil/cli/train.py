@@ -36,7 +36,7 @@ class RunOutput:
     run directory, or to Weights & Biases (offline unless WANDB_MODE=online)."""
     reading: str | None = None
     """Train under a reading of what the paper leaves unstated (docs/usage.md, "Readings"): R0,
-    H1, H1′, H1ε (the reading nearest the paper), H1ε0.01 or H5. config.json records the
+    H1, H1′, H1ε (the reading nearest the paper), H1ε0.01 or H5. The run records the
     fields it sets (head, clamp, negative, learning rate), not its name."""
 
     def process_layout(self):

@@ -16,7 +16,6 @@ from typing import Any, Literal, get_args
 from poil.algos.fields import FIELDS, Negative, NegativeGrad
 from poil.validation import (
     ConfigError,
-    did_you_mean,
     flag,
     require_bool,
     require_choice,
@@ -156,11 +155,10 @@ class TrainConfig(RunSettings, AlgorithmChoice):
         algorithm has is checked by ``poil.train.run.check_algorithm`` (it needs the registry)."""
         if not self.algo:
             raise ConfigError("--algo is required (see `poil train --help` for the list)")
-        if self.algo not in FIELDS:
-            raise ConfigError(
-                f"--algo {self.algo}: unknown algorithm{did_you_mean(self.algo, FIELDS)}: "
-                f"expected one of {', '.join(sorted(FIELDS))}"
-            )
+        if self.algo not in FIELDS:  # the registry's names, without importing it
+            from poil.algos import unknown_algorithm
+
+            raise unknown_algorithm(self.algo, FIELDS)
         if not self.task:
             raise ConfigError("--task is required")
         if not self.dataset:
