@@ -3,6 +3,7 @@ rows, table rendering against a hand-made store."""
 
 import csv
 import json
+import re
 import shutil
 from pathlib import Path
 
@@ -1222,7 +1223,7 @@ def test_provenance_holds_no_machine_path():
         "<data-root>/poil-reproduce/door/d-v0"
     )
     assert portable_command("poil reproduce t --work /w/runs --data-root /d --results r") == (
-        "poil reproduce t --results r"
+        "poil reproduce t --work WORK_DIR --data-root DATA_ROOT --results r"
     )
     assert portable_command("poil reproduce t --experts ../shared/experts") == (
         "poil reproduce t --experts EXPERTS_DIR"  # the reader's own, wherever ours was
@@ -1234,6 +1235,51 @@ def test_provenance_holds_no_machine_path():
         paths = [e.get(k, "") for e in prov["groups"].values() for k in ("run_dir", "dataset")]
         for value in words + paths:
             assert not value.startswith(("/", "..")), (prov_path, value)
+
+
+def test_a_stores_printed_command_reruns_as_printed(tiny, capsys):
+    """The "Made with" line of a store made with every folder given outside the repository
+    names each folder's flag by its role; the reader's own folders put in, it runs, and finds
+    the store complete. A second pass over a finished store adds no command."""
+    import shlex
+
+    from poil.cli import main
+
+    folders = {
+        "--experts": tiny["experts"],
+        "--work": tiny["work"],
+        "--results": tiny["results"],
+        "--data-root": tiny["data_root"],
+    }
+    given = [w for flag, path in folders.items() for w in (flag, str(path))]
+    main(["reproduce", "tiny", "--scale", "smoke", "--no-progress", *given])
+    table = (tiny["results"] / "tiny" / "smoke" / "table.md").read_text()
+    (printed,) = re.findall(r"Made with `([^`]*)`", table)
+    assert printed == (
+        "poil reproduce tiny --scale smoke --no-progress --experts EXPERTS_DIR --work WORK_DIR "
+        "--results RESULTS_DIR --data-root DATA_ROOT"
+    )
+    roles = {"EXPERTS_DIR": "--experts", "WORK_DIR": "--work", "RESULTS_DIR": "--results"}
+    roles["DATA_ROOT"] = "--data-root"
+    words = [str(folders[roles[w]]) if w in roles else w for w in shlex.split(printed)]
+    assert words[0] == "poil"
+    store = tiny["results"] / "tiny" / "smoke"
+    before = (store / "results.csv").read_text()
+    main(words[1:])  # reordered flags too: a new spelling, but nothing trained
+    main(
+        [
+            "reproduce",
+            "tiny",
+            "--scale",
+            "smoke",
+            "--no-progress",
+            *given[2:],
+            *given[:2],
+        ]
+    )
+    assert (store / "results.csv").read_text() == before
+    assert json.loads((store / "provenance.json").read_text())["commands"] == [printed]
+    assert re.findall(r"Made with `([^`]*)`", (store / "table.md").read_text()) == [printed]
 
 
 def test_a_kept_groups_provenance_takes_todays_form(tiny, monkeypatch):

@@ -161,7 +161,7 @@ def main(argv: list[str] | None = None) -> None:
         ExportArgs: run_export,
         CollectArgs: run_collect,
         BenchArgs: run_bench,
-        ReproduceArgs: run_reproduce,
+        ReproduceArgs: lambda a: run_reproduce(a, argv),
         StatusArgs: run_status,
         TableArgs: run_table,
         CompareArgs: run_compare,

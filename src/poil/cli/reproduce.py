@@ -209,7 +209,9 @@ def _without_deadline(argv: list[str]) -> list[str]:
     return out
 
 
-def run_reproduce(args: ReproduceArgs) -> None:
+def run_reproduce(args: ReproduceArgs, argv: list[str] | None = None) -> None:
+    """``argv``: the command's words after ``poil`` (default: this process's), recorded in
+    the store's "Made with" line."""
     from poil.reproduce.deadline import deadline_check, parse_deadline
     from poil.reproduce.plot import SUFFIXES
     from poil.reproduce.runner import check_group, reproduce
@@ -244,7 +246,9 @@ def run_reproduce(args: ReproduceArgs) -> None:
         pin=args.pin,
         storage=args.storage_spec(),
         progress=args.progress,
-        command=" ".join(["poil", *map(shlex.quote, _without_deadline(sys.argv[1:]))]),
+        command=" ".join(
+            ["poil", *map(shlex.quote, _without_deadline(sys.argv[1:] if argv is None else argv))]
+        ),
         render_each=True,
         fits=fits,
         resumable=args.resumable,

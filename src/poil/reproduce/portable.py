@@ -37,27 +37,34 @@ def portable_path(path: str) -> str:
 EXPERTS_ROLE = "EXPERTS_DIR"
 """How a command names its experts directory: the reader's own (docs/experts.md), wherever the
 run's was."""
+FOLDER_ROLES = {
+    "--experts": EXPERTS_ROLE,
+    "--work": "WORK_DIR",
+    "--data-root": "DATA_ROOT",
+    "--results": "RESULTS_DIR",
+}
+"""How a command names a folder given outside the repository: by its role, for the reader to
+put their own in (a folder inside the repository stays as its relative path; the experts
+directory is always named by its role)."""
 
 
 def portable_command(command: str) -> str:
-    """A command anyone can rerun: ``--work`` and ``--data-root`` given as absolute paths are
-    dropped (the defaults, or the reader's own), ``--experts`` is named by its role, other
-    absolute paths made portable."""
+    """A command anyone can rerun as printed once they put their own folders in: every flag
+    that says where data and runs live is kept, relative to the repository when inside it,
+    else named by its role (:data:`FOLDER_ROLES`); other absolute paths made portable."""
     import shlex
 
     words, out, i = shlex.split(command), [], 0
     while i < len(words):
         w = words[i]
-        if (
-            w in ("--work", "--data-root")
-            and i + 1 < len(words)
-            and Path(words[i + 1]).is_absolute()
-        ):
-            i += 2
-            continue
-        if w == "--experts" and i + 1 < len(words):
-            out += [w, EXPERTS_ROLE]
-            i += 2
+        flag, _, attached = w.partition("=")
+        if flag in FOLDER_ROLES and (attached or i + 1 < len(words)):
+            value = attached or words[i + 1]
+            inside = portable_path(value) if Path(value).is_absolute() else value
+            keep = flag != "--experts" and not Path(inside).is_absolute()
+            keep = keep and not inside.startswith(("<", ".."))
+            out += [flag, inside if keep else FOLDER_ROLES[flag]]
+            i += 1 if attached else 2
             continue
         out.append(portable_path(w) if w.startswith("/") else w)
         i += 1

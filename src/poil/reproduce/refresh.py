@@ -95,8 +95,6 @@ def refresh_results(
     )
     prov["missing_methods"] = exp.missing_methods
     prov.setdefault("commands", [])
-    if command and command not in prov["commands"]:
-        prov["commands"].append(command)
     rows: list[dict[str, Any]] = []
     entries: dict[str, Any] = {}
     for group in groups(exp.cells):
@@ -132,6 +130,10 @@ def refresh_results(
             "poil_commit": record.get("poil_commit"),  # the code that trained it
         }
     prov["groups"] = entries
+    # "Made with": the commands that trained some of the store's groups, not every pass over
+    # it (a rerun with nothing left to do adds nothing).
+    if command and set(entries) - set(old_entries) and command not in prov["commands"]:
+        prov["commands"].append(command)
     layout = common_layout(entries, prov_path)  # the groups', not the refreshing process's
     prov["layout"] = None if layout is None else layout.to_json()
     write_store(csv_path, rows)
