@@ -169,7 +169,7 @@ def test_a_collection_to_an_unwritable_place_is_refused_before_the_rollouts(tmp_
     a_file.write_text("x")
     args = ["collect", "--expert", expert, "--task", "hopper", "--episodes", "2"]
     code, err = run_cli(args + ["--out", "poil/x-v0", "--root", str(a_file)], capsys)
-    assert code == 2 and "--root" in err and "found a file" in err
+    assert code == 2 and "--data-root" in err and "found a file" in err
     code, err = run_cli(args + ["--out", str(a_file / "x.npz")], capsys)
     assert code == 2 and "--out" in err and "expected a directory, found a file" in err
 

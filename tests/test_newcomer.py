@@ -181,5 +181,43 @@ def test_table_status_and_plot_on_a_store_that_is_not_there_exit_2_naming_it(tmp
     with pytest.raises(SystemExit) as e:
         main(["status", "table1", "--scale", "full", *results, "--work", str(tmp_path / "w")])
     assert e.value.code == 2
-    out = capsys.readouterr().out
-    assert out.startswith(f"no results store {store} yet and no run directory of it in ")
+    first = capsys.readouterr().out.splitlines()[0]
+    assert first.startswith("table1 at scale full: 0 of 45 groups done")
+    assert first.endswith(
+        f" No results store {store} yet and no run directory of it in {tmp_path / 'w'}."
+    )
+
+
+def test_collect_and_train_name_the_minari_root_the_same_way(tmp_path, monkeypatch, capsys):
+    from poil import embedded
+    from poil.data.loaders import load_dataset
+
+    monkeypatch.delenv("MINARI_DATASETS_PATH", raising=False)
+    root = str(tmp_path / "minari")
+    expert = str(embedded.expert_path("hopper"))
+    collect = ["collect", "--expert", expert, "--task", "hopper", "--episodes", "2"]
+    main([*collect, "--out", "poil/hop-v0", "--data-root", root, "--no-progress"])
+    path, said = capsys.readouterr().out.splitlines()
+    returns = load_dataset(path).episode_returns()
+    assert said == (
+        f"2 episodes: return {returns.mean():.1f} ± {returns.std():.1f} (std over episodes), "
+        f"min {returns.min():.1f}, max {returns.max():.1f}"
+    )
+    assert returns.min() < returns.max()  # two episodes, two returns
+    tiny = ["--steps", "4", "--chunk", "2", "--seeds", "1", "--hidden", "8", "--eval-every", "0"]
+    tiny += ["--eval-dense-window", "0", "--eval-episodes", "1", "--no-progress"]
+    out = ["--out", str(tmp_path / "run")]
+    main(["train", "bc", "--dataset", "poil/hop-v0", "--data-root", root, *tiny, *out])
+    assert "bc on hopper (Hopper-v5)" in capsys.readouterr().out
+    # Without the root: the ids that root holds are not listed, the default's are; an id of
+    # poil's own is made with poil collect, only Minari's namespaces are downloaded.
+    said = refused(["train", "bc", "--dataset", "poil/hop-v1", "--data-root", root], capsys)
+    assert f"poil/hop-v1: Minari dataset not in {root} (it holds poil/hop-v0; the root is " in said
+    assert "`poil collect --expert FILE.npz --task TASK --out poil/hop-v1` makes it" in said
+    said = refused(["train", "bc", "--dataset", "D4RL/door/expert-v2", "--data-root", root], capsys)
+    assert "`minari download D4RL/door/expert-v2` on a machine with internet" in said
+    # The same dataset again, without --overwrite: the flag, not Python's spelling.
+    said = refused([*collect, "--out", "poil/hop-v0", "--root", root, "--no-progress"], capsys)
+    assert said.endswith(
+        "already exists at " + f"{root}/poil/hop-v0; pass --overwrite (or another --out)"
+    )

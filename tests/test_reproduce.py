@@ -403,6 +403,47 @@ def _store(results: Path, experiment: str, scale: str, scores: list[dict], datas
     write_store(results / experiment / scale / "results.csv", rows)
 
 
+def test_cells_that_are_one_run_at_smoke_say_so_and_count_once(tmp_path, capsys):
+    """At smoke, Table 4's six demonstration counts train on the same 3 demonstrations: the
+    table marks five rows as that run (none bolded), a comparison counts one slice, and
+    ``--tasks`` shows a part without rewriting the store's table."""
+    from poil.cli import main
+    from poil.reproduce.compare_stores import compare_stores
+    from poil.reproduce.render import render
+
+    rows = []
+    for task in ("door", "pen"):
+        for n in (100, 500, 1000, 2000, 4000, 5000):
+            for method, v in (("POIL", 60.0), ("MCNN+MLP", 40.0)):
+                for metric in ("last10_return", "last10_score"):
+                    rows += [
+                        {
+                            "metric": metric,
+                            "method": method,
+                            "task": task,
+                            "selection": f"demos{n}",
+                            "value": v + s,
+                        }
+                        for s in (0, 1)
+                    ]
+    _store(tmp_path, "table4", "smoke", rows)
+    table = render("table4", "smoke", tmp_path)[0].splitlines()
+    door = [line for line in table if line.startswith("| door |")]
+    assert (
+        door[0].startswith("| door | demos100 | <u>40.5 ± 0.5</u>") and "**60.5 ± 0.5**" in door[0]
+    )
+    for line, n in zip(door[1:], (500, 1000, 2000, 4000, 5000), strict=True):
+        assert line.startswith(f"| door | demos{n} (the same run as demos100: demos3 at smoke) |")
+        assert "**" not in line and "<u>" not in line
+    (entry,) = compare_stores("table4:smoke:POIL", ["table4:smoke:MCNN+MLP"], tmp_path)
+    assert entry["slices"] == [("door", "demos3"), ("pen", "demos3")]  # not 12
+    # A part of the store: printed, the store's own table.md not rewritten.
+    main(["table", "table4", "--scale", "smoke", "--results", str(tmp_path), "--tasks", "pen"])
+    printed = capsys.readouterr().out
+    assert "| pen | demos100 |" in printed and "| door |" not in printed
+    assert not (tmp_path / "table4" / "smoke" / "table.md").exists()
+
+
 def test_compare_crosses_stores_without_pooling_a_method_name_they_share(tmp_path, capsys):
     from poil.cli import main
     from poil.reproduce.compare_stores import compare_lines, compare_stores
@@ -1237,46 +1278,36 @@ def test_provenance_holds_no_machine_path():
             assert not value.startswith(("/", "..")), (prov_path, value)
 
 
-def test_a_stores_printed_command_reruns_as_printed(tiny, capsys):
+def test_a_stores_printed_command_reruns_as_printed(tmp_path):
     """The "Made with" line of a store made with every folder given outside the repository
-    names each folder's flag by its role; the reader's own folders put in, it runs, and finds
-    the store complete. A second pass over a finished store adds no command."""
+    names each folder's flag by its role; the reader's own folders put in, it runs (a fresh
+    process, as a shell would) and finds the store complete. That pass, which trains nothing,
+    adds no command."""
     import shlex
+    import subprocess
+    import sys
 
-    from poil.cli import main
-
-    folders = {
-        "--experts": tiny["experts"],
-        "--work": tiny["work"],
-        "--results": tiny["results"],
-        "--data-root": tiny["data_root"],
-    }
-    given = [w for flag, path in folders.items() for w in (flag, str(path))]
-    main(["reproduce", "tiny", "--scale", "smoke", "--no-progress", *given])
-    table = (tiny["results"] / "tiny" / "smoke" / "table.md").read_text()
-    (printed,) = re.findall(r"Made with `([^`]*)`", table)
+    experts = tmp_path / "experts"
+    (experts / "mujoco").mkdir(parents=True)
+    shutil.copy(embedded.expert_path("hopper"), experts / "mujoco" / "hopper.npz")
+    folders = {"--experts": experts, "--work": tmp_path / "work"}
+    folders |= {"--results": tmp_path / "results", "--data-root": tmp_path / "minari"}
+    tiny = [sys.executable, str(Path(__file__).with_name("kill_target.py"))]  # poil reproduce tiny
+    given = ["--methods", "BC", *(w for flag, path in folders.items() for w in (flag, str(path)))]
+    subprocess.run([*tiny, *given], check=True, capture_output=True)
+    store = tmp_path / "results" / "tiny" / "smoke"
+    (printed,) = re.findall(r"Made with `([^`]*)`", (store / "table.md").read_text())
     assert printed == (
-        "poil reproduce tiny --scale smoke --no-progress --experts EXPERTS_DIR --work WORK_DIR "
-        "--results RESULTS_DIR --data-root DATA_ROOT"
+        "poil reproduce tiny --scale smoke --no-progress --methods BC --experts EXPERTS_DIR "
+        "--work WORK_DIR --results RESULTS_DIR --data-root DATA_ROOT"
     )
     roles = {"EXPERTS_DIR": "--experts", "WORK_DIR": "--work", "RESULTS_DIR": "--results"}
     roles["DATA_ROOT"] = "--data-root"
     words = [str(folders[roles[w]]) if w in roles else w for w in shlex.split(printed)]
-    assert words[0] == "poil"
-    store = tiny["results"] / "tiny" / "smoke"
+    prefix = ["poil", "reproduce", "tiny", "--scale", "smoke", "--no-progress"]
+    assert words[: len(prefix)] == prefix  # what kill_target.py puts before its arguments
     before = (store / "results.csv").read_text()
-    main(words[1:])  # reordered flags too: a new spelling, but nothing trained
-    main(
-        [
-            "reproduce",
-            "tiny",
-            "--scale",
-            "smoke",
-            "--no-progress",
-            *given[2:],
-            *given[:2],
-        ]
-    )
+    subprocess.run([*tiny, *words[len(prefix) :]], check=True, capture_output=True)
     assert (store / "results.csv").read_text() == before
     assert json.loads((store / "provenance.json").read_text())["commands"] == [printed]
     assert re.findall(r"Made with `([^`]*)`", (store / "table.md").read_text()) == [printed]

@@ -257,7 +257,7 @@ def test_the_claims_script_decides_each_claim_from_the_stores(tmp_path):
         "pending" in out
     )
     assert "table4:reduced: pending: no run of it yet" in out
-    assert "pending: compare: no results store" in out  # Table 2 and 4 have no store here
+    assert "pending: no results store" in out  # Table 2 and 4 have no store here
     # 1200 core-s over 3 x 100k member-steps is 4 ms; O-DICE's 7200 is six times that
     assert (
         "table1:full, 2 groups: bc 4.00 (3 members, 1.00× BC); odice 24.00 (3 members, 6.00× BC)"

@@ -161,7 +161,13 @@ def format_table(result: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
+    import argparse
+
+    summary = __doc__.split("\n\n")[0]
+    argparse.ArgumentParser(
+        prog="python -m poil.demo", description=summary, epilog=__doc__.split("\n\n", 1)[1]
+    ).parse_args(argv)  # --help answers; the demo takes no arguments
     from poil.evaluate.video import use_offscreen_gl
 
     use_offscreen_gl()  # before MuJoCo is imported

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import sys
 import typing
+from dataclasses import dataclass
 from typing import Annotated
 
 import tyro
@@ -18,6 +19,7 @@ from poil.cli.collect import (
     run_expert_export,
     run_expert_train,
 )
+from poil.cli.data_root import DataRoot
 from poil.cli.reproduce import (
     CompareArgs,
     PlotArgs,
@@ -57,6 +59,13 @@ COMMAND_ARGS: dict[str, type] = {
 }
 """Each command's arguments, by the word that names it."""
 
+
+@dataclass(frozen=True)
+class ExpertHelp:
+    """Train an expert of your own (TD3 or SAC) and export it for `poil collect`: `poil expert
+    train | export` (`poil expert --help`)."""
+
+
 ExpertCommands = (
     Annotated[ExpertTrainArgs, tyro.conf.subcommand("train")]
     | Annotated[ExpertExportArgs, tyro.conf.subcommand("export")]
@@ -65,6 +74,7 @@ ExpertCommands = (
 
 Commands = typing.Union[  # noqa: UP007 (built from the table above)
     tuple(Annotated[cls, tyro.conf.subcommand(name)] for name, cls in COMMAND_ARGS.items())
+    + (Annotated[ExpertHelp, tyro.conf.subcommand("expert")],)  # listed; `expert` parses apart
 ]
 
 
@@ -173,6 +183,8 @@ def main(argv: list[str] | None = None) -> None:
     try:
         if hasattr(args, "validate"):
             args.validate()
+        if isinstance(args, DataRoot):
+            args.use_data_root()
         # Before any JAX array exists (the imports above start no backend): the layout a store
         # or a run recorded, else the machine's.
         layout = args.process_layout() if hasattr(args, "process_layout") else None

@@ -10,6 +10,7 @@ from typing import Annotated, Literal
 
 import tyro
 
+from poil.cli.data_root import DataRoot
 from poil.cli.task_flag import RawEnv, task_name
 from poil.cli.train import fields_of
 from poil.expert.config import ExpertConfig
@@ -17,7 +18,7 @@ from poil.validation import require_int
 
 
 @dataclass(frozen=True)
-class CollectArgs:
+class CollectArgs(DataRoot):
     """Roll an expert policy out and write the demonstrations as a Minari dataset."""
 
     expert: str
@@ -36,8 +37,6 @@ class CollectArgs:
     """'mean': deterministic expert actions; 'sample': from the expert's Gaussian, clipped."""
     seed: int = 0
     """Episode i resets with seed + i; its action noise uses default_rng([seed, i])."""
-    root: str | None = None
-    """Minari root to write into (default: MINARI_DATASETS_PATH or ~/.minari/datasets)."""
     workers: int = 1
     """Parallel rollout processes."""
     overwrite: bool = False
@@ -93,10 +92,22 @@ def run_collect(args: CollectArgs) -> None:
         "overwrite": args.overwrite,
     }
     if args.out.endswith(".npz"):
-        print(collect_npz(args.expert, task, args.out, **how))
-        return
-    path = collect(args.expert, task, dataset_id=args.out, root=args.root, **how)
+        path = collect_npz(args.expert, task, args.out, **how)
+    else:
+        path = collect(args.expert, task, dataset_id=args.out, root=args.data_root, **how)
     print(path)
+    print(returns_line(path))
+
+
+def returns_line(path: object) -> str:
+    """What a collection gave: its episodes' return, mean ± std (over episodes), min and max."""
+    from poil.data.loaders import load_dataset
+
+    returns = load_dataset(str(path)).episode_returns()
+    return (
+        f"{len(returns)} episodes: return {returns.mean():.1f} ± {returns.std():.1f} (std over "
+        f"episodes), min {returns.min():.1f}, max {returns.max():.1f}"
+    )
 
 
 def run_expert_train(args: ExpertTrainArgs) -> None:

@@ -3,6 +3,7 @@ stand, their tables and plots."""
 
 from __future__ import annotations
 
+import dataclasses
 import shlex
 import sys
 from dataclasses import dataclass
@@ -141,7 +142,16 @@ class ReproduceArgs(StorageArgs, ExperimentArgs):
 
 
 @dataclass(frozen=True)
-class StatusArgs(StorageArgs):
+class OnlyTasks:
+    """A part of a store to show."""
+
+    tasks: tuple[str, ...] = dataclasses.field(default=(), kw_only=True)
+    """Only these tasks (the store's own table.md and plots stay whole: a table is printed, not
+    written; plots go to an only-TASKS folder beside them)."""
+
+
+@dataclass(frozen=True)
+class StatusArgs(OnlyTasks, StorageArgs):
     """Where experiments stand: each group done, started (step, last logged) or queued, and
     the core-hours spent and left. Reads only; safe while `poil reproduce` runs."""
 
@@ -159,7 +169,7 @@ class StatusArgs(StorageArgs):
 
 
 @dataclass(frozen=True)
-class TableArgs(ExperimentArgs):
+class TableArgs(OnlyTasks, ExperimentArgs):
     """Render an experiment's results store as markdown (paper layout, paper's numbers) + CSV."""
 
     refresh: bool = False
@@ -191,7 +201,7 @@ class CompareArgs:
 
 
 @dataclass(frozen=True)
-class PlotArgs(ExperimentArgs):
+class PlotArgs(OnlyTasks, ExperimentArgs):
     """Plot an experiment's results store: learning curves, Figure 2, aggregate intervals."""
 
 
@@ -263,7 +273,7 @@ def run_reproduce(args: ReproduceArgs, argv: list[str] | None = None) -> None:
 def run_plot(args: PlotArgs) -> None:
     from poil.reproduce.plot import write_plots
 
-    for path in write_plots(args.experiment, args.scale, args.results):
+    for path in write_plots(args.experiment, args.scale, args.results, tuple(args.tasks)):
         print(path)
 
 
@@ -296,6 +306,8 @@ def run_status(args: StatusArgs) -> None:
     storage = None if spec is None else spec.open()
     for i, (experiment, scale) in enumerate(pairs):
         statuses = experiment_status(experiment, scale, args.work, args.results, storage=storage)
+        if args.tasks:
+            statuses = [s for s in statuses if s.group.cells[0].task in args.tasks]
         if scale not in measured:
             measured[scale] = scale_statuses(scale, args.work, args.results)
         # Every store measures time per member-step, not only this experiment's.
@@ -304,11 +316,11 @@ def run_status(args: StatusArgs) -> None:
         text = render_status(experiment, scale, statuses, rates)
         if not store_path(args.results, experiment, scale).is_file() and storage is None:
             nothing = all(s.state == "queued" for s in statuses)
-            text = (
-                f"no results store {store_path(args.results, experiment, scale)} yet"
-                + (f" and no run directory of it in {args.work}" if nothing else "")
-                + f": {text}"
+            first, _, rest = text.partition("\n")
+            first += f" No results store {store_path(args.results, experiment, scale)} yet" + (
+                f" and no run directory of it in {args.work}." if nothing else "."
             )
+            text = first + ("\n" + rest if rest else "")
             unstarted += nothing
         if args.brief:
             print(text.splitlines()[0])
@@ -333,6 +345,11 @@ def run_table(args: TableArgs) -> None:
 
         get_experiment(args.experiment)  # an unknown name is said first
         require_store(args.results, args.experiment, args.scale)
+    if args.tasks:
+        from poil.reproduce.render import render
+
+        print(render(args.experiment, args.scale, args.results, tuple(args.tasks))[0], end="")
+        return
     print(write_table(args.experiment, args.scale, args.results).read_text())
 
 

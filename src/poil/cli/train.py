@@ -11,7 +11,9 @@ from typing import Annotated, Literal
 
 import tyro
 
+from poil.cli.data_root import DataRoot
 from poil.cli.task_flag import RawEnv, task_name
+from poil.evaluate.video import VIDEO_SIZE
 from poil.train.config import RunSettings, TrainConfig
 from poil.validation import ConfigError, flag, require_int
 
@@ -81,7 +83,14 @@ def _shown(value: object) -> str:
 
 
 @dataclass(frozen=True)
-class TrainArgs(RunOutput, RawEnv, TrainConfig):
+class RequiredDataset:
+    """``--dataset`` shown as required in ``--help`` (``TrainConfig`` needs a default)."""
+
+    dataset: Annotated[str, tyro.conf.arg(help_behavior_hint="(required)")] = ""
+
+
+@dataclass(frozen=True)
+class TrainArgs(RequiredDataset, RunOutput, DataRoot, RawEnv, TrainConfig):
     """Train on expert demonstrations; seeds x hyper-parameters train as one program. This form
     takes every algorithm's fields under their shared names (--lam is POIL's BC weight, O-DICE's
     Lambda and MCNN's distance scale); `poil train NAME --help` shows one algorithm's own fields,
@@ -95,7 +104,7 @@ class TrainArgs(RunOutput, RawEnv, TrainConfig):
 
 
 @dataclass(frozen=True)
-class AlgorithmTrainArgs(RunOutput, RawEnv, RunSettings):
+class AlgorithmTrainArgs(RequiredDataset, RunOutput, DataRoot, RawEnv, RunSettings):
     """``poil train NAME``: the run's settings plus one algorithm's own fields (added by
     :func:`algorithm_args`); the same ``TrainConfig`` as ``poil train --algo NAME``."""
 
@@ -139,7 +148,7 @@ def algorithm_args(name: str) -> type[AlgorithmTrainArgs]:
 
 
 @dataclass(frozen=True)
-class EvalArgs:
+class EvalArgs(DataRoot):
     """Evaluate a run directory's policies, or an exported policy file, and print a table (no
     dataset needed)."""
 
@@ -167,9 +176,14 @@ class EvalArgs:
     offscreen; MUJOCO_GL=egl unless set)."""
     video_episodes: int = 1
     """Episodes per member in each video."""
+    video_size: tuple[int, int] = VIDEO_SIZE
+    """Width and height of the video's frames (larger frames render more slowly: docs/usage.md
+    has the frame rates)."""
 
     def validate(self) -> None:
         require_int("video_episodes", self.video_episodes, 1)
+        for side in self.video_size:
+            require_int("video_size", side, 16)
         if self.video is not None:
             from poil.evaluate.video import check_video
 
@@ -305,6 +319,8 @@ def film(args: EvalArgs, out: dict) -> None:
             args.video_episodes,
             out["eval_seed"],
             not args.stochastic,
+            size=args.video_size,
+            progress=True,
         )
         print(
             f"{info['file']}: {info['frames']} frames {info['width']}x{info['height']} at "

@@ -145,11 +145,11 @@ def _prepare_target(dataset_id: str, root: str | None, overwrite: bool) -> tuple
     if target.exists():
         if not overwrite and is_complete(target):
             raise DataError(
-                f"{dataset_id}: dataset already exists at {target}; pass overwrite=True "
-                "(or choose another id)"
+                f"{dataset_id}: dataset already exists at {target}; pass --overwrite (or "
+                "another --out)"
             )
         shutil.rmtree(target)  # replaced, or a collection a kill cut off (never finished)
-    check_writable(base, "--root")  # before the rollouts, not after them
+    check_writable(base, "--data-root")  # before the rollouts, not after them
     base.mkdir(parents=True, exist_ok=True)
     return base, target
 
@@ -168,7 +168,7 @@ def _collect_command(
         ["poil", "collect", "--expert", shlex.quote(str(expert_path)), "--task", task_name]
         + ["--episodes", str(episodes), "--actions", actions, "--seed", str(seed)]
         + ["--out", shlex.quote(dataset_id)]
-        + (["--root", shlex.quote(str(root))] if root is not None else [])
+        + (["--data-root", shlex.quote(str(root))] if root is not None else [])
     )
 
 
@@ -313,7 +313,7 @@ def collect_npz(
 
     path = Path(path)
     if path.exists() and not overwrite:
-        raise DataError(f"{path}: already exists; pass overwrite=True (--overwrite)")
+        raise DataError(f"{path}: already exists; pass --overwrite (or another --out)")
     if path.is_dir():
         raise DataError(f"{path}: is a directory; --out expected a file ending in .npz")
     check_writable(path.parent, "--out")

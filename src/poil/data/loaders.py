@@ -73,13 +73,32 @@ def load_dataset(spec: str, *, root: str | None = None) -> ExpertDataset:
 # ----------------------------------------------------------------------------------- Minari
 
 
+REMOTE_NAMESPACES = ("D4RL", "mujoco", "minigrid", "atari", "metaworld")
+"""Namespaces of Minari's remote datasets (``minari list remote``): only an id in one of them can
+come from ``minari download``; an id of another namespace is one poil (or its user) made."""
+
+
+def local_dataset_ids(root: Path) -> list[str]:
+    """The ids of the Minari datasets under ``root`` (each a folder holding ``data/``)."""
+    if not root.is_dir():
+        return []
+    return sorted(str(d.parent.relative_to(root)) for d in root.glob("**/data") if d.is_dir())
+
+
 def _not_local(dataset_id: str, root: Path) -> DataError:
+    present = local_dataset_ids(root)
+    shown = ", ".join(present[:8]) + (f" and {len(present) - 8} more" if len(present) > 8 else "")
+    found = f"it holds {shown}" if present else "it holds none"
+    if dataset_id.split("/", 1)[0] in REMOTE_NAMESPACES:
+        get = (
+            f"`minari download {dataset_id}` on a machine with internet, then copy the folder "
+            f"{dataset_id}/ into {root}"
+        )
+    else:
+        get = f"`poil collect --expert FILE.npz --task TASK --out {dataset_id}` makes it"
     return DataError(
-        f"{dataset_id}: Minari dataset not in {root} (the local root: root=, else "
-        f"$MINARI_DATASETS_PATH, else ~/.minari/datasets). Nothing is downloaded implicitly. "
-        f"To get it, either run `minari download {dataset_id}` on a machine with internet and "
-        f"copy the folder {dataset_id}/ into {root}, or make it from an expert with "
-        f"`poil collect --expert FILE.npz --task TASK --out {dataset_id}`."
+        f"{dataset_id}: Minari dataset not in {root} ({found}; the root is --data-root DIR, "
+        f"else MINARI_DATASETS_PATH=DIR, else ~/.minari/datasets). Nothing is downloaded: {get}."
     )
 
 

@@ -121,7 +121,7 @@ def choose_member(
         if len(members) > 1:
             warnings.warn(
                 f"{source}: {len(members)} members; using member 0 ({members[0]}); choose "
-                "one with member=, seed= or hparams=",
+                "one with --member or --seed (member=, seed= or hparams= from Python)",
                 stacklevel=3,
             )
         return 0

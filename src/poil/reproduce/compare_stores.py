@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from poil.reproduce.aggregate import compare, format_ci
-from poil.reproduce.experiments import SCALES, get_experiment
+from poil.reproduce.experiments import SCALES, get_experiment, one_row_per_run
 from poil.reproduce.store import read_store, require_store, store_path
 
 METRICS = ("last10_score", "last10_return")
@@ -47,7 +47,8 @@ def parse_ref(spec: str, *, whole_store: bool) -> MethodRef:
 
 
 def _store_rows(ref: MethodRef, results: Path) -> list[dict[str, Any]]:
-    return read_store(require_store(results, ref.experiment, ref.scale))
+    rows = read_store(require_store(results, ref.experiment, ref.scale))
+    return one_row_per_run(rows, SCALES[ref.scale])  # a run counts once, however many cells
 
 
 def _methods(rows: list[dict[str, Any]]) -> list[str]:

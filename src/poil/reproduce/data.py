@@ -21,9 +21,7 @@ from poil.reproduce.experiments import (
 
 
 def _episodes(cell: Cell, scale: Scale) -> int:
-    if scale.max_demos is None:
-        return cell.data.episodes
-    return min(cell.data.episodes, scale.max_demos)
+    return scale.demos_trained(cell.data.episodes)
 
 
 def scaled_dataset_id(cell: Cell, scale: Scale) -> str:

@@ -73,6 +73,36 @@ class Scale:
     max_demos: int | None = None
     """Cap on demonstrations (and collected episodes) at this scale."""
 
+    def demos_trained(self, demos: int | None) -> int | None:
+        """The demonstrations a cell of ``demos`` trains on at this scale (capped)."""
+        if demos is None or self.max_demos is None:
+            return demos
+        return min(demos, self.max_demos)
+
+    def selection_trained(self, selection: str) -> str:
+        """A store row's selection (``demos5000``) as trained at this scale (``demos3`` at
+        smoke): rows that agree on it, their method, task and seed are one run's numbers."""
+        if selection.startswith("demos") and selection[5:].isdigit():
+            return f"demos{self.demos_trained(int(selection[5:]))}"
+        return selection
+
+
+def one_row_per_run(rows: list[dict[str, Any]], scale: Scale) -> list[dict[str, Any]]:
+    """``rows`` with the cells that are the same run at ``scale`` counted once (the first), under
+    the selection they trained on: at smoke, Table 4's six demonstration counts are one run of 3
+    demonstrations, one slice for the aggregates and comparisons, not six."""
+    if scale.max_demos is None:
+        return rows
+    seen, out = set(), []
+    for r in rows:
+        selection = scale.selection_trained(r["selection"])
+        key = (r["method"], r.get("hparams"), r["task"], selection, r["seed"], r["step"])
+        key += (r["metric"],)
+        if key not in seen:
+            seen.add(key)
+            out.append({**r, "selection": selection})
+    return out
+
 
 SCALES = {
     "smoke": Scale("smoke", 200, 1, 100, 100, 100, 1, max_demos=3),

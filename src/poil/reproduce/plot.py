@@ -12,7 +12,7 @@ import numpy as np
 
 from poil import plotting
 from poil.reproduce.aggregate import aggregates
-from poil.reproduce.experiments import Cell, Experiment, get_experiment
+from poil.reproduce.experiments import SCALES, Cell, Experiment, get_experiment, one_row_per_run
 from poil.reproduce.render import figure2_returns, learning_curves
 from poil.reproduce.store import read_store, require_store, store_dir
 
@@ -166,11 +166,18 @@ def comparison_plot(
     return plotting.save(fig, Path(path), SUFFIXES)
 
 
-def write_plots(experiment: str, scale: str, results: str | Path = "results") -> list[Path]:
+def write_plots(
+    experiment: str, scale: str, results: str | Path = "results", tasks: tuple[str, ...] = ()
+) -> list[Path]:
+    """The store's plots beside it; of ``tasks`` only, in an ``only-<tasks>`` folder there."""
     plt = plotting.pyplot()
     exp = get_experiment(experiment)
     out = store_dir(results, experiment, scale)
-    rows = read_store(require_store(results, experiment, scale))
+    rows = one_row_per_run(read_store(require_store(results, experiment, scale)), SCALES[scale])
+    if tasks:
+        rows = [r for r in rows if r["task"] in tasks]
+        out = out / f"only-{'-'.join(tasks)}"
+        out.mkdir(exist_ok=True)
     paths = _learning_curves(plt, exp, rows, out)
     if exp.layout == "beta_lambda":
         paths += _figure2(plt, exp, rows, out)

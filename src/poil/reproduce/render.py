@@ -25,6 +25,7 @@ from poil.reproduce.experiments import (
     SCALES,
     Experiment,
     get_experiment,
+    one_row_per_run,
     paper_method,
 )
 from poil.reproduce.paper import paper_lookup, paper_task
@@ -159,12 +160,19 @@ def paper_number(key: tuple, col: str, paper: dict) -> tuple[float, float | None
 
 
 def _table_row(
-    key: tuple, cols: list[str], missing: dict[str, bool], agg: dict, paper: dict
+    key: tuple,
+    cols: list[str],
+    missing: dict[str, bool],
+    agg: dict,
+    paper: dict,
+    same_run: str | None = None,
 ) -> tuple[str, list[dict[str, Any]]]:
     """One markdown row (best bold, second underlined, the paper's number below ours) and its
-    CSV rows."""
+    CSV rows. ``same_run``: what the row's runs are the same as at this scale (its selection
+    label says so, and nothing in it is marked best: it is no result of its own)."""
     ours = {c: agg.get((key, c)) for c in cols}
-    ranked = sorted((v["mean"], c) for c, v in ours.items() if v is not None)[::-1]
+    ranked = [] if same_run else sorted((v["mean"], c) for c, v in ours.items() if v is not None)
+    ranked = ranked[::-1]
     best = ranked[0][1] if ranked else None
     second = ranked[1][1] if len(ranked) > 1 else None
     cells, csv_rows = [], []
@@ -192,15 +200,24 @@ def _table_row(
                 "paper_std": None if p is None else p[1],
             }
         )
-    return "| " + " | ".join([*map(str, key), *cells]) + " |", csv_rows
+    label = [*map(str, key)]
+    if same_run:
+        label[1] += f" (the same run as {same_run})"
+    return "| " + " | ".join([*label, *cells]) + " |", csv_rows
 
 
-def render(experiment: str, scale: str, results: str | Path = "results") -> tuple[str, str]:
-    """(markdown, csv) of the experiment at ``scale`` from ``results/<exp>/<scale>``."""
+def render(
+    experiment: str, scale: str, results: str | Path = "results", tasks: tuple[str, ...] = ()
+) -> tuple[str, str]:
+    """(markdown, csv) of the experiment at ``scale`` from ``results/<exp>/<scale>`` (of
+    ``tasks`` only, when given). Cells that are one run at this scale (demonstration counts
+    above its cap) are marked so, and the aggregates count that run once."""
     exp = get_experiment(experiment)
     out = store_dir(results, experiment, scale)
     path = store_path(results, experiment, scale)
     rows = read_store(path) if path.exists() else []
+    rows = [r for r in rows if not tasks or r["task"] in tasks]
+    distinct = one_row_per_run(rows, SCALES[scale])
     prov_path = out / "provenance.json"
     prov = json.loads(prov_path.read_text()) if prov_path.exists() else {}
     agg = aggregate(experiment, rows)
@@ -213,18 +230,26 @@ def render(experiment: str, scale: str, results: str | Path = "results") -> tupl
         "|" + "---|" * (len(row_keys[0]) + len(cols)),
     ]
     table_rows = []
+    first_of_run: dict[tuple, tuple] = {}
     for key in row_keys:
-        line, csv_rows = _table_row(key, cols, missing, agg, paper)
+        if tasks and key[0] not in tasks:
+            continue
+        same_run = None
+        if exp.layout not in ("task", "beta_lambda"):
+            trained = (key[0], SCALES[scale].selection_trained(key[1]), *key[2:])
+            first = first_of_run.setdefault(trained, key)
+            same_run = None if first == key else f"{first[1]}: {trained[1]} at {scale}"
+        line, csv_rows = _table_row(key, cols, missing, agg, paper, same_run)
         lines.append(line)
         table_rows += csv_rows
     if distances := distance_lines(cols, agg, paper):
         lines += ["", *distances]
     if exp.reference and any(r["metric"] == "last10_score" for r in rows):
-        lines += ["", *aggregate_lines(exp.reference, rows)]
+        lines += ["", *aggregate_lines(exp.reference, distinct)]
     if exp.layout == "reading" and rows:
-        lines += ["", *readings_lines(exp, agg, paper, rows)]
+        lines += ["", *readings_lines(exp, agg, paper, distinct)]
     elif exp.comparisons and any(r["metric"] == "last10_score" for r in rows):
-        lines += ["", *comparison_lines(exp.comparisons, rows)]
+        lines += ["", *comparison_lines(exp.comparisons, distinct)]
     buf = io.StringIO()
     writer = csv.DictWriter(buf, fieldnames=list(table_rows[0]) if table_rows else ["task"])
     writer.writeheader()

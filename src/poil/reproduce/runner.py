@@ -40,9 +40,7 @@ from poil.validation import ConfigError
 
 def train_config(group: Group, scale: Scale, dataset: str) -> TrainConfig:
     cell = group.cells[0]
-    demos = cell.demos
-    if demos is not None and scale.max_demos is not None:
-        demos = min(demos, scale.max_demos)
+    demos = scale.demos_trained(cell.demos)
     return TrainConfig(
         algo=cell.algo,
         task=cell.task,

@@ -56,10 +56,13 @@ class RunSettings:
     network, the evaluation protocol."""
 
     task: str = "hopper"
-    """Task name (halfcheetah, hopper, walker2d, door, hammer, pen, relocate) or a gymnasium id;
-    a task's own id (Hopper-v5, AdroitHandPen-v1) is that task unless --raw-env."""
+    """Task: halfcheetah, hopper, walker2d (v5), halfcheetah-v4, hopper-v4, walker2d-v4, door,
+    hammer, pen (100 steps, D4RL's), pen-200, relocate; or a gymnasium id (a task's own id,
+    Hopper-v5 or AdroitHandPen-v1, is that task unless --raw-env)."""
     dataset: str = ""
-    """Expert data: poil .npz, D4RL-layout .hdf5, Minari dataset directory, or local Minari id."""
+    """Expert data: a Minari dataset id in --data-root (`poil collect` makes one), a Minari
+    dataset directory, a D4RL-layout .hdf5 file, a poil .npz file, or embedded:hopper (the
+    small Hopper set poil ships)."""
     traj: int | None = None
     """Keep only the K-th trajectory (1-based, the paper's traj1..traj3)."""
     demos: int | None = None
