@@ -66,6 +66,11 @@ def record(
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     returns, frames = [], 0
+    try:
+        first = _first_frame(env, seed)
+    except ConfigError:
+        env.close()
+        raise
     bar = tqdm(
         total=None if limit is None else episodes * (limit + 1),
         disable=not progress,
@@ -79,7 +84,6 @@ def record(
         return np.asarray(env.render())
 
     try:
-        first = _first_frame(env, seed)
         with warnings.catch_warnings():  # ffmpeg starts by fork + exec, harmless beside JAX
             warnings.filterwarnings("ignore", message=r"os\.fork\(\) was called")
             with imageio.get_writer(out, fps=fps, codec="libx264", macro_block_size=8) as writer:
@@ -118,8 +122,13 @@ def _first_frame(env: Any, seed: int) -> np.ndarray:
     try:
         return np.asarray(env.render())
     except Exception as e:  # OpenGL's errors have no common base
+        import sys
+
+        # The half-made context's finalisers fail as well, later: the line below says it all.
+        sys.unraisablehook = lambda _: None
         chosen = os.environ.get("MUJOCO_GL", "unset")
+        others = ", ".join(b for b in GL_BACKENDS if b != chosen)
         raise ConfigError(
-            f"--video: MuJoCo cannot render with MUJOCO_GL={chosen} ({type(e).__name__}); set "
-            f"MUJOCO_GL to one that works here: {', '.join(GL_BACKENDS)} (headless: egl)"
+            f"--video: MuJoCo cannot render with MUJOCO_GL={chosen} ({type(e).__name__}); "
+            f"set MUJOCO_GL to another that this machine has: {others} (headless: egl)"
         ) from e

@@ -305,7 +305,8 @@ def format_evaluation(out: dict[str, Any]) -> str:
     for m in out["members"]:
         groups.setdefault(json.dumps(m["hparams"], sort_keys=True), []).append(m)
     over_episodes = all(len(ms) == 1 for ms in groups.values())
-    spread = f"std over {out['episodes']} episodes" if over_episodes else "std over seeds"
+    n = out["episodes"]
+    spread = f"std over {n} episode{'s' * (n != 1)}" if over_episodes else "std over seeds"
     lines = [
         f"{out['algo']} on {out['task']} ({out['env_id']})"
         + (f", {setting}" if setting else "")
