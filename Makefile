@@ -24,14 +24,14 @@ demo: $(VENV)/.installed
 	$(BIN)/python -m poil.demo
 
 test: $(VENV)/.installed-test
-	$(BIN)/ruff check src tests benchmarks scripts
-	$(BIN)/ruff format --check src tests benchmarks scripts
+	$(BIN)/ruff check src tests benchmarks scripts analysis
+	$(BIN)/ruff format --check src tests benchmarks scripts analysis
 	$(BIN)/lint-imports
 	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist worksteal
 
 lint: $(VENV)/.installed-test
-	$(BIN)/ruff check src tests benchmarks scripts
-	$(BIN)/ruff format --check src tests benchmarks scripts
+	$(BIN)/ruff check src tests benchmarks scripts analysis
+	$(BIN)/ruff format --check src tests benchmarks scripts analysis
 
 clean:
 	rm -rf $(VENV) runs/demo

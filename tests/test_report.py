@@ -1,31 +1,26 @@
 """docs/REPORT.md's tables hold the stores' numbers: every table whose caption names
-``scripts/readme_table.py STORE/table.csv`` has, in each row and each column the script prints,
+``poil readme-table STORE/table.csv`` has, in each row and each column the command prints,
 that very cell (a dash or a number); a column of its own naming holds, in each row, only
-numbers the script prints for that store's row (columns may be left out, numbers may not
+numbers the command prints for that store's row (columns may be left out, numbers may not
 differ). Every other table with "mean ± std" cells has each such number in the store its
 caption names (any store where it names none), in a row of that task whose row key its row
 names, and in the same column where the column's name is the store's; a table of numbers no
 store holds says so in its caption (``NOT_A_STORE``)."""
 
 import csv
-import importlib.util
 import re
 from pathlib import Path
+
+import pytest
+
+from poil.cli import main
+from poil.reproduce import readme_table
 
 ROOT = Path(__file__).resolve().parents[1]
 REPORT = ROOT / "docs" / "REPORT.md"
 MEAN_STD = re.compile(r"(-?\d+\.\d) ± (\d+\.\d)")
 STORE = re.compile(r"results/\w+/(?:full|reduced)")
 NOT_A_STORE = "<!-- numbers made by the commands below, not a store's -->"
-
-
-def _readme_table():
-    spec = importlib.util.spec_from_file_location(
-        "readme_table", ROOT / "scripts" / "readme_table.py"
-    )
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def _cells(line: str) -> list[str]:
@@ -39,16 +34,15 @@ def _rows(lines: list[str]) -> dict[str, list[str]]:
 
 def report_tables(text: str) -> list[tuple[str, list[str]]]:
     """(store's table.csv, the table's lines) of each captioned table (readme_table's rule)."""
-    return [(path, text[a:b].splitlines()) for path, a, b in _readme_table().report_tables(text)]
+    return [(path, text[a:b].splitlines()) for path, a, b in readme_table.report_tables(text)]
 
 
 def mismatches(text: str) -> tuple[int, list[str]]:
     """How many captioned tables ``text`` has, and each cell or row the stores do not have."""
-    script = _readme_table()
     tables = report_tables(text)
     bad = []
     for path, lines in tables:
-        store = script.table_lines(str(ROOT / path))
+        store = readme_table.table_lines(str(ROOT / path))
         ours, columns = _rows(store), _cells(store[0])[1:]
         header = _cells(lines[0])[1:]
         for label, cells in _rows(lines).items():
@@ -98,7 +92,7 @@ def loose_mismatches(text: str) -> tuple[int, list[str]]:
         lines = block.strip("\n").splitlines()
         if not lines or not all(line.startswith("|") for line in lines):
             continue
-        if _readme_table().MADE_BY.search(caption) or NOT_A_STORE in caption:
+        if readme_table.MADE_BY.search(caption) or NOT_A_STORE in caption:
             continue
         if not MEAN_STD.search(block):
             continue
@@ -186,19 +180,18 @@ def test_the_check_catches_a_number_or_a_row_that_differs():
 def test_refresh_rewrites_the_verbatim_tables_and_their_group_count(tmp_path):
     """A report whose verbatim table is stale (one number, the group count) gets the store's
     numbers back; a table with its own columns is left as it is."""
-    script = _readme_table()
-    fresh = "\n".join(script.table_lines(str(ROOT / "results/table4_reading/full/table.csv")))
+    fresh = "\n".join(readme_table.table_lines(str(ROOT / "results/table4_reading/full/table.csv")))
     renamed = "| task | POIL |\n|---|---|\n| door demos100 | 1.0 ± 0.0 |"
     stale_row = fresh.splitlines()[2]
     cell = next(c.strip() for c in stale_row.strip("|").split("|")[1:] if "±" in c)
     stale = fresh.replace(cell, "0.0 ± 0.0", 1)
     report = tmp_path / "REPORT.md"
     report.write_text(
-        "Intro.\n\n(`python scripts/readme_table.py results/table4_reading/full/table.csv`, "
-        f"3 of 36 groups):\n\n{stale}\n\nProse.\n\n(`python scripts/readme_table.py "
+        "Intro.\n\n(`poil readme-table results/table4_reading/full/table.csv`, "
+        f"3 of 36 groups):\n\n{stale}\n\nProse.\n\n(`poil readme-table "
         f"results/table2/full/table.csv`):\n\n{renamed}\n"
     )
-    done = script.refresh(report, ROOT)
+    done = readme_table.refresh(report, ROOT)
     assert done == [
         "results/table4_reading/full/table.csv: refreshed (12 rows)",
         "results/table2/full/table.csv: kept (its columns are the report's own)",
@@ -206,3 +199,29 @@ def test_refresh_rewrites_the_verbatim_tables_and_their_group_count(tmp_path):
     text = report.read_text()
     assert fresh in text and "0.0 ± 0.0" not in text and renamed in text
     assert "`, 36 of 36 groups):" in text
+
+
+def test_the_readme_form_of_a_table_keeps_the_columns_asked_for(tmp_path, capsys):
+    table = tmp_path / "table.csv"
+    table.write_text(
+        "task,row,column,mean,std,seeds,paper_mean,paper_std\n"
+        "pen,,BC · gauss,2703.72,25.91,3,2633,\n"
+        "pen,,BC · tanh,,,,2633,\n"
+        "door,,BC · gauss,,,,969,\n"
+        "door,,BC · tanh,3000.0,1.0,3,,\n"
+    )
+    main(["readme-table", str(table), "--columns", " · gauss"])
+    assert capsys.readouterr().out.splitlines() == [
+        "| task / data | BC · gauss |",
+        "|---|---|",
+        "| pen | 2703.7 ± 25.9 (2633.0) |",
+        "| door | — (969.0) |",
+    ]
+
+
+def test_readme_table_takes_a_table_or_a_report_to_refresh(tmp_path, capsys):
+    for argv in ([], [str(tmp_path / "t.csv"), "--refresh", str(tmp_path / "R.md")]):
+        with pytest.raises(SystemExit) as e:
+            main(["readme-table", *argv])
+        assert e.value.code == 2
+        assert "name a table.csv or --refresh REPORT, one of the two" in capsys.readouterr().err

@@ -865,33 +865,6 @@ def test_a_store_row_names_one_group():
                 assert owner.setdefault(key, group.key) == group.key, (exp.name, key)
 
 
-def test_the_readme_form_of_a_table_keeps_the_columns_asked_for(tmp_path):
-    import subprocess
-    import sys
-
-    table = tmp_path / "table.csv"
-    table.write_text(
-        "task,row,column,mean,std,seeds,paper_mean,paper_std\n"
-        "pen,,BC · gauss,2703.72,25.91,3,2633,\n"
-        "pen,,BC · tanh,,,,2633,\n"
-        "door,,BC · gauss,,,,969,\n"
-        "door,,BC · tanh,3000.0,1.0,3,,\n"
-    )
-    script = Path(__file__).parents[1] / "scripts" / "readme_table.py"
-    out = subprocess.run(
-        [sys.executable, str(script), str(table), " · gauss"],
-        capture_output=True,
-        text=True,
-        check=True,
-    ).stdout.splitlines()
-    assert out == [
-        "| task / data | BC · gauss |",
-        "|---|---|",
-        "| pen | 2703.7 ± 25.9 (2633.0) |",
-        "| door | — (969.0) |",
-    ]
-
-
 def test_status_reports_each_group_without_touching_the_runs(tiny, capsys):
     from dataclasses import replace
 

@@ -1,5 +1,6 @@
 """The ``poil`` command: train, eval, export, collect, bench, reproduce, status, table, compare,
-plot; and ``poil expert train | export`` for experts of your own (``poil expert --help``)."""
+plot, claims, index, readme-table; and ``poil expert train | export`` for experts of your own
+(``poil expert --help``)."""
 
 from __future__ import annotations
 
@@ -17,6 +18,14 @@ from poil.cli.collect import (
     run_collect,
     run_expert_export,
     run_expert_train,
+)
+from poil.cli.report import (
+    ClaimsArgs,
+    IndexArgs,
+    ReadmeTableArgs,
+    run_claims,
+    run_index,
+    run_readme_table,
 )
 from poil.cli.reproduce import (
     CompareArgs,
@@ -54,6 +63,9 @@ COMMAND_ARGS: dict[str, type] = {
     "table": TableArgs,
     "compare": CompareArgs,
     "plot": PlotArgs,
+    "claims": ClaimsArgs,
+    "index": IndexArgs,
+    "readme-table": ReadmeTableArgs,
 }
 """Each command's arguments, by the word that names it."""
 
@@ -166,6 +178,9 @@ def main(argv: list[str] | None = None) -> None:
         TableArgs: run_table,
         CompareArgs: run_compare,
         PlotArgs: run_plot,
+        ClaimsArgs: run_claims,
+        IndexArgs: run_index,
+        ReadmeTableArgs: run_readme_table,
     }
     from poil.compile_cache import enable_compile_cache
     from poil.devices import apply_layout, configure_cpu

@@ -6,10 +6,10 @@ actions plus Gaussian noise of standard deviation ``sigma`` per component, in th
 scaled to [-1, 1] (then clipped to the bounds), and prints the mean ± std of the episode return
 per task and sigma. The noise is the random counterpart of a learned policy's error: sigma
 0.085 is the root of the 0.0072 mean squared error that BC · H1ε's likelihood leaves on
-Walker2d's demonstration states (``scripts/action_saturation.py``, docs/REPORT.md).
+Walker2d's demonstration states (``analysis/action_saturation.py``, docs/REPORT.md).
 
-    python scripts/action_noise.py --experts EXPERTS_DIR [--sigmas 0 0.05 0.085 0.12]
-    python scripts/action_noise.py --experts EXPERTS_DIR --tasks pen --sigmas 0 --episodes 100
+    python analysis/action_noise.py --experts EXPERTS_DIR [--sigmas 0 0.05 0.085 0.12]
+    python analysis/action_noise.py --experts EXPERTS_DIR --tasks pen --sigmas 0 --episodes 100
 
 Episode e resets with seed 1000 + e and draws its noise from ``default_rng(e)``.
 """

@@ -6,7 +6,7 @@ mean magnitude, the same for the expert's actions, and the mean squared error to
 actions (all in the action range scaled to [-1, 1]). No simulation: the states are the
 dataset's.
 
-    python scripts/action_saturation.py RUN_DIR [RUN_DIR ...]
+    python analysis/action_saturation.py RUN_DIR [RUN_DIR ...]
 
 One JSON line per member.
 """

@@ -5,7 +5,7 @@ Prints, for a dataset (anything ``poil train --dataset`` reads) and each selecti
 episodes' mean ± std return, their median and length, so a policy's score can be read against
 the data it imitates.
 
-    python scripts/dataset_returns.py DATASET [--demos 100 5000] [--traj 1 2 3] [--below 1000]
+    python analysis/dataset_returns.py DATASET [--demos 100 5000] [--traj 1 2 3] [--below 1000]
 """
 
 from __future__ import annotations

@@ -1,7 +1,6 @@
-"""Write the index of results/README.md: one row per store (results/EXPERIMENT/SCALE/) with
-its groups done, a link to its table and the core-hours its groups' timing records sum to.
-
-    python scripts/results_index.py [RESULTS_DIR] [WORK_DIR]   # defaults: results runs/reproduce
+"""The index of results/README.md (``poil index``): one row per store
+(results/EXPERIMENT/SCALE/) with its groups done, a link to its table and the core-hours its
+groups' timing records sum to.
 
 Only the text between the two marker lines is replaced (the hand-written part above stays);
 the file is written atomically, so a reader never sees half of it.
@@ -12,7 +11,7 @@ from __future__ import annotations
 import csv
 import json
 import os
-import sys
+import re
 import tempfile
 from pathlib import Path
 
@@ -20,8 +19,11 @@ from poil.reproduce.experiments import EXPERIMENTS
 from poil.reproduce.status import experiment_status
 from poil.reproduce.store import STORE_FILE
 
-BEGIN = "<!-- index: made by scripts/results_index.py, do not edit by hand -->"
+BEGIN = "<!-- index: made by poil index, do not edit by hand -->"
 END = "<!-- end of index -->"
+ANY_BEGIN = re.compile(r"<!-- index: made by [^>]*, do not edit by hand -->")
+"""The opening marker whatever tool it names, so an index written before ``poil index``
+(by scripts/results_index.py) is replaced, not kept beside a second one."""
 
 
 def store_row(store: Path, work: str) -> str:
@@ -64,7 +66,8 @@ def write_index(results: Path, work: str) -> None:
     """Replace the index in ``results/README.md`` (append it when the markers are missing)."""
     path = results / "README.md"
     text = path.read_text() if path.exists() else "# Results\n"
-    head, _, rest = text.partition(BEGIN)
+    begin = ANY_BEGIN.search(text)
+    head, rest = (text[: begin.start()], text[begin.end() :]) if begin else (text, "")
     tail = rest.partition(END)[2] if rest else "\n"
     new = f"{head.rstrip()}\n\n{BEGIN}\n{index(results, work)}\n{END}{tail}"
     fd, tmp = tempfile.mkstemp(dir=results, prefix=".README.md.")
@@ -72,9 +75,3 @@ def write_index(results: Path, work: str) -> None:
         f.write(new)
     os.chmod(tmp, 0o644)
     os.replace(tmp, path)
-
-
-if __name__ == "__main__":
-    given = sys.argv[1:3]
-    results, work = given + ["results", "runs/reproduce"][len(given) :]
-    write_index(Path(results), work)

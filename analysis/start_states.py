@@ -4,7 +4,7 @@ Rolls each member of a finished run out (deterministic actions, 1000 steps) from
 environment's reset and from states of the demonstration it learned from (the simulator set to
 the demonstration's state at step t), and prints the returns:
 
-    python scripts/start_states.py RUN_DIR [--steps 0 5 20 100 500] [--members 0 1 2]
+    python analysis/start_states.py RUN_DIR [--steps 0 5 20 100 500] [--members 0 1 2]
 
 For the MuJoCo locomotion tasks, whose observation is qpos without the x position, then qvel.
 """

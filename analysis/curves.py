@@ -1,8 +1,8 @@
 """Learning curves of a results store as text: each method's evaluation return, the mean over
 seeds, at the steps asked for, with the curve's maximum and where it falls.
 
-    python scripts/curves.py EXPERIMENT:SCALE [--task T] [--steps 10000 50000 100000]
-                             [--results results]
+    python analysis/curves.py EXPERIMENT:SCALE [--task T] [--steps 10000 50000 100000]
+                              [--results results]
 
 One markdown row per method and demonstration selection (``traj1``, ``demos5000``...).
 """

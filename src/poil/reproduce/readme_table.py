@@ -1,12 +1,13 @@
-"""The README's compact form of a rendered table: ours as mean ± std, the paper's mean in
-brackets, '—' where a cell has not run yet (with the paper's number beside it).
+"""The README's compact form of a rendered table (``poil readme-table``): ours as mean ± std,
+the paper's mean in brackets, '—' where a cell has not run yet (with the paper's number beside
+it).
 
-    python scripts/readme_table.py results/table1/full/table.csv
-    python scripts/readme_table.py results/table3/full/table.csv " · gauss"  # these columns
-    python scripts/readme_table.py --refresh docs/REPORT.md
+    poil readme-table results/table1/full/table.csv
+    poil readme-table results/table3/full/table.csv --columns " · gauss"  # these columns
+    poil readme-table --refresh docs/REPORT.md
 
-``--refresh`` rewrites, in a report, every table whose caption names this script and a store
-(the caption's paragraph, a blank line, the table) and whose header is the script's own, with
+``--refresh`` rewrites, in a report, every table whose caption names this command and a store
+(the caption's paragraph, a blank line, the table) and whose header is the command's own, with
 the store's numbers now, and the caption's "N of M groups" with the store's count; tables with
 renamed or chosen columns are left as they are (``tests/test_report.py`` checks their numbers).
 """
@@ -16,12 +17,12 @@ from __future__ import annotations
 import csv
 import json
 import re
-import sys
 from pathlib import Path
 
 from poil.io import atomic_write_text
 
-MADE_BY = re.compile(r"scripts/readme_table\.py\s+(results/\S+?table\.csv)")
+MADE_BY = re.compile(r"poil\s+readme-table\s+(results/\S+?table\.csv)")
+"""A caption's command, the store's table.csv its group (a caption may wrap inside it)."""
 
 
 def table_lines(path: str, only: str = "") -> list[str]:
@@ -50,7 +51,7 @@ def table_lines(path: str, only: str = "") -> list[str]:
 
 
 def report_tables(text: str) -> list[tuple[str, int, int]]:
-    """(store's table.csv, start, end) in ``text`` of each table a caption names this script
+    """(store's table.csv, start, end) in ``text`` of each table a caption names this command
     and a store for."""
     found = []
     for m in MADE_BY.finditer(text):
@@ -63,7 +64,7 @@ def report_tables(text: str) -> list[tuple[str, int, int]]:
 
 
 def refresh(report: Path, root: Path) -> list[str]:
-    """Rewrite ``report``'s tables that are this script's output verbatim (see the module's
+    """Rewrite ``report``'s tables that are this command's output verbatim (see the module's
     docstring); returns what was done to each captioned table."""
     text, done = report.read_text(), []
     for path, start, end in reversed(report_tables(text)):
@@ -82,14 +83,3 @@ def refresh(report: Path, root: Path) -> list[str]:
         done.append(f"{path}: refreshed ({len(lines) - 2} rows)")
     atomic_write_text(report, text)  # a stop mid-write leaves the old report whole
     return done[::-1]
-
-
-def main(path: str, only: str = "") -> None:
-    if path == "--refresh":
-        print("\n".join(refresh(Path(only), Path.cwd())))
-        return
-    print("\n".join(table_lines(path, only)))
-
-
-if __name__ == "__main__":
-    main(*sys.argv[1:3])

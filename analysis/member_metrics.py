@@ -2,7 +2,7 @@
 hyper-parameters), the mean of each logged scalar over the last ``--window`` logged steps and
 the member's last-10 return, as one markdown table.
 
-    python scripts/member_metrics.py RUN_DIR [--window 10] [--keys logp_expert log_std]
+    python analysis/member_metrics.py RUN_DIR [--window 10] [--keys logp_expert log_std]
 
 What a seed's or a setting's return goes with in training (how tightly it fits the
 demonstrations, where its σ went) without training anything again. RUN_DIR is a `poil train`

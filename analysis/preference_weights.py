@@ -11,7 +11,7 @@ key): the mean margin and the mean
 weight sigma(-beta m) of the states grouped by their number of expert components at the bound,
 and each group's share of the states and of the summed weight. No simulation.
 
-    python scripts/preference_weights.py RUN_DIR [RUN_DIR ...] [--samples 16]
+    python analysis/preference_weights.py RUN_DIR [RUN_DIR ...] [--samples 16]
 
 One JSON line per member and group.
 """

@@ -7,7 +7,7 @@ one JSON line with
 
 * ``return``, ``length``: the rollouts' mean return and episode length;
 * ``mse_on_demo``: the mean squared error to the expert's actions on the demonstration's own
-  states (``scripts/action_saturation.py``'s figure), and ``mse_on_policy`` on the visited ones;
+  states (``analysis/action_saturation.py``'s figure), and ``mse_on_policy`` on the visited ones;
 * ``distance``: each visited state's distance to its nearest demonstration state (root mean
   square over components, in units of the demonstration's per-component std), as its median
   and the step at which an episode first goes beyond ``--far`` (``first_far``, median over
@@ -16,7 +16,7 @@ one JSON line with
 
 Actions are compared in the action range scaled to [-1, 1]. Episode e resets with seed 1000 + e.
 
-    python scripts/on_policy_error.py RUN_DIR [RUN_DIR ...] --expert EXPERT_NPZ
+    python analysis/on_policy_error.py RUN_DIR [RUN_DIR ...] --expert EXPERT_NPZ
 """
 
 from __future__ import annotations
