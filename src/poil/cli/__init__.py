@@ -1,5 +1,6 @@
 """The ``poil`` command: train, eval, export, collect, bench, reproduce, status, table, compare,
-plot; and ``poil expert train | export`` for experts of your own (``poil expert --help``)."""
+plot, claims, index, readme-table; and ``poil expert train | export`` for experts of your own
+(``poil expert --help``)."""
 
 from __future__ import annotations
 
@@ -20,6 +21,14 @@ from poil.cli.collect import (
     run_expert_train,
 )
 from poil.cli.data_root import DataRoot
+from poil.cli.report import (
+    ClaimsArgs,
+    IndexArgs,
+    ReadmeTableArgs,
+    run_claims,
+    run_index,
+    run_readme_table,
+)
 from poil.cli.reproduce import (
     CompareArgs,
     PlotArgs,
@@ -56,6 +65,9 @@ COMMAND_ARGS: dict[str, type] = {
     "table": TableArgs,
     "compare": CompareArgs,
     "plot": PlotArgs,
+    "claims": ClaimsArgs,
+    "index": IndexArgs,
+    "readme-table": ReadmeTableArgs,
 }
 """Each command's arguments, by the word that names it."""
 
@@ -176,6 +188,9 @@ def main(argv: list[str] | None = None) -> None:
         TableArgs: run_table,
         CompareArgs: run_compare,
         PlotArgs: run_plot,
+        ClaimsArgs: run_claims,
+        IndexArgs: run_index,
+        ReadmeTableArgs: run_readme_table,
     }
     from poil.compile_cache import enable_compile_cache
     from poil.devices import apply_layout, configure_cpu
