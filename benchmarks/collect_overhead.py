@@ -58,7 +58,7 @@ def main() -> None:
 
     from poil.data import collect as collect_module
     from poil.data import expert_rollout
-    from poil.data.experts import load_expert
+    from poil.data.expert_files import load_expert
     from poil.tasks import get_task
 
     task = get_task(args.task)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from poil.adroit_batch import AdroitBatch, adroit_kind
-from poil.data.experts import load_expert
+from poil.data.expert_files import load_expert
 from poil.evaluate.rollout import Evaluator
 from poil.nets.policy import PolicySpec, init_policy
 from poil.tasks import get_task

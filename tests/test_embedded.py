@@ -5,7 +5,7 @@ import json
 import numpy as np
 
 from poil import embedded
-from poil.data.experts import load_expert
+from poil.data.expert_files import load_expert
 from poil.data.loaders import load_dataset
 from poil.io import file_sha256
 

@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from poil.data.experts import load_expert
+from poil.data.expert_files import load_expert
 from poil.data.loaders import load_dataset
 from poil.expert import sac, td3
 from poil.expert.export import export_actor

@@ -631,7 +631,7 @@ def test_experts_come_from_the_flag_else_poil_experts_and_only_data_to_collect_n
     tiny, monkeypatch, capsys
 ):
     from poil.data.dataset import DataError
-    from poil.data.experts import experts_folder
+    from poil.data.expert_files import experts_folder
     from poil.reproduce.data import ensure_data, scaled_dataset_id
 
     cell = ex.get_experiment("tiny").cells[0]

@@ -45,7 +45,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from poil.algos import get_algorithm
-from poil.data.experts import experts_folder
+from poil.data.expert_files import experts_folder
 from poil.nets.policy import PolicySpec, act, init_policy
 from poil.train.loop import Trainer, member_devices
 from poil.types import DataStats

@@ -21,8 +21,8 @@ from typing import Any
 
 from poil.data.collect_workers import collect_in_workers
 from poil.data.dataset import DataError
+from poil.data.expert_files import ExpertPolicy, load_expert_for
 from poil.data.expert_rollout import ActionMode, quiet_minari, rollout_episodes
-from poil.data.experts import ExpertPolicy, load_expert_for
 from poil.data.loaders import minari_root
 from poil.io import check_writable
 from poil.provenance import package_versions

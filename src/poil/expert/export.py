@@ -1,5 +1,5 @@
-"""Writing poil's own actor file, ``poil-actor/1`` (:func:`poil.data.experts.load_expert` reads it):
-a trained policy as plain arrays (no pickles).
+"""Writing poil's own actor file, ``poil-actor/1`` (:func:`poil.data.expert_files.load_expert`
+reads it): a trained policy as plain arrays (no pickles).
 
 Keys: ``format`` = "poil-actor/1"; ``head`` ("tanh" | "gauss"); ``n_layers`` L;
 ``W0..W{L-1}`` (in, out) and ``b0..b{L-1}``, the last layer giving the Gaussian mean;
@@ -20,7 +20,7 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from poil.data.experts import POIL_ACTOR as FORMAT
+from poil.data.expert_files import POIL_ACTOR as FORMAT
 from poil.io import atomic_write_bytes
 from poil.nets.policy import PolicyParams, PolicySpec
 

@@ -339,7 +339,7 @@ def format_evaluation(out: dict[str, Any]) -> str:
 def _as_expert(path: Path, reader: Any) -> Any:
     """A ``poil-policy/1`` file as an expert that ``poil collect`` rolls out (numpy forward):
     Gaussian-MLP policies of either head; MCNN's memory-based policy is not one."""
-    from poil.data.experts import ExpertPolicy
+    from poil.data.expert_files import ExpertPolicy
 
     params, meta = read_policies(path)
     if meta["algo"] == "mcnn" or "net" not in params:
@@ -405,7 +405,7 @@ def _as_expert(path: Path, reader: Any) -> Any:
 
 
 def _register() -> None:
-    from poil.data.experts import EXPERT_FORMATS
+    from poil.data.expert_files import EXPERT_FORMATS
 
     EXPERT_FORMATS[FORMAT] = _as_expert
 

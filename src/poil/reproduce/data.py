@@ -10,7 +10,7 @@ import tempfile
 from pathlib import Path
 
 from poil.data.collect import collect, is_complete, recorded_expert_sha256
-from poil.data.experts import EXPERTS_ENV, require_experts
+from poil.data.expert_files import EXPERTS_ENV, require_experts
 from poil.data.loaders import minari_root
 from poil.devices import available_cores
 from poil.io import try_lock

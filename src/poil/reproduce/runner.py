@@ -19,7 +19,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from poil.data.experts import experts_folder
+from poil.data.expert_files import experts_folder
 from poil.devices import ONE_CORE, CpuLayout, apply_layout, current_layout
 from poil.reproduce.data import ensure_data
 from poil.reproduce.experiments import (
