@@ -23,7 +23,8 @@ import gymnasium as gym
 import numpy as np
 
 from poil.data.dataset import DataError
-from poil.data.expert_files import ExpertPolicy, load_expert_for
+from poil.data.expert_files import load_expert_for
+from poil.data.expert_policy import ExpertPolicy
 from poil.reproduce.experiments import ADROIT, MUJOCO
 from poil.tasks import get_task
 

@@ -16,6 +16,7 @@ import numpy as np
 from poil import embedded
 from poil.data.collect import collect_npz
 from poil.data.loaders import load_npz
+from poil.data.policy_file import FORMAT
 from poil.expert.train import export_run
 from poil.io import atomic_write_text, file_sha256
 from poil.provenance import provenance
@@ -72,7 +73,7 @@ def main() -> None:
         "files": {
             "expert": {
                 "path": expert_file.name,
-                "format": "poil-actor/1",
+                "format": FORMAT,
                 "sha256": file_sha256(expert_file),
                 "command": f"poil expert export {run} --out {expert_file.name} --which best",
             },

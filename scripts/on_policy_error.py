@@ -32,7 +32,8 @@ from poil.algos.memories import nearest_index
 from poil.data import minari_dataset_dir
 from poil.data.collect import recorded_expert_sha256
 from poil.data.dataset import DataError
-from poil.data.expert_files import ExpertPolicy, load_expert_for
+from poil.data.expert_files import load_expert_for
+from poil.data.expert_policy import ExpertPolicy
 from poil.nets.policy import normalize_action
 from poil.policy import Policy
 from poil.policy.run_eval import load_run_policies

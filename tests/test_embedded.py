@@ -4,10 +4,14 @@ import json
 
 import numpy as np
 
+import poil
 from poil import embedded
-from poil.data.expert_files import load_expert
+from poil.data.expert_files import POIL_ACTOR, load_expert
 from poil.data.loaders import load_dataset
+from poil.expert.config import ExpertConfig
+from poil.expert.export import actor_params, export_actor
 from poil.io import file_sha256
+from poil.nets.policy import PolicySpec
 
 
 def test_card_matches_the_shipped_files():
@@ -34,6 +38,32 @@ def test_demonstrations_are_the_experts_deterministic_actions():
         expert.mean_action(demos.observations), demos.actions, rtol=1e-5, atol=1e-5
     )
     assert json.loads(json.dumps(embedded.card("hopper")))["env_id"] == "Hopper-v5"
+
+
+def test_the_shipped_poil_actor_expert_in_the_one_policy_format(tmp_path):
+    """The shipped expert is a poil-actor/1 file: its weights written as poil-policy/1 (what
+    `poil expert export` writes now) act identically through load_expert, deterministic and
+    sampled from a fixed seed, and poil.load_policy gives the demonstrations' actions."""
+    card = embedded.card("hopper")
+    assert card["files"]["expert"]["format"] == POIL_ACTOR
+    config = card["expert_training"]["config"]
+    cfg = ExpertConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in config.items()})
+    spec = PolicySpec(11, 3, cfg.hidden, head="tanh")
+    old_path = embedded.asset_dir("hopper") / card["files"]["expert"]["path"]
+    new_path = export_actor(cfg, spec, actor_params(old_path, spec), tmp_path / "hopper.npz")
+    old, new = load_expert(old_path), load_expert(new_path)
+    demos = load_dataset("embedded:hopper")
+    obs = demos.observations[:200]
+    np.testing.assert_array_equal(new.mean_action(obs), old.mean_action(obs))
+    for got, want in zip(
+        new.sample_action(obs, np.random.default_rng(0)),
+        old.sample_action(obs, np.random.default_rng(0)),
+        strict=True,
+    ):
+        np.testing.assert_array_equal(got, want)
+    policy = poil.load_policy(new_path)
+    assert (policy.algo, policy.task, policy.env_id) == ("td3", "hopper", "Hopper-v5")
+    np.testing.assert_allclose(policy.act(obs), demos.actions[:200], rtol=1e-4, atol=1e-4)
 
 
 def test_demo_code_path_on_a_tiny_budget(tmp_path, capsys):

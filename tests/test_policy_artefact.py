@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import shutil
+import sys
 
 import jax
 import numpy as np
@@ -99,28 +100,30 @@ def test_a_run_needs_no_dataset_after_training(demo_path, tmp_path, capsys):
     assert out["members"][0]["seed"] == 1 and not out["deterministic"]
 
 
-def test_collect_rolls_out_an_exported_policy(demo_path, tmp_path, capsys):
+def test_collect_rolls_out_an_exported_policy(demo_path, tmp_path, capsys, monkeypatch):
     import minari
 
     run = tmp_path / "run"
     train(tiny_config(demo_path, steps=20, chunk=20, eval_every=20), run, progress=False)
     file = tmp_path / "policy.npz"
     main(["export", str(run), "--out", str(file)])
-    main(
-        [
-            "collect",
-            "--expert",
-            str(file),
-            "--task",
-            DEMO_TASK,
-            "--episodes",
-            "2",
-            "--out",
-            "test/p-v0",
-            "--root",
-            str(tmp_path / "minari"),
-        ]
-    )
+    with monkeypatch.context() as m:  # `poil collect` reads the file without poil.policy
+        m.setitem(sys.modules, "poil.policy", None)
+        main(
+            [
+                "collect",
+                "--expert",
+                str(file),
+                "--task",
+                DEMO_TASK,
+                "--episodes",
+                "2",
+                "--out",
+                "test/p-v0",
+                "--root",
+                str(tmp_path / "minari"),
+            ]
+        )
     capsys.readouterr()
     ds = minari.MinariDataset(tmp_path / "minari" / "test" / "p-v0" / "data")
     policy = poil.load_policy(file)

@@ -14,6 +14,7 @@ import numpy as np
 
 from pendulum import controller_demonstrations, tiny_config
 from poil.data.loaders import save_npz
+from poil.expert.config import ExpertConfig
 from poil.expert.export import export_actor
 from poil.nets.policy import PolicySpec, init_policy
 from poil.reproduce.experiments import ADROIT, MUJOCO
@@ -314,6 +315,13 @@ def test_curves_prints_each_methods_seed_mean_return_at_the_steps_asked(tmp_path
     assert missing.returncode == 2 and "no results store" in missing.stderr
 
 
+def write_expert(spec: PolicySpec, task: str, path: Path) -> None:
+    """A random actor of ``spec`` as `poil expert export` writes it (poil-policy/1), labelled
+    with ``task`` (whose dims it need not have)."""
+    cfg = ExpertConfig(task=task, hidden=spec.hidden)
+    export_actor(cfg, spec, init_policy(jax.random.PRNGKey(0), spec), path)
+
+
 def test_action_noise_rolls_out_the_expert_under_each_sigma(tmp_path):
     """A random tanh actor with Hopper's dims stands in for Table 1's Hopper expert: one line per
     sigma, the noiseless one repeatable; a missing expert file and one with another task's dims
@@ -321,7 +329,7 @@ def test_action_noise_rolls_out_the_expert_under_each_sigma(tmp_path):
     spec = PolicySpec(11, 3, hidden=(8, 8), head="tanh")
     expert = tmp_path / MUJOCO["hopper"].expert
     expert.parent.mkdir(parents=True)
-    export_actor(spec, init_policy(jax.random.PRNGKey(0), spec), expert)
+    write_expert(spec, "hopper", expert)
     cmd = [
         sys.executable,
         str(SCRIPTS / "action_noise.py"),
@@ -341,7 +349,7 @@ def test_action_noise_rolls_out_the_expert_under_each_sigma(tmp_path):
     returns = [float(x.split(": ")[1].split(" ± ")[0]) for x in lines]
     assert returns[0] == returns[1] and returns[2] != returns[0]
     walker2d = PolicySpec(17, 6, hidden=(8, 8), head="tanh")
-    export_actor(walker2d, init_policy(jax.random.PRNGKey(0), walker2d), expert)
+    write_expert(walker2d, "walker2d", expert)
     out = subprocess.run(cmd, capture_output=True, text=True)
     assert out.returncode == 2 and f"{expert}: expert dims: expected obs_dim 11" in out.stderr
     expert.unlink()
@@ -350,7 +358,7 @@ def test_action_noise_rolls_out_the_expert_under_each_sigma(tmp_path):
     # Adroit's experts too (Tables 2-4): pen's dims, its 100-step episodes
     pen = PolicySpec(45, 24, hidden=(8,), head="tanh")
     (tmp_path / ADROIT["pen"].expert).parent.mkdir(parents=True, exist_ok=True)
-    export_actor(pen, init_policy(jax.random.PRNGKey(0), pen), tmp_path / ADROIT["pen"].expert)
+    write_expert(pen, "pen", tmp_path / ADROIT["pen"].expert)
     cmd = [
         sys.executable,
         str(SCRIPTS / "action_noise.py"),
@@ -439,7 +447,7 @@ def test_on_policy_error_is_zero_against_the_policy_itself_and_refuses_a_wrong_e
         assert 0 < r["length"] <= 1000 and 0 <= r["first_far"] <= r["length"]
         assert abs(sum(b["fraction"] for b in r["bins"].values()) - 1.0) < 2e-3
     other = PolicySpec(5, 2, hidden=(8,), head="tanh")
-    export_actor(other, init_policy(jax.random.PRNGKey(0), other), tmp_path / "other.npz")
+    write_expert(other, "hopper", tmp_path / "other.npz")
     out = run(tmp_path / "other.npz")
     assert out.returncode == 2 and f"{tmp_path / 'other.npz'}: expert dims" in out.stderr
 

@@ -69,7 +69,8 @@ class ExpertTrainArgs(RawEnv, ExpertConfig):
 
 @dataclass(frozen=True)
 class ExpertExportArgs:
-    """Export an expert run's actor as a poil-actor/1 npz that `poil collect` reads."""
+    """Export an expert run's actor as a poil-policy/1 file (the format of `poil export`), read
+    by `poil collect --expert`, `poil eval --policy` and poil.load_policy."""
 
     run: Annotated[str, tyro.conf.Positional]
     """Expert run directory."""
@@ -80,7 +81,6 @@ class ExpertExportArgs:
 
 
 def run_collect(args: CollectArgs) -> None:
-    import poil.policy  # noqa: F401  (registers "poil-policy/1": a trained policy as the expert)
     from poil.data.collect import collect, collect_npz
 
     task = task_name(args.task, args.raw_env, announce=True)

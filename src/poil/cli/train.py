@@ -146,7 +146,7 @@ class EvalArgs:
     run: str | None = None
     """Run directory written by `poil train` (every member)."""
     policy: str | None = None
-    """A poil-policy/1 file (`poil export`), instead of --run."""
+    """A poil-policy/1 file (`poil export`, `poil expert export`), instead of --run."""
     task: str | None = None
     """The task to evaluate on (default: the one the policy was trained on)."""
     raw_env: bool = False

@@ -4,7 +4,8 @@
 """
 
 from poil.data.dataset import DataError, ExpertDataset, validate_arrays
-from poil.data.expert_files import ExpertPolicy, load_expert
+from poil.data.expert_files import load_expert
+from poil.data.expert_policy import ExpertPolicy
 from poil.data.loaders import (
     load_d4rl_hdf5,
     load_dataset,

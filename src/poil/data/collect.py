@@ -21,7 +21,8 @@ from typing import Any
 
 from poil.data.collect_workers import collect_in_workers
 from poil.data.dataset import DataError
-from poil.data.expert_files import ExpertPolicy, load_expert_for
+from poil.data.expert_files import load_expert_for
+from poil.data.expert_policy import ExpertPolicy
 from poil.data.expert_rollout import ActionMode, quiet_minari, rollout_episodes
 from poil.data.loaders import minari_root
 from poil.io import check_writable

@@ -10,7 +10,7 @@ from typing import Any
 
 from poil.data import expert_rollout
 from poil.data.dataset import DataError
-from poil.data.expert_files import ExpertPolicy
+from poil.data.expert_policy import ExpertPolicy
 from poil.data.expert_rollout import ActionMode, quiet_minari, rollout_episodes
 from poil.io import file_sha256
 from poil.tasks import Task, get_task

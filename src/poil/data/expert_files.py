@@ -18,10 +18,11 @@ Formats, detected from the keys (``np.load(..., allow_pickle=False)``):
   ``clip(mean + exp(log_std) * N(0, I), -1, 1)`` as D4RL recorded it.
 
 A file with a top-level ``format`` string is dispatched on it through :data:`EXPERT_FORMATS`:
-``"poil-actor/1"`` (:data:`POIL_ACTOR`, poil's exported actor) here, ``"poil-policy/1"`` once
-``poil.policy`` has registered it.
+``"poil-policy/1"`` (:mod:`poil.data.policy_file`: what ``poil export`` and ``poil expert
+export`` write; a Gaussian-MLP policy of either head is an expert) and ``"poil-actor/1"``
+(:data:`POIL_ACTOR`, what ``poil expert export`` wrote before: read, never written).
 
-Everything is computed in float64 numpy: the forward pass is tiny.
+Every format reads into :class:`poil.data.expert_policy.ExpertPolicy` (float64 numpy).
 """
 
 from __future__ import annotations
@@ -29,16 +30,16 @@ from __future__ import annotations
 import dataclasses
 import os
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from poil.data import policy_file
 from poil.data.dataset import DataError
+from poil.data.expert_policy import ACTIVATIONS, ExpertPolicy
 from poil.io import file_sha256
 from poil.tasks import Task, env_spaces
 
-TQC_LOG_STD_MIN, TQC_LOG_STD_MAX = -20.0, 2.0  # SB3's LOG_STD_MIN / LOG_STD_MAX
 EXPERTS_ENV = "POIL_EXPERTS"
 """The environment variable naming the folder of expert weights when ``--experts`` is not given
 (``mujoco/*.npz`` and ``adroit/*.npz`` below it, as ``shared/experts`` is laid out)."""
@@ -62,110 +63,6 @@ def require_experts(folder: Path | None, needed_for: str) -> Path:
 
 
 DAPG_SCALE_EPS = 1e-8  # mjrl FCNetwork: (x - in_shift) / (in_scale + 1e-8)
-
-_ACTIVATIONS: dict[str, Callable[[np.ndarray], np.ndarray]] = {
-    "tanh": np.tanh,
-    "relu": lambda v: np.maximum(v, 0.0),
-}
-
-
-@dataclass(frozen=True, eq=False)
-class ExpertPolicy:
-    """A Gaussian MLP expert (optionally tanh-squashed), read from an npz file.
-
-    ``x = (obs - in_shift) / in_scale``; hidden layers ``h = act(h @ W + b)``; ``u = h @ W_L +
-    b_L``; ``mean = u * out_scale + out_shift``. Log-std is ``log_std`` (a constant) or
-    ``clip(h_last @ W_ls + b_ls, ...)`` (a head). With ``squash`` the action is ``tanh(.)``
-    rescaled to ``[low, high]``; otherwise it is clipped to ``[low, high]``.
-    """
-
-    path: str
-    kind: str  # "mlp-npz" (MuJoCo: Berkeley, TQC) or "dapg" (Adroit)
-    obs_dim: int
-    act_dim: int
-    layers: tuple[tuple[np.ndarray, np.ndarray], ...]  # (W (in, out), b (out,)) float64
-    activation: str
-    in_shift: np.ndarray
-    in_scale: np.ndarray
-    out_shift: np.ndarray
-    out_scale: np.ndarray
-    action_low: np.ndarray
-    action_high: np.ndarray
-    squash: bool
-    log_std: np.ndarray | None = None  # (act_dim,) state-independent log-std
-    log_std_head: tuple[np.ndarray, np.ndarray] | None = None  # (W, b) on the last hidden layer
-    log_std_bounds: tuple[float, float] = (TQC_LOG_STD_MIN, TQC_LOG_STD_MAX)
-    sha256: str = ""
-    variant: str = ""  # "berkeley", "tqc", "dapg": which documented forward pass
-
-    def _forward(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
-        """(pre-squash mean, log_std, was_1d), both (B, act_dim) float64."""
-        x = np.asarray(obs, dtype=np.float64)
-        one = x.ndim == 1
-        if one:
-            x = x[None]
-        if x.ndim != 2 or x.shape[1] != self.obs_dim:
-            raise DataError(
-                f"{self.path}: observation: expected shape (B, {self.obs_dim}), got {x.shape}"
-            )
-        h = (x - self.in_shift) / self.in_scale
-        act = _ACTIVATIONS[self.activation]
-        for W, b in self.layers[:-1]:
-            h = act(h @ W + b)
-        W, b = self.layers[-1]
-        mean = (h @ W + b) * self.out_scale + self.out_shift
-        if self.log_std_head is not None:
-            Wls, bls = self.log_std_head
-            log_std = np.clip(h @ Wls + bls, *self.log_std_bounds)
-        elif self.log_std is not None:
-            log_std = np.repeat(self.log_std[None], len(mean), axis=0)
-        else:
-            log_std = np.full(mean.shape, -np.inf)  # deterministic-only policy
-        return mean, log_std, one
-
-    def gaussian(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(pre-squash mean, log_std), each (B, act_dim) float64, for a batch of observations."""
-        mean, log_std, _ = self._forward(obs)
-        return mean, log_std
-
-    def to_action(self, u: np.ndarray) -> np.ndarray:
-        """The action within the bounds for pre-squash values ``u``: tanh and rescaling for
-        squashing formats, clipping for the others."""
-        if self.squash:
-            y = np.tanh(u)
-            a = self.action_low + 0.5 * (y + 1.0) * (self.action_high - self.action_low)
-        else:
-            a = u
-        # For tanh this only guards against float rounding at the bounds. np.clip's values, at
-        # a third of its cost per call on one row (collection calls this every step).
-        return np.minimum(np.maximum(a, self.action_low), self.action_high)
-
-    def mean_action(self, obs: np.ndarray) -> np.ndarray:
-        """The deterministic action for a batch (B, obs_dim) -> (B, act_dim) float64.
-
-        A single observation (obs_dim,) gives a single action (act_dim,).
-        """
-        mean, _, one = self._forward(obs)
-        a = self.to_action(mean)
-        return a[0] if one else a
-
-    def sample_action(
-        self, obs: np.ndarray, rng: np.random.Generator
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(action, mean, log_std), each (B, act_dim) float64, for a batch of observations.
-
-        ``action`` is the sampled action within the bounds; ``mean`` is the Gaussian mean before
-        clipping (gaussian formats) or ``tanh`` of the pre-squash mean (TQC); ``log_std`` is the
-        Gaussian's log-std (pre-squash for TQC). Noise is ``rng.standard_normal((B, act_dim))``.
-        """
-        pre, log_std, one = self._forward(obs)
-        noise = rng.standard_normal(pre.shape)
-        action = self.to_action(pre + np.exp(log_std) * noise)
-        mean = self.to_action(pre) if self.squash else pre
-        if one:
-            return action[0], mean[0], log_std[0]
-        return action, mean, log_std
-
 
 # --------------------------------------------------------------------------------- loading
 
@@ -247,7 +144,7 @@ def _load_mlp_npz(path: Path, r: _Reader) -> ExpertPolicy:
         obs_dim=obs_dim,
         act_dim=act_dim,
         layers=layers,
-        activation=r.string("hidden_activation", tuple(_ACTIVATIONS)),
+        activation=r.string("hidden_activation", tuple(ACTIVATIONS)),
         in_shift=r.array("obs_mean", (obs_dim,)),
         in_scale=obs_std,
         out_shift=np.zeros(act_dim),
@@ -290,7 +187,8 @@ def _load_dapg(path: Path, r: _Reader) -> ExpertPolicy:
 
 
 POIL_ACTOR = "poil-actor/1"
-"""poil's own actor file (``poil expert export``, :mod:`poil.expert.export` writes it): keys
+"""poil's own actor file as ``poil expert export`` wrote it before it wrote ``poil-policy/1``
+(the embedded Hopper expert is one; read, never written any more): keys
 ``format``, ``head`` ("tanh" | "gauss"), ``n_layers`` L, ``W0..W{L-1}`` (in, out) and ``b0..``,
 the last giving the Gaussian mean, ``W_logstd``/``b_logstd`` on the last hidden layer,
 ``log_std_min``/``log_std_max``, ``obs_mean``, ``obs_std``, ``action_low``, ``action_high``."""
@@ -323,16 +221,19 @@ def _load_poil_actor(path: Path, r: _Reader) -> ExpertPolicy:
         squash=squash,
         log_std_head=(r.array("W_logstd", (hidden, act_dim)), r.array("b_logstd", (act_dim,))),
         log_std_bounds=(float(r.array("log_std_min", ())), float(r.array("log_std_max", ()))),
-        sha256=file_sha256(path),
         variant="poil",
     )
 
 
-# Files with a top-level "format" string dispatch here. Formats that need more than this layer
-# register themselves from theirs: "poil-policy/1" when ``poil.policy`` is imported.
-EXPERT_FORMATS: dict[str, Callable[[Path, _Reader], ExpertPolicy]] = {POIL_ACTOR: _load_poil_actor}
-PLUGIN_FORMATS = {"poil-policy/1": "poil.policy"}
-"""Formats registered by a higher layer, and the module that registers each."""
+def _load_poil_policy(path: Path, r: _Reader) -> ExpertPolicy:
+    return policy_file.as_expert(path)
+
+
+EXPERT_FORMATS: dict[str, Callable[[Path, _Reader], ExpertPolicy]] = {
+    policy_file.FORMAT: _load_poil_policy,
+    POIL_ACTOR: _load_poil_actor,
+}
+"""The loader of each top-level ``format`` string."""
 
 
 def load_expert(path: str | os.PathLike) -> ExpertPolicy:
@@ -354,15 +255,10 @@ def load_expert(path: str | os.PathLike) -> ExpertPolicy:
         if "format" in keys:
             fmt = str(_Reader(path, z, "?").raw("format"))
             loader = EXPERT_FORMATS.get(fmt)
-            if loader is None and fmt in PLUGIN_FORMATS:
-                raise DataError(
-                    f"{path}: a {fmt} file: `import {PLUGIN_FORMATS[fmt]}` first (it registers "
-                    "the format; `poil collect` does)"
-                )
             if loader is None:
                 raise DataError(
-                    f"{path}: field 'format': expected one of "
-                    f"{sorted({*EXPERT_FORMATS, *PLUGIN_FORMATS})} (expert formats), got {fmt!r}"
+                    f"{path}: field 'format': expected one of {sorted(EXPERT_FORMATS)} "
+                    f"(expert formats), got {fmt!r}"
                 )
             policy = loader(path, _Reader(path, z, fmt))
         elif {"in_shift", "in_scale", "log_std", "W0"} <= keys:

@@ -15,7 +15,7 @@ from typing import Any, Literal
 import numpy as np
 
 from poil.adroit_batch import AdroitBatch, adroit_kind
-from poil.data.expert_files import ExpertPolicy
+from poil.data.expert_policy import ExpertPolicy
 from poil.tasks import Task
 
 SAMPLE_INFO_KEYS = ("action_mean", "action_log_std")

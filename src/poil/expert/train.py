@@ -7,8 +7,8 @@ that many updates). Randomness: warm-up actions step t come from ``default_rng([
 policy noise from ``fold_in(key, t)``, batches from the state's key; episode k resets with
 ``seed * 1_000_003 + k``. A resumed run restarts its current episode (the simulator state is not
 checkpointed); everything else continues exactly. The actor of the best evaluation so far is
-kept as ``best_actor.npz`` (``poil-actor/1``), since returns of an RL run fluctuate between
-evaluations; ``poil expert export --which best|last`` picks one.
+kept as ``best_actor.npz`` (``poil-policy/1``, :mod:`poil.expert.export`), since returns of an
+RL run fluctuate between evaluations; ``poil expert export --which best|last`` picks one.
 """
 
 from __future__ import annotations
@@ -38,6 +38,14 @@ from poil.train.run_dir import RunDir
 from poil.types import DataStats
 
 ALGOS: dict[str, ModuleType] = {"td3": td3, "sac": sac}
+BEST_ACTOR = "best_actor.npz"
+"""The actor of the run's best evaluation so far (``poil-policy/1``; ``poil-actor/1`` in runs
+trained before)."""
+
+
+def _made_by(run: RunDir) -> dict[str, Any]:
+    """The provenance of the run's last start, from its record."""
+    return {k: v for k, v in (run.record() or {}).items() if k not in ("config", "env_id")}
 
 
 @struct.dataclass
@@ -128,9 +136,13 @@ def _write_evaluations(
     metrics and the learning curve."""
     from poil.expert.export import export_actor
 
+    run = RunDir(out)
     if eval_rows[-1]["return_mean"] == max(r["return_mean"] for r in eval_rows):
-        export_actor(spec, actor, out / "best_actor.npz")
-    RunDir(out).write_records(metric_rows, eval_rows)
+        step = eval_rows[-1]["step"]
+        export_actor(
+            cfg, spec, actor, out / BEST_ACTOR, which="best", step=step, provenance=_made_by(run)
+        )
+    run.write_records(metric_rows, eval_rows)
     _curve_png(
         out / "curve.png", eval_rows, f"{cfg.algo.upper()} on {task.env_id}, seed {cfg.seed}"
     )
@@ -258,11 +270,13 @@ def _train_expert(
 def export_run(
     run_dir: str | Path, out: str | Path, which: Literal["best", "last"] = "best"
 ) -> Path:
-    """Export an expert run's actor as ``poil-actor/1``: the best evaluation's or the latest
-    checkpoint's."""
+    """Export an expert run's actor as a ``poil-policy/1`` file of one member: the best
+    evaluation's or the latest checkpoint's. A run trained before kept its best actor as
+    ``poil-actor/1``: it is read back and written in the new format (the same weights)."""
     import shutil
 
-    from poil.expert.export import export_actor
+    from poil.data.policy_file import FORMAT
+    from poil.expert.export import actor_params, export_actor
 
     run_dir = Path(run_dir)
     run = RunDir(run_dir)
@@ -274,21 +288,40 @@ def export_run(
             f"{run_dir}: a `poil train` run, not an expert run: use `poil export {run_dir} "
             "--out FILE.npz` (its policies, in the poil-policy/1 format)"
         )
-    if which == "best":
-        best = run_dir / "best_actor.npz"
-        if not best.exists():
-            raise FileNotFoundError(f"{best}: no evaluated actor yet (or use --which last)")
-        Path(out).parent.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(best, out)
-        return Path(out)
+    if record is None:
+        raise FileNotFoundError(f"{run_dir}: no config.json: not an expert run directory")
     cfg = ExpertConfig(
-        **{k: tuple(v) if isinstance(v, list) else v for k, v in run.record()["config"].items()}
+        **{k: tuple(v) if isinstance(v, list) else v for k, v in record["config"].items()}
     )
     _, spec, algo, acfg, hp, stats = _setup(cfg)
+    made = {"provenance": _made_by(run), "exported_from": str(run_dir)}
+    Path(out).parent.mkdir(parents=True, exist_ok=True)
+    if which == "best":
+        best = run_dir / BEST_ACTOR
+        if not best.exists():
+            raise FileNotFoundError(f"{best}: no evaluated actor yet (or use --which last)")
+        with np.load(best, allow_pickle=False) as z:
+            fmt = str(z["format"]) if "format" in z.files else None
+        if fmt == FORMAT:
+            shutil.copyfile(best, out)
+            return Path(out)
+        step = _best_step(run)
+        return export_actor(
+            cfg, spec, actor_params(best, spec), out, which="best", step=step, **made
+        )
     template = (
         algo.init(jax.random.PRNGKey(0), acfg, hp, stats),
         _empty_buffer(cfg.buffer_size, spec.obs_dim, spec.act_dim),
     )
-    (state, _), _ = load_checkpoint(run.checkpoint_path, template)
-    export_actor(spec, state.actor, out)
-    return Path(out)
+    (state, _), meta = load_checkpoint(run.checkpoint_path, template)
+    return export_actor(cfg, spec, state.actor, out, which="last", step=meta["step"], **made)
+
+
+def _best_step(run: RunDir) -> int | None:
+    """The step of the evaluation whose actor ``best_actor.npz`` holds: the last one that
+    matched the best return so far (the rule :func:`_write_evaluations` keeps it by)."""
+    best, step = -np.inf, None
+    for row in run.eval_rows() if run.eval_path.exists() else []:
+        if float(row["return_mean"]) >= best:
+            best, step = float(row["return_mean"]), int(float(row["step"]))
+    return step

@@ -3,10 +3,12 @@
 ``poil train`` keeps every member's latest policy beside its checkpoint, and each member's
 best-evaluated one (``poil.train.run_dir.POLICY_FILES``), so a run directory needs no dataset
 to be evaluated, loaded or exported. :func:`load_policy` reads a run directory or an exported
-file; ``Policy.act`` takes numpy observations and returns numpy actions inside the action
-bounds (state normalisation, head and bounds are inside the policy).
+file, ``poil expert export``'s (a TD3 or SAC actor) among them; ``Policy.act`` takes numpy
+observations and returns numpy actions inside the action bounds (state normalisation, head and
+bounds are inside the policy).
 
-The file format is :mod:`poil.data.policy_file`.
+The file format is :mod:`poil.data.policy_file`; ``poil collect --expert`` reads it with
+:func:`poil.data.policy_file.as_expert` (numpy, no JAX).
 """
 
 from __future__ import annotations
@@ -15,13 +17,24 @@ import json
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from poil.data.dataset import DataError
-from poil.data.policy_file import FORMAT, read_policies, save_policies
+from poil.data.policy_file import EXPERT_TRAINER, read_policies, save_policies, trained_by
 from poil.train.run_dir import RunDir
+
+if TYPE_CHECKING:
+    from poil.nets.policy import PolicySpec
+
+
+@dataclass(frozen=True)
+class ActorConfig:
+    """The config of a policy that no registered algorithm owns: an expert run's actor (TD3 or
+    SAC, ``poil expert train``), which acts with :func:`poil.nets.policy.act` on ``policy``."""
+
+    policy: PolicySpec
 
 
 @dataclass
@@ -38,7 +51,8 @@ class Policy:
     """The member's seed and hyper-parameters."""
     params: Any
     config: Any
-    """The algorithm's config (policy shape and options) the run used."""
+    """The algorithm's config (policy shape and options) the run used; an :class:`ActorConfig`
+    for an expert run's actor."""
     provenance: dict[str, Any] = field(default_factory=dict)
     source: str = ""
     which: str = "last"
@@ -49,12 +63,10 @@ class Policy:
     def __post_init__(self) -> None:
         import jax
 
-        from poil.algos import get_algorithm
-
-        entry, cfg = get_algorithm(self.algo), self.config
+        algo, cfg = self.algo, self.config
 
         def step(params, obs, key, deterministic):
-            return entry.act_fn(cfg, deterministic)(params, obs, key)
+            return _act_fn(algo, cfg, deterministic)(params, obs, key)
 
         self._act = jax.jit(step, static_argnums=3)
         self._key = jax.random.PRNGKey(0)
@@ -93,15 +105,59 @@ class Policy:
         )
 
 
-def _algo_config(meta: dict[str, Any]) -> Any:
+def _algo_config(meta: dict[str, Any], source: str | Path) -> Any:
+    """The config that rebuilds the file's policy: its algorithm's, or an expert actor's."""
     from poil.algos import get_algorithm
     from poil.train.config import TrainConfig
     from poil.train.run import chosen_options, policy_spec
 
+    if trained_by(meta) == EXPERT_TRAINER:
+        from poil.nets.policy import PolicySpec
+
+        record = {k: tuple(v) if isinstance(v, list) else v for k, v in meta["policy"].items()}
+        try:
+            spec = PolicySpec(**record)
+        except (TypeError, ValueError) as e:
+            raise DataError(f"{source}: field 'meta.policy': expected a PolicySpec: {e}") from e
+        if (spec.obs_dim, spec.act_dim) != (int(meta["obs_dim"]), int(meta["act_dim"])):
+            raise DataError(
+                f"{source}: field 'meta.policy': expected obs_dim {meta['obs_dim']} / act_dim "
+                f"{meta['act_dim']} (the file's), got {spec.obs_dim} / {spec.act_dim}"
+            )
+        return ActorConfig(spec)
     cfg = TrainConfig.from_json(meta["config"])
     algo = get_algorithm(meta["algo"])
     spec = policy_spec(cfg, int(meta["obs_dim"]), int(meta["act_dim"]))
     return algo.make_config(spec, **chosen_options(algo, cfg))
+
+
+def _act_fn(algo: str, config: Any, deterministic: bool) -> Any:
+    """``(params, obs, key) -> environment action`` of one member."""
+    if isinstance(config, ActorConfig):
+        from functools import partial
+
+        from poil.nets.policy import act
+
+        return partial(act, config.policy, deterministic=deterministic)
+    from poil.algos import get_algorithm
+
+    return get_algorithm(algo).act_fn(config, deterministic)
+
+
+def _run_settings(meta: dict[str, Any], source: str | Path) -> tuple[int, str]:
+    """(the run's evaluation seed, what sets it apart as flags: ``setting_flags``) of a file;
+    an expert run's are its ``ExpertConfig``'s seed and no flags."""
+    from poil.train.config import TrainConfig, setting_flags
+
+    if trained_by(meta) == EXPERT_TRAINER:
+        seed = meta["config"].get("eval_seed")
+        if isinstance(seed, bool) or not isinstance(seed, int):
+            raise DataError(
+                f"{source}: field 'meta.config.eval_seed': expected an integer, got {seed!r}"
+            )
+        return seed, ""
+    cfg = TrainConfig.from_json(meta["config"])
+    return cfg.eval_seed, setting_flags(cfg)
 
 
 def choose_member(
@@ -178,7 +234,6 @@ def load_policy(
     import jax
 
     from poil.tasks import register_task_envs
-    from poil.train.config import TrainConfig, setting_flags
 
     register_task_envs()
     params, meta, i = _member_of(path, member, seed, hparams, which)
@@ -192,12 +247,12 @@ def load_policy(
         act_dim=int(meta["act_dim"]),
         member=meta["members"][i],
         params=one,
-        config=_algo_config(meta),
+        config=_algo_config(meta, path),
         provenance=meta.get("provenance", {}),
         source=str(path),
         which=meta.get("which", which),
         step=steps[i],
-        setting=setting_flags(TrainConfig.from_json(meta["config"])),
+        setting=_run_settings(meta, path)[1],
     )
 
 
@@ -235,10 +290,8 @@ def evaluate_policies(
     ``task`` overrides the file's (an environment with the same spaces)."""
     import jax
 
-    from poil.algos import get_algorithm
     from poil.evaluate.rollout import Evaluator
     from poil.tasks import env_spaces, get_task
-    from poil.train.config import TrainConfig, setting_flags
 
     file = _policy_file(Path(path), which)
     params, meta = read_policies(file)
@@ -249,11 +302,12 @@ def evaluate_policies(
             f"{path}: the policy takes obs_dim {meta['obs_dim']} / act_dim {meta['act_dim']}; "
             f"task {the_task.name} ({the_task.env_id}) has {obs_dim} / {act_dim}"
         )
-    cfg = _algo_config(meta)
-    one = get_algorithm(meta["algo"]).act_fn(cfg, deterministic)
+    cfg = _algo_config(meta, path)
+    one = _act_fn(meta["algo"], cfg, deterministic)
+    run_seed, setting = _run_settings(meta, path)
 
     members = meta["members"]
-    seed = TrainConfig.from_json(meta["config"]).eval_seed if eval_seed is None else eval_seed
+    seed = run_seed if eval_seed is None else eval_seed
     evaluator = Evaluator(
         the_task, cfg.policy, len(members), episodes, seed, deterministic=deterministic, policy=one
     )
@@ -272,7 +326,7 @@ def evaluate_policies(
         "episodes": episodes,
         "eval_seed": seed,
         "deterministic": deterministic,
-        "setting": setting_flags(TrainConfig.from_json(meta["config"])),
+        "setting": setting,
         "members": [
             {**m, "step": steps[i], **member_result(the_task, result, i)}
             for i, m in enumerate(members)
@@ -334,80 +388,3 @@ def format_evaluation(out: dict[str, Any]) -> str:
             length = cell([m["length_mean"] for m in ms])
         lines.append(f"| {hp} | {len(ms)} | {ret} | {score} | {length} |")
     return "\n".join(lines)
-
-
-def _as_expert(path: Path, reader: Any) -> Any:
-    """A ``poil-policy/1`` file as an expert that ``poil collect`` rolls out (numpy forward):
-    Gaussian-MLP policies of either head; MCNN's memory-based policy is not one."""
-    from poil.data.expert_files import ExpertPolicy
-
-    params, meta = read_policies(path)
-    if meta["algo"] == "mcnn" or "net" not in params:
-        raise DataError(
-            f"{path}: a {meta['algo']} policy: `poil collect --expert` rolls out Gaussian-MLP "
-            "policies only (evaluate this one with `poil eval --policy`)"
-        )
-    if len(meta["members"]) != 1:
-        raise DataError(f"{path}: {len(meta['members'])} members: export one with `poil export`")
-    cfg = _algo_config(meta).policy
-    net = {k: v for k, v in params["net"].items() if isinstance(v, dict)}
-    names = sorted(net, key=lambda k: int(k.rsplit("_", 1)[1]))
-    layers = [
-        (net[n]["kernel"][0].astype(np.float64), net[n]["bias"][0].astype(np.float64))
-        for n in names
-    ]
-    act_dim = int(meta["act_dim"])
-    W, b = layers[-1]
-    log_std_head, log_std = None, None
-    if cfg.log_std == "state":
-        log_std_head = (W[:, act_dim:], b[act_dim:])
-        layers[-1] = (W[:, :act_dim], b[:act_dim])
-    else:
-        log_std = np.clip(
-            params["net"]["log_std"][0].astype(np.float64), cfg.log_std_min, cfg.log_std_max
-        )
-    low = params["action_low"][0].astype(np.float64)
-    high = params["action_high"][0].astype(np.float64)
-    squash = cfg.head == "tanh"
-    bounds = (cfg.log_std_min, cfg.log_std_max)
-    if not squash:  # the expert adds noise in environment units: the std scales with the bounds
-        half = (high - low) / 2
-        if not np.allclose(half, half[0]):
-            raise DataError(
-                f"{path}: a gauss-head policy with unequal action ranges: not an "
-                "expert `poil collect` can sample"
-            )
-        shift = float(np.log(half[0]))
-        bounds = (bounds[0] + shift, bounds[1] + shift)
-        if log_std_head is not None:
-            log_std_head = (log_std_head[0], log_std_head[1] + shift)
-        else:
-            log_std = log_std + shift
-    return ExpertPolicy(
-        path=str(path),
-        kind=FORMAT,
-        obs_dim=int(meta["obs_dim"]),
-        act_dim=act_dim,
-        layers=tuple(layers),
-        activation="relu",
-        in_shift=params["obs_mean"][0].astype(np.float64),
-        in_scale=params["obs_std"][0].astype(np.float64),
-        out_shift=np.zeros(act_dim) if squash else (high + low) / 2,
-        out_scale=np.ones(act_dim) if squash else (high - low) / 2,
-        action_low=low,
-        action_high=high,
-        squash=squash,
-        log_std=log_std,
-        log_std_head=log_std_head,
-        log_std_bounds=bounds,
-        variant=f"poil-policy ({meta['algo']})",
-    )
-
-
-def _register() -> None:
-    from poil.data.expert_files import EXPERT_FORMATS
-
-    EXPERT_FORMATS[FORMAT] = _as_expert
-
-
-_register()
