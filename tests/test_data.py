@@ -295,8 +295,8 @@ def test_non_local_minari_id(tmp_path, minari_root):
         load_dataset("D4RL/pen/expert-v2")
     msg = str(err.value)
     assert "D4RL/pen/expert-v2" in msg and str(minari_root) in msg
-    assert "minari download D4RL/pen/expert-v2" in msg and "poil collect" in msg
-    assert "Nothing is downloaded implicitly" in msg
+    assert "minari download D4RL/pen/expert-v2" in msg  # Minari's own namespace
+    assert "Nothing is downloaded" in msg and "it holds none" in msg
     other_root = tmp_path / "elsewhere"
     with pytest.raises(DataError, match=f"not in {other_root}"):
         load_dataset("D4RL/pen/expert-v2", root=str(other_root))

@@ -279,7 +279,7 @@ def export_run(
     from poil.expert.export import actor_params, export_actor
 
     run_dir = Path(run_dir)
-    run = RunDir(run_dir)
+    run = RunDir(run_dir, "an expert run")
     record = run.record()
     if run.policies_path("last").exists() or (
         record is not None and "dataset" in record.get("config", {})
@@ -288,8 +288,7 @@ def export_run(
             f"{run_dir}: a `poil train` run, not an expert run: use `poil export {run_dir} "
             "--out FILE.npz` (its policies, in the poil-policy/1 format)"
         )
-    if record is None:
-        raise FileNotFoundError(f"{run_dir}: no config.json: not an expert run directory")
+    record = run.required_record()
     cfg = ExpertConfig(
         **{k: tuple(v) if isinstance(v, list) else v for k, v in record["config"].items()}
     )
