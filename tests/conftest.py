@@ -43,3 +43,13 @@ def minari_root(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     root.mkdir()
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(root))
     return root
+
+
+SLOW_FIRST = ("test_cluster.py", "test_kills.py")
+"""The files of the longest tests (real Ray clusters, real kills: one to three minutes each),
+started first so that pytest-xdist's workers end together instead of one waiting on a long
+test begun last."""
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    items.sort(key=lambda item: item.path.name not in SLOW_FIRST)  # stable: the rest in order
