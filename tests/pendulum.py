@@ -40,6 +40,12 @@ def controller_demonstrations(episodes: int = 1, seed: int = 0) -> ExpertDataset
             if terminated or truncated:
                 break
     env.close()
+    return dataset_of(cols, starts, f"tests/pendulum.py linear controller on {DEMO_TASK}")
+
+
+def dataset_of(cols: dict[str, list], starts: list[int], source: str) -> ExpertDataset:
+    """The ``ExpertDataset`` of transitions gathered column by column (obs, act, next, rew,
+    term, trunc) with their episodes' first rows."""
     return ExpertDataset(
         observations=np.asarray(cols["obs"], np.float32),
         actions=np.asarray(cols["act"], np.float32),
@@ -48,7 +54,7 @@ def controller_demonstrations(episodes: int = 1, seed: int = 0) -> ExpertDataset
         terminations=np.asarray(cols["term"], bool),
         truncations=np.asarray(cols["trunc"], bool),
         episode_starts=np.asarray(starts, np.int64),
-        source=f"tests/pendulum.py linear controller on {DEMO_TASK}",
+        source=source,
     )
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from pendulum import dataset_of
 from poil.data.dataset import ExpertDataset
 from poil.tasks import get_task
 
@@ -28,13 +29,4 @@ def random_demonstrations(task_name: str, steps: int, seed: int = 0) -> ExpertDa
             cols[k].append(v)
         obs, done = nxt, terminated or truncated
     env.close()
-    return ExpertDataset(
-        observations=np.asarray(cols["obs"], np.float32),
-        actions=np.asarray(cols["act"], np.float32),
-        next_observations=np.asarray(cols["next"], np.float32),
-        rewards=np.asarray(cols["rew"], np.float32),
-        terminations=np.asarray(cols["term"], bool),
-        truncations=np.asarray(cols["trunc"], bool),
-        episode_starts=np.asarray(starts, np.int64),
-        source=f"tests/random_demos.py random actions on {task_name}",
-    )
+    return dataset_of(cols, starts, f"tests/random_demos.py random actions on {task_name}")

@@ -193,6 +193,19 @@ def validate_arrays(
     )
 
 
+ARRAY_FIELDS = (
+    "observations",
+    "actions",
+    "next_observations",
+    "rewards",
+    "terminations",
+    "truncations",
+    "episode_starts",
+)
+"""The arrays an ``ExpertDataset`` is made of and training reads, in the order its digest and
+poil's .npz files take them."""
+
+
 @dataclass(frozen=True, eq=False)
 class ExpertDataset:
     """Flat expert transitions with episode boundaries.
@@ -257,15 +270,7 @@ class ExpertDataset:
         """sha256 of the arrays training reads (their canonical dtypes, in order): the data's
         identity by content, whatever file or format it came from."""
         h = hashlib.sha256()
-        for name in (
-            "observations",
-            "actions",
-            "next_observations",
-            "rewards",
-            "terminations",
-            "truncations",
-            "episode_starts",
-        ):
+        for name in ARRAY_FIELDS:
             arr = np.ascontiguousarray(getattr(self, name))
             h.update(f"{name}{arr.dtype.str}{arr.shape}".encode())
             h.update(arr.tobytes())

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from poil.data.dataset import DataError, ExpertDataset, _flags
+from poil.data.dataset import ARRAY_FIELDS, DataError, ExpertDataset, _flags
 
 NPZ_FORMAT = "poil-dataset/1"
 _FILE_SUFFIXES = {".npz", ".hdf5", ".h5"}
@@ -434,21 +434,11 @@ def load_d4rl_hdf5(path: str | os.PathLike) -> ExpertDataset:
 
 # ------------------------------------------------------------------------------------ npz
 
-_NPZ_ARRAYS = (
-    "observations",
-    "actions",
-    "next_observations",
-    "rewards",
-    "terminations",
-    "truncations",
-    "episode_starts",
-)
-
 
 def save_npz(ds: ExpertDataset, path: str | os.PathLike) -> None:
     """Write ``ds`` to ``path`` in poil's npz format, atomically (temp file + ``os.replace``)."""
     path = Path(path)
-    arrays: dict[str, np.ndarray] = {k: getattr(ds, k) for k in _NPZ_ARRAYS}
+    arrays: dict[str, np.ndarray] = {k: getattr(ds, k) for k in ARRAY_FIELDS}
     arrays.update({f"infos/{k}": v for k, v in ds.infos.items()})
     arrays["format"] = np.array(NPZ_FORMAT)
     arrays["source"] = np.array(ds.source)
@@ -476,12 +466,12 @@ def load_npz(path: str | os.PathLike) -> ExpertDataset:
             fmt = str(z["format"]) if "format" in files else NPZ_FORMAT
             if fmt != NPZ_FORMAT:
                 raise DataError(f"{path}: field 'format': expected {NPZ_FORMAT!r}, got {fmt!r}")
-            missing = [k for k in _NPZ_ARRAYS if k not in files]
+            missing = [k for k in ARRAY_FIELDS if k not in files]
             if missing:
                 raise DataError(
-                    f"{path}: missing key {missing[0]!r} (poil npz keys: {', '.join(_NPZ_ARRAYS)})"
+                    f"{path}: missing key {missing[0]!r} (poil npz keys: {', '.join(ARRAY_FIELDS)})"
                 )
-            arrays = {k: z[k] for k in _NPZ_ARRAYS}
+            arrays = {k: z[k] for k in ARRAY_FIELDS}
             infos = {k[len("infos/") :]: z[k] for k in sorted(files) if k.startswith("infos/")}
             stored = str(z["source"]) if "source" in files else ""
             selection = str(z["selection"]) if "selection" in files else "all"
