@@ -92,7 +92,6 @@ class Algorithm:
     policy_params: Callable[[Any], PolicyParams]
     summary: str
     batch_fields: tuple[str, ...] = ("observations", "actions")
-    presets: dict[str, dict[str, Any]] = field(default_factory=dict)
     hparam_defaults: dict[str, float] = field(default_factory=dict)
     """Overrides of ``hparams_cls``'s defaults (algorithms that share one Hparams class)."""
     config_defaults: dict[str, Any] = field(default_factory=dict)

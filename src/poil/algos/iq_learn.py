@@ -140,5 +140,4 @@ ALGORITHM = Algorithm(
     policy_params=lambda state: state.policy,
     summary="IQ-Learn offline (value_expert + chi^2 on expert rows, SAC actor, bounded Q)",
     batch_fields=("observations", "actions", "next_observations", "terminations"),
-    presets={"official-mujoco": {"alpha": 1e-2, "actor_lr": 3e-5, "lr": 3e-4}},
 )

@@ -174,5 +174,4 @@ ALGORITHM = Algorithm(
     policy_params=lambda state: state.policy,
     summary="O-DICE (IL form): orthogonal-gradient chi^2 DICE value, weighted BC policy",
     batch_fields=("observations", "actions", "next_observations", "terminations"),
-    presets={"official-il-hopper": {"lam": 0.4, "eta": 1.0, "lr": 1e-4, "weight_decay": 1e-5}},
 )

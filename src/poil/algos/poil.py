@@ -105,8 +105,4 @@ ALGORITHM = Algorithm(
     update=update,
     policy_params=lambda state: state.params,
     summary="POIL, preference optimisation against the policy's own samples (Eq. 3 + 5)",
-    presets={
-        "mujoco-single-demo": {"beta": 0.2, "lam": 0.0},  # Section 4.1
-        "adroit": {"beta": 1.0, "lam": 0.0},  # Section 4.2
-    },
 )

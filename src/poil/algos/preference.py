@@ -163,7 +163,6 @@ def _algorithm(kind: Kind, loss: str, reference: str = "none", **defaults: float
         update=update,
         policy_params=lambda state: state.policy.params,
         summary=f"{loss}; negative: a policy sample; reference model: {reference}",
-        presets={"defaults": defaults},
         hparam_defaults=defaults,
         config_defaults={"kind": kind},
     )

@@ -171,5 +171,4 @@ ALGORITHM = Algorithm(
     policy_params=lambda state: state.policy,
     summary="ValueDICE offline (replay regularisation 0, absorbing states, GP, orthogonal reg.)",
     batch_fields=("observations", "actions", "next_observations", "terminations"),
-    presets={"official": {"lr": 1e-3, "actor_lr": 1e-5}},
 )
