@@ -17,6 +17,7 @@ from poil.reproduce.runner import reproduce, train_config
 from poil.reproduce.store import COLUMNS, read_store, write_store
 from poil.reproduce.work import group_dir
 from poil.train.run import train
+from store_rows import store_row
 
 
 def test_the_paper_matrices():
@@ -246,21 +247,7 @@ def test_table_rendering_against_a_hand_made_store(tmp_path):
         ("MCNN", (2000.0, 2000.0)),
     ):
         for seed, v in enumerate(values):
-            rows.append(
-                {
-                    "experiment": "table1",
-                    "scale": "full",
-                    "method": method,
-                    "task": "hopper",
-                    "dataset": "d",
-                    "selection": "traj1",
-                    "seed": seed,
-                    "hparams": "{}",
-                    "step": 100000,
-                    "metric": "last10_return",
-                    "value": v,
-                }
-            )
+            rows.append(store_row(method=method, seed=seed, value=v))
     write_store(tmp_path / "table1" / "full" / "results.csv", rows)
     markdown, text = render("table1", "full", tmp_path)
     line = next(x for x in markdown.splitlines() if x.startswith("| hopper | traj1 |"))
@@ -511,21 +498,8 @@ def test_plots_are_written(tmp_path):
         for seed in range(2):
             for step in (100, 200):
                 for metric, v in (("return", base + step), ("score", (base + step) / 35)):
-                    rows.append(
-                        {
-                            "experiment": "table1",
-                            "scale": "smoke",
-                            "method": method,
-                            "task": "hopper",
-                            "dataset": "d",
-                            "selection": "traj1",
-                            "seed": seed,
-                            "hparams": "{}",
-                            "step": step,
-                            "metric": metric,
-                            "value": v + seed,
-                        }
-                    )
+                    row = store_row(scale="smoke", method=method, seed=seed, step=step)
+                    rows.append({**row, "metric": metric, "value": v + seed})
             rows.append({**rows[-1], "metric": "last10_score", "step": 200})
     write_store(tmp_path / "table1" / "smoke" / "results.csv", rows)
     paths = write_plots("table1", "smoke", tmp_path)

@@ -8,27 +8,13 @@ from poil.reproduce.refresh import scale_settings
 from poil.reproduce.results_index import BEGIN, END
 from poil.reproduce.store import store_path, write_store
 from poil.reproduce.work import group_dir
+from store_rows import store_row
 
 
 def _table1_store(results, work):
     """Table 1 at full scale with BC's rows on hopper and its group's timing: 1200 s on 3
     cores, with a second group (O-DICE) timed but holding no row."""
-    rows = [
-        {
-            "experiment": "table1",
-            "scale": "full",
-            "method": "BC",
-            "task": "hopper",
-            "dataset": "d",
-            "selection": "traj1",
-            "seed": seed,
-            "hparams": "{}",
-            "step": 100000,
-            "metric": "last10_return",
-            "value": 100.0 + seed,
-        }
-        for seed in range(3)
-    ]
+    rows = [store_row(seed=seed, value=100.0 + seed) for seed in range(3)]
     write_store(store_path(results, "table1", "full"), rows)
     hopper = {
         g.cells[0].algo: g
