@@ -25,8 +25,8 @@ import numpy as np
 from poil.data.dataset import DataError
 from poil.data.expert_files import load_expert_for
 from poil.data.expert_policy import ExpertPolicy
+from poil.envs.tasks import get_task
 from poil.reproduce.experiments import ADROIT, MUJOCO
-from poil.tasks import get_task
 
 EXPERT_OF = {name: spec.expert for name, spec in {**MUJOCO, **ADROIT}.items()}
 

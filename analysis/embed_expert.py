@@ -17,10 +17,10 @@ from poil import embedded
 from poil.data.collect import collect_npz
 from poil.data.loaders import load_npz
 from poil.data.policy_file import FORMAT
+from poil.envs.tasks import get_task
 from poil.expert.train import export_run
 from poil.io import atomic_write_text, file_sha256
 from poil.provenance import provenance
-from poil.tasks import get_task
 from poil.train.run_dir import RunDir
 
 

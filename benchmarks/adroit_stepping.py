@@ -1,5 +1,5 @@
 """Adroit: how much of ``env.step`` is Python around the physics, and what batched evaluation
-gains from stepping the environments together (``poil.adroit_batch``).
+gains from stepping the environments together (``poil.envs.adroit``).
 
     python benchmarks/adroit_stepping.py            # pin with taskset -c 1 for one core
 
@@ -16,9 +16,9 @@ import jax
 import mujoco
 import numpy as np
 
+from poil.envs.tasks import get_task
 from poil.evaluate.rollout import Evaluator
 from poil.nets.policy import PolicySpec, init_policy
-from poil.tasks import get_task
 
 
 def python_share(name: str, steps: int = 1000) -> tuple[float, float]:

@@ -27,7 +27,7 @@ def interleaved(
 ) -> dict[int, float]:
     """Best replay time of ``actions`` (one array per episode) through each count of
     environments stepped in turn, against one environment's."""
-    from poil.tasks import get_task
+    from poil.envs.tasks import get_task
 
     task = get_task(task_name)
 
@@ -59,7 +59,7 @@ def main() -> None:
     from poil.data import collect as collect_module
     from poil.data import expert_rollout
     from poil.data.expert_files import load_expert
-    from poil.tasks import get_task
+    from poil.envs.tasks import get_task
 
     task = get_task(args.task)
     task.make_env().close()  # imports and registration, paid once

@@ -28,8 +28,8 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=100)
     args = parser.parse_args()
     use_offscreen_gl()  # before MuJoCo is imported
+    from poil.envs.tasks import get_task
     from poil.evaluate.video import record
-    from poil.tasks import get_task
 
     task = get_task("hopper")
     with tempfile.TemporaryDirectory() as tmp:

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from poil.data.dataset import ExpertDataset
-from poil.tasks import get_task
+from poil.envs.tasks import get_task
 from poil.train.run import TrainConfig
 
 DEMO_TASK = "InvertedPendulum-v5"

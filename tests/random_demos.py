@@ -7,7 +7,7 @@ import numpy as np
 
 from pendulum import dataset_of
 from poil.data.dataset import ExpertDataset
-from poil.tasks import get_task
+from poil.envs.tasks import get_task
 
 
 def random_demonstrations(task_name: str, steps: int, seed: int = 0) -> ExpertDataset:

@@ -21,7 +21,7 @@ from poil.data import (
     minari_dataset_dir,
     save_npz,
 )
-from poil.tasks import UnknownTaskError, get_task
+from poil.envs.tasks import UnknownTaskError, get_task
 
 # ------------------------------------------------------------------------------- helpers
 

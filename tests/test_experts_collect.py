@@ -10,7 +10,7 @@ import pytest
 
 from poil.data import DataError, load_dataset, load_expert
 from poil.data.collect import collect, recorded_expert_sha256
-from poil.tasks import get_task
+from poil.envs.tasks import get_task
 
 # ------------------------------------------------------------------ synthetic expert files
 
@@ -383,6 +383,58 @@ def test_collect_equals_a_plain_step_loop(hopper_expert, tmp_path, monkeypatch, 
         for k in keys:
             np.testing.assert_array_equal(ep.infos[k], np.asarray(infos[k], ep.infos[k].dtype))
     env.close()
+
+
+@pytest.mark.parametrize(
+    ("task_name", "steps"),
+    [("hopper", 19), ("walker2d", 15), ("halfcheetah", 40), ("door", 30), ("pen", 40)],
+)
+def test_rollouts_stepped_as_a_batch_equal_env_step(tmp_path, task_name, steps):
+    """Collection steps every task through ``poil.envs.batch.batched`` where it can, and records
+    exactly what ``env.step`` one environment at a time records (``batched=False``): the same
+    observations, actions, rewards, terminations, truncations and infos (the reset info's keys,
+    ``x_position`` and ``z_distance_from_origin`` for locomotion, and the expert's Gaussian),
+    dtypes included. Short time limits, so that episodes truncate as well as terminate, and
+    fewer environments than episodes, so that lanes restart out of order."""
+    import dataclasses
+
+    from poil.data.expert_rollout import rollout_episodes
+    from poil.envs.batch import batched
+
+    task = dataclasses.replace(get_task(task_name), max_episode_steps=steps)
+    env = task.make_env()
+    obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
+    assert batched([env], threads=1) is not None  # the default path is the batch's
+    z = berkeley_arrays(obs_dim=obs_dim, act_dim=act_dim)
+    z["logstd_const"] = np.full(act_dim, -1.0, np.float32)
+    expert = load_expert(write(tmp_path / "expert.npz", z))
+    runs = {}
+    for stepped in (True, False):
+        buffers: list = []
+        rollout_episodes(
+            task, expert, range(5), "sample", 7, buffers.extend, False, envs=2, batched=stepped
+        )
+        runs[stepped] = buffers
+    assert len(runs[True]) == len(runs[False]) == 5
+    ends = set()
+    for a, b in zip(runs[True], runs[False], strict=True):
+        assert a.seed == b.seed
+        for name in ("observations", "actions", "rewards", "terminations", "truncations"):
+            x, y = getattr(a, name), getattr(b, name)
+            np.testing.assert_array_equal(x, y, err_msg=name)
+            assert x.dtype == y.dtype, name
+        assert list(a.infos) == list(b.infos)
+        for key in a.infos:
+            np.testing.assert_array_equal(a.infos[key], b.infos[key], err_msg=key)
+            assert a.infos[key].dtype == b.infos[key].dtype, key
+        ends.add("terminated" if a.terminations[-1] else "truncated")
+    # Both endings stepped where the task has both (halfcheetah and door never terminate).
+    both = {"terminated", "truncated"}
+    assert ends == ({"truncated"} if task_name in ("halfcheetah", "door") else both)
+    if task_name in ("hopper", "walker2d"):
+        assert {"x_position", "z_distance_from_origin"} <= set(runs[True][0].infos)
+    elif task_name == "halfcheetah":
+        assert "x_position" in runs[True][0].infos
 
 
 def test_collect_refuses_overwrite_and_bad_inputs(collected, hopper_expert, tmp_path):

@@ -14,8 +14,8 @@ import pytest
 from pendulum import DEMO_TASK, controller_demonstrations, tiny_config
 from poil import devices
 from poil.data.loaders import save_npz
+from poil.envs.tasks import get_task
 from poil.evaluate.rollout import Evaluator
-from poil.tasks import get_task
 from poil.train.run import train, trainer_for
 
 pytestmark = [

@@ -16,8 +16,8 @@ from pendulum import DEMO_TASK, controller_demonstrations, tiny_config
 from poil.algos import REGISTRY
 from poil.cli import main
 from poil.data.loaders import save_npz
+from poil.envs.tasks import get_task
 from poil.policy.run_eval import load_run
-from poil.tasks import get_task
 from poil.train.run import train
 
 

@@ -1142,7 +1142,7 @@ def test_table1_mechanism_adds_only_poil_with_its_negative_stopped():
 
 
 def test_the_readings_table_puts_each_slices_readings_together(tmp_path):
-    from poil.tasks import get_task
+    from poil.envs.tasks import get_task
 
     def row(m, task, v, sel="traj1", seed=0, metric="last10_return"):
         return {
@@ -1265,7 +1265,7 @@ def test_a_kept_groups_provenance_takes_todays_form(tiny, monkeypatch):
     its run directories are gone, its entries hold the task's min, max and source, and its
     rows are kept."""
     import poil.reproduce.runner as runner
-    from poil.tasks import get_task
+    from poil.envs.tasks import get_task
 
     args = {k: str(v) for k, v in tiny.items()}
     store = reproduce("tiny", "smoke", progress=False, **args)

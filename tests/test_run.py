@@ -11,7 +11,7 @@ import pytest
 from pendulum import DEMO_TASK, controller_demonstrations, tiny_config
 from poil.algos import UnknownAlgorithmError, get_algorithm
 from poil.data.loaders import save_npz
-from poil.tasks import UnknownTaskError
+from poil.envs.tasks import UnknownTaskError
 from poil.train.run import RunExistsError, TrainConfig, expand_members, train
 
 

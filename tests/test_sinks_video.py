@@ -127,9 +127,9 @@ def test_wandb_runs_offline_and_holds_the_metrics(demo_path, tmp_path, monkeypat
 def test_a_video_decodes_to_frames_of_its_size(demo_path, tmp_path):
     import imageio.v2 as imageio
 
+    from poil.envs.tasks import get_task
     from poil.evaluate.video import record, use_offscreen_gl
     from poil.policy import load_policy
-    from poil.tasks import get_task
 
     use_offscreen_gl()
     run = tmp_path / "run"

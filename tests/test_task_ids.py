@@ -1,5 +1,6 @@
-"""A task's own gymnasium id on the command line is the task (``poil.tasks.resolve_task``), with
-a note; ``--raw-env`` keeps the id as gymnasium registers it."""
+"""A task's own gymnasium id on the command line is the task
+(``poil.envs.tasks.resolve_task``), with a note; ``--raw-env`` keeps the id as gymnasium
+registers it."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ import pytest
 
 from poil.cli import _parse, main
 from poil.data.loaders import save_npz
-from poil.tasks import TASKS, PenDropTermination, resolve_task, time_limit, wrapper_chain
+from poil.envs.tasks import TASKS, PenDropTermination, resolve_task, time_limit, wrapper_chain
 from random_demos import random_demonstrations
 
 PEN_NOTE = (

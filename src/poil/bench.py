@@ -9,13 +9,13 @@ Everything is measured in one process tree, at the same time, so ratios are mean
 * the float32 matmul roofline: GFLOP/s of a large matmul, and the FLOPs of one POIL step from
   XLA's cost analysis, so throughput is also a fraction of that roofline;
 * evaluation: HalfCheetah-v5 environment steps/s with 27 members x 10 episodes through poil's
-  evaluator (batched stepping, ``poil.evaluate.mujoco_batch``), against a plain loop (one env,
+  evaluator (batched stepping, ``poil.envs.batch``), against a plain loop (one env,
   one policy call per step) and bare stepping;
 * collection (``poil collect``): environment steps/s of one worker and of two, to a Minari
   dataset and to ``.npz``, against bare ``env.step`` replaying the very same episodes (same
   resets, same actions, so the same physics work), each from imported modules and counting the
-  making of its environments (Adroit's collection steps its environments as one batch,
-  ``poil.adroit_batch``, with the numbers ``env.step`` gives): door from
+  making of its environments (a worker steps its environments as one batch,
+  ``poil.envs.batch``, with the numbers ``env.step`` gives): door from
   the experts folder (``--experts`` or ``$POIL_EXPERTS``) when it holds ``adroit/door.npz``,
   else Hopper from the embedded expert;
 * start-up: ``poil --help`` wall time, and two identical small ``poil train`` runs with one
@@ -137,8 +137,8 @@ def train_throughput(
 
 
 def eval_throughput(members: int = 27, episodes: int = 10) -> dict[str, float]:
+    from poil.envs.tasks import get_task
     from poil.evaluate.rollout import Evaluator
-    from poil.tasks import get_task
 
     task = get_task("halfcheetah")
     spec = PolicySpec(OBS, ACT)
@@ -238,7 +238,7 @@ def _collect_source(experts: Path | None) -> tuple[str, str, int]:
 def _bare_steps(task_name: str, episodes: list[Any]) -> float:
     """Seconds of bare ``env.step`` replaying ``episodes`` (same resets, same actions), the
     environment's making included."""
-    from poil.tasks import get_task
+    from poil.envs.tasks import get_task
 
     t0 = time.perf_counter()
     env = get_task(task_name).make_env()
@@ -261,7 +261,7 @@ def collect_throughput(
     import minari
 
     from poil.data.collect import collect, collect_npz
-    from poil.tasks import get_task
+    from poil.envs.tasks import get_task
 
     task_name, expert, default_episodes = _collect_source(experts)
     kw = dict(episodes=episodes or default_episodes, actions="sample", seed=0, progress=False)

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from poil import embedded, plotting
-from poil.tasks import get_task
+from poil.envs.tasks import get_task
 from poil.train.run import TrainConfig, train
 from poil.train.run_dir import RunDir
 

@@ -171,8 +171,8 @@ def main(argv: list[str] | None = None) -> None:
 
     from poil.algos import UnknownAlgorithmError
     from poil.data.dataset import DataError
+    from poil.envs.tasks import UnknownTaskError
     from poil.reproduce.experiments import UnknownExperimentError
-    from poil.tasks import UnknownTaskError
     from poil.train.run_dir import RunExistsError
 
     handlers = {

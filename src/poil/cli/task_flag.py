@@ -1,5 +1,5 @@
 """``--task`` and ``--raw-env``: a task's own gymnasium id means the task unless ``--raw-env``
-(``poil.tasks.resolve_task``), for every command that takes a task."""
+(``poil.envs.tasks.resolve_task``), for every command that takes a task."""
 
 from __future__ import annotations
 
@@ -20,7 +20,7 @@ class RawEnv:
 def task_name(name: str, raw_env: bool, announce: bool = False) -> str:
     """The name of the task ``--task name`` means; ``announce`` prints, to stderr, the note
     of a gymnasium id taken for its task (once per command: the handler announces)."""
-    from poil.tasks import resolve_task
+    from poil.envs.tasks import resolve_task
 
     task, note = resolve_task(name, raw_env)
     if announce and note:

@@ -301,9 +301,9 @@ def run_eval(args: EvalArgs) -> None:
 
 def film(args: EvalArgs, out: dict) -> None:
     """One MP4 per member of the evaluation ``out`` into ``args.video``."""
+    from poil.envs.tasks import get_task
     from poil.evaluate.video import record
     from poil.policy import load_policy
-    from poil.tasks import get_task
 
     task = get_task(out["task"])
     source = args.run if args.run is not None else args.policy

@@ -25,9 +25,9 @@ from poil.data.expert_files import load_expert_for
 from poil.data.expert_policy import ExpertPolicy
 from poil.data.expert_rollout import ActionMode, quiet_minari, rollout_episodes
 from poil.data.loaders import minari_root
+from poil.envs.tasks import Task, get_task
 from poil.io import check_writable
 from poil.provenance import package_versions
-from poil.tasks import Task, get_task
 
 VERSIONED_PACKAGES = ("gymnasium", "gymnasium-robotics", "mujoco", "minari", "numpy", "poil")
 

@@ -12,8 +12,8 @@ from poil.data import expert_rollout
 from poil.data.dataset import DataError
 from poil.data.expert_policy import ExpertPolicy
 from poil.data.expert_rollout import ActionMode, quiet_minari, rollout_episodes
+from poil.envs.tasks import Task, get_task
 from poil.io import file_sha256
-from poil.tasks import Task, get_task
 
 WORKER_BATCH = 16
 """Episodes a collection worker sends the writer at a time."""

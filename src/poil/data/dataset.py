@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
-    from poil.tasks import Task
+    from poil.envs.tasks import Task
 
 ACTION_BOUND_TOL = 1e-6  # float32 rounding of a clipped action may sit just outside the bound
 
@@ -326,7 +326,7 @@ class ExpertDataset:
 
     def validate_for(self, task: Task) -> None:
         """Check observation size, action size and action bounds against ``task``'s environment."""
-        from poil.tasks import env_spaces
+        from poil.envs.tasks import env_spaces
 
         obs_dim, act_dim, low, high = env_spaces(task)
         where = f"task {task.name} ({task.env_id})"

@@ -37,8 +37,8 @@ import numpy as np
 from poil.data import policy_file
 from poil.data.dataset import DataError
 from poil.data.expert_policy import ACTIVATIONS, ExpertPolicy
+from poil.envs.tasks import Task, env_spaces
 from poil.io import file_sha256
-from poil.tasks import Task, env_spaces
 
 EXPERTS_ENV = "POIL_EXPERTS"
 """The environment variable naming the folder of expert weights when ``--experts`` is not given

@@ -2,8 +2,10 @@
 ``env.reset(seed=seed + i)`` and action noise from ``np.random.default_rng([seed, i])``, so the
 data does not depend on how many environments a worker steps together, nor on the number of
 workers. The cost is the simulator's: a worker steps ``ENVS_PER_WORKER`` environments with one
-batched expert call per step and records into preallocated arrays (``poil bench`` measures it
-against bare ``env.step`` on the same episodes)."""
+batched expert call per step, as one batch on its core where ``poil.envs.batch.batched`` has a
+stepper for them (locomotion v5 and Adroit: the numbers ``env.step`` gives, infos included), and
+records into preallocated arrays (``poil bench`` measures it against bare ``env.step`` on the
+same episodes)."""
 
 from __future__ import annotations
 
@@ -14,9 +16,9 @@ from typing import Any, Literal
 
 import numpy as np
 
-from poil.adroit_batch import AdroitBatch, adroit_kind
 from poil.data.expert_policy import ExpertPolicy
-from poil.tasks import Task
+from poil.envs import batch
+from poil.envs.tasks import Task
 
 SAMPLE_INFO_KEYS = ("action_mean", "action_log_std")
 
@@ -48,19 +50,21 @@ class _Lane:
     minari's DataCollector would record (observations from the reset on, actions, rewards,
     terminations, truncations, infos)."""
 
-    def __init__(self, env, horizon: int, batch: AdroitBatch | None = None, slot: int = 0) -> None:
-        """``batch``: the :class:`AdroitBatch` that steps ``env`` (its environment ``slot``)."""
+    def __init__(
+        self, env, horizon: int, stepper: batch.BatchStepper | None = None, slot: int = 0
+    ) -> None:
+        """``stepper``: the batch stepper that steps ``env`` (its environment ``slot``)."""
         self.env = env
         self.horizon = max(1, horizon)
         self.index = -1
-        self.batch, self.slot = batch, slot
+        self.stepper, self.slot = stepper, slot
 
     def start(self, index: int, seed: int, extra: dict[str, np.ndarray]) -> np.ndarray:
         """Reset for episode ``index``; returns its first observation."""
         self.index = index
         self.rng = np.random.default_rng([seed, index])
-        if self.batch is not None:
-            obs, info = self.batch.reset_one(self.slot, seed + index)
+        if self.stepper is not None:
+            obs, info = self.stepper.reset_one(self.slot, seed + index)
         else:
             obs, info = self.env.reset(seed=seed + index)
         # The info structure of the whole episode: the reset info's numeric keys, then the
@@ -114,7 +118,7 @@ class _Lane:
         truncated: bool,
         info: dict[str, Any],
     ) -> bool:
-        """Record one step's outcome (from ``env.step`` or the batch); True when the episode
+        """Record one step's outcome (from ``env.step`` or the stepper); True when the episode
         ended."""
         if self.t == self.horizon:
             self._grow()
@@ -220,17 +224,17 @@ def _step_lanes(
     """Step each live lane once; a finished episode goes to ``done`` and its lane starts the next
     index of ``todo``. Returns the lanes still live, their observations in the rows of ``obs``."""
     still: list[_Lane] = []
-    batch = live[0].batch
-    if batch is not None:  # live lanes are in slot order, as the batch returns its rows
-        active = np.zeros(len(batch.envs), bool)
+    stepper = live[0].stepper
+    if stepper is not None:  # live lanes are in slot order, as the stepper returns its rows
+        active = np.zeros(len(stepper.envs), bool)
         active[[lane.slot for lane in live]] = True
-        full = np.zeros((len(batch.envs), *actions.shape[1:]), actions.dtype)
+        full = np.zeros((len(stepper.envs), *actions.shape[1:]), actions.dtype)
         full[active] = actions
-        outcome = batch.step(full, active)
+        o, r, term, trunc, infos = stepper.step(full, active)
     for j, lane in enumerate(live):
-        if batch is not None:
-            o, r, term, trunc = (part[j] for part in outcome)
-            ended = lane.record(actions[j], gaussians, j, o, r, bool(term), bool(trunc), {})
+        if stepper is not None:
+            info = {k: v[j] for k, v in infos.items()}
+            ended = lane.record(actions[j], gaussians, j, o[j], r[j], term[j], trunc[j], info)
         else:
             ended = lane.step(actions[j], gaussians, j)
         if not ended:
@@ -267,6 +271,7 @@ def rollout_episodes(
     position: int = 0,
     envs: int | None = None,
     flush: int | None = None,
+    batched: bool = True,
 ) -> None:
     """Roll episodes ``indices`` out, ``envs`` at a time (default ``ENVS_PER_WORKER``), and hand
     them to ``write`` in the order of ``indices``, ``flush`` at a time (default
@@ -275,7 +280,8 @@ def rollout_episodes(
     Every live environment is stepped once per round, with one batched expert call for all of
     them; an environment whose episode ended starts the next index. Episode ``i`` resets with
     ``seed + i`` and draws its noise from ``default_rng([seed, i])`` alone, so the data is the
-    same whatever ``envs`` is (and whatever the split into workers)."""
+    same whatever ``envs`` is (and whatever the split into workers). ``batched=False`` steps each
+    environment through ``env.step`` even where a batch stepper could (the same data)."""
     order = [int(i) for i in indices]
     extra = (
         {k: np.zeros(expert.act_dim, np.float32) for k in SAMPLE_INFO_KEYS}
@@ -284,9 +290,8 @@ def rollout_episodes(
     )
     count = max(1, min(envs or ENVS_PER_WORKER, len(order)))
     made = [task.make_env() for _ in range(count)]
-    # Adroit: stepped as one batch, the same numbers as env.step (poil.adroit_batch).
-    batch = AdroitBatch(made, threads=1) if adroit_kind(made[0]) else None  # a worker: a core
-    lanes = [_Lane(env, task.max_episode_steps, batch, j) for j, env in enumerate(made)]
+    stepper = batch.batched(made, threads=1) if batched else None  # a worker: a core
+    lanes = [_Lane(env, task.max_episode_steps, stepper, j) for j, env in enumerate(made)]
     space = lanes[0].env.action_space
     obs = np.zeros((count, expert.obs_dim))  # each live lane's current observation, a row
     noise = np.zeros((count, expert.act_dim))
@@ -306,5 +311,7 @@ def rollout_episodes(
                 ready = []
     finally:
         bar.close()
+        if stepper is not None:
+            stepper.close()
         for lane in lanes:
             lane.env.close()

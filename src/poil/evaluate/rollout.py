@@ -5,10 +5,9 @@ start states for every member and every evaluation, and apart from the training 
 are deterministic by default. An environment whose episode has ended is not stepped again (no
 autoreset), so two episodes are never mixed.
 
-Locomotion environments (HalfCheetah, Hopper, Walker2d v5) are stepped as one batch on every
-core (``poil.evaluate.mujoco_batch``), Adroit's as one batch on one (``poil.adroit_batch``),
-both with the numbers ``env.step`` gives; ``batched=False`` forces the
-one-``env.step``-at-a-time path.
+The environments are stepped as one batch on every core where ``poil.envs.batch.batched`` has
+a stepper for them (locomotion v5 and Adroit), with the numbers ``env.step`` gives;
+``batched=False`` forces the one-``env.step``-at-a-time path.
 """
 
 from __future__ import annotations
@@ -21,10 +20,9 @@ from typing import Any
 import jax
 import numpy as np
 
-from poil.adroit_batch import AdroitBatch, adroit_kind
-from poil.evaluate.mujoco_batch import MujocoBatch, batch_kind
+from poil.envs import batch
+from poil.envs.tasks import Task
 from poil.nets.policy import PolicySpec, act
-from poil.tasks import Task
 
 
 @dataclass
@@ -53,11 +51,7 @@ class Evaluator:
         self.members, self.episodes, self.eval_seed = members, episodes, eval_seed
         self.deterministic = deterministic
         self.envs = [task.make_env() for _ in range(members * episodes)]
-        self._batch: MujocoBatch | AdroitBatch | None = None
-        if batched and batch_kind(self.envs[0]):
-            self._batch = MujocoBatch(self.envs)
-        elif batched and adroit_kind(self.envs[0]):
-            self._batch = AdroitBatch(self.envs)
+        self._batch = batch.batched(self.envs) if batched else None
         if policy is None:
             policy = partial(act, spec, deterministic=deterministic)
         # params carry a member axis; observations are (members, episodes, obs_dim).
@@ -82,7 +76,7 @@ class Evaluator:
             actions = np.asarray(self._act(params, obs.reshape(M, E, -1), keys)).reshape(n, -1)
             idx = np.flatnonzero(active)
             if self._batch is not None:
-                o, r, terminated, truncated = self._batch.step(actions, active)
+                o, r, terminated, truncated, _ = self._batch.step(actions, active)
                 obs[idx], returns[idx] = o, returns[idx] + r
                 lengths[idx] += 1
                 active[idx[terminated | truncated]] = False

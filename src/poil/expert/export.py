@@ -25,9 +25,9 @@ import numpy as np
 from poil.data.dataset import DataError
 from poil.data.expert_files import POIL_ACTOR, load_expert
 from poil.data.policy_file import EXPERT_TRAINER, save_policies
+from poil.envs.tasks import get_task
 from poil.expert.config import ExpertConfig
 from poil.nets.policy import PolicyParams, PolicySpec
-from poil.tasks import get_task
 
 
 def export_actor(

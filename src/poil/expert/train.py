@@ -26,12 +26,12 @@ import numpy as np
 from flax import struct
 
 from poil import plotting
+from poil.envs.tasks import env_spaces, get_task
 from poil.evaluate.rollout import Evaluator
 from poil.expert import sac, td3
 from poil.expert.config import ExpertConfig
 from poil.nets.policy import PolicySpec
 from poil.provenance import provenance
-from poil.tasks import env_spaces, get_task
 from poil.train.checkpoint import load_checkpoint
 from poil.train.loop import stack
 from poil.train.run_dir import RunDir

@@ -233,7 +233,7 @@ def load_policy(
     by gymnasium-robotics, which a plain ``import gymnasium`` does not import)."""
     import jax
 
-    from poil.tasks import register_task_envs
+    from poil.envs.tasks import register_task_envs
 
     register_task_envs()
     params, meta, i = _member_of(path, member, seed, hparams, which)
@@ -290,8 +290,8 @@ def evaluate_policies(
     ``task`` overrides the file's (an environment with the same spaces)."""
     import jax
 
+    from poil.envs.tasks import env_spaces, get_task
     from poil.evaluate.rollout import Evaluator
-    from poil.tasks import env_spaces, get_task
 
     file = _policy_file(Path(path), which)
     params, meta = read_policies(file)

@@ -8,10 +8,10 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 from poil.data.policy_file import read_policies
+from poil.envs.tasks import get_task
 from poil.evaluate.rollout import Evaluator
 from poil.io import atomic_write_text, json_text
 from poil.policy import Policy, evaluate_policies, load_policy, member_result
-from poil.tasks import get_task
 from poil.train.checkpoint import load_checkpoint
 from poil.train.run import TrainConfig, prepare_data, trainer_for
 from poil.train.run_dir import RunDir

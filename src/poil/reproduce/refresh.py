@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from poil.devices import CpuLayout, recorded_layout
+from poil.envs.tasks import get_task
 from poil.io import atomic_write_text, try_lock
 from poil.provenance import provenance
 from poil.reproduce.experiments import (
@@ -29,7 +30,6 @@ from poil.reproduce.store import (
     write_store,
 )
 from poil.reproduce.work import group_dir
-from poil.tasks import get_task
 from poil.train.run_dir import RunDir
 from poil.validation import ConfigError
 

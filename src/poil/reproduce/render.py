@@ -343,8 +343,8 @@ def readings_lines(
     over the slices both have, P(POIL λ=0 > BC)); the mean absolute relative distance of our
     cells from the paper's (every column the paper has a number for); and "w/o both" on door
     and pen (normalised last-10 score, and whether both collapse below ``COLLAPSE_SCORE``)."""
+    from poil.envs.tasks import get_task
     from poil.reproduce.experiments import READINGS
-    from poil.tasks import get_task
 
     lines = [
         "Readings (normalised score, IQM [95% CI] over seeds and the slices both methods have; "

@@ -9,9 +9,9 @@ import jax
 import numpy as np
 
 from poil.data import policy_file as policy_files
+from poil.envs.tasks import Task
 from poil.nets.policy import PolicySpec
 from poil.provenance import provenance
-from poil.tasks import Task
 from poil.train.config import Member, TrainConfig
 from poil.train.run_dir import RunDir
 

@@ -24,10 +24,10 @@ from poil.algos.fields import HPARAM_FIELDS, OPTION_FIELDS
 from poil.data.dataset import ExpertDataset
 from poil.data.loaders import load_dataset
 from poil.devices import CpuLayout, current_layout
+from poil.envs.tasks import Task, env_spaces, get_task
 from poil.evaluate.rollout import Evaluator, evaluation_steps
 from poil.nets.policy import PolicySpec, clamped_actions_warning
 from poil.provenance import provenance
-from poil.tasks import Task, env_spaces, get_task
 from poil.train.config import (
     Member,
     TrainConfig,

@@ -1,4 +1,5 @@
-"""The batched Adroit stepper gives exactly what ``env.step`` gives, to the last bit."""
+"""The batched Adroit stepper gives exactly what ``env.step`` gives, to the last bit, infos
+included."""
 
 from pathlib import Path
 
@@ -7,11 +8,12 @@ import jax
 import numpy as np
 import pytest
 
-from poil.adroit_batch import AdroitBatch, adroit_kind
 from poil.data.expert_files import load_expert
+from poil.envs.adroit import AdroitBatch, batch_kind
+from poil.envs.batch import batched
+from poil.envs.tasks import get_task
 from poil.evaluate.rollout import Evaluator
 from poil.nets.policy import PolicySpec, init_policy
-from poil.tasks import get_task
 
 TASKS = ["door", "hammer", "pen", "relocate"]
 EXPERTS = Path(__file__).resolve().parents[2] / "shared" / "experts" / "adroit"
@@ -22,18 +24,19 @@ def _compare(
 ) -> int:
     """Step ``n`` environments through the batch and ``n`` through ``env.step`` with the same
     actions (``act(j, obs)``) until every episode ends; returns how many terminated.
-    ``successes``: gets, per episode, whether ``env.step``'s info ever said "success"."""
+    ``successes``: gets, per episode, whether ``env.step``'s info ever said "success" (the
+    batch's infos say the same at every step)."""
     task = get_task(task_name)
-    batched = [task.make_env() for _ in range(n)]
+    stepped = [task.make_env() for _ in range(n)]
     plain = [task.make_env() for _ in range(n)]
-    batch = AdroitBatch(batched, threads=threads)
+    batch = AdroitBatch(stepped, threads=threads)
     seeds = [11 + j for j in range(n)]
     obs = batch.reset(seeds)
     ref = np.stack([env.reset(seed=s)[0] for env, s in zip(plain, seeds, strict=True)])
     np.testing.assert_array_equal(obs, ref)
     if perturb is not None:
         for j in range(n):
-            perturb(j, batched[j].unwrapped)
+            perturb(j, stepped[j].unwrapped)
             perturb(j, plain[j].unwrapped)
     active, terminated = np.ones(n, bool), 0
     succeeded = np.zeros(n, bool)
@@ -41,10 +44,13 @@ def _compare(
     while active.any():
         actions = np.stack([act(j, current[j]) for j in range(n)]).astype(np.float32)
         idx = np.flatnonzero(active)
-        o, r, term, trunc = batch.step(actions, active)
+        o, r, term, trunc, infos = batch.step(actions, active)
         for k, j in enumerate(idx):
             o_ref, r_ref, term_ref, trunc_ref, info = plain[j].step(actions[j])
             succeeded[j] |= bool(info.get("success", False))
+            assert list(infos) == list(info) == ["success"]
+            assert infos["success"].dtype == bool
+            assert bool(infos["success"][k]) == bool(info["success"]), (task_name, j)
             np.testing.assert_array_equal(o[k], o_ref)
             assert r[k] == r_ref, (task_name, j, r[k], r_ref)
             assert (bool(term[k]), bool(trunc[k])) == (term_ref, trunc_ref)
@@ -92,13 +98,16 @@ def test_batch_matches_env_step_with_the_expert(task_name):
     assert successes == [True, True]  # the success branches were stepped, batch and env alike
 
 
-def test_adroit_kind_refuses_other_envs():
-    assert adroit_kind(gym.make("Hopper-v5")) is None
+def test_batch_kind_refuses_other_envs():
+    assert batch_kind(gym.make("Hopper-v5")) is None
     door = get_task("door").make_env()
-    assert adroit_kind(door) == "door" and adroit_kind(get_task("pen").make_env()) == "pen"
-    assert adroit_kind(gym.wrappers.ClipAction(door)) is None  # a wrapper could change the step
+    assert batch_kind(door) == "door" and batch_kind(get_task("pen").make_env()) == "pen"
+    assert batch_kind(gym.wrappers.ClipAction(door)) is None  # a wrapper could change the step
     with pytest.raises(ValueError, match="one Adroit task"):
         AdroitBatch([door, get_task("pen").make_env()])
+    assert batched([door, get_task("pen").make_env()]) is None  # the factory: tasks mixed
+    assert batched([gym.wrappers.ClipAction(door)]) is None
+    assert isinstance(batched([door], threads=1), AdroitBatch)
 
 
 @pytest.mark.parametrize("task_name", ["door", "pen"])
@@ -120,7 +129,7 @@ def test_pen_200_runs_its_200_steps_where_pen_ends_when_the_pen_drops():
     """``pen-200`` is AdroitHandPen-v1 as gymnasium-robotics registers it: the same random
     actions drop the pen and end ``pen``'s episodes, and run ``pen-200``'s to 200 steps (the
     batch still equal to ``env.step``); no D4RL reference scores for it."""
-    from poil.tasks import time_limit
+    from poil.envs.tasks import time_limit
 
     first = np.random.default_rng(0)
     assert _compare("pen", lambda j, obs: first.uniform(-1.3, 1.3, 24), n=2) > 0

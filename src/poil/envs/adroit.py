@@ -2,15 +2,15 @@
 
 gymnasium-robotics' ``env.step`` spends 12-33% of its time in Python around the physics (the
 action's scaling, the observation's and the reward's NumPy on one environment, the wrappers).
-This steps each environment's *own* ``MjData`` with the calls gymnasium makes (``data.ctrl[:] =
-act_mean + clip(a, -1, 1) * act_rng``, ``mj_step(model, data, nstep=frame_skip)``,
-``mj_rnePostConstraint``), then computes the observations and the dense rewards of all of them
-at once with the environments' own formulas, in the same operations and dtypes; each norm and
-dot product is still one ``ndarray.dot`` per environment, the call ``np.linalg.norm`` makes, so
-the values are the same to the last bit. Resets go through ``env.reset``, so start states are
-gymnasium-robotics'. With ``threads`` > 1 the environments' physics runs on a thread pool
-(MuJoCo releases the GIL inside ``mj_step``). ``tests/test_adroit_batch.py`` checks
-observations, rewards, terminations and truncations against ``env.step`` for every task.
+This steps each environment's *own* ``MjData`` with the calls gymnasium makes
+(``poil.envs.mjdata``, on ``ctrl = act_mean + clip(a, -1, 1) * act_rng``), then computes the
+observations, the dense rewards and the ``success`` infos of all of them at once with the
+environments' own formulas, in the same operations and dtypes; each norm and dot product is
+still one ``ndarray.dot`` per environment, the call ``np.linalg.norm`` makes, so the values are
+the same to the last bit. Resets go through ``env.reset``, so start states are
+gymnasium-robotics'. With ``threads`` > 1 the environments' physics runs on a thread pool.
+``tests/test_envs_adroit.py`` checks observations, rewards, terminations, truncations and infos
+against ``env.step`` for every task.
 
 Supported: ``AdroitHand{Door,Hammer,Pen,Relocate}-v1`` with dense rewards, wrapped only by
 gymnasium's TimeLimit, OrderEnforcing and PassiveEnvChecker and poil's PenDropTermination.
@@ -21,18 +21,17 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import gymnasium as gym
-import mujoco
 import numpy as np
 
-from poil.devices import CorePool
-from poil.tasks import PEN_DROP_HEIGHT, PenDropTermination, time_limit, wrapper_chain
+from poil.envs.mjdata import MjDataBatch
+from poil.envs.tasks import PEN_DROP_HEIGHT, PenDropTermination, wrapper_chain
 
 _MODULE = "gymnasium_robotics.envs.adroit_hand.adroit_"
 KINDS = {f"{_MODULE}{k}": k for k in ("door", "hammer", "pen", "relocate")}
 WRAPPERS = ("TimeLimit", "OrderEnforcing", "PassiveEnvChecker", "PenDropTermination")
 
 
-def adroit_kind(env: gym.Env) -> str | None:
+def batch_kind(env: gym.Env) -> str | None:
     """The Adroit task of ``env`` if :class:`AdroitBatch` can step it, else None."""
     wrappers, base = wrapper_chain(env)
     if any(type(w).__name__ not in WRAPPERS for w in wrappers):
@@ -50,33 +49,26 @@ def _row_dots(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     return np.array([a.dot(b) for a, b in zip(x, y, strict=True)])
 
 
-class AdroitBatch:
+class AdroitBatch(MjDataBatch):
     """Steps ``envs`` (all of one Adroit task) as a batch; see the module docstring."""
 
     def __init__(self, envs: Sequence[gym.Env], threads: int | None = None) -> None:
         """``threads``: for the physics (default: the cores this process may use)."""
-        kinds = {adroit_kind(env) for env in envs}
+        kinds = {batch_kind(env) for env in envs}
         if len(kinds) != 1 or None in kinds:
             raise ValueError(f"AdroitBatch needs environments of one Adroit task, got {kinds}")
-        self.kind = kinds.pop()
-        self.envs = list(envs)
-        self.bases = [env.unwrapped for env in envs]
-        self.max_steps = time_limit(envs[0])
+        super().__init__(envs, kinds.pop(), threads)
         self.pen_drop = any(isinstance(w, PenDropTermination) for w in wrapper_chain(envs[0])[0])
         base = self.bases[0]
-        n, model = len(envs), base.model
-        self.frame_skip = int(base.frame_skip)
+        n, model = len(self.envs), base.model
         self.qpos = np.zeros((n, model.nq))
         self.qvel = np.zeros((n, model.nv))
         self.site_xpos = np.zeros((n, model.nsite, 3))
         self.xpos = np.zeros((n, model.nbody, 3))
         self.xquat = np.zeros((n, model.nbody, 4))
         self.sensordata = np.zeros((n, model.nsensordata))
-        self.steps = np.zeros(n, np.int64)
         if self.kind == "hammer":
             self.nail_sensor = base._model_names.sensor_name2id["S_nail"]
-        self._pool = CorePool(n, threads)
-        self.threads = self._pool.threads
 
     def _gather(self, j: int) -> None:
         data = self.bases[j].data
@@ -85,53 +77,27 @@ class AdroitBatch:
         if self.kind == "hammer":
             self.xquat[j], self.sensordata[j] = data.xquat, data.sensordata
 
-    def reset_one(self, j: int, seed: int) -> tuple[np.ndarray, dict]:
-        """``env.reset(seed=seed)`` of environment ``j``: its observation and info."""
-        obs, info = self.envs[j].reset(seed=int(seed))
-        self.steps[j] = 0
-        self._gather(j)
-        return obs, info
-
-    def reset(self, seeds: Sequence[int]) -> np.ndarray:
-        """Reset every environment with its seed (through ``env.reset``); their observations."""
-        return np.stack([self.reset_one(j, s)[0] for j, s in enumerate(seeds)])
-
     def step(
         self, actions: np.ndarray, active: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
         """Step the environments where ``active`` with their rows of ``actions``:
-        (observations, rewards, terminated, truncated) of those, in the order of
-        ``np.flatnonzero(active)``."""
+        (observations, rewards, terminated, truncated, infos) of those, in the order of
+        ``np.flatnonzero(active)``; ``infos``: ``{"success": ...}``, a row per environment, as
+        ``env.step``'s info says it."""
         idx = np.flatnonzero(active)
         base = self.bases[0]
         ctrl = base.act_mean + np.clip(np.asarray(actions)[idx], -1.0, 1.0) * base.act_rng
-        self._pool.run(lambda p: self._simulate(idx[p], ctrl[p]), len(idx))
-        self.steps[idx] += 1
-        obs, reward = getattr(self, f"_{self.kind}")(idx)
+        self._advance(idx, ctrl)
+        obs, reward, success = getattr(self, f"_{self.kind}")(idx)
         terminated = np.zeros(len(idx), bool)
         if self.pen_drop:
             terminated = self.xpos[idx, base.obj_body_id, 2] < PEN_DROP_HEIGHT
-        if self.max_steps is None:
-            truncated = np.zeros(len(idx), bool)
-        else:
-            truncated = self.steps[idx] >= self.max_steps
-        return obs, reward, terminated, truncated
+        return obs, reward, terminated, self._truncated(idx), {"success": success}
 
-    def _simulate(self, idx: np.ndarray, ctrl: np.ndarray) -> None:
-        for j, c in zip(idx, ctrl, strict=True):
-            b = self.bases[j]
-            b.data.ctrl[:] = c
-            mujoco.mj_step(b.model, b.data, nstep=self.frame_skip)
-            mujoco.mj_rnePostConstraint(b.model, b.data)
-            self._gather(j)
+    # The four tasks' _get_obs and step, row-wise: the same operations in the same order;
+    # each gives (observations, rewards, successes).
 
-    def close(self) -> None:
-        """Stop the thread pool (the environments are the caller's)."""
-        self._pool.close()
-
-    # The four tasks' _get_obs and step, row-wise: the same operations in the same order.
-
-    def _door(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _door(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         b = self.bases[0]
         qpos, qvel, sites = self.qpos[idx], self.qvel[idx], self.site_xpos[idx]
         handle, palm = sites[:, b.handle_site_id], sites[:, b.grasp_site_id]
@@ -155,9 +121,9 @@ class AdroitBatch:
         reward = np.where(door > 0.2, reward + 2, reward)
         reward = np.where(door > 1.0, reward + 8, reward)
         reward = np.where(door > 1.35, reward + 10, reward)
-        return obs, reward
+        return obs, reward, door >= 1.35
 
-    def _hammer(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _hammer(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         from gymnasium_robotics.utils.rotations import quat2euler  # 0.1 s: Adroit only
 
         b = self.bases[0]
@@ -188,9 +154,9 @@ class AdroitBatch:
         reward = np.where(lifted, reward + 2, reward)
         reward = np.where(goal_distance < 0.020, reward + 25, reward)
         reward = np.where(goal_distance < 0.010, reward + 75, reward)
-        return obs, reward
+        return obs, reward, goal_distance < 0.01
 
-    def _pen(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _pen(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         b = self.bases[0]
         qpos, qvel, sites = self.qpos[idx], self.qvel[idx], self.site_xpos[idx]
         pen_length = np.array([self.bases[j].pen_length for j in idx])[:, None]
@@ -218,9 +184,9 @@ class AdroitBatch:
         reward = np.where(near & (similarity > 0.9), reward + 10, reward)
         reward = np.where(near & (similarity > 0.95), reward + 50, reward)
         reward = np.where(obj[:, 2] < 0.075, reward - 5, reward)
-        return obs, reward
+        return obs, reward, near & (similarity > 0.95)
 
-    def _relocate(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _relocate(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         b = self.bases[0]
         qpos, sites = self.qpos[idx], self.site_xpos[idx]
         obj = self.xpos[idx, b.obj_body_id]
@@ -234,4 +200,4 @@ class AdroitBatch:
         reward = np.where(lifted, reward + -0.5 * _row_norms(obj - target), reward)
         reward = np.where(goal_distance < 0.1, reward + 10.0, reward)
         reward = np.where(goal_distance < 0.05, reward + 20.0, reward)
-        return obs, reward
+        return obs, reward, goal_distance < 0.1

@@ -1,14 +1,15 @@
-"""The batched locomotion stepper gives exactly what ``env.step`` gives."""
+"""The batched locomotion stepper gives exactly what ``env.step`` gives, infos included."""
 
 import gymnasium as gym
 import jax
 import numpy as np
 import pytest
 
-from poil.evaluate.mujoco_batch import MujocoBatch, batch_kind
+from poil.envs.batch import batched
+from poil.envs.locomotion import LocomotionBatch, batch_kind
+from poil.envs.tasks import get_task
 from poil.evaluate.rollout import Evaluator
 from poil.nets.policy import PolicySpec, init_policy
-from poil.tasks import get_task
 
 ENV_IDS = ["HalfCheetah-v5", "Hopper-v5", "Walker2d-v5"]
 
@@ -17,13 +18,17 @@ ENV_IDS = ["HalfCheetah-v5", "Hopper-v5", "Walker2d-v5"]
 @pytest.mark.parametrize("threads", [1, 2])
 def test_batch_matches_env_step(env_id, threads):
     n, limit = 5, 60
-    batched = [gym.make(env_id, max_episode_steps=limit) for _ in range(n)]
+    stepped = [gym.make(env_id, max_episode_steps=limit) for _ in range(n)]
     plain = [gym.make(env_id, max_episode_steps=limit) for _ in range(n)]
-    batch = MujocoBatch(batched, threads=threads)
+    batch = LocomotionBatch(stepped, threads=threads)
     seeds = [3, 4, 5, 6, 7]
     obs = batch.reset(seeds)
-    ref = np.stack([env.reset(seed=s)[0] for env, s in zip(plain, seeds, strict=True)])
-    np.testing.assert_array_equal(obs, ref)
+    resets = [env.reset(seed=s) for env, s in zip(plain, seeds, strict=True)]
+    np.testing.assert_array_equal(obs, np.stack([o for o, _ in resets]))
+    _, info = batch.reset_one(0, seeds[0])  # the reset info, as env.reset gives it
+    assert info.keys() == resets[0][1].keys()
+    for key in info:
+        assert info[key] == resets[0][1][key]
     rng = np.random.default_rng(0)
     active = np.ones(n, bool)
     ended = terminated = 0
@@ -31,12 +36,17 @@ def test_batch_matches_env_step(env_id, threads):
         # Large actions so that Hopper and Walker2d fall and terminate inside the limit.
         actions = rng.uniform(-1.5, 1.5, (n, plain[0].action_space.shape[0])).astype(np.float32)
         idx = np.flatnonzero(active)
-        o, r, term, trunc = batch.step(actions, active)
+        o, r, term, trunc, infos = batch.step(actions, active)
         for k, j in enumerate(idx):
-            o_ref, r_ref, term_ref, trunc_ref, _ = plain[j].step(actions[j])
+            o_ref, r_ref, term_ref, trunc_ref, info = plain[j].step(actions[j])
             np.testing.assert_array_equal(o[k], o_ref)
             assert r[k] == pytest.approx(r_ref, rel=1e-12, abs=1e-12)
+            assert r[k] == r_ref  # to the last bit, as collection records it
             assert (term[k], trunc[k]) == (term_ref, trunc_ref)
+            assert list(infos) == list(info)  # every key, in env.step's order
+            for key, value in info.items():
+                assert infos[key][k] == value, (env_id, key)
+                assert infos[key].dtype == np.asarray(value).dtype, (env_id, key)
             if term_ref or trunc_ref:
                 active[j] = False
                 ended += 1
@@ -59,7 +69,20 @@ def test_batch_kind_refuses_other_envs():
     assert batch_kind(wrapped) is None  # an unknown wrapper could change the step
     assert batch_kind(gym.make("Hopper-v5")) == "hopper"
     with pytest.raises(ValueError, match="supported kind"):
-        MujocoBatch([gym.make("Pendulum-v1")])
+        LocomotionBatch([gym.make("Pendulum-v1")])
+
+
+def test_batched_picks_the_stepper_or_none():
+    """The one factory: a stepper for one supported kind, None for anything else."""
+    hopper = [gym.make("Hopper-v5") for _ in range(2)]
+    stepper = batched(hopper, threads=1)
+    assert isinstance(stepper, LocomotionBatch) and stepper.envs == hopper
+    stepper.close()
+    assert batched([gym.make("Pendulum-v1")]) is None
+    assert batched([gym.make("Hopper-v4")]) is None  # the v4 formulas are not the stepper's
+    assert batched([gym.wrappers.ClipAction(gym.make("Hopper-v5"))]) is None
+    assert batched([gym.make("Hopper-v5"), gym.make("Walker2d-v5")]) is None  # kinds mixed
+    assert batched([]) is None
 
 
 def test_evaluator_batched_equals_env_step():
@@ -68,7 +91,7 @@ def test_evaluator_batched_equals_env_step():
     params = jax.vmap(lambda k: init_policy(k, spec))(jax.random.split(jax.random.PRNGKey(1), 2))
     fast = Evaluator(task, spec, members=2, episodes=3)
     slow = Evaluator(task, spec, members=2, episodes=3, batched=False)
-    assert fast._batch is not None and slow._batch is None
+    assert isinstance(fast._batch, LocomotionBatch) and slow._batch is None
     a, b = fast(params), slow(params)
     np.testing.assert_array_equal(a.lengths, b.lengths)
     np.testing.assert_allclose(a.returns, b.returns, rtol=1e-12)
