@@ -36,7 +36,10 @@ PAPER_BETA = {"poil", "dpo"}
 def methods() -> list[tuple[str, str, dict]]:
     """(label, algorithm, hyper-parameter overrides): every registered algorithm once, POIL
     twice."""
-    out = [("poil_lam0", "poil", {"lam": (0.0,)}), ("poil_lam1", "poil", {"lam": (1.0,)})]
+    out = [
+        ("poil_lam0", "poil", {"bc_weight": (0.0,)}),
+        ("poil_lam1", "poil", {"bc_weight": (1.0,)}),
+    ]
     out += [(name, name, {}) for name in sorted(REGISTRY) if name != "poil"]
     return out
 
@@ -91,7 +94,7 @@ def main() -> None:
             extra = dict(hparams)
             if algo in PAPER_BETA:
                 extra["beta"] = (spec["beta"],)
-            cfg = TrainConfig(
+            cfg = TrainConfig.build(
                 algo=algo,
                 task=task,
                 dataset=dataset,

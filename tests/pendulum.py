@@ -74,4 +74,4 @@ def tiny_config(dataset: str, **kw) -> TrainConfig:
         eval_dense_every=0,
         eval_episodes=2,
     )
-    return TrainConfig(**{**base, **kw})
+    return TrainConfig.build(**{**base, **kw})

@@ -147,14 +147,14 @@ def test_a_bc_ent_update_minimises_bc_minus_alpha_times_the_policys_entropy(data
     cfg = bc.Config(SPEC)
     state = init_policy_state(jax.random.PRNGKey(0), SPEC, STATS)
     alpha = 0.3
-    _, metrics = bc.update_entropy(cfg, state, batch, bc.EntropyHparams(alpha=alpha))
+    _, metrics = bc.update_entropy(cfg, state, batch, bc.EntropyHparams(entropy_weight=alpha))
     loss, logp_expert, entropy = (float(metrics[k]) for k in ("loss", "logp_expert", "entropy"))
     assert loss == pytest.approx(-logp_expert - alpha * entropy, rel=1e-6)
     _, log_std = distribution(SPEC, state.params, obs)
     exact = float(jnp.mean(jnp.sum(0.5 * jnp.log(2 * jnp.pi * jnp.e) + log_std, axis=-1)))
     assert entropy == pytest.approx(exact, abs=0.05)
     # α = 0 is BC's loss on the same batch.
-    _, plain = bc.update_entropy(cfg, state, batch, bc.EntropyHparams(alpha=0.0))
+    _, plain = bc.update_entropy(cfg, state, batch, bc.EntropyHparams(entropy_weight=0.0))
     _, bc_metrics = bc.update_nll(cfg, state, batch, bc.Hparams())
     assert float(plain["loss"]) == pytest.approx(float(bc_metrics["loss"]), rel=1e-6)
 
@@ -260,38 +260,20 @@ def _odice_value_step_by_three_gradients(cfg, hp, state, batch):
     def values(theta, obs):
         return odice._values(cfg, unravel(theta), obs)
 
-    g_f = jax.grad(lambda t: hp.lam * jnp.mean(f_star(disc * v_bar_next - values(t, norm))))(flat)
-    g_b = jax.grad(
-        lambda t: hp.lam * hp.eta * jnp.mean(f_star(disc * values(t, norm_next) - v_bar))
+    g_f = jax.grad(
+        lambda t: hp.residual_weight * jnp.mean(f_star(disc * v_bar_next - values(t, norm)))
     )(flat)
-    g_v = jax.grad(lambda t: (1.0 - hp.lam) * jnp.mean(values(t, norm)))(flat)
+    g_b = jax.grad(
+        lambda t: (
+            hp.residual_weight
+            * hp.backward_weight
+            * jnp.mean(f_star(disc * values(t, norm_next) - v_bar))
+        )
+    )(flat)
+    g_v = jax.grad(lambda t: (1.0 - hp.residual_weight) * jnp.mean(values(t, norm)))(flat)
     c = (g_f @ g_b) / (g_f @ g_f)
     grad = unravel(g_v + g_f + (g_b - c * g_f))
     return adam_step(state.value, grad, ADAM.init(state.value), hp.lr)[0]
-
-
-def test_each_algorithms_command_line_fields_are_its_own():
-    """``poil.algos.fields`` (what ``poil train NAME`` offers, without JAX) holds exactly each
-    algorithm's hyper-parameters with its defaults, and only options it has, whose defaults
-    are its own; every field is a TrainConfig field."""
-    import dataclasses
-
-    from poil.algos.fields import FIELDS
-    from poil.train.config import TrainConfig
-
-    assert set(FIELDS) == set(REGISTRY)
-    config_fields = {f.name for f in dataclasses.fields(TrainConfig)}
-    for name, algo in REGISTRY.items():
-        declared = FIELDS[name]
-        hparams = {f.name: f.default for f in declared if f.traced}
-        defaults = algo.default_hparams()
-        assert hparams == {n: getattr(defaults, n) for n in algo.hparam_names}, name
-        options = {f.name: f.default for f in declared if not f.traced}
-        assert set(options) <= set(algo.option_names), name
-        own = {f.name: f.default for f in dataclasses.fields(algo.config_cls)}
-        assert options == {n: algo.config_defaults.get(n, own[n]) for n in options}, name
-        assert {f.name for f in declared} <= config_fields, name
-        assert len({f.flag for f in declared}) == len(declared), name
 
 
 def test_poil_with_the_negative_stopped_is_bc_weighted_by_its_sigmoid(data):

@@ -86,7 +86,7 @@ def test_bad_input_exits_with_a_clear_message(demo_path, tmp_path, capsys, chang
 
 def test_help_documents_fields(capsys):
     with pytest.raises(SystemExit):
-        main(["train", "--help"])
+        main(["train", "poil", "--help"])
     text = capsys.readouterr().out
     assert "--negative-grad" in text and "1-based" in text
 
@@ -117,27 +117,31 @@ def test_expert_train_and_export_commands(tmp_path, capsys):
 
 
 def test_help_lists_the_algorithms_and_their_defaults(capsys):
+    """`poil train --help` lists every algorithm; `poil train NAME --help` shows each of its
+    hyper-parameters with the default it trains with."""
     from poil.algos import REGISTRY
 
     with pytest.raises(SystemExit):
         main(["train", "--help"])
     text = " ".join(capsys.readouterr().out.split())
-    algo_help = text[text.index("--algo") : text.index("--task")]
-    assert all(name in algo_help for name in REGISTRY)
+    assert all(name in text for name in REGISTRY)
     for name, entry in REGISTRY.items():
+        with pytest.raises(SystemExit):
+            main(["train", name, "--help"])
+        text = " ".join(capsys.readouterr().out.split())
         for field, value in vars(entry.default_hparams()).items():
             flag = "--" + field.replace("_", "-")
-            start = text.index(f"{flag} {{None}}|")
+            start = text.index(f"{flag} [FLOAT [FLOAT ...]]")
             doc = text[start : start + 400]
-            want = f"{value:g}" if field != "lr" or value != 3e-4 else "0.0003"
-            assert want in doc, (name, field, value)
+            assert f"(default: {value})" in doc, (name, field, value)
 
 
 def test_each_algorithm_has_a_command_of_its_own(demo_path, tmp_path, capsys):
     """`poil train NAME` shows only that algorithm's fields, under names that say what they are,
-    with its defaults; it refuses another algorithm's field; and it makes the same TrainConfig
-    (the same run directory) as `poil train --algo NAME`."""
-    from poil.cli import TrainArgs, _parse
+    with its defaults; it refuses another algorithm's field; and a command line written in the
+    old form (`poil train --algo NAME` and the shared names) is read as `poil train NAME`, or
+    refused with the name to use."""
+    from poil.cli import _parse
 
     with pytest.raises(SystemExit):
         main(["train", "mcnn", "--help"])
@@ -154,25 +158,28 @@ def test_each_algorithm_has_a_command_of_its_own(demo_path, tmp_path, capsys):
     assert err.value.code == 2 and "--memory-frac" in capsys.readouterr().err
 
     common = ["--task", DEMO_TASK, "--dataset", str(demo_path), "--steps", "20"]
-    pairs = [
-        (["poil", "--bc-weight", "0", "1"], ["--algo", "poil", "--lam", "0", "1"]),
-        (["poil", "--beta", "0.2"], ["--algo", "poil"]),  # a default is left unset
-        (["mcnn", "--distance-scale", "0.5"], ["--algo", "mcnn", "--lam", "0.5"]),
+    recorded = [  # the own names, and the record they make (the run directory's digest)
+        (["poil", "--bc-weight", "0", "1"], {"lam": (0.0, 1.0)}),
+        (["poil", "--beta", "0.2"], {"beta": None}),  # a default is left unset
+        (["mcnn", "--distance-scale", "0.5"], {"lam": (0.5,)}),
         (
             ["odice", "--residual-weight", "0.3", "--backward-weight", "2"],
-            ["--algo", "odice", "--lam", "0.3", "--eta", "2"],
+            {"lam": (0.3,), "eta": (2.0,)},
         ),
         (
             ["poil", "--no-sigmoid", "--negative-grad", "detach"],
-            ["--algo", "poil", "--sigmoid", "False", "--negative-grad", "detach"],
+            {"sigmoid": False, "negative_grad": "detach"},
         ),
-        (["iq_learn", "--temperature", "0.1"], ["--algo", "iq_learn", "--alpha", "0.1"]),
+        (["iq_learn", "--temperature", "0.1"], {"alpha": (0.1,)}),
     ]
-    for own, flat in pairs:
-        mine = _parse(["train", *own, *common]).config()
-        theirs = _parse(["train", *flat, *common])
-        assert isinstance(theirs, TrainArgs)
-        assert mine == theirs.config() and mine.digest() == theirs.config().digest(), own
+    for own, record in recorded:
+        cfg = _parse(["train", *own, *common]).config()
+        assert {k: cfg.to_json()[k] for k in record} == record, own
+        old = _parse(["train", "--algo", own[0], *own[1:], *common]).config()
+        assert old == cfg and old.digest() == cfg.digest(), own
+    with pytest.raises(SystemExit) as err:
+        main(["train", "--algo", "poil", "--lam", "0", *common])
+    assert err.value.code == 2 and "(--lam is --bc-weight here)" in capsys.readouterr().err
     out = tmp_path / "run"
     main(
         [

@@ -49,7 +49,8 @@ def with_flag(args: list[str], name: str, *values: str) -> list[str]:
 @pytest.mark.parametrize(
     "name, values, message",
     [
-        ("--lam", ("nan",), "--lam: expected a finite number >= 0, got nan"),
+        ("--bc-weight", ("nan",), "--bc-weight: expected a finite number >= 0, got nan"),
+        ("--lam", ("1",), "(--lam is --bc-weight here)"),
         ("--beta", ("-1",), "--beta: expected a finite number > 0, got -1.0"),
         ("--lr", ("-1",), "--lr: expected a finite number > 0, got -1.0"),
         ("--batch-size", ("0",), "--batch-size: expected an integer >= 1, got 0"),
@@ -61,8 +62,8 @@ def with_flag(args: list[str], name: str, *values: str) -> list[str]:
         ("--chunk", ("0",), "--chunk: expected an integer >= 1, got 0"),
         ("--tanh-eps", ("1.5",), "--tanh-eps: expected a number in (0, 1), got 1.5"),
         ("--log-std-min", ("3",), "--log-std-min / --log-std-max: expected min < max"),
-        ("--margin", ("0.1",), "algorithm 'poil' has no hyper-parameter --margin"),
-        ("--q-bound", ("none",), "algorithm 'poil' has no option(s) --q-bound"),
+        ("--margin", ("0.1",), "Unrecognized options: --margin"),  # another algorithm's
+        ("--q-bound", ("none",), "Unrecognized options: --q-bound"),
         ("--dataset", ("",), "--dataset is required"),
     ],
 )

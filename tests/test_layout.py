@@ -122,7 +122,9 @@ def test_a_run_resumes_only_in_the_layout_it_started_in(tmp_path):
     run.config_path.write_text(json.dumps(record))
     with pytest.raises(RunExistsError, match="layout: the run started with 1 JAX CPU device"):
         train(cfg, out, resume=True, progress=False)
-    from poil.cli.train import TrainArgs
+    from poil.cli.train import algorithm_args
 
-    resumed = TrainArgs(**{**cfg.__dict__, "out": str(out), "resume": True})
+    settings = {k: v for k, v in cfg.settings().items() if k != "algo"}
+    given = {**settings, **cfg.params.given(), "out": str(out), "resume": True}
+    resumed = algorithm_args(cfg.algo)(**given)
     assert resumed.process_layout() == ONE_CORE

@@ -19,9 +19,10 @@ def refused(argv, capsys) -> str:
 
 @pytest.mark.parametrize("word", ["false", "False", "FALSE"])
 def test_the_documented_sigmoid_false_parses_in_both_forms(word):
-    assert _parse(["train", "--sigmoid", word]).config().sigmoid is False
-    assert _parse(["train", "poil", "--sigmoid", word]).config().sigmoid is False
-    assert _parse(["train", "poil", "--sigmoid", "true"]).config().sigmoid is None  # the default
+    assert _parse(["train", "poil", "--sigmoid", word]).config().params.sigmoid is False
+    assert _parse(["train", "--algo", "poil", "--sigmoid", word]).config().params.sigmoid is False
+    default = _parse(["train", "poil", "--sigmoid", "true"]).config()
+    assert default.params.sigmoid is None  # the default
 
 
 @pytest.mark.parametrize(
@@ -29,7 +30,7 @@ def test_the_documented_sigmoid_false_parses_in_both_forms(word):
     [
         (["train", "poil", "--lam", "0"], "(--lam is --bc-weight here)"),
         (["train", "mcnn", "--lam", "2"], "(--lam is --distance-scale here)"),
-        (["train", "--seed", "3"], "(did you mean --seeds?)"),
+        (["train", "poil", "--seed", "3"], "(did you mean --seeds?)"),
         (["train", "pol"], "poil: error: no algorithm 'pol' (did you mean 'poil'?)"),
         (["trian"], "(did you mean 'train'?)"),
         (["train", "--algo", "pol", "--dataset", "x"], "algorithm 'pol' (did you mean 'poil"),
@@ -73,15 +74,15 @@ def test_what_is_not_a_run_or_a_policy_file_is_said_in_one_line(tmp_path, capsys
 @pytest.mark.parametrize("name", ["H1ε", "H1eps", "H1e"])
 def test_a_reading_sets_its_fields_which_config_json_records(name):
     cfg = _parse(["train", "poil", "--reading", name, "--dataset", "d"]).config()
-    assert (cfg.head, cfg.tanh_eps, cfg.negative_grad) == ("tanh", 1e-3, "detach")
+    assert (cfg.head, cfg.tanh_eps, cfg.params.negative_grad) == ("tanh", 1e-3, "detach")
     assert "reading" not in cfg.to_json()  # the fields themselves, not the name
     # BC has no negative: only the policy's fields.
-    bc = _parse(["train", "--algo", "bc", "--reading", name, "--dataset", "d"]).config()
-    assert (bc.head, bc.tanh_eps, bc.negative_grad) == ("tanh", 1e-3, None)
-    assert _parse(["train", "--reading", "H5", "--dataset", "d"]).config().lr == (1e-3,)
-    assert _parse(["train", "--reading", "R0", "--dataset", "d"]).config() == TrainConfig(
-        dataset="d"
-    )
+    bc = _parse(["train", "bc", "--reading", name, "--dataset", "d"]).config()
+    assert (bc.head, bc.tanh_eps, bc.to_json()["negative_grad"]) == ("tanh", 1e-3, None)
+    h5 = _parse(["train", "poil", "--reading", "H5", "--dataset", "d"]).config()
+    assert h5.params.lr == (1e-3,)
+    r0 = _parse(["train", "poil", "--reading", "R0", "--dataset", "d"]).config()
+    assert r0 == TrainConfig(dataset="d")
 
 
 @pytest.mark.parametrize(
@@ -105,12 +106,12 @@ def test_a_reading_that_cannot_apply_is_refused(argv, said, capsys):
 
 def test_a_runs_label_names_its_head_clamp_and_negative_under_the_algorithms_names():
     assert setting_flags(TrainConfig()) == ""
-    h1e = TrainConfig(head="tanh", tanh_eps=1e-3, negative_grad="detach")
+    h1e = TrainConfig.build(head="tanh", tanh_eps=1e-3, negative_grad="detach")
     assert setting_flags(h1e) == "--head tanh --tanh-eps 0.001 --negative-grad detach"
     assert setting_flags(TrainConfig(tanh_eps=1e-3)) == ""  # the clamp of a tanh head only
-    mcnn = TrainConfig(algo="mcnn", memory_frac=0.2, hidden=(64,))
+    mcnn = TrainConfig.build(algo="mcnn", memory_frac=0.2, hidden=(64,))
     assert setting_flags(mcnn) == "--hidden 64 --memory-frac 0.2"
-    assert setting_flags(TrainConfig(sigmoid=False)) == "--sigmoid false"
+    assert setting_flags(TrainConfig.build(sigmoid=False)) == "--sigmoid false"
 
 
 def test_one_policys_evaluation_shows_the_spread_over_its_episodes():

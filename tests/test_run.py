@@ -96,12 +96,12 @@ def test_run_directory_contents_and_summary(demo_path, tmp_path):
 
 def test_members_grid_and_bad_names(demo_path):
     poil = get_algorithm("poil")
-    members = expand_members(poil, tiny(demo_path, seeds=3, beta=(0.1, 0.2), lam=(0.0, 1.0)))
+    members = expand_members(poil, tiny(demo_path, seeds=3, beta=(0.1, 0.2), bc_weight=(0.0, 1.0)))
     assert len(members) == 12
     assert {(m.hparams["beta"], m.hparams["lam"]) for m in members} == {
         (b, lam) for b in (0.1, 0.2) for lam in (0.0, 1.0)
     }
-    with pytest.raises(ValueError, match="no hyper-parameter --beta"):
+    with pytest.raises(ValueError, match="bc has no parameter --beta"):
         expand_members(get_algorithm("bc"), tiny(demo_path, algo="bc", beta=(0.2,)))
     with pytest.raises(UnknownAlgorithmError, match="unknown algorithm 'nope'"):
         train(tiny(demo_path, algo="nope"), progress=False)
@@ -113,7 +113,7 @@ def test_members_grid_and_bad_names(demo_path):
 @pytest.mark.parametrize("algo", ["poil", "bc"])
 def test_short_run_beats_random_policy(demo_path, tmp_path, algo):
     """A random policy balances the pendulum for about 5 steps; imitation, nearly all 1000."""
-    kw = {"beta": (0.2,), "lam": (0.0,)} if algo == "poil" else {}
+    kw = {"beta": (0.2,), "bc_weight": (0.0,)} if algo == "poil" else {}
     cfg = tiny(
         demo_path,
         algo=algo,

@@ -25,7 +25,7 @@ from poil.train.run_dir import RunDir
 
 DEMO_SET = "hopper"
 METHODS = (
-    ("POIL (beta 0.2, lambda 0)", "poil", {"beta": (0.2,), "lam": (0.0,)}),
+    ("POIL (beta 0.2, lambda 0)", "poil", {"beta": (0.2,), "bc_weight": (0.0,)}),
     ("BC", "bc", {}),
 )
 
@@ -70,7 +70,7 @@ def run_demo(
     expert = card["expert_return"]
     rows, runs = [], {}
     for label, algo, extra in METHODS:
-        cfg = TrainConfig(
+        cfg = TrainConfig.build(
             algo=algo,
             task=card["task"],
             dataset=f"embedded:{DEMO_SET}",

@@ -1,5 +1,5 @@
 """Registry of algorithms by name. The registry imports the algorithms (and JAX) on first use;
-:mod:`poil.algos.fields`, what the command line needs, stays light."""
+:mod:`poil.algos.params`, what the command line needs, stays light."""
 
 from __future__ import annotations
 

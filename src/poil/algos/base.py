@@ -8,7 +8,7 @@ a frozen ``Config`` (static: the policy's shape, switches), a pytree ``Hparams``
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from typing import Any
 
 import jax
@@ -16,7 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from poil.algos.fields import Negative, NegativeGrad
+from poil.algos.params import PARAMS, Negative, NegativeGrad, Params
 from poil.nets.optim import ADAM, adam_step
 from poil.nets.policy import (
     PolicyParams,
@@ -80,6 +80,14 @@ def negative_latent_and_log_prob(
     return u, logp
 
 
+def hparams_struct(params: type[Params], name: str = "Hparams") -> type:
+    """The traced hyper-parameters of ``params`` as a pytree: one float each, under the field
+    names, defaulting to ``params``'s defaults (the algorithm's ``Hparams``)."""
+    traced = {n: p.default for n, p in params.declared().items() if p.traced}
+    namespace = {"__annotations__": dict.fromkeys(traced, float), **traced}
+    return struct.dataclass(type(name, (), namespace))
+
+
 @dataclass(frozen=True)
 class Algorithm:
     """A registry entry: everything the training loop, CLI and evaluation need to know."""
@@ -92,8 +100,6 @@ class Algorithm:
     policy_params: Callable[[Any], PolicyParams]
     summary: str
     batch_fields: tuple[str, ...] = ("observations", "actions")
-    hparam_defaults: dict[str, float] = field(default_factory=dict)
-    """Overrides of ``hparams_cls``'s defaults (algorithms that share one Hparams class)."""
     config_defaults: dict[str, Any] = field(default_factory=dict)
     """Fixed ``config_cls`` fields of this entry (e.g. which loss of a family)."""
     prepare: Callable[[Any, dict[str, np.ndarray]], tuple[dict[str, np.ndarray], Any]] | None = None
@@ -103,8 +109,19 @@ class Algorithm:
     """``act(config, params, obs, key, deterministic)`` -> environment action, for algorithms
     whose policy is not ``poil.nets.policy.act`` on ``config.policy``."""
 
+    @property
+    def params(self) -> type[Params]:
+        """The algorithm's parameters (``poil.algos.params``): names, defaults, help."""
+        return PARAMS[self.name]
+
     def default_hparams(self) -> Any:
-        return self.hparams_cls(**self.hparam_defaults)
+        return self.hparams_cls(**{n: self.params.default(n) for n in self.hparam_names})
+
+    def hparams(self, recorded: dict[str, float]) -> Any:
+        """The ``Hparams`` of a member's hyper-parameters as runs record them (record names)."""
+        return self.hparams_cls(
+            **{self.params.own_name(k): jnp.float32(v) for k, v in recorded.items()}
+        )
 
     def act_fn(self, config: Any, deterministic: bool = True) -> Callable[..., jnp.ndarray]:
         """``(params, obs, key) -> environment action`` of one member."""
@@ -117,13 +134,14 @@ class Algorithm:
         return partial(act, config.policy, deterministic=deterministic)
 
     def make_config(self, policy: PolicySpec, **options: Any) -> Any:
-        return self.config_cls(policy=policy, **{**self.config_defaults, **options})
+        """The algorithm's ``Config``: the policy, its options (the defaults where unset)."""
+        defaults = {n: self.params.default(n) for n in self.option_names}
+        return self.config_cls(policy=policy, **{**defaults, **self.config_defaults, **options})
 
     @property
     def hparam_names(self) -> tuple[str, ...]:
-        return tuple(f.name for f in fields(self.hparams_cls))
+        return self.params.hparam_names()
 
     @property
     def option_names(self) -> tuple[str, ...]:
-        fixed = {"policy", *self.config_defaults}
-        return tuple(f.name for f in fields(self.config_cls) if f.name not in fixed)
+        return self.params.option_names()

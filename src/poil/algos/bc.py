@@ -18,9 +18,15 @@ from dataclasses import dataclass
 
 import jax
 import jax.numpy as jnp
-from flax import struct
 
-from poil.algos.base import Algorithm, PolicyState, init_policy_state, policy_gradient_step
+from poil.algos.base import (
+    Algorithm,
+    PolicyState,
+    hparams_struct,
+    init_policy_state,
+    policy_gradient_step,
+)
+from poil.algos.params import BCEntropyParams, BCParams
 from poil.losses import nll_loss
 from poil.nets.policy import (
     PolicySpec,
@@ -38,15 +44,8 @@ class Config:
     policy: PolicySpec
 
 
-@struct.dataclass
-class Hparams:
-    lr: float = 3e-4
-
-
-@struct.dataclass
-class EntropyHparams:
-    alpha: float = 0.1
-    lr: float = 3e-4
+Hparams = hparams_struct(BCParams)
+EntropyHparams = hparams_struct(BCEntropyParams, "EntropyHparams")
 
 
 def init(key: jax.Array, cfg: Config, hp: Hparams, stats: DataStats) -> PolicyState:
@@ -85,7 +84,7 @@ def update_entropy(
         entropy = -jnp.mean(
             latent_log_prob(cfg.policy, mean, log_std, sample_latent(mean, log_std, key))
         )
-        loss = nll_loss(logp) - hp.alpha * entropy
+        loss = nll_loss(logp) - hp.entropy_weight * entropy
         return loss, {
             "logp_expert": jnp.mean(logp),
             "entropy": entropy,

@@ -19,13 +19,13 @@ bounds Q to the range any reward in [-1, 1] could give. Temperature 1e-2 (``init
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
 
 import jax
 import jax.numpy as jnp
 from flax import struct
 
-from poil.algos.base import Algorithm
+from poil.algos.base import Algorithm, hparams_struct
+from poil.algos.params import IQLearnParams, QBound
 from poil.losses import iq_chi2_loss
 from poil.nets.critics import CriticConfig, critic_step, init_critics, q_value, td_target
 from poil.nets.optim import ADAM, adam_step, soft_update
@@ -43,15 +43,11 @@ from poil.types import Batch, DataStats, Metrics
 
 @dataclass(frozen=True)
 class Config(CriticConfig):
-    q_bound: Literal["tanh", "none"] = "tanh"
+    q_bound: QBound = IQLearnParams.default("q_bound")
     """'tanh': Q = tanh(raw) / (1 - gamma) (official method.tanh); 'none': unbounded, as coded."""
 
 
-@struct.dataclass
-class Hparams:
-    alpha: float = 1e-2
-    actor_lr: float = 3e-5
-    lr: float = 3e-4
+Hparams = hparams_struct(IQLearnParams)
 
 
 @struct.dataclass
@@ -102,12 +98,12 @@ def update(cfg: Config, state: State, batch: Batch, hp: Hparams) -> tuple[State,
     expert = normalize_action(pol, batch["actions"])
     a_cur, logp_cur = jax.lax.stop_gradient(_policy_sample(cfg, pol, obs, k_cur))
     a_next, logp_next = jax.lax.stop_gradient(_policy_sample(cfg, pol, next_obs, k_next))
-    v_next = bounded_q(cfg, state.target_critic, norm_next, a_next) - hp.alpha * logp_next
+    v_next = bounded_q(cfg, state.target_critic, norm_next, a_next) - hp.temperature * logp_next
     y = td_target(v_next, batch["terminations"], cfg.gamma)
 
     def critic_loss(critic):
         q_e = bounded_q(cfg, critic, norm, expert)
-        v = bounded_q(cfg, critic, norm, a_cur) - hp.alpha * logp_cur
+        v = bounded_q(cfg, critic, norm, a_cur) - hp.temperature * logp_cur
         return iq_chi2_loss(q_e, v, y), q_e - y
 
     critic, critic_opt, q_loss, r_hat = critic_step(
@@ -116,7 +112,7 @@ def update(cfg: Config, state: State, batch: Batch, hp: Hparams) -> tuple[State,
 
     def actor_loss(net):
         action, logp = _policy_sample(cfg, {**pol, "net": net}, obs, k_pi)
-        return jnp.mean(hp.alpha * logp - bounded_q(cfg, critic, norm, action)), logp
+        return jnp.mean(hp.temperature * logp - bounded_q(cfg, critic, norm, action)), logp
 
     (pi_loss, logp), pi_grads = jax.value_and_grad(actor_loss, has_aux=True)(pol["net"])
     net, policy_opt = adam_step(pol["net"], pi_grads, state.policy_opt, hp.actor_lr)

@@ -29,10 +29,10 @@ from dataclasses import dataclass
 import jax
 import jax.numpy as jnp
 import numpy as np
-from flax import struct
 
-from poil.algos.base import Algorithm, PolicyState, policy_gradient_step
+from poil.algos.base import Algorithm, PolicyState, hparams_struct, policy_gradient_step
 from poil.algos.memories import build_memories
+from poil.algos.params import MCNNParams
 from poil.nets.mlp import MLP
 from poil.nets.optim import ADAM
 from poil.nets.policy import (
@@ -48,11 +48,11 @@ from poil.types import Batch, DataStats, Metrics
 @dataclass(frozen=True)
 class Config:
     policy: PolicySpec
-    memory_frac: float = 0.1
+    memory_frac: float = MCNNParams.default("memory_frac")
     """Memories as a fraction of the training rows (official: 0.025, 0.05 or 0.1)."""
-    lipschitz: float = 1.0
+    lipschitz: float = MCNNParams.default("lipschitz")
     """L, the bound on the network's contribution (official ``Lipz``)."""
-    memory_seed: int = 0
+    memory_seed: int = MCNNParams.default("memory_seed")
     """Seed of the neural gas (start nodes, sample order); one memory set for all members."""
 
     @property
@@ -60,11 +60,8 @@ class Config:
         return MLP((*self.policy.hidden, self.policy.act_dim))
 
 
-@struct.dataclass
-class Hparams:
-    lam: float = 1.0
-    """lambda of the exponent e^(-10 lambda d) (official ``lamda``)."""
-    lr: float = 3e-4
+Hparams = hparams_struct(MCNNParams)
+"""``distance_scale``: lambda of the exponent e^(-10 lambda d) (official ``lamda``)."""
 
 
 def prepare(cfg: Config, data: dict[str, np.ndarray]) -> tuple[dict[str, np.ndarray], dict]:
@@ -85,7 +82,7 @@ def init(key: jax.Array, cfg: Config, hp: Hparams, stats: DataStats) -> PolicySt
     params["net"] = cfg.network.init(k_params, jnp.zeros((1, cfg.policy.obs_dim)))["params"]
     params["memory_observations"] = jnp.asarray(stats.aux["memory_observations"])
     params["memory_actions"] = normalize_action(params, jnp.asarray(stats.aux["memory_actions"]))
-    params["lam"] = jnp.asarray(hp.lam, jnp.float32)
+    params["lam"] = jnp.asarray(hp.distance_scale, jnp.float32)
     return PolicyState(params, ADAM.init(params["net"]), k_state, jnp.zeros((), jnp.int32))
 
 

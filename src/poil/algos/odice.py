@@ -30,7 +30,8 @@ import jax.numpy as jnp
 from flax import struct
 from jax.flatten_util import ravel_pytree
 
-from poil.algos.base import Algorithm
+from poil.algos.base import Algorithm, hparams_struct
+from poil.algos.params import ODICEParams
 from poil.nets.mlp import MLP, apply_stacked, init_stacked
 from poil.nets.optim import ADAM, adam_step, soft_update, target_copy
 from poil.nets.policy import (
@@ -56,12 +57,7 @@ class Config:
         return MLP((*self.value_hidden, 1))
 
 
-@struct.dataclass
-class Hparams:
-    lam: float = 0.4
-    eta: float = 1.0
-    lr: float = 1e-4
-    weight_decay: float = 1e-5
+Hparams = hparams_struct(ODICEParams)
 
 
 @struct.dataclass
@@ -121,14 +117,14 @@ def update(cfg: Config, state: State, batch: Batch, hp: Hparams) -> tuple[State,
 
     def forward_loss(v_s):
         d_f = discount * v_bar_next - v_s  # r = 0
-        return hp.lam * jnp.mean(pearson_conjugate(d_f)), d_f
+        return hp.residual_weight * jnp.mean(pearson_conjugate(d_f)), d_f
 
     def backward_loss(theta):
         d_b = discount * _values(cfg, unravel(theta), norm_next) - v_bar
-        return hp.lam * hp.eta * jnp.mean(pearson_conjugate(d_b))
+        return hp.residual_weight * hp.backward_weight * jnp.mean(pearson_conjugate(d_b))
 
     def mean_value(v_s):
-        return (1.0 - hp.lam) * jnp.mean(v_s)
+        return (1.0 - hp.residual_weight) * jnp.mean(v_s)
 
     # V(s) feeds both the forward residual and the mean value: one forward pass, two backward
     # passes from its VJP (the forward gradient must stay apart for the orthogonal step).

@@ -33,16 +33,16 @@ from dataclasses import dataclass
 
 import jax
 import jax.numpy as jnp
-from flax import struct
 
 from poil.algos.base import (
     Algorithm,
     PolicyState,
+    hparams_struct,
     init_policy_state,
     negative_latent_and_log_prob,
     policy_gradient_step,
 )
-from poil.algos.fields import Negative, NegativeGrad
+from poil.algos.params import Negative, NegativeGrad, POILParams
 from poil.losses import poil_loss
 from poil.nets.policy import PolicySpec, distribution, log_prob, normalize_action
 from poil.types import Batch, DataStats, Metrics
@@ -51,16 +51,12 @@ from poil.types import Batch, DataStats, Metrics
 @dataclass(frozen=True)
 class Config:
     policy: PolicySpec
-    sigmoid: bool = True
-    negative: Negative = "sample"
-    negative_grad: NegativeGrad = "reparam"
+    sigmoid: bool = POILParams.default("sigmoid")
+    negative: Negative = POILParams.default("negative")
+    negative_grad: NegativeGrad = POILParams.default("negative_grad")
 
 
-@struct.dataclass
-class Hparams:
-    beta: float = 0.2
-    lam: float = 0.0
-    lr: float = 3e-4
+Hparams = hparams_struct(POILParams)
 
 
 def init(key: jax.Array, cfg: Config, hp: Hparams, stats: DataStats) -> PolicyState:
@@ -85,7 +81,9 @@ def update(
 ) -> tuple[PolicyState, Metrics]:
     def loss_fn(params, key):
         logp_expert, logp_agent, log_std = log_probs(cfg, params, batch, key)
-        loss = poil_loss(logp_expert, logp_agent, beta=hp.beta, lam=hp.lam, sigmoid=cfg.sigmoid)
+        loss = poil_loss(
+            logp_expert, logp_agent, beta=hp.beta, lam=hp.bc_weight, sigmoid=cfg.sigmoid
+        )
         margin = logp_expert - logp_agent
         return loss, {
             "logp_expert": jnp.mean(logp_expert),

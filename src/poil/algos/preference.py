@@ -36,11 +36,12 @@ from jax.scipy.special import log_ndtr
 from poil.algos.base import (
     Algorithm,
     PolicyState,
+    hparams_struct,
     init_policy_state,
     negative_latent_and_log_prob,
     policy_gradient_step,
 )
-from poil.algos.fields import Negative, NegativeGrad
+from poil.algos.params import PARAMS, Negative, NegativeGrad
 from poil.losses import dpo_loss, nll_loss, orpo_loss, rrhf_loss, simpo_loss, slic_hf_loss
 from poil.nets.policy import (
     PolicySpec,
@@ -59,20 +60,17 @@ Kind = Literal["simpo", "slic_hf", "rrhf", "orpo", "dpo"]
 class Config:
     policy: PolicySpec
     kind: Kind = "simpo"
-    negative: Negative = "sample"
-    negative_grad: NegativeGrad = "reparam"
-    ref_steps: int = 10_000
+    negative: Negative = PARAMS["simpo"].default("negative")
+    negative_grad: NegativeGrad = PARAMS["simpo"].default("negative_grad")
+    ref_steps: int = PARAMS["dpo"].default("ref_steps")
     """dpo: BC updates before the policy is frozen as the reference."""
-    box_halfwidth: float = 0.05
+    box_halfwidth: float = PARAMS["orpo"].default("box_halfwidth")
     """orpo: half-width of the box whose probability stands for an action's probability."""
 
 
-@struct.dataclass
-class Hparams:
-    beta: float = 1.0
-    lam: float = 1.0
-    margin: float = 0.0
-    lr: float = 3e-4
+Hparams = hparams_struct(PARAMS["simpo"])
+"""The five losses' hyper-parameters (the same names; each algorithm's defaults are its own:
+``poil.algos.params``)."""
 
 
 @struct.dataclass
@@ -124,20 +122,20 @@ def update(cfg: Config, state: RefState, batch: Batch, hp: Hparams) -> tuple[Ref
         if cfg.kind == "simpo":
             loss = simpo_loss(lp_e, lp_a, beta=hp.beta, margin=hp.margin, dims=d)
         elif cfg.kind == "slic_hf":
-            loss = slic_hf_loss(lp_e, lp_a, margin=hp.margin, lam=hp.lam)
+            loss = slic_hf_loss(lp_e, lp_a, margin=hp.margin, lam=hp.bc_weight)
         elif cfg.kind == "rrhf":
-            loss = rrhf_loss(lp_e, lp_a, lam=hp.lam, dims=d)
+            loss = rrhf_loss(lp_e, lp_a, lam=hp.bc_weight, dims=d)
         elif cfg.kind == "orpo":
             h = cfg.box_halfwidth
             odds_e = log_odds(spec, mean, log_std, expert, h)
             odds_a = log_odds(spec, mean, log_std, latent_to_action(spec, u), h)
-            loss = orpo_loss(lp_e, odds_e, odds_a, lam=hp.lam)
+            loss = orpo_loss(lp_e, odds_e, odds_a, lam=hp.bc_weight)
         else:  # dpo
             r_mean, r_log_std = distribution(spec, ref_params, batch["observations"])
             r_mean, r_log_std = jax.lax.stop_gradient((r_mean, r_log_std))
             ref_e = latent_log_prob(spec, r_mean, r_log_std, u_expert)
             ref_a = latent_log_prob(spec, r_mean, r_log_std, u)
-            dpo = dpo_loss(lp_e, lp_a, ref_e, ref_a, beta=hp.beta, lam=hp.lam)
+            dpo = dpo_loss(lp_e, lp_a, ref_e, ref_a, beta=hp.beta, lam=hp.bc_weight)
             loss = jnp.where(state.policy.step < cfg.ref_steps, nll_loss(lp_e), dpo)
         return loss, {
             "logp_expert": jnp.mean(lp_e),
@@ -154,7 +152,7 @@ def update(cfg: Config, state: RefState, batch: Batch, hp: Hparams) -> tuple[Ref
     return RefState(policy, ref_params), metrics
 
 
-def _algorithm(kind: Kind, loss: str, reference: str = "none", **defaults: float) -> Algorithm:
+def _algorithm(kind: Kind, loss: str, reference: str = "none") -> Algorithm:
     return Algorithm(
         name=kind,
         config_cls=Config,
@@ -163,14 +161,14 @@ def _algorithm(kind: Kind, loss: str, reference: str = "none", **defaults: float
         update=update,
         policy_params=lambda state: state.policy.params,
         summary=f"{loss}; negative: a policy sample; reference model: {reference}",
-        hparam_defaults=defaults,
         config_defaults={"kind": kind},
     )
 
 
-# Defaults: the methods' own papers where they transfer (SimPO gamma/beta = 0.5, ORPO lambda 0.1).
-SIMPO = _algorithm("simpo", "SimPO: length-normalised margin", beta=2.0, margin=1.0)
-SLIC_HF = _algorithm("slic_hf", "SLiC-HF: log-prob margin hinge + BC", margin=1.0, lam=1.0)
-RRHF = _algorithm("rrhf", "RRHF: normalised log-prob ranking hinge + BC", lam=1.0)
-ORPO = _algorithm("orpo", "ORPO: BC + odds ratio (box-probability odds)", lam=0.1)
-DPO = _algorithm("dpo", "DPO", "the policy frozen after BC pretraining", beta=0.2, lam=0.0)
+# Defaults (poil.algos.params): the methods' own papers where they transfer (SimPO
+# gamma/beta = 0.5, ORPO lambda 0.1).
+SIMPO = _algorithm("simpo", "SimPO: length-normalised margin")
+SLIC_HF = _algorithm("slic_hf", "SLiC-HF: log-prob margin hinge + BC")
+RRHF = _algorithm("rrhf", "RRHF: normalised log-prob ranking hinge + BC")
+ORPO = _algorithm("orpo", "ORPO: BC + odds ratio (box-probability odds)")
+DPO = _algorithm("dpo", "DPO", "the policy frozen after BC pretraining")

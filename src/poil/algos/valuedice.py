@@ -28,7 +28,8 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from poil.algos.base import Algorithm
+from poil.algos.base import Algorithm, hparams_struct
+from poil.algos.params import ValueDICEParams
 from poil.nets.mlp import MLP
 from poil.nets.optim import ADAM, adam_step
 from poil.nets.policy import (
@@ -57,10 +58,7 @@ class Config:
         return MLP((*self.nu_hidden, 1))
 
 
-@struct.dataclass
-class Hparams:
-    lr: float = 1e-3
-    actor_lr: float = 1e-5
+Hparams = hparams_struct(ValueDICEParams)
 
 
 @struct.dataclass

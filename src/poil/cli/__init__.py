@@ -43,19 +43,21 @@ from poil.cli.reproduce import (
 )
 from poil.cli.spelling import normalise, suggestion
 from poil.cli.train import (
+    AlgorithmTrainArgs,
     EvalArgs,
     ExportArgs,
     RunOutput,
-    TrainArgs,
+    TrainHelp,
     algorithm_args,
     run_eval,
     run_export,
     run_train,
 )
+from poil.train.config import AlgorithmChoice
 from poil.validation import did_you_mean, flag
 
 COMMAND_ARGS: dict[str, type] = {
-    "train": TrainArgs,
+    "train": TrainHelp,
     "eval": EvalArgs,
     "export": ExportArgs,
     "collect": CollectArgs,
@@ -94,6 +96,24 @@ DEBUG_VAR = "POIL_DEBUG"
 """Set to 1 for tyro's full boxed messages and Python tracebacks instead of one-line errors."""
 
 
+def _algorithm_first(argv: list[str]) -> list[str]:
+    """``poil train NAME ...`` for what means it: ``poil train --algo NAME ...`` (command lines
+    written before ``poil train NAME``), and ``poil train --flag ...`` with no name, which
+    trains the default algorithm (POIL); ``poil train`` and ``poil train --help`` stay, to list
+    the algorithms."""
+    if argv[:1] != ["train"]:
+        return argv
+    rest = list(argv[1:])
+    for i, word in enumerate(rest):
+        if word == "--algo" and i + 1 < len(rest):
+            return ["train", rest[i + 1], *rest[:i], *rest[i + 2 :]]
+        if word.startswith("--algo="):
+            return ["train", word.split("=", 1)[1], *rest[:i], *rest[i + 1 :]]
+    if rest and rest[0].startswith("-") and rest[0] not in ("-h", "--help"):
+        return ["train", AlgorithmChoice.algo, *rest]
+    return argv
+
+
 def _parse(argv: list[str]):
     """tyro's parse of ``argv``; its boxed error message, when the arguments do not parse,
     becomes one line (``POIL_DEBUG=1`` keeps the box)."""
@@ -101,22 +121,28 @@ def _parse(argv: list[str]):
     import io
     import os
 
-    from poil.algos.fields import FIELDS
+    from poil.algos.params import PARAMS
 
-    algo = argv[1] if argv[:1] == ["train"] and len(argv) > 1 and argv[1] in FIELDS else None
+    argv = _algorithm_first(argv)
+    algo = argv[1] if argv[:1] == ["train"] and len(argv) > 1 and argv[1] in PARAMS else None
     if algo is not None:
         cls: type | None = algorithm_args(algo)
-        renamed = {flag(f.name): flag(f.flag) for f in FIELDS[algo] if f.name != f.flag}
+        declared = PARAMS[algo].declared().items()
+        renamed = {flag(p.record): flag(n) for n, p in declared if p.record}
         argv = argv[:2] + normalise(argv[2:], None, cls)
     else:
         cls = COMMAND_ARGS.get(argv[0]) if argv and argv[0] != "expert" else None
         renamed = {}
         argv = normalise(argv, argv[0] if argv else None, cls)
         if argv[:1] == ["train"] and len(argv) > 1 and not argv[1].startswith("-"):
-            near = did_you_mean(argv[1], FIELDS)
-            if near:
-                print(f"poil: error: no algorithm {argv[1]!r}{near}", file=sys.stderr)
-                raise SystemExit(2)
+            from poil.algos import unknown_algorithm
+
+            near = did_you_mean(argv[1], PARAMS)
+            message = (
+                f"no algorithm {argv[1]!r}{near}" if near else unknown_algorithm(argv[1], PARAMS)
+            )
+            print(f"poil: error: {message}", file=sys.stderr)
+            raise SystemExit(2)
 
     def cli():
         if argv[:1] == ["expert"]:
@@ -136,7 +162,7 @@ def _parse(argv: list[str]):
             sys.stderr.write(captured.getvalue())
             raise
         message = _one_line(captured.getvalue())
-        words = [*COMMAND_ARGS, "expert"] if len(argv) <= 1 else list(FIELDS)
+        words = [*COMMAND_ARGS, "expert"] if len(argv) <= 1 else list(PARAMS)
         hint = suggestion(argv[1:], message, cls, renamed, words)
         print(f"poil: error: {message}" + (f" ({hint})" if hint else ""), file=sys.stderr)
         raise SystemExit(2) from None
@@ -178,7 +204,7 @@ def main(argv: list[str] | None = None) -> None:
     handlers = {
         ExpertTrainArgs: run_expert_train,
         ExpertExportArgs: run_expert_export,
-        TrainArgs: run_train,
+        AlgorithmTrainArgs: run_train,
         EvalArgs: run_eval,
         ExportArgs: run_export,
         CollectArgs: run_collect,
@@ -209,7 +235,7 @@ def main(argv: list[str] | None = None) -> None:
             configure_cpu()
         if isinstance(args, COMPILING):
             enable_compile_cache()
-        handlers[TrainArgs if isinstance(args, RunOutput) else type(args)](args)
+        handlers[AlgorithmTrainArgs if isinstance(args, RunOutput) else type(args)](args)
     except (
         DataError,
         UnknownTaskError,

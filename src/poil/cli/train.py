@@ -11,6 +11,7 @@ from typing import Annotated, Literal
 
 import tyro
 
+from poil.algos.params import PARAMS
 from poil.cli.data_root import DataRoot
 from poil.cli.task_flag import RawEnv, task_name
 from poil.evaluate.video import VIDEO_SIZE
@@ -62,20 +63,21 @@ def with_reading(cfg: TrainConfig, reading: str | None) -> TrainConfig:
     the user set to another value than the reading's is refused, not overridden."""
     if reading is None:
         return cfg
-    from poil.algos.fields import FIELDS
     from poil.reproduce.readings import reading_fields
 
-    options = tuple(f.name for f in FIELDS.get(cfg.algo, ()) if not f.traced)
-    fields = reading_fields(reading, options)
-    defaults = TrainConfig()
-    for name, value in fields.items():
-        given = getattr(cfg, name)
-        if given not in (value, getattr(defaults, name)):
+    fields = reading_fields(reading, cfg.params.option_names())
+    defaults = TrainConfig(algo=cfg.algo)
+    settings = {k: v for k, v in fields.items() if k in defaults.settings()}
+    own = {cfg.params.own_name(k): v for k, v in fields.items() if k not in settings}
+    given = [(n, getattr(cfg, n), getattr(defaults, n), v) for n, v in settings.items()]
+    given += [(n, getattr(cfg.params, n), None, v) for n, v in own.items()]
+    for name, value, default, wanted in given:
+        if value not in (wanted, default):
             raise ConfigError(
-                f"{flag(name)} {_shown(given)}: --reading {reading} sets {flag(name)} "
-                f"{_shown(value)} (leave it out, or drop --reading)"
+                f"{flag(name)} {_shown(value)}: --reading {reading} sets {flag(name)} "
+                f"{_shown(wanted)} (leave it out, or drop --reading)"
             )
-    return dataclasses.replace(cfg, **fields)
+    return dataclasses.replace(cfg, **settings, params=dataclasses.replace(cfg.params, **own))
 
 
 def _shown(value: object) -> str:
@@ -89,35 +91,35 @@ class RequiredDataset:
     dataset: Annotated[str, tyro.conf.arg(help_behavior_hint="(required)")] = ""
 
 
-@dataclass(frozen=True)
-class TrainArgs(RequiredDataset, RunOutput, DataRoot, RawEnv, TrainConfig):
-    """Train on expert demonstrations; seeds x hyper-parameters train as one program. This form
-    takes every algorithm's fields under their shared names (--lam is POIL's BC weight, O-DICE's
-    Lambda and MCNN's distance scale); `poil train NAME --help` shows one algorithm's own fields,
-    names and defaults (NAME: bc, bc_ent, bc_mse, dpo, iq_learn, mcnn, odice, orpo, poil, rrhf,
-    simpo, slic_hf, valuedice)."""
+ALGORITHM_NAMES = ", ".join(PARAMS)
 
-    def config(self) -> TrainConfig:
-        fields = fields_of(self, TrainConfig)
-        cfg = TrainConfig(**{**fields, "task": task_name(self.task, self.raw_env)})
-        return with_reading(cfg, self.reading)
+
+@dataclass(frozen=True)
+class TrainHelp:
+    __doc__ = (
+        "Train an algorithm on expert demonstrations: `poil train NAME --dataset ...`; seeds x "
+        f"hyper-parameters train as one program (NAME: {ALGORITHM_NAMES}; `poil train NAME "
+        "--help` shows its fields, names and defaults)."
+    )
+
+    def validate(self) -> None:
+        raise ConfigError(f"poil train NAME: expected an algorithm ({ALGORITHM_NAMES})")
 
 
 @dataclass(frozen=True)
 class AlgorithmTrainArgs(RequiredDataset, RunOutput, DataRoot, RawEnv, RunSettings):
     """``poil train NAME``: the run's settings plus one algorithm's own fields (added by
-    :func:`algorithm_args`); the same ``TrainConfig`` as ``poil train --algo NAME``."""
+    :func:`algorithm_args`)."""
 
     def config(self) -> TrainConfig:
-        from poil.algos.fields import FIELDS
-
+        cls = PARAMS[self.algo]  # type: ignore[attr-defined]
         own = {}
-        for f in FIELDS[self.algo]:  # type: ignore[attr-defined]
-            value, default = getattr(self, f.flag), (f.default,) if f.traced else f.default
-            # The default stays unset, as in `--algo NAME`: one run directory for both forms.
-            own[f.name] = None if value == default else value
+        for name, p in cls.declared().items():
+            value = getattr(self, name)
+            # The default stays unset: one run directory whether or not it is spelled out.
+            own[name] = None if value == ((p.default,) if p.traced else p.default) else value
         settings = {**fields_of(self, RunSettings), "task": task_name(self.task, self.raw_env)}
-        cfg = TrainConfig(algo=self.algo, **settings, **own)  # type: ignore[attr-defined]
+        cfg = TrainConfig(algo=self.algo, **settings, params=cls(**own))  # type: ignore[attr-defined]
         return with_reading(cfg, self.reading)
 
     def validate(self) -> None:
@@ -127,15 +129,13 @@ class AlgorithmTrainArgs(RequiredDataset, RunOutput, DataRoot, RawEnv, RunSettin
 def algorithm_args(name: str) -> type[AlgorithmTrainArgs]:
     """The arguments of ``poil train NAME``: :class:`AlgorithmTrainArgs` with the algorithm's
     hyper-parameters (several values each: members of one program) and options."""
-    from poil.algos.fields import FIELDS
-
     own = [
         (
-            f.flag,
-            Annotated[tuple[float, ...] if f.traced else f.kind, tyro.conf.arg(help=f.help)],
-            dataclasses.field(default=(f.default,) if f.traced else f.default),
+            field_name,
+            Annotated[tuple[float, ...] if p.traced else p.kind, tyro.conf.arg(help=p.help)],
+            dataclasses.field(default=(p.default,) if p.traced else p.default),
         )
-        for f in FIELDS[name]
+        for field_name, p in PARAMS[name].declared().items()
     ]
     doc = f"Train {name} on expert demonstrations; seeds x hyper-parameters train as one program."
     return dataclasses.make_dataclass(
@@ -258,7 +258,7 @@ def format_summary(summary: dict) -> str:
     return "\n".join(lines)
 
 
-def run_train(args: TrainArgs | AlgorithmTrainArgs) -> None:
+def run_train(args: AlgorithmTrainArgs) -> None:
     from poil.train.run import train
     from poil.train.run_dir import RunDir
 

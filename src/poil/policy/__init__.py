@@ -109,7 +109,7 @@ def _algo_config(meta: dict[str, Any], source: str | Path) -> Any:
     """The config that rebuilds the file's policy: its algorithm's, or an expert actor's."""
     from poil.algos import get_algorithm
     from poil.train.config import TrainConfig
-    from poil.train.run import chosen_options, policy_spec
+    from poil.train.run import make_algo_config, policy_spec
 
     if trained_by(meta) == EXPERT_TRAINER:
         from poil.nets.policy import PolicySpec
@@ -128,7 +128,7 @@ def _algo_config(meta: dict[str, Any], source: str | Path) -> Any:
     cfg = TrainConfig.from_json(meta["config"])
     algo = get_algorithm(meta["algo"])
     spec = policy_spec(cfg, int(meta["obs_dim"]), int(meta["act_dim"]))
-    return algo.make_config(spec, **chosen_options(algo, cfg))
+    return make_algo_config(algo, cfg, spec)
 
 
 def _act_fn(algo: str, config: Any, deterministic: bool) -> Any:

@@ -41,21 +41,24 @@ from poil.validation import ConfigError
 def train_config(group: Group, scale: Scale, dataset: str) -> TrainConfig:
     cell = group.cells[0]
     demos = scale.demos_trained(cell.demos)
-    return TrainConfig(
-        algo=cell.algo,
-        task=cell.task,
-        dataset=dataset,
-        traj=cell.traj,
-        demos=demos,
-        steps=scale.steps,
-        seeds=scale.seeds,
-        eval_every=scale.eval_every,
-        eval_dense_every=scale.eval_dense_every,
-        eval_dense_window=scale.eval_dense_window,
-        eval_episodes=scale.eval_episodes,
-        head=cell.head,
-        **{k: tuple(v) for k, v in group.grid.items()},
-        **dict(cell.options),
+    # A record: the experiments name every field as runs record them (poil.algos.params).
+    return TrainConfig.from_json(
+        {
+            "algo": cell.algo,
+            "task": cell.task,
+            "dataset": dataset,
+            "traj": cell.traj,
+            "demos": demos,
+            "steps": scale.steps,
+            "seeds": scale.seeds,
+            "eval_every": scale.eval_every,
+            "eval_dense_every": scale.eval_dense_every,
+            "eval_dense_window": scale.eval_dense_window,
+            "eval_episodes": scale.eval_episodes,
+            "head": cell.head,
+            **{k: tuple(v) for k, v in group.grid.items()},
+            **dict(cell.options),
+        }
     )
 
 

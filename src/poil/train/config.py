@@ -11,28 +11,20 @@ import hashlib
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal, get_args
+from typing import Any, Literal
 
-from poil.algos.fields import FIELDS, Negative, NegativeGrad
+from poil.algos.params import PARAMS, RECORD_NAMES, Params, own_flag, params_of, to_record
 from poil.validation import (
     ConfigError,
     flag,
     require_bool,
     require_choice,
     require_float,
-    require_floats,
     require_int,
     require_widths,
 )
 
-_CHOICES = {
-    "head": ("gauss", "tanh"),
-    "log_std": ("state", "vector"),
-    "negative": get_args(Negative),
-    "negative_grad": get_args(NegativeGrad),
-    "q_bound": ("tanh", "none"),
-}
-_REQUIRED = ("head", "log_std")
+_CHOICES = {"head": ("gauss", "tanh"), "log_std": ("state", "vector")}
 
 
 def selection_label(traj: int | None, demos: int | None) -> str:
@@ -43,7 +35,7 @@ def selection_label(traj: int | None, demos: int | None) -> str:
 
 @dataclass(frozen=True)
 class AlgorithmChoice:
-    """Which algorithm trains (first on the command line: ``poil train --algo NAME``)."""
+    """Which algorithm trains (first on the command line: ``poil train NAME``)."""
 
     algo: str = "poil"
     """Algorithm: poil, bc, bc_ent, bc_mse, dpo, iq_learn, mcnn, odice, orpo, rrhf, simpo,
@@ -106,62 +98,53 @@ class RunSettings:
 @dataclass(frozen=True)
 class TrainConfig(RunSettings, AlgorithmChoice):
     """Everything that determines a run's numbers: the run's settings, the algorithm and its
-    hyper-parameters and options, under field names the algorithms share (what each means
-    for each algorithm, with its own name: ``poil train NAME --help``, ``poil.algos.fields``)."""
+    parameters (``poil.algos.params``: its hyper-parameters and options, None where the
+    algorithm's default)."""
 
-    beta: tuple[float, ...] | None = None
-    """beta of the preference losses (poil 0.2, dpo 0.2, orpo 1, rrhf 1, simpo 2, slic_hf 1);
-    several values train as members of one program. None: the algorithm's default."""
-    lam: tuple[float, ...] | None = None
-    """lambda: the BC weight of POIL and the preference family (poil 0, dpo 0, orpo 0.1, rrhf 1,
-    simpo 1, slic_hf 1), O-DICE's Lambda (odice 0.4), MCNN's distance scale (mcnn 1). None:
-    the algorithm's default."""
-    lr: tuple[float, ...] | None = None
-    """Adam learning rate(s), the critic's where there is one: 0.0003 (odice 0.0001, valuedice
-    0.001). None: the algorithm's default."""
-    actor_lr: tuple[float, ...] | None = None
-    """The actor's learning rate (iq_learn 3e-05, valuedice 1e-05). None: the default."""
-    margin: tuple[float, ...] | None = None
-    """The preference family's target margin (dpo 0, orpo 0, rrhf 0, simpo 1, slic_hf 1). None:
-    the algorithm's default."""
-    alpha: tuple[float, ...] | None = None
-    """bc_ent: weight of the entropy bonus (0.1); iq_learn: the temperature (0.01). None: the
-    algorithm's default."""
-    eta: tuple[float, ...] | None = None
-    """O-DICE: weight of the backward residual (odice 1). None: the algorithm's default."""
-    weight_decay: tuple[float, ...] | None = None
-    """O-DICE: L2 weight decay of the policy, PyTorch Adam style (odice 1e-05). None: the
-    algorithm's default."""
-    sigmoid: bool | None = None
-    """POIL: log-sigmoid preference loss (True) or the linear loss of Eq. 6 (False)."""
-    negative: Negative | None = None
-    """POIL: negative action drawn from the policy ('sample') or its mean ('mean')."""
-    negative_grad: NegativeGrad | None = None
-    """POIL: let gradients flow through the sampled negative ('reparam'), not through the sample
-    ('detach'), or not through its log-probability at all ('stop')."""
-    ref_steps: int | None = None
-    """dpo: BC updates before the policy is frozen as the reference."""
-    box_halfwidth: float | None = None
-    """orpo: half-width of the action box whose probability defines the odds."""
-    q_bound: Literal["tanh", "none"] | None = None
-    """iq_learn: bound Q by tanh(raw) / (1 - gamma) ('tanh', default) or leave it unbounded."""
-    memory_frac: float | None = None
-    """mcnn: memories as a fraction of the training rows (default 0.1)."""
-    lipschitz: float | None = None
-    """mcnn: L, the bound on the network's part of the action (default 1.0)."""
-    memory_seed: int | None = None
-    """mcnn: seed of the neural gas that builds the memories (default 0)."""
+    params: Params | None = None
+    """The algorithm's parameters (its ``poil.algos.params`` dataclass); None: all defaults."""
+
+    def __post_init__(self) -> None:
+        if self.algo not in PARAMS:
+            return  # validate() names it
+        cls = PARAMS[self.algo]
+        if self.params is None:
+            object.__setattr__(self, "params", cls())
+        elif type(self.params) is not cls:
+            raise ConfigError(
+                f"{self.algo}: expected its parameters ({cls.__name__}), got "
+                f"{type(self.params).__name__}"
+            )
+
+    @classmethod
+    def build(cls, **fields: Any) -> TrainConfig:
+        """A config from run settings and the algorithm's own parameter names in one list:
+        ``TrainConfig.build(algo="poil", steps=60, bc_weight=(0.0, 1.0))``."""
+        settings = {f.name for f in dataclasses.fields(cls)} - {"params"}
+        algo = fields.get("algo", AlgorithmChoice.algo)
+        own = {k: v for k, v in fields.items() if k not in settings}
+        given = {k: v for k, v in fields.items() if k in settings}
+        if algo not in PARAMS and not own:
+            return cls(**given)  # validate() names the algorithm
+        declared = params_of(algo).declared()
+        for name in own:
+            if name not in declared:
+                raise ConfigError(
+                    f"{algo} has no parameter {flag(name)} "
+                    f"(it has {', '.join(flag(n) for n in declared)})"
+                )
+        return cls(**given, params=params_of(algo)(**own))
+
+    def replace_params(self, **own: Any) -> TrainConfig:
+        """This config with some of its parameters set (by the algorithm's own names)."""
+        return dataclasses.replace(self, params=dataclasses.replace(self.params, **own))
 
     def validate(self) -> TrainConfig:
         """Every field in its range and among its choices (``ConfigError`` naming the first
-        that is not); returns the config. Which hyper-parameters and options the chosen
-        algorithm has is checked by ``poil.train.run.check_algorithm`` (it needs the registry)."""
+        that is not); returns the config."""
         if not self.algo:
-            raise ConfigError("--algo is required (see `poil train --help` for the list)")
-        if self.algo not in FIELDS:  # the registry's names, without importing it
-            from poil.algos import unknown_algorithm
-
-            raise unknown_algorithm(self.algo, FIELDS)
+            raise ConfigError("an algorithm is required: poil train NAME (`poil train --help`)")
+        params_of(self.algo)
         if not self.task:
             raise ConfigError("--task is required")
         if not self.dataset:
@@ -173,13 +156,7 @@ class TrainConfig(RunSettings, AlgorithmChoice):
         require_int("eval_seed", self.eval_seed, 0)
         for name in ("traj", "demos"):
             require_int(name, getattr(self, name), 1, optional=True)
-        for name in ("ref_steps", "memory_seed"):
-            require_int(name, getattr(self, name), 0, optional=True)
         require_widths("hidden", self.hidden)
-        for name in ("beta", "lr", "actor_lr"):
-            require_floats(name, getattr(self, name), 0.0, low_open=True)
-        for name in ("lam", "margin", "alpha", "eta", "weight_decay"):
-            require_floats(name, getattr(self, name), 0.0)
         require_float("tanh_eps", self.tanh_eps, 0.0, 1.0, low_open=True, high_open=True)
         require_float("log_std_min", self.log_std_min)
         require_float("log_std_max", self.log_std_max)
@@ -188,23 +165,32 @@ class TrainConfig(RunSettings, AlgorithmChoice):
                 f"--log-std-min / --log-std-max: expected min < max, got {self.log_std_min!r} "
                 f"and {self.log_std_max!r}"
             )
-        require_float("box_halfwidth", self.box_halfwidth, 0.0, low_open=True, optional=True)
-        require_float("memory_frac", self.memory_frac, 0.0, 1.0, low_open=True, optional=True)
-        require_float("lipschitz", self.lipschitz, 0.0, low_open=True, optional=True)
-        require_bool("sigmoid", self.sigmoid, optional=True)
         require_bool("normalize_obs", self.normalize_obs)
         for name, choices in _CHOICES.items():
-            require_choice(name, getattr(self, name), choices, optional=name not in _REQUIRED)
+            require_choice(name, getattr(self, name), choices)
+        self.params.validate()
         return self
 
+    def settings(self) -> dict[str, Any]:
+        """The run's settings and algorithm, by field name (everything but the parameters)."""
+        return {
+            f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "params"
+        }
+
     def to_json(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        """The run record's config: the settings, and the parameters under their record
+        names (``poil.algos.params``), every one present (None: the default)."""
+        return {**self.settings(), **to_record(self.params)}
 
     @classmethod
     def from_json(cls, d: dict[str, Any]) -> TrainConfig:
-        known = {f.name for f in dataclasses.fields(cls)}
-        d = {k: (tuple(v) if isinstance(v, list) else v) for k, v in d.items() if k in known}
-        return cls(**d)
+        """From a record; its parameters by their record names."""
+        settings = {f.name for f in dataclasses.fields(cls)} - {"params"}
+        given = {k: (tuple(v) if isinstance(v, list) else v) for k, v in d.items()}
+        algo = given.get("algo", AlgorithmChoice.algo)
+        recorded = {k: given[k] for k in RECORD_NAMES if given.get(k) is not None}
+        params = params_of(algo).from_record(recorded)
+        return cls(**{k: v for k, v in given.items() if k in settings}, params=params)
 
     def digest(self) -> str:
         return hashlib.sha256(json.dumps(self.to_json(), sort_keys=True).encode()).hexdigest()[:8]
@@ -215,16 +201,22 @@ class TrainConfig(RunSettings, AlgorithmChoice):
 
 
 def config_differences(recorded: TrainConfig, given: TrainConfig) -> tuple[str, ...]:
-    """Each field two configs differ in, as ``--steps: 200 recorded, 400 given``."""
+    """Each field two configs differ in, as ``--steps: 200 recorded, 400 given`` (parameters
+    under the algorithm's own names)."""
 
     def shown(value: Any) -> str:
         return " ".join(map(str, value)) if isinstance(value, tuple) else str(value)
 
+    pairs = [(n, v, given.settings()[n]) for n, v in recorded.settings().items()]
+    if recorded.algo == given.algo:
+        pairs += [
+            (n, getattr(recorded.params, n), getattr(given.params, n))
+            for n in recorded.params.declared()
+        ]
     return tuple(
-        f"{flag(f.name)}: {shown(getattr(recorded, f.name))} recorded, "
-        f"{shown(getattr(given, f.name))} given"
-        for f in dataclasses.fields(TrainConfig)
-        if getattr(recorded, f.name) != getattr(given, f.name)
+        f"{flag(name)}: {shown(old)} recorded, {shown(new)} given"
+        for name, old, new in pairs
+        if old != new
     )
 
 
@@ -244,18 +236,14 @@ def setting_flags(cfg: TrainConfig) -> str:
     fields that differ from the defaults (the clamp with the tanh head only) and every option
     the run sets, under the algorithm's own names (``--head tanh --tanh-eps 0.001
     --negative-grad detach``); "" for the defaults."""
-    from poil.algos.fields import OPTION_FIELDS, own_flag
-
     defaults = TrainConfig()
     shown = []
-    for name in (*_POLICY_FIELDS, *OPTION_FIELDS):
-        value = getattr(cfg, name)
-        if name == "tanh_eps" and cfg.head != "tanh":
-            continue
-        if value is None or (name in _POLICY_FIELDS and value == getattr(defaults, name)):
-            continue
+    policy = {n: getattr(cfg, n) for n in _POLICY_FIELDS if getattr(cfg, n) != getattr(defaults, n)}
+    if cfg.head != "tanh":
+        policy.pop("tanh_eps", None)
+    for name, value in {**policy, **cfg.params.chosen_options()}.items():
         if isinstance(value, bool):
-            shown.append(flag(own_flag(cfg.algo, name)) + ("" if value else " false"))
+            shown.append(flag(name) + ("" if value else " false"))
             continue
         value = (
             " ".join(map(str, value))
@@ -264,14 +252,13 @@ def setting_flags(cfg: TrainConfig) -> str:
             if isinstance(value, float)
             else value
         )
-        shown.append(f"{flag(own_flag(cfg.algo, name))} {value}")
+        shown.append(f"{flag(name)} {value}")
     return " ".join(shown)
 
 
 def hparams_label(algo: str, hparams: dict[str, float]) -> str:
-    """A member's hyper-parameters under the algorithm's own names: ``beta=0.2, bc_weight=0``."""
-    from poil.algos.fields import own_flag
-
+    """A member's hyper-parameters (as runs record them) under the algorithm's own names:
+    ``beta=0.2, bc_weight=0``."""
     return ", ".join(f"{own_flag(algo, k)}={v:g}" for k, v in hparams.items())
 
 

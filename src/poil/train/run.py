@@ -20,7 +20,6 @@ import numpy as np
 
 from poil.algos import get_algorithm
 from poil.algos.base import Algorithm
-from poil.algos.fields import HPARAM_FIELDS, OPTION_FIELDS
 from poil.data.dataset import ExpertDataset
 from poil.data.loaders import load_dataset
 from poil.devices import CpuLayout, current_layout
@@ -40,62 +39,32 @@ from poil.train.policy_keeper import PolicyKeeper
 from poil.train.run_dir import RunDir, RunExistsError
 from poil.train.sinks import Sinks, check_log
 from poil.types import DataStats
-from poil.validation import ConfigError, flag
 
 CHECKPOINT_EVERY_S = 300.0
 """Longest stretch of training between checkpoints (big groups run minutes per chunk)."""
 
 
 def expand_members(algo: Algorithm, cfg: TrainConfig) -> list[Member]:
-    """Seeds x the grid of the algorithm's traced hyper-parameters, as a list of members."""
-    given = {name: getattr(cfg, name) for name in HPARAM_FIELDS}
-    defaults = algo.default_hparams()
-    grid: dict[str, tuple[float, ...]] = {}
-    for name, values in given.items():
-        if values is not None and name not in algo.hparam_names:
-            raise ConfigError(
-                f"algorithm {algo.name!r} has no hyper-parameter {flag(name)} "
-                f"(it has {', '.join(flag(n) for n in algo.hparam_names)})"
-            )
-    for name in algo.hparam_names:
-        if name not in given:
-            raise ValueError(f"algorithm {algo.name!r}: hyper-parameter {name!r} has no CLI field")
-        values = given.get(name)
-        grid[name] = tuple(values) if values else (float(getattr(defaults, name)),)
+    """Seeds x the grid of the algorithm's traced hyper-parameters (its defaults where unset),
+    as a list of members; their hyper-parameters under the record's names."""
+    grid = cfg.params.grid()
     seeds = range(cfg.seed_offset, cfg.seed_offset + cfg.seeds)
-    names = list(grid)
     return [
-        Member(seed, dict(zip(names, combo, strict=True)))
+        Member(seed, dict(zip(grid, combo, strict=True)))
         for combo in itertools.product(*grid.values())
         for seed in seeds
     ]
-
-
-def chosen_options(algo: Algorithm, cfg: TrainConfig) -> dict[str, Any]:
-    """The options ``cfg`` sets; one the algorithm does not have is refused, never ignored."""
-    chosen = {k: getattr(cfg, k) for k in OPTION_FIELDS if getattr(cfg, k) is not None}
-    unknown = set(chosen) - set(algo.option_names)
-    if unknown:
-        raise ConfigError(
-            f"algorithm {algo.name!r} has no option(s) "
-            f"{', '.join(flag(k) for k in sorted(unknown))} "
-            f"(it has {', '.join(flag(k) for k in algo.option_names) or 'none'})"
-        )
-    return chosen
 
 
 def check_config(cfg: TrainConfig) -> Algorithm:
     """Every argument of ``cfg`` (ranges, choices, the algorithm's own hyper-parameters and
     options), before anything is read or written; returns the algorithm."""
     cfg.validate()
-    algo = get_algorithm(cfg.algo)
-    expand_members(algo, cfg)
-    chosen_options(algo, cfg)
-    return algo
+    return get_algorithm(cfg.algo)
 
 
 def make_algo_config(algo: Algorithm, cfg: TrainConfig, spec: PolicySpec) -> Any:
-    return algo.make_config(spec, **chosen_options(algo, cfg))
+    return algo.make_config(spec, **cfg.params.chosen_options())
 
 
 class DataChangedError(RunExistsError):
@@ -148,7 +117,7 @@ def trainer_for(
     algo = get_algorithm(cfg.algo)
     spec = policy_spec(cfg, data.obs_dim, data.act_dim)
     members = expand_members(algo, cfg)
-    hps = [algo.hparams_cls(**{k: jnp.float32(v) for k, v in m.hparams.items()}) for m in members]
+    hps = [algo.hparams(m.hparams) for m in members]
     arrays = {
         "observations": data.observations,
         "actions": data.actions,
