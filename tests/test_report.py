@@ -177,6 +177,16 @@ def test_the_check_catches_a_number_or_a_row_that_differs():
     ]
 
 
+def test_the_beyond_block_is_what_poil_beyond_computes_from_the_stores():
+    """The numbers and the recommendation of "Beyond the paper" are ``poil beyond``'s from the
+    stores now, line for line (`poil beyond --refresh docs/REPORT.md` rewrites them)."""
+    from poil.reproduce import beyond
+
+    block = beyond.report_block(REPORT.read_text())
+    assert any(line.startswith("| SimPO | R0 |") for line in block)  # not vacuous
+    assert block == beyond.block_lines(ROOT / "results")
+
+
 def test_refresh_rewrites_the_verbatim_tables_and_their_group_count(tmp_path):
     """A report whose verbatim table is stale (one number, the group count) gets the store's
     numbers back; a table with its own columns is left as it is."""

@@ -1,4 +1,5 @@
-"""Behaviour cloning on the same policy as POIL.
+"""Behaviour cloning on the same policy as POIL. None of the three has a preference negative
+or a reference model.
 
 * ``bc``: Gaussian negative log-likelihood, -log pi(a_E|s) (paper Eq. 4; POIL's lambda term alone).
 * ``bc_mse``: mean squared error between the deterministic action and a_E. For the tanh head the
@@ -9,7 +10,8 @@
   amounts to BC plus entropy regularisation: with a reparameterised negative, POIL's gradient
   through log pi(a|s) is an entropy gradient scaled by the sigmoid weight (the reparameterised
   sample's pathwise gradient of -log pi(a|s) is the entropy's), so this is the baseline that
-  tests it.
+  tests it. Negative: none (its one sample estimates the entropy, always reparameterised, so
+  ``negative`` and ``negative_grad`` do not apply); reference model: none.
 """
 
 from __future__ import annotations

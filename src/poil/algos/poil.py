@@ -4,6 +4,8 @@ For expert pairs (s, a_E) and an agent action a ~ pi(.|s) drawn from the current
 
     L = -log sigma(beta (log pi(a_E|s) - log pi(a|s))) + lambda * (-log pi(a_E|s))
 
+No reference model (Section 3): the negative is the current policy's own sample.
+
 Switches for the paper's ablations (Section 4.3.1):
 * ``sigmoid=False``: the linear loss of Eq. 6, -beta (log pi(a_E|s) - log pi(a|s)).
 * ``negative="mean"``: the negative is the policy's mean mu(s) ("w/o stochastic").

@@ -8,19 +8,31 @@ per-dimension average, as the per-token average). ``lp_E``/``lp_A`` below are lo
 log pi(a|s); each method's original form is in the paper cited beside it.
 
 * ``simpo`` (Meng et al. 2024): -log sigma(beta (lp_E - lp_A) / d - margin).
+  Negative: the policy sample (mu(s) with ``negative="mean"``) through lp_A, its gradient as
+  ``negative_grad`` sets; reference model: none.
 * ``slic_hf`` (Zhao et al. 2023, reference-free calibration form):
   max(0, margin - lp_E + lp_A) + lam * (-lp_E).
+  Negative: as SimPO's (lp_A, per ``negative`` and ``negative_grad``); reference model: none.
 * ``rrhf`` (Yuan et al. 2023), one negative: max(0, lp_A / d - lp_E / d) + lam * (-lp_E).
+  Negative: as SimPO's (lp_A, per ``negative`` and ``negative_grad``); reference model: none.
 * ``orpo`` (Hong et al. 2024): -lp_E + lam * (-log sigma(log odds(a_E) - log odds(a))).
   Odds need a probability, and a density is not one (log pi(a|s) is often > 0). The bounded
   surrogate used here is the probability of a box of half-width ``box_halfwidth`` (in the
   normalised action space) around the action, per dimension under the policy's Gaussian (in
   latent space for the tanh head), averaged over dimensions in log space as ORPO averages over
   tokens: log p = mean_d log P(|x_d - a_d| < h). It lies in (0, 1), so the odds are defined.
+  Negative: the odds of a = head(u), u the policy sample (mu(s) with ``negative="mean"``);
+  ``detach`` stops the gradient through u, ``stop`` changes nothing (it stops lp_A, which the
+  loss does not use); reference model: none.
 * ``dpo`` (Rafailov et al. 2023) with a frozen reference, to test POIL's "no reference model"
   claim, SPIN-like: for the first ``ref_steps`` updates the policy is trained by BC; then it is
   frozen as pi_ref and the loss becomes
   -log sigma(beta ((lp_E - lp_E^ref) - (lp_A - lp_A^ref))) + lam * (-lp_E).
+  Negative: the policy sample u, scored by pi (lp_A, per ``negative_grad``) and by pi_ref
+  (lp_A^ref: pi_ref's mean and log-std under stop-gradient, u's path kept unless detached).
+  Reference model: yes, this run's own policy after ``ref_steps`` updates of -lp_E, which is
+  BC's loss on the run's head, ``tanh_eps``, log-std and learning rate, so the reference of a
+  reading's DPO is trained under that reading (the optimiser state carries on into DPO).
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """The ``poil`` command: train, eval, export, collect, bench, reproduce, status, table, compare,
-plot, claims, index, readme-table; and ``poil expert train | export`` for experts of your own
-(``poil expert --help``)."""
+plot, claims, beyond, index, readme-table; and ``poil expert train | export`` for experts of
+your own (``poil expert --help``)."""
 
 from __future__ import annotations
 
@@ -22,9 +22,11 @@ from poil.cli.collect import (
 )
 from poil.cli.data_root import DataRoot
 from poil.cli.report import (
+    BeyondArgs,
     ClaimsArgs,
     IndexArgs,
     ReadmeTableArgs,
+    run_beyond,
     run_claims,
     run_index,
     run_readme_table,
@@ -66,6 +68,7 @@ COMMAND_ARGS: dict[str, type] = {
     "compare": CompareArgs,
     "plot": PlotArgs,
     "claims": ClaimsArgs,
+    "beyond": BeyondArgs,
     "index": IndexArgs,
     "readme-table": ReadmeTableArgs,
 }
@@ -189,6 +192,7 @@ def main(argv: list[str] | None = None) -> None:
         CompareArgs: run_compare,
         PlotArgs: run_plot,
         ClaimsArgs: run_claims,
+        BeyondArgs: run_beyond,
         IndexArgs: run_index,
         ReadmeTableArgs: run_readme_table,
     }

@@ -1,7 +1,7 @@
-"""``poil claims | index | readme-table``: what the results stores say, in the forms
+"""``poil claims | beyond | index | readme-table``: what the results stores say, in the forms
 docs/REPORT.md and results/README.md quote them. They read the stores and write nothing but
-results/README.md's index (``index``) and a report's captioned tables (``readme-table
---refresh``)."""
+results/README.md's index (``index``), a report's captioned tables (``readme-table
+--refresh``) and its "Beyond the paper" block and figure (``beyond --refresh --plot``)."""
 
 from __future__ import annotations
 
@@ -21,6 +21,23 @@ class ClaimsArgs:
     """Where the experiments' results stores are."""
     work: str = "runs/reproduce"
     """Run directories of groups finished but not yet stored."""
+
+
+@dataclass(frozen=True)
+class BeyondArgs:
+    """Which loss to use from one demonstration (docs/REPORT.md, "Beyond the paper"): per
+    reading and loss, IQM [95% CI] and P(> BC) [95% CI] against BC over the slices both have,
+    the runs in, and the recommendation the numbers give; "not yet run" where a store or a loss
+    is not in yet."""
+
+    results: str = "results"
+    """Where the experiments' results stores are."""
+    plot: str | None = None
+    """Also draw the intervals, one panel per reading, to this path, as PNG and SVG (e.g.
+    results/report/which_loss.svg)."""
+    refresh: Annotated[str | None, tyro.conf.arg(metavar="REPORT")] = None
+    """Instead of printing the block: rewrite it between its markers in this report (e.g.
+    docs/REPORT.md)."""
 
 
 @dataclass(frozen=True)
@@ -60,6 +77,20 @@ def run_claims(args: ClaimsArgs) -> None:
     from poil.reproduce.claims import claims_lines
 
     print("\n".join(claims_lines(Path(args.results), Path(args.work))))
+
+
+def run_beyond(args: BeyondArgs) -> None:
+    from poil.reproduce import beyond
+
+    if args.plot is not None:
+        from poil.reproduce.plot import losses_plot
+
+        for path in losses_plot(beyond.beyond_rows(args.results), Path(args.plot)):
+            print(path)
+    if args.refresh is not None:
+        print(beyond.refresh(Path(args.refresh), args.results))
+    else:
+        print("\n".join(beyond.block_lines(args.results)))
 
 
 def run_index(args: IndexArgs) -> None:

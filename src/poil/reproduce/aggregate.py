@@ -51,6 +51,26 @@ def probability_of_improvement(x: list[np.ndarray], y: list[np.ndarray]) -> floa
     return float(np.mean(probs))
 
 
+def probability_of_improvement_ci(
+    x: list[np.ndarray], y: list[np.ndarray], reps: int = 2000, seed: int = 0, level: float = 0.95
+) -> tuple[float, float, float]:
+    """(P(X > Y), low, high): ``probability_of_improvement`` with its stratified-bootstrap
+    interval, X's seeds and Y's resampled with replacement within each task, independently (as
+    rliable's interval of the probability of improvement). Each draw is the statistic of
+    ``probability_of_improvement`` on the resampled seeds, all draws of a task at once."""
+    rng = np.random.default_rng(seed)
+    draws = np.zeros(reps)
+    for a, b in zip(x, y, strict=True):
+        a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
+        xa = a[rng.integers(0, len(a), (reps, len(a)))][:, :, None]
+        yb = b[rng.integers(0, len(b), (reps, len(b)))][:, None, :]
+        draws += np.mean((xa > yb) + 0.5 * (xa == yb), axis=(1, 2))
+    draws /= len(x)
+    q = (1.0 - level) / 2.0
+    point = probability_of_improvement(x, y)
+    return point, float(np.quantile(draws, q)), float(np.quantile(draws, 1.0 - q))
+
+
 def _scores_by_method(rows: list[dict[str, Any]], metric: str) -> dict[str, dict[tuple, list]]:
     """method -> (task, selection) -> the seeds' values of ``metric``."""
     by: dict[str, dict[tuple, list[float]]] = defaultdict(lambda: defaultdict(list))
@@ -100,6 +120,7 @@ def _compare(by: dict[str, dict[tuple, list]], a: str, b: str) -> dict[str, Any]
         "reference_iqm": stratified_bootstrap_ci(xs),
         "iqm": stratified_bootstrap_ci(ys),
         "p_reference_better": probability_of_improvement(xs, ys),
+        "p_reference_better_ci": probability_of_improvement_ci(xs, ys),
     }
 
 
@@ -107,7 +128,8 @@ def compare(
     rows: list[dict[str, Any]], a: str, b: str, metric: str = "last10_score"
 ) -> dict[str, Any] | None:
     """``a`` against ``b`` over the task slices both have: ``a``'s IQM [95% CI]
-    (``reference_iqm``), ``b``'s (``iqm``) and P(a > b); None while they share no slice."""
+    (``reference_iqm``), ``b``'s (``iqm``) and P(a > b), alone and with its 95% CI
+    (``p_reference_better_ci``: (point, low, high)); None while they share no slice."""
     return _compare(_scores_by_method(rows, metric), a, b)
 
 

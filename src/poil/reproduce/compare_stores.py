@@ -71,9 +71,10 @@ def compare_stores(
 ) -> list[dict[str, Any]]:
     """``a`` (``EXPERIMENT:SCALE:METHOD``) against each of ``others`` (the same, or
     ``EXPERIMENT:SCALE`` for every method of that store but ``a`` itself): one entry per B,
-    with ``slices`` (shared task slices), ``a_iqm``, ``b_iqm`` ((point, lo, hi)) and
-    ``p_a_better``; an entry with no shared slice has ``slices`` empty and nothing else.
-    ``datasets_differ`` lists the shared slices whose two stores read different datasets."""
+    with ``slices`` (shared task slices), ``a_iqm``, ``b_iqm`` ((point, lo, hi)),
+    ``p_a_better`` and its 95% CI ``p_a_better_ci`` ((point, lo, hi)); an entry with no shared
+    slice has ``slices`` empty and nothing else. ``datasets_differ`` lists the shared slices
+    whose two stores read different datasets."""
     if metric not in METRICS:
         raise ValueError(f"compare: metric {metric!r}: expected one of {METRICS}")
     results = Path(results)
@@ -99,6 +100,7 @@ def compare_stores(
                     a_iqm=e["reference_iqm"],
                     b_iqm=e["iqm"],
                     p_a_better=e["p_reference_better"],
+                    p_a_better_ci=e["p_reference_better_ci"],
                     datasets_differ=_datasets_differ(rows_a, rows_b, e["slices"]),
                 )
             out.append(entry)
