@@ -1,7 +1,7 @@
 """Every config poil has recorded still loads, and gives the digest (the run directory) it was
 recorded under, now that each algorithm declares its parameters once (``poil.algos.params``).
 
-``tests/data/config_records.json`` was written by the ``TrainConfig`` of the 15 shared fields
+``tests/fixtures/config_records.json`` was written by the ``TrainConfig`` of the 15 shared fields
 (commit 62efd11): the digest of every group of every experiment at every scale, and records
 (``config.json``'s ``config``) of each algorithm with each of its parameters set, of those
 groups (one per distinct setting) and of the run directories of the machine's queue then."""
@@ -18,7 +18,7 @@ from poil.reproduce.model import SCALES
 from poil.reproduce.runner import train_config
 from poil.train.config import TrainConfig
 
-RECORDED = json.loads((Path(__file__).parent / "data" / "config_records.json").read_text())
+RECORDED = json.loads((Path(__file__).parent / "fixtures" / "config_records.json").read_text())
 
 
 def _json(value):
