@@ -72,10 +72,11 @@ queue() {  # the experiments in order; "$@": the executor's options
   # baselines that cost most
   "${poil[@]}" reproduce table1_heads --scale full "${common[@]}"
   "${poil[@]}" reproduce table1 --scale full "${common[@]}"  # IQ-Learn and O-DICE: 3/4 of it
-  "${poil[@]}" reproduce table3 --scale full "${common[@]}"
-  # The rest of the beyond-paper settings, at the reduced scale first
+  # The rest of the beyond-paper settings, at the reduced scale first: the preference losses
+  # (the report's "which loss from few demonstrations") before Table 3's last tanh columns
   "${poil[@]}" reproduce table1_prefs --scale reduced "${common[@]}"
   "${poil[@]}" reproduce table1_prefs_reading --scale reduced "${common[@]}"
+  "${poil[@]}" reproduce table3 --scale full "${common[@]}"
   "${poil[@]}" reproduce table1_tqc --scale reduced "${common[@]}"
   "${poil[@]}" reproduce table3_negative --scale full "${common[@]}"
 }
