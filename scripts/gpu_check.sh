@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # The GPU check: on an NVIDIA machine with no network, in the repository root of a copy of the
 # working tree, within 8 minutes: install poil[cuda12,test,bench] from wheels brought along,
-# print nvidia-smi, run the GPU tests (tests/test_gpu.py, marker `gpu`), then `poil bench --json`
-# with 1, 27 and 105 members and both PyTorch peers. Its figures go to benchmarks/RESULTS.md,
+# print nvidia-smi, run the GPU tests (tests/end_to_end/test_gpu.py, marker `gpu`), then
+# `poil bench --json` with 1, 27 and 105 members and both PyTorch peers. Its figures go to benchmarks/RESULTS.md,
 # the card named (docs/usage.md, "GPU").
 #
 #   scripts/gpu_check.sh --download   # on a machine with PyPI: fetch every wheel into $WHEELS
@@ -117,7 +117,7 @@ print(jax.default_backend(), jax.devices())
 raise SystemExit(jax.default_backend() != "gpu")'
 ((${#failed[@]} == 0)) || die "JAX does not run on the GPU here (see $OUT/backend.log)"
 
-step gpu-tests 150 "$PY" -m pytest -m gpu -q -rs -p no:cacheprovider tests/test_gpu.py
+step gpu-tests 150 "$PY" -m pytest -m gpu -q -rs -p no:cacheprovider tests/end_to_end/test_gpu.py
 
 if [[ -z ${PEERS:-} ]]; then
   PEERS=shared/bench

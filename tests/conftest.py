@@ -33,7 +33,11 @@ for _name, _value in _CACHE_OPTIONS.items():
     os.environ[_name.upper()] = str(_value)
 
 # Two CPU devices whatever the machine, so every training test also runs the member split.
+# The backend starts here, so that no later configure_cpu (each `poil` command run in process
+# calls one, asking for the machine's cores) changes the count: the same two devices whether
+# the whole suite runs (its collection started the backend) or one folder of it.
 configure_cpu(2)
+jax.devices()
 
 
 @pytest.fixture
@@ -45,11 +49,37 @@ def minari_root(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     return root
 
 
-SLOW_FIRST = ("test_cluster.py", "test_kills.py")
+def _demo_file(tmp_path_factory: pytest.TempPathFactory, episodes: int) -> str:
+    from poil.data.loaders import save_npz
+    from tests.pendulum import controller_demonstrations
+
+    path = tmp_path_factory.mktemp("demos") / f"pendulum-{episodes}.npz"
+    save_npz(controller_demonstrations(episodes=episodes), path)
+    return str(path)
+
+
+@pytest.fixture(scope="session")
+def demo_path(tmp_path_factory: pytest.TempPathFactory) -> str:
+    """One episode of tests/pendulum.py's controller as an npz file, written once a session:
+    read it, or copy it before changing it."""
+    return _demo_file(tmp_path_factory, 1)
+
+
+@pytest.fixture(scope="session")
+def two_demos_path(tmp_path_factory: pytest.TempPathFactory) -> str:
+    """``demo_path`` with two episodes (seeds 0 and 1)."""
+    return _demo_file(tmp_path_factory, 2)
+
+
+SLOW_FIRST = ("tests/end_to_end/test_cluster.py", "tests/end_to_end/test_kills.py")
 """The files of the longest tests (real Ray clusters, real kills: one to three minutes each),
 started first so that pytest-xdist's workers end together instead of one waiting on a long
-test begun last."""
+test begun last. Paths from the repository's root."""
 
 
-def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    items.sort(key=lambda item: item.path.name not in SLOW_FIRST)  # stable: the rest in order
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    slow = {config.rootpath / name for name in SLOW_FIRST}
+    if missing := sorted(str(path) for path in slow if not path.is_file()):
+        # a file moved or renamed: said, rather than its tests silently started last
+        raise pytest.UsageError(f"tests/conftest.py: SLOW_FIRST names no file at {missing}")
+    items.sort(key=lambda item: item.path not in slow)  # stable: the rest in order

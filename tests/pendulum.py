@@ -75,3 +75,42 @@ def tiny_config(dataset: str, **kw) -> TrainConfig:
         eval_episodes=2,
     )
     return TrainConfig.build(**{**base, **kw})
+
+
+def train_args(demo_path, out, *extra) -> list[str]:
+    """``poil train`` of a run of seconds on ``demo_path`` (POIL, two seeds x two betas, 40
+    steps) into ``out``, then ``extra``: the command line's ``tiny_config``."""
+    return [
+        "train",
+        "--algo",
+        "poil",
+        "--task",
+        DEMO_TASK,
+        "--dataset",
+        demo_path,
+        "--traj",
+        "1",
+        "--steps",
+        "40",
+        "--seeds",
+        "2",
+        "--beta",
+        "0.2",
+        "0.5",
+        "--hidden",
+        "8",
+        "--batch-size",
+        "8",
+        "--chunk",
+        "20",
+        "--eval-every",
+        "20",
+        "--eval-dense-every",
+        "0",
+        "--eval-episodes",
+        "1",
+        "--no-progress",
+        "--out",
+        str(out),
+        *extra,
+    ]

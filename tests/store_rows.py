@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
+from poil.reproduce.store import write_store
+
 
 def store_row(**fields) -> dict:
     """A results-store row (``poil.reproduce.store.COLUMNS``): BC's last-10 return on Table 1's
@@ -20,3 +24,42 @@ def store_row(**fields) -> dict:
         "value": 0.0,
         **fields,
     }
+
+
+def row_key(r: dict) -> tuple:
+    """What names a row of a store the tests' tiny experiment wrote: method, seed, step, metric."""
+    return (r["method"], r["seed"], r["step"], r["metric"])
+
+
+def score_rows(method: str, task: str, values: list[float]) -> list[dict]:
+    """Store rows of one method's last-10 normalised scores on one task slice."""
+    return [
+        {
+            "metric": "last10_score",
+            "method": method,
+            "task": task,
+            "selection": "traj=1",
+            "value": v,
+        }
+        for v in values
+    ]
+
+
+def write_scores(
+    results: Path, experiment: str, scale: str, scores: list[dict], dataset="d"
+) -> None:
+    """``score_rows`` written as ``experiment``'s store at ``scale`` under ``results``, one seed
+    a row."""
+    rows = [
+        {
+            "experiment": experiment,
+            "scale": scale,
+            "dataset": dataset,
+            "seed": i,
+            "hparams": "{}",
+            "step": 100000,
+            **r,
+        }
+        for i, r in enumerate(scores)
+    ]
+    write_store(results / experiment / scale / "results.csv", rows)

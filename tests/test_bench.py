@@ -3,11 +3,11 @@
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
 from poil.bench import BATCH, OBS, step_flops, train_throughput
+from tests import ROOT
 
 
 def test_step_flops_covers_forward_and_backward_matmuls():
@@ -55,7 +55,7 @@ def test_collection_is_timed_against_bare_stepping_in_alternating_pairs(monkeypa
 def test_collect_overhead_script_measures_each_part():
     from poil.embedded import expert_path
 
-    script = Path(__file__).resolve().parents[1] / "benchmarks" / "collect_overhead.py"
+    script = ROOT / "benchmarks" / "collect_overhead.py"
     args = [
         sys.executable,
         str(script),

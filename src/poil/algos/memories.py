@@ -27,7 +27,7 @@ search can leave a block after a chunk of dimensions once its partial distances 
 runner-up's (a sum of squares only grows); ties still go to the lower neupy index (``rank``).
 Measured on pen's 495k observations (D = 45, 49.5k nodes, one core, first 3000 samples):
 205 us per sample against 830 for one full pass per sample, with the same nodes and edges
-(``tests/test_mcnn.py`` checks storage order against a direct implementation). The earlier
+(``tests/algos/test_mcnn.py`` checks storage order against a direct implementation). The earlier
 full-pass code let the compiler fuse the weight updates (fastmath); over a whole epoch of pen
 those last-bit differences tip near-ties, so its memories differ from this code's, while the
 nine one-demonstration sets of Table 1 come out identical.

@@ -8,7 +8,7 @@ A field left None is the algorithm's default. Run records (a run directory's con
 stores, group keys) have spelled the parameters with one shared set of names since the first runs
 (``lam`` for POIL's BC weight, O-DICE's Lambda and MCNN's distance scale): ``record`` names a
 field's record name where it differs, and :func:`to_record` / :meth:`Params.from_record`
-translate, so every recorded config keeps its digest (``tests/test_config_records.py``).
+translate, so every recorded config keeps its digest (``tests/algos/test_params.py``).
 
 Plain data, no JAX: ``poil train NAME --help`` answers at once.
 """

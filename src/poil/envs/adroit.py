@@ -9,7 +9,7 @@ environments' own formulas, in the same operations and dtypes; each norm and dot
 still one ``ndarray.dot`` per environment, the call ``np.linalg.norm`` makes, so the values are
 the same to the last bit. Resets go through ``env.reset``, so start states are
 gymnasium-robotics'. With ``threads`` > 1 the environments' physics runs on a thread pool.
-``tests/test_envs_adroit.py`` checks observations, rewards, terminations, truncations and infos
+``tests/envs/test_adroit.py`` checks observations, rewards, terminations, truncations and infos
 against ``env.step`` for every task.
 
 Supported: ``AdroitHand{Door,Hammer,Pen,Relocate}-v1`` with dense rewards, wrapped only by

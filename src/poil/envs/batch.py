@@ -4,7 +4,7 @@ A :class:`BatchStepper` follows gymnasium's ``VectorEnv`` where it can (``step``
 actions, the infos a dict of per-environment arrays) but never autoresets: it steps only the
 environments marked ``active``, and an episode restarts only by ``reset_one``, so two episodes
 are never mixed. Its numbers are ``env.step``'s: the same observations, rewards, terminations,
-truncations and info values (``tests/test_envs_locomotion.py``, ``tests/test_envs_adroit.py``).
+truncations and info values (``tests/envs/test_locomotion.py``, ``tests/envs/test_adroit.py``).
 
 :func:`batched` picks the stepper for the environments' kind: ``LocomotionBatch``
 (``poil.envs.locomotion``: HalfCheetah, Hopper and Walker2d v5) or ``AdroitBatch``

@@ -6,7 +6,7 @@ calls gymnasium makes (``poil.envs.mjdata``) on a thread pool, then computes obs
 rewards, terminations and the step infos (``x_position``, ``z_distance_from_origin``,
 ``x_velocity``, ``reward_forward``, ``reward_ctrl``, ``reward_survive``) for all environments at
 once with the v5 formulas and the environment's own weights and ranges. Resets still go through
-``env.reset``, so start states are gymnasium's. ``tests/test_envs_locomotion.py`` checks
+``env.reset``, so start states are gymnasium's. ``tests/envs/test_locomotion.py`` checks
 observations, rewards, terminations, truncations and infos against ``env.step`` for every
 supported environment.
 

@@ -10,7 +10,7 @@ intervals say so (:attr:`Row.verdict`); the recommendation is that rule's, its s
 with the numbers. A store not written yet, or a loss not yet in it, is a row that says so.
 
 The report's block between ``BEGIN`` and ``END`` is :func:`block_lines`' (``poil beyond
---refresh docs/REPORT.md``); tests/test_report.py checks it against the stores.
+--refresh docs/REPORT.md``); tests/reproduce/test_report.py checks it against the stores.
 """
 
 from __future__ import annotations

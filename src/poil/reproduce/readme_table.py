@@ -9,7 +9,8 @@ it).
 ``--refresh`` rewrites, in a report, every table whose caption names this command and a store
 (the caption's paragraph, a blank line, the table) and whose header is the command's own, with
 the store's numbers now, and the caption's "N of M groups" with the store's count; tables with
-renamed or chosen columns are left as they are (``tests/test_report.py`` checks their numbers).
+renamed or chosen columns are left as they are (``tests/reproduce/test_report.py`` checks their
+numbers).
 """
 
 from __future__ import annotations

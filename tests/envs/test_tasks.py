@@ -1,0 +1,110 @@
+"""A task's own gymnasium id on the command line is the task
+(``poil.envs.tasks.resolve_task``), with a note; ``--raw-env`` keeps the id as gymnasium
+registers it."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from poil.cli import _parse, main
+from poil.data.loaders import save_npz
+from poil.envs.tasks import TASKS, PenDropTermination, resolve_task, time_limit, wrapper_chain
+from tests.random_demos import random_demonstrations
+
+PEN_NOTE = (
+    "AdroitHandPen-v1 is task 'pen' (100 steps, ends when the pen drops, D4RL reference "
+    "scores): using it; --raw-env keeps gymnasium's AdroitHandPen-v1 (200 steps, no "
+    "reference scores)"
+)
+
+
+def _ends_when_the_pen_drops(task) -> bool:
+    env = task.make_env()
+    try:
+        return any(isinstance(w, PenDropTermination) for w in wrapper_chain(env)[0])
+    finally:
+        env.close()
+
+
+def test_a_tasks_gymnasium_id_is_the_task():
+    pen, note = resolve_task("AdroitHandPen-v1")
+    assert pen is TASKS["pen"] and note == PEN_NOTE  # pen, not pen-200
+    assert time_limit(pen.make_env()) == 100 and _ends_when_the_pen_drops(pen)
+    hopper, note = resolve_task("Hopper-v5")
+    assert hopper is TASKS["hopper"] and note == (
+        "Hopper-v5 is task 'hopper' (1000 steps, D4RL reference scores): using it; --raw-env "
+        "keeps gymnasium's Hopper-v5 (1000 steps, no reference scores)"
+    )
+    assert resolve_task("Hopper-v4")[0] is TASKS["hopper-v4"]
+    assert resolve_task("door") == (TASKS["door"], None)
+    other, note = resolve_task("InvertedPendulum-v5")  # no task's: a task of its own, quietly
+    assert (other.name, other.ref_source, note) == ("InvertedPendulum-v5", None, None)
+
+
+def test_raw_env_keeps_the_gymnasium_id():
+    raw, note = resolve_task("AdroitHandPen-v1", raw=True)
+    assert (raw.name, raw.env_id, raw.ref_source, note) == (
+        "AdroitHandPen-v1",
+        "AdroitHandPen-v1",
+        None,
+        None,
+    )
+    assert time_limit(raw.make_env()) == 200 and not _ends_when_the_pen_drops(raw)
+    with pytest.raises(ValueError, match=r"--raw-env: 'pen' is a poil task.*--task AdroitHandPen"):
+        resolve_task("pen", raw=True)
+
+
+def test_the_command_line_maps_the_id_unless_raw_env(capsys):
+    args = ["train", "--task", "AdroitHandPen-v1", "--dataset", "d.npz"]
+    assert _parse(args).config().task == "pen"
+    assert _parse(["train", "bc", *args[1:]]).config().task == "pen"
+    raw = _parse([*args, "--raw-env"]).config()
+    assert raw.task == "AdroitHandPen-v1"
+    assert raw.default_run_dir().name.startswith("poil_AdroitHandPen-v1_all_")
+    assert _parse(["expert", "train", "--task", "Hopper-v5", "--out", "x"]).config().task == (
+        "hopper"
+    )
+    for bad, message in (
+        (["eval", "--policy", "p.npz", "--raw-env"], "--raw-env: only with --task"),
+        (["train", "--task", "pen", "--raw-env", "--dataset", "d.npz"], "--raw-env: 'pen'"),
+    ):
+        with pytest.raises(SystemExit):
+            main(bad)
+        assert message in capsys.readouterr().err
+
+
+def test_a_pen_run_of_the_id_trains_and_evaluates_as_pen(tmp_path, capsys):
+    demo = tmp_path / "pen.npz"
+    save_npz(random_demonstrations("pen", 100), demo)
+    run, policy = tmp_path / "run", tmp_path / "pen-policy.npz"
+    tiny = ["--steps", "20", "--chunk", "20", "--seeds", "1", "--hidden", "8"]
+    tiny += ["--batch-size", "8", "--eval-dense-every", "0", "--eval-episodes", "1"]
+    main(
+        ["train", "--task", "AdroitHandPen-v1", "--dataset", str(demo), "--out", str(run)]
+        + tiny
+        + ["--no-progress"]
+    )
+    out = capsys.readouterr()
+    assert (
+        out.err.count(PEN_NOTE) == 1
+        and "poil on pen (AdroitHandPen-v1), --hidden 8; scores" in out.out
+    )
+    record = json.loads((run / "config.json").read_text())
+    assert record["config"]["task"] == "pen" and record["max_episode_steps"] == 100
+    main(["export", str(run), "--out", str(policy)])
+    capsys.readouterr()
+
+    def evaluate(*extra: str) -> tuple[dict, str]:
+        main(["eval", "--policy", str(policy), "--episodes", "2", "--json", *extra])
+        out = capsys.readouterr()
+        return json.loads(out.out), out.err
+
+    pen, err = evaluate("--task", "AdroitHandPen-v1")
+    assert err.count(PEN_NOTE) == 1 and pen["task"] == "pen"
+    assert pen["members"][0]["length_mean"] <= 100 and pen["members"][0]["score"] is not None
+    raw, err = evaluate("--task", "AdroitHandPen-v1", "--raw-env")
+    assert "AdroitHandPen-v1 is task" not in err and raw["task"] == "AdroitHandPen-v1"
+    assert raw["members"][0]["length_mean"] == 200 and raw["members"][0]["score"] is None
+    assert raw["reference_scores"]["source"] is None

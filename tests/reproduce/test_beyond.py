@@ -1,0 +1,138 @@
+"""``poil beyond``: which loss from one demonstration, each loss against the BC of its own
+store over the slices both have, on a hand-made ``table1_prefs`` store (and no store yet for
+the chosen reading's)."""
+
+import json
+
+import numpy as np
+import pytest
+
+from poil.cli import main
+from poil.reproduce import beyond
+from poil.reproduce.aggregate import probability_of_improvement, probability_of_improvement_ci
+from poil.reproduce.store import store_dir, store_path, write_store
+from tests.store_rows import store_row
+
+SCORES = {
+    # method: {selection: the three seeds' normalised last-10 scores}, all on hopper
+    "BC": {"traj1": [10.0, 11.0, 12.0], "traj2": [90.0, 91.0, 92.0]},
+    "POIL λ=0": {"traj1": [50.0, 51.0, 52.0], "traj2": [95.0, 96.0, 97.0]},
+    "POIL λ=1": {"traj1": [80.0, 81.0, 82.0]},  # in the store, compared with nothing
+    "SimPO": {"traj1": [30.0, 31.0, 32.0]},  # above BC, below POIL λ=0
+    "SLiC-HF": {"traj1": [10.0, 11.0, 12.0]},  # BC's equal
+    "RRHF": {"traj1": [0.0, 1.0, 2.0]},  # below BC
+    "DPO (BC reference)": {"traj3": [70.0, 71.0, 72.0]},  # no slice BC has
+}
+
+
+def _prefs_store(results):
+    rows = [
+        store_row(
+            experiment="table1_prefs",
+            scale="reduced",
+            method=method,
+            selection=selection,
+            seed=seed,
+            step=20000,
+            metric="last10_score",
+            value=value,
+        )
+        for method, by_selection in SCORES.items()
+        for selection, values in by_selection.items()
+        for seed, value in enumerate(values)
+    ]
+    write_store(store_path(results, "table1_prefs", "reduced"), rows)
+    groups = {f"group {i}": {} for i in range(9)}
+    (store_dir(results, "table1_prefs", "reduced") / "provenance.json").write_text(
+        json.dumps({"groups": groups})
+    )
+
+
+def test_each_loss_is_compared_with_its_own_stores_bc_over_the_slices_both_have(tmp_path):
+    _prefs_store(tmp_path)
+    rows = beyond.beyond_rows(tmp_path)
+    r0 = {r.loss: r for r in rows if r.reading == "R0"}
+    assert list(r0) == ["BC", *beyond.LOSSES]
+    assert all(r.expected == 27 for r in rows)  # 9 slices x 3 seeds each
+    # BC's own row: its IQM over both of its slices (the middle four of six: 11, 12, 90, 91)
+    assert r0["BC"].iqm[0] == 51.0 and r0["BC"].runs == 6 and r0["BC"].verdict == ""
+    # SimPO against BC on traj1 alone (BC's 11, not its 51 over both slices); against
+    # POIL λ=0 (the store's reference) P would be 0, against BC it is 1
+    simpo = r0["SimPO"]
+    assert simpo.slices == (("hopper", "traj1"),) and simpo.runs == 3
+    assert simpo.iqm[0] == 31.0 and simpo.bc_iqm[0] == 11.0 and simpo.p == (1.0, 1.0, 1.0)
+    assert simpo.verdict == "above"
+    assert r0["POIL λ=0"].p == (1.0, 1.0, 1.0) and r0["POIL λ=0"].bc_iqm[0] == 51.0
+    assert r0["RRHF"].p == (0.0, 0.0, 0.0) and r0["RRHF"].verdict == "below"
+    level = r0["SLiC-HF"]
+    assert level.p[0] == 0.5 and level.p[1] < 0.5 < level.p[2]
+    assert level.verdict == "not separated"
+    assert r0["ORPO"].pending == "not yet run" and r0["ORPO"].runs == 0
+    dpo = r0["DPO (BC reference)"]
+    assert dpo.pending == "no slice shared with BC yet" and dpo.runs == 3 and dpo.p is None
+    # no store for the chosen reading yet: every row says so, none is compared
+    h1 = [r for r in rows if r.reading == beyond.STUDIES[1].reading]
+    assert len(h1) == 8 and all(r.pending == "not yet run (no store)" for r in h1)
+
+
+def test_the_recommendation_is_the_rules_and_the_block_counts_what_is_in(tmp_path):
+    _prefs_store(tmp_path)
+    lines = beyond.block_lines(tmp_path)
+    text = "\n".join(lines)
+    assert "- R0 (`table1_prefs:reduced`): 9 of 72 groups, 24 of 216 runs" in text
+    assert "- H1ε (`table1_prefs_reading:reduced`): not yet run, 0 of 72 groups." in text
+    assert "| SimPO | R0 | 3 of 27 | 1 | 31.0 [30.0, 32.0] | 11.0 [10.0, 12.0] | " in text
+    assert "| ORPO | R0 | 0 of 27 | — | not yet run | — | — | — |" in text
+    assert "| ORPO | H1ε | 0 of 27 | — | not yet run (no store) | — | — | — |" in text
+    (r0, h1) = [line for line in lines if line.startswith(("- R0 (so", "- H1ε (no run"))]
+    assert r0.startswith("- R0 (so far 24 of 216 runs in): from one demonstration use POIL λ=0")
+    assert "use POIL λ=0 or SimPO: " in r0
+    assert "SimPO's IQM 31.0 [30.0, 32.0] lies above BC's 11.0 [10.0, 12.0] over the 1 slice" in r0
+    assert "below BC: RRHF (P = 0.00 [0.00, 0.00])" in r0
+    assert r0.endswith("not compared yet: ORPO, DPO (BC reference), BC + entropy.")
+    assert h1 == "- H1ε (no run in yet): nothing to recommend yet, no loss compared with BC."
+    # Without the two losses above it, BC stays: the sentence says so, with the closest loss
+    rows = [r for r in beyond.beyond_rows(tmp_path) if r.loss not in ("POIL λ=0", "SimPO")]
+    (none, _) = beyond.recommendation(rows)
+    assert "none beats BC from one demonstration, so BC stays the loss to use" in none
+    assert "the highest P(> BC) is SLiC-HF's, 0.50 [" in none
+
+
+def test_poil_beyond_prints_plots_and_refreshes_the_reports_block(tmp_path, capsys):
+    _prefs_store(tmp_path)
+    figure = tmp_path / "report" / "which_loss.svg"
+    main(["beyond", "--results", str(tmp_path), "--plot", str(figure)])
+    out = capsys.readouterr().out
+    assert figure.stat().st_size > 0 and figure.with_suffix(".png").is_file()
+    assert "\n".join(beyond.block_lines(tmp_path)) in out
+    report = tmp_path / "REPORT.md"
+    report.write_text(f"Intro.\n\n{beyond.BEGIN}\nstale\n{beyond.END}\n\nAfter.\n")
+    main(["beyond", "--results", str(tmp_path), "--refresh", str(report)])
+    text = report.read_text()
+    assert beyond.report_block(text) == beyond.block_lines(tmp_path)
+    assert text.startswith("Intro.\n\n") and text.endswith("\n\nAfter.\n") and "stale" not in text
+    report.write_text("No block here.\n")
+    capsys.readouterr()
+    with pytest.raises(SystemExit):
+        main(["beyond", "--results", str(tmp_path), "--refresh", str(report)])
+    assert "no beyond block" in capsys.readouterr().err
+
+
+def test_poil_beyond_with_no_store_at_all_says_not_yet_run(tmp_path):
+    lines = beyond.block_lines(tmp_path)
+    assert sum("not yet run (no store)" in line for line in lines) == 16
+    assert sum("nothing to recommend yet" in line for line in lines) == 2
+
+
+def test_the_probability_of_improvements_interval():
+    apart = ([np.array([3.0, 4.0, 5.0])], [np.array([0.0, 1.0, 2.0])])
+    assert probability_of_improvement_ci(*apart) == (1.0, 1.0, 1.0)
+    assert probability_of_improvement_ci(*apart[::-1]) == (0.0, 0.0, 0.0)
+    same = [np.array([1.0, 1.0])]
+    assert probability_of_improvement_ci(same, same) == (0.5, 0.5, 0.5)  # ties count a half
+    x = [np.array([1.0, 4.0, 6.0]), np.array([2.0, 3.0])]
+    y = [np.array([2.0, 3.0, 5.0]), np.array([2.5, 9.0])]
+    point, lo, hi = probability_of_improvement_ci(x, y)
+    assert point == probability_of_improvement(x, y) and lo < point < hi
+    assert lo >= 0.0 and hi <= 1.0
+    assert probability_of_improvement_ci(x, y) == (point, lo, hi)  # seeded: the same draws
