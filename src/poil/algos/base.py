@@ -2,7 +2,10 @@
 
 An algorithm is a module of pure functions over explicit state (see ``algos/poil.py``):
 a frozen ``Config`` (static: the policy's shape, switches), a pytree ``Hparams`` of traced scalars
-(so a grid of beta x lambda x seeds trains as one vmapped program), ``init`` and ``update``.
+(so a grid of beta x lambda x seeds trains as one vmapped program), ``init`` and ``update``;
+where it needs them, ``policy_params`` (the policy in its state, if that is not
+``state.params``), ``prepare`` and ``act``. :meth:`Algorithm.of` makes its registry entry
+from those names.
 """
 
 from __future__ import annotations
@@ -80,6 +83,15 @@ def negative_latent_and_log_prob(
     return u, logp
 
 
+TRANSITION_FIELDS = ("observations", "actions", "next_observations", "terminations")
+"""The batch of the algorithms that learn a value: each row's transition."""
+
+
+def policy_state_params(state: PolicyState) -> PolicyParams:
+    """The policy of a policy-only algorithm's state."""
+    return state.params
+
+
 def hparams_struct(params: type[Params], name: str = "Hparams") -> type:
     """The traced hyper-parameters of ``params`` as a pytree: one float each, under the field
     names, defaulting to ``params``'s defaults (the algorithm's ``Hparams``)."""
@@ -113,6 +125,24 @@ class Algorithm:
     def params(self) -> type[Params]:
         """The algorithm's parameters (``poil.algos.params``): names, defaults, help."""
         return PARAMS[self.name]
+
+    @classmethod
+    def of(cls, module: str, name: str, summary: str, **fields: Any) -> Algorithm:
+        """The registry entry of the algorithm module ``module`` (its ``__name__``), from the
+        names the module docstring lists; ``fields`` set the others, or override them (one
+        module, several entries)."""
+        import sys
+
+        found = vars(sys.modules[module])
+        names = ("update", "policy_params", "prepare", "act")
+        entry = {
+            "config_cls": found["Config"],
+            "hparams_cls": found["Hparams"],
+            "init": found["init"],
+            "policy_params": policy_state_params,
+            **{n: found[n] for n in names if n in found},
+        }
+        return cls(name=name, summary=summary, **{**entry, **fields})
 
     def default_hparams(self) -> Any:
         return self.hparams_cls(**{n: self.params.default(n) for n in self.hparam_names})

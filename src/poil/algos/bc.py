@@ -96,30 +96,19 @@ def update_entropy(
     return policy_gradient_step(state, loss_fn, hp.lr)
 
 
-BC = Algorithm(
-    name="bc",
-    config_cls=Config,
-    hparams_cls=Hparams,
-    init=init,
-    update=update_nll,
-    policy_params=lambda state: state.params,
-    summary="behaviour cloning, Gaussian negative log-likelihood (Eq. 4)",
+BC = Algorithm.of(
+    __name__, "bc", "behaviour cloning, Gaussian negative log-likelihood (Eq. 4)", update=update_nll
 )
-BC_MSE = Algorithm(
-    name="bc_mse",
-    config_cls=Config,
-    hparams_cls=Hparams,
-    init=init,
+BC_MSE = Algorithm.of(
+    __name__,
+    "bc_mse",
+    "behaviour cloning, mean squared error of the deterministic action",
     update=update_mse,
-    policy_params=lambda state: state.params,
-    summary="behaviour cloning, mean squared error of the deterministic action",
 )
-BC_ENT = Algorithm(
-    name="bc_ent",
-    config_cls=Config,
+BC_ENT = Algorithm.of(
+    __name__,
+    "bc_ent",
+    "behaviour cloning with an entropy bonus, no negative (tests 'POIL = BC + entropy')",
     hparams_cls=EntropyHparams,
-    init=init,
     update=update_entropy,
-    policy_params=lambda state: state.params,
-    summary="behaviour cloning with an entropy bonus, no negative (tests 'POIL = BC + entropy')",
 )

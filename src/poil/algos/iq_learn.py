@@ -24,7 +24,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from poil.algos.base import Algorithm, hparams_struct
+from poil.algos.base import TRANSITION_FIELDS, Algorithm, hparams_struct
 from poil.algos.params import IQLearnParams, QBound
 from poil.losses import iq_chi2_loss
 from poil.nets.critics import CriticConfig, critic_step, init_critics, q_value, td_target
@@ -127,13 +127,9 @@ def update(cfg: Config, state: State, batch: Batch, hp: Hparams) -> tuple[State,
     }
 
 
-ALGORITHM = Algorithm(
-    name="iq_learn",
-    config_cls=Config,
-    hparams_cls=Hparams,
-    init=init,
-    update=update,
-    policy_params=lambda state: state.policy,
-    summary="IQ-Learn offline (value_expert + chi^2 on expert rows, SAC actor, bounded Q)",
-    batch_fields=("observations", "actions", "next_observations", "terminations"),
-)
+def policy_params(state: State) -> dict:
+    return state.policy
+
+
+SUMMARY = "IQ-Learn offline (value_expert + chi^2 on expert rows, SAC actor, bounded Q)"
+ALGORITHM = Algorithm.of(__name__, "iq_learn", SUMMARY, batch_fields=TRANSITION_FIELDS)

@@ -162,15 +162,6 @@ def update(
     return policy_gradient_step(state, loss_fn, hp.lr)
 
 
-ALGORITHM = Algorithm(
-    name="mcnn",
-    config_cls=Config,
-    hparams_cls=Hparams,
-    init=init,
-    update=update,
-    policy_params=lambda state: state.params,
-    summary="MCNN + MLP: neural-gas memories, Lipschitz interpolation, MSE (Sridhar et al. 2024)",
-    batch_fields=("observations", "actions", "mem_observations", "mem_actions"),
-    prepare=prepare,
-    act=act,
-)
+SUMMARY = "MCNN + MLP: neural-gas memories, Lipschitz interpolation, MSE (Sridhar et al. 2024)"
+MEMORY_FIELDS = ("observations", "actions", "mem_observations", "mem_actions")
+ALGORITHM = Algorithm.of(__name__, "mcnn", SUMMARY, batch_fields=MEMORY_FIELDS)

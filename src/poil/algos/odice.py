@@ -30,7 +30,7 @@ import jax.numpy as jnp
 from flax import struct
 from jax.flatten_util import ravel_pytree
 
-from poil.algos.base import Algorithm, hparams_struct
+from poil.algos.base import TRANSITION_FIELDS, Algorithm, hparams_struct
 from poil.algos.params import ODICEParams
 from poil.nets.mlp import MLP, apply_stacked, init_stacked
 from poil.nets.optim import ADAM, adam_step, soft_update, target_copy
@@ -161,13 +161,9 @@ def update(cfg: Config, state: State, batch: Batch, hp: Hparams) -> tuple[State,
     }
 
 
-ALGORITHM = Algorithm(
-    name="odice",
-    config_cls=Config,
-    hparams_cls=Hparams,
-    init=init,
-    update=update,
-    policy_params=lambda state: state.policy,
-    summary="O-DICE (IL form): orthogonal-gradient chi^2 DICE value, weighted BC policy",
-    batch_fields=("observations", "actions", "next_observations", "terminations"),
-)
+def policy_params(state: State) -> dict:
+    return state.policy
+
+
+SUMMARY = "O-DICE (IL form): orthogonal-gradient chi^2 DICE value, weighted BC policy"
+ALGORITHM = Algorithm.of(__name__, "odice", SUMMARY, batch_fields=TRANSITION_FIELDS)

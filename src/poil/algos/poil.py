@@ -97,12 +97,6 @@ def update(
     return policy_gradient_step(state, loss_fn, hp.lr)
 
 
-ALGORITHM = Algorithm(
-    name="poil",
-    config_cls=Config,
-    hparams_cls=Hparams,
-    init=init,
-    update=update,
-    policy_params=lambda state: state.params,
-    summary="POIL, preference optimisation against the policy's own samples (Eq. 3 + 5)",
+ALGORITHM = Algorithm.of(
+    __name__, "poil", "POIL, preference optimisation against the policy's own samples (Eq. 3 + 5)"
 )

@@ -164,17 +164,13 @@ def update(cfg: Config, state: RefState, batch: Batch, hp: Hparams) -> tuple[Ref
     return RefState(policy, ref_params), metrics
 
 
+def policy_params(state: RefState) -> dict:
+    return state.policy.params
+
+
 def _algorithm(kind: Kind, loss: str, reference: str = "none") -> Algorithm:
-    return Algorithm(
-        name=kind,
-        config_cls=Config,
-        hparams_cls=Hparams,
-        init=init,
-        update=update,
-        policy_params=lambda state: state.policy.params,
-        summary=f"{loss}; negative: a policy sample; reference model: {reference}",
-        config_defaults={"kind": kind},
-    )
+    summary = f"{loss}; negative: a policy sample; reference model: {reference}"
+    return Algorithm.of(__name__, kind, summary, config_defaults={"kind": kind})
 
 
 # Defaults (poil.algos.params): the methods' own papers where they transfer (SimPO

@@ -28,7 +28,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from poil.algos.base import Algorithm, hparams_struct
+from poil.algos.base import TRANSITION_FIELDS, Algorithm, hparams_struct
 from poil.algos.params import ValueDICEParams
 from poil.nets.mlp import MLP
 from poil.nets.optim import ADAM, adam_step
@@ -160,13 +160,9 @@ def update(cfg: Config, state: State, batch: Batch, hp: Hparams) -> tuple[State,
     return new, {"loss": -j, "objective": j, "gradient_penalty": gp, "orthogonal_reg": orth}
 
 
-ALGORITHM = Algorithm(
-    name="valuedice",
-    config_cls=Config,
-    hparams_cls=Hparams,
-    init=init,
-    update=update,
-    policy_params=lambda state: state.policy,
-    summary="ValueDICE offline (replay regularisation 0, absorbing states, GP, orthogonal reg.)",
-    batch_fields=("observations", "actions", "next_observations", "terminations"),
-)
+def policy_params(state: State) -> dict:
+    return state.policy
+
+
+SUMMARY = "ValueDICE offline (replay regularisation 0, absorbing states, GP, orthogonal reg.)"
+ALGORITHM = Algorithm.of(__name__, "valuedice", SUMMARY, batch_fields=TRANSITION_FIELDS)

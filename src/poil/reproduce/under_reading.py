@@ -26,8 +26,20 @@ def _table1_reading(
     """Table 1's slices (traj 1 of every task first) of ``tasks`` under a reading (by default
     the chosen one, on all nine), BC beside POIL."""
     r = READING_BY_NAME[reading]
+    slices = [(task, traj) for traj in (1, 2, 3) for task in tasks]
+    cells = _reading_cells(name, r, reading_methods(r, 0.2), slices)
+    title = f"Single demonstration, MuJoCo (beta 0.2), under reading {r.name}"
+    note = f"{r.name}: {r.summary} ({note})."
+    return _table1_setting(name, title, r, cells, note, ("POIL λ=0", "POIL λ=1"))
+
+
+def _reading_cells(
+    name: str, r: Reading, methods: list, slices: list[tuple[str, int]]
+) -> tuple[Cell, ...]:
+    """Each of ``methods`` (name, algorithm, hyper-parameters, options) on each (task, traj)
+    of ``slices``, in that order, on the reading's data and head."""
     data = dict(r.mujoco)
-    cells = tuple(
+    return tuple(
         Cell(
             name,
             with_head(m, r.name),
@@ -39,13 +51,9 @@ def _table1_reading(
             options=opt,
             head=r.head,
         )
-        for traj in (1, 2, 3)
-        for task in tasks
-        for m, a, hp, opt in reading_methods(r, 0.2)
+        for task, traj in slices
+        for m, a, hp, opt in methods
     )
-    title = f"Single demonstration, MuJoCo (beta 0.2), under reading {r.name}"
-    note = f"{r.name}: {r.summary} ({note})."
-    return _table1_setting(name, title, r, cells, note, ("POIL λ=0", "POIL λ=1"))
 
 
 def _table1_setting(
@@ -78,23 +86,8 @@ def _table1_preferences_reading(reading: str = CHOSEN_READING) -> Experiment:
         ),
         ("BC + entropy", "bc_ent", hp_items(**dict(r.hparams)), opt_items(**dict(r.policy))),
     ]
-    data = dict(r.mujoco)
-    cells = tuple(
-        Cell(
-            "table1_prefs_reading",
-            with_head(m, r.name),
-            a,
-            task,
-            data[task],
-            traj=traj,
-            hparams=hp,
-            options=opt,
-            head=r.head,
-        )
-        for task in MUJOCO
-        for traj in (1, 2, 3)
-        for m, a, hp, opt in methods
-    )
+    slices = [(task, traj) for task in MUJOCO for traj in (1, 2, 3)]
+    cells = _reading_cells("table1_prefs_reading", r, methods, slices)
     title = f"Preference losses and BC + entropy on Table 1's setting, under reading {r.name}"
     note = f"Beyond the paper. {r.name}: {r.summary} (the readings study's choice)."
     losses = ("POIL λ=0", *(m for m, _, _ in PREFERENCE_METHODS), "BC + entropy")
