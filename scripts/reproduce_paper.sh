@@ -79,6 +79,7 @@ queue() {  # the experiments in order; "$@": the executor's options
   "${poil[@]}" reproduce table3 --scale full "${common[@]}"
   "${poil[@]}" reproduce table1_tqc --scale reduced "${common[@]}"
   "${poil[@]}" reproduce table3_negative --scale full "${common[@]}"
+  "${poil[@]}" reproduce table3_reading_h1 --scale full "${common[@]}"  # Table 3 under H1
 }
 
 status_of() {  # stands in for poil under --status: notes "reproduce EXP --scale S ..." once
