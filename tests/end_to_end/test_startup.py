@@ -14,11 +14,11 @@ from poil import compile_cache
 def test_the_command_line_parses_without_importing_jax():
     code = (
         "import sys, poil.cli\n"
-        "try:\n    poil.cli.main(['train', '--help'])\nexcept SystemExit:\n    pass\n"
+        "try:\n    poil.cli.main(['train', 'poil', '--help'])\nexcept SystemExit:\n    pass\n"
         "print('jax' in sys.modules)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert "--lam" in out.stdout and out.stdout.strip().endswith("False")
+    assert "--bc-weight" in out.stdout and out.stdout.strip().endswith("False")
 
 
 def test_the_compile_cache_directory(monkeypatch, tmp_path):
