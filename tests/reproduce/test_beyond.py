@@ -80,7 +80,7 @@ def test_the_recommendation_is_the_rules_and_the_block_counts_what_is_in(tmp_pat
     lines = beyond.block_lines(tmp_path)
     text = "\n".join(lines)
     assert "- R0 (`table1_prefs:reduced`): 9 of 72 groups, 24 of 216 runs" in text
-    assert "- H1ε (`table1_prefs_reading:reduced`): not yet run, 0 of 72 groups." in text
+    assert "- H1ε (`table1_prefs_reading:reduced`): no store yet (72 groups)." in text
     assert "| SimPO | R0 | 3 of 27 | 1 | 31.0 [30.0, 32.0] | 11.0 [10.0, 12.0] | " in text
     assert "| ORPO | R0 | 0 of 27 | — | not yet run | — | — | — |" in text
     assert "| ORPO | H1ε | 0 of 27 | — | not yet run (no store) | — | — | — |" in text

@@ -160,7 +160,7 @@ def study_line(study: Study, rows: list[Row], results: Path) -> str:
     total = len(groups(get_experiment(study.experiment).cells))
     prov = store_dir(results, study.experiment, study.scale) / "provenance.json"
     if not runs and not prov.is_file():
-        return f"- {study.reading} (`{study.label}`): not yet run, 0 of {total} groups."
+        return f"- {study.reading} (`{study.label}`): no store yet ({total} groups)."
     done = len(json.loads(prov.read_text()).get("groups", {})) if prov.is_file() else "?"
     return (
         f"- {study.reading} (`{study.label}`): {done} of {total} groups, {runs} of {expected} "
