@@ -136,3 +136,17 @@ def test_the_probability_of_improvements_interval():
     assert point == probability_of_improvement(x, y) and lo < point < hi
     assert lo >= 0.0 and hi <= 1.0
     assert probability_of_improvement_ci(x, y) == (point, lo, hi)  # seeded: the same draws
+
+
+def test_the_figures_panels_share_one_score_axis(tmp_path, monkeypatch):
+    from poil import plotting
+    from poil.reproduce import plot
+
+    _prefs_store(tmp_path)
+    figures = []
+    monkeypatch.setattr(plotting, "save", lambda fig, path, suffixes: figures.append(fig) or [])
+    plot.losses_plot(beyond.beyond_rows(tmp_path), tmp_path / "which_loss.svg")
+    (r0, h1) = figures[0].axes  # the chosen reading's panel has no interval yet
+    assert r0.get_xlim() == h1.get_xlim()
+    lo, hi = r0.get_xlim()
+    assert lo < 0.0 and hi > 97.0  # RRHF's interval from 0, POIL λ=0's up to 97

@@ -170,16 +170,17 @@ def losses_plot(rows: list[Any], path: Path) -> list[Path]:
     """``poil beyond``'s rows (:class:`poil.reproduce.beyond.Row`): one panel per reading, one
     row per loss, its IQM and 95% interval in colour with BC's over the same slices just below
     it in grey, labelled with P(> BC) [95% CI] and its runs in; a loss not compared yet says
-    why. PNG and SVG at ``path`` (its suffix replaced)."""
+    why. The panels share one score axis, so the readings compare by eye. PNG and SVG at
+    ``path`` (its suffix replaced)."""
     plt = plotting.pyplot()
     readings = list(dict.fromkeys(r.reading for r in rows))
     losses = list(dict.fromkeys(r.loss for r in rows))
     fig, axes = plt.subplots(
         1, len(readings), figsize=(6.5 * len(readings), 0.5 * len(losses) + 1.4), squeeze=False
     )
+    ends = [end for r in rows for interval in (r.iqm, r.bc_iqm) if interval for end in interval[1:]]
     for ax, reading in zip(axes[0], readings, strict=True):
         by_loss = {r.loss: r for r in rows if r.reading == reading}
-        ends = []
         for i, loss in enumerate(losses):
             r = by_loss.get(loss)
             if r is None or r.iqm is None:
@@ -188,16 +189,14 @@ def losses_plot(rows: list[Any], path: Path) -> list[Path]:
                 continue
             _interval(ax, i, *r.iqm, color=f"C{(0, 1, 2, 3, 4, 5, 6, 8, 9)[i % 9]}")
             label = f"  n {r.runs}/{r.expected}"
-            ends += r.iqm[1:]
             if r.bc_iqm is not None and r.p is not None:
                 _interval(ax, i + 0.25, *r.bc_iqm, color="0.5", lw=3)
                 label = f"  P {r.p[0]:.2f} [{r.p[1]:.2f}, {r.p[2]:.2f}], n {r.runs}/{r.expected}"
-                ends += r.bc_iqm[1:]
             ax.text(max(r.iqm[2], (r.bc_iqm or r.iqm)[2]), i, label, va="center", fontsize=7)
         if ends:  # room right of the intervals for their labels
             lo, hi = min(ends), max(ends)
             span = max(hi - lo, 1.0)
-            ax.set_xlim(lo - 0.1 * span, hi + 1.1 * span)
+            ax.set_xlim(lo - 0.05 * span, hi + 0.65 * span)
         else:
             ax.set_xticks([])
         ax.set_yticks(range(len(losses)), losses, fontsize=8)
