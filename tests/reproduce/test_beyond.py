@@ -25,25 +25,33 @@ SCORES = {
 }
 
 
-def _prefs_store(results):
+READING_SCORES = {
+    # the chosen reading's columns (the reading's name after each): BC lower than R0's, and
+    # POIL λ=0 above it and above R0's BC on both slices, below R0's POIL λ=0 on both
+    "BC": {"traj1": [0.0, 1.0, 2.0], "traj2": [40.0, 41.0, 42.0]},
+    "POIL λ=0": {"traj1": [20.0, 21.0, 22.0], "traj2": [92.5, 93.0, 93.5]},
+}
+
+
+def _prefs_store(results, experiment="table1_prefs", scores=SCORES, reading=""):
     rows = [
         store_row(
-            experiment="table1_prefs",
+            experiment=experiment,
             scale="reduced",
-            method=method,
+            method=f"{method} · {reading}" if reading else method,
             selection=selection,
             seed=seed,
             step=20000,
             metric="last10_score",
             value=value,
         )
-        for method, by_selection in SCORES.items()
+        for method, by_selection in scores.items()
         for selection, values in by_selection.items()
         for seed, value in enumerate(values)
     ]
-    write_store(store_path(results, "table1_prefs", "reduced"), rows)
+    write_store(store_path(results, experiment, "reduced"), rows)
     groups = {f"group {i}": {} for i in range(9)}
-    (store_dir(results, "table1_prefs", "reduced") / "provenance.json").write_text(
+    (store_dir(results, experiment, "reduced") / "provenance.json").write_text(
         json.dumps({"groups": groups})
     )
 
@@ -150,3 +158,29 @@ def test_the_figures_panels_share_one_score_axis(tmp_path, monkeypatch):
     assert r0.get_xlim() == h1.get_xlim()
     lo, hi = r0.get_xlim()
     assert lo < 0.0 and hi > 97.0  # RRHF's interval from 0, POIL λ=0's up to 97
+
+
+def test_the_readings_picks_are_compared_with_each_other(tmp_path):
+    _prefs_store(tmp_path)
+    assert beyond.block_lines(tmp_path)[-1] == (
+        "- Across readings: not yet, a reading has no loss compared with BC."
+    )
+    reading = beyond.STUDIES[1].reading
+    _prefs_store(tmp_path, "table1_prefs_reading", READING_SCORES, reading)
+    rows = beyond.beyond_rows(tmp_path)
+    # each reading's pick by the rule: R0's first loss above BC, the chosen reading's POIL λ=0
+    assert beyond.choice(rows, "R0") == "POIL λ=0" == beyond.choice(rows, reading)
+    line = beyond.block_lines(tmp_path)[-1]
+    assert line.startswith(
+        f"- Across readings (so far): use POIL λ=0 under R0: POIL λ=0 under R0 against "
+        f"POIL λ=0 under {reading}, IQM 73.5 ["  # the middle four of 50-52 and 95-97
+    )
+    assert "] against 57.1 [" in line  # of 20-22 and 92.5-93.5
+    assert line.endswith(
+        f"over the 2 slices both have (hopper), P(R0's > {reading}'s) = 1.00 [1.00, 1.00]."
+    )
+    # without a loss above BC under R0 its pick is BC, here below the reading's POIL λ=0
+    rows = [r for r in rows if not (r.reading == "R0" and r.verdict == "above")]
+    assert beyond.choice(rows, "R0") == "BC"
+    below = beyond.across_readings(rows, tmp_path)
+    assert below.startswith(f"- Across readings (so far): use POIL λ=0 under {reading}: BC under")

@@ -7,7 +7,9 @@ same task slices, and P(loss > BC) [95% CI], compared by ``poil compare``'s code
 (:func:`~poil.reproduce.compare_stores.compare_stores`, the claims' comparison) against the BC
 of the same store, with how many of the loss's runs are in. A loss beats BC where both
 intervals say so (:attr:`Row.verdict`); the recommendation is that rule's, its sentence filled
-with the numbers. A store not written yet, or a loss not yet in it, is a row that says so.
+with the numbers, and the two readings' picks are compared with each other by the same rule
+(:func:`across_readings`). A store not written yet, or a loss not yet in it, is a row that
+says so.
 
 The report's block between ``BEGIN`` and ``END`` is :func:`block_lines`' (``poil beyond
 --refresh docs/REPORT.md``); tests/reproduce/test_report.py checks it against the stores.
@@ -195,6 +197,50 @@ def table_lines(rows: list[Row]) -> list[str]:
     return lines
 
 
+def _above(compared: list[Row]) -> list[Row]:
+    """The losses the rule puts above BC, the highest lower bound of P(> BC) first."""
+    return sorted((r for r in compared if r.verdict == "above"), key=lambda r: -r.p[1])
+
+
+def choice(rows: list[Row], reading: str) -> str | None:
+    """The loss the rule picks under ``reading``: its first loss above BC, else BC; None
+    while no loss of it is compared with BC."""
+    compared = [r for r in rows if r.reading == reading and r.loss != BASELINE and r.p]
+    if not compared:
+        return None
+    above = _above(compared)
+    return above[0].loss if above else BASELINE
+
+
+def across_readings(rows: list[Row], results: str | Path = "results") -> str:
+    """The two readings' picks against each other over the slices both have, by the same rule:
+    which head and loss to train from one demonstration."""
+    first, second = STUDIES
+    picks = [(study, choice(rows, study.reading)) for study in STUDIES]
+    head = "- Across readings"
+    if any(loss is None for _, loss in picks):
+        return f"{head}: not yet, a reading has no loss compared with BC."
+    if any(r.runs < r.expected for r in rows):
+        head += " (so far)"
+    (a_study, a_loss), (b_study, b_loss) = picks
+    a = f"{a_study.label}:{a_study.method(a_loss)}"
+    b = f"{b_study.label}:{b_study.method(b_loss)}"
+    (e,) = compare_stores(a, [b], Path(results), METRIC)
+    names = f"{a_loss} under {first.reading} against {b_loss} under {second.reading}"
+    if not e["slices"]:
+        return f"{head}: {names}: no slice shared yet."
+    pair = Row("", a_loss, 0, 0, tuple(e["slices"]), e["a_iqm"], e["b_iqm"], e["p_a_better_ci"])
+    numbers = (
+        f"IQM {format_ci(pair.iqm)} against {format_ci(pair.bc_iqm)} {_where(pair)}, "
+        f"P({first.reading}'s > {second.reading}'s) = {_p(pair.p)}"
+    )
+    if pair.verdict == "above":
+        return f"{head}: use {a_loss} under {first.reading}: {names}, {numbers}."
+    if pair.verdict == "below":
+        return f"{head}: use {b_loss} under {second.reading}: {names}, {numbers}."
+    return f"{head}: {names} are not separated: {numbers}."
+
+
 def recommendation(rows: list[Row]) -> list[str]:
     """Per reading, the loss to use from one demonstration, by the rule of ``Row.verdict``:
     the losses above BC (highest lower bound of P first), else BC (and the loss of highest
@@ -211,7 +257,7 @@ def recommendation(rows: list[Row]) -> list[str]:
         if not compared:
             out.append(f"{head}: nothing to recommend yet, no loss compared with BC.")
             continue
-        above = sorted((r for r in compared if r.verdict == "above"), key=lambda r: -r.p[1])
+        above = _above(compared)
         if above:
             text = (
                 f"{head}: from one demonstration use {' or '.join(r.loss for r in above)}: "
@@ -256,6 +302,7 @@ def block_lines(results: str | Path = "results") -> list[str]:
         "slices and P(> BC)'s interval above 0.5):",
         "",
         *recommendation(rows),
+        across_readings(rows, results),
     ]
 
 
