@@ -186,6 +186,28 @@ def test_the_beyond_block_is_what_poil_beyond_computes_from_the_stores():
     assert block == beyond.block_lines(ROOT / "results")
 
 
+NUMBER = re.compile(r"(?<![\w.±])-?\d+\.\d+")
+"""A decimal number (a "±0.999" clamp is the reading's definition, not a result)."""
+
+
+def quoted_numbers(report: str, readme: str) -> list[str]:
+    """The numbers the at-a-glance table's deciding column and the README's verdict list
+    quote: each should be one that ``poil claims`` prints."""
+    glance = report.split("**At a glance**", 1)[1].split("\n\n")[1].splitlines()[2:]
+    deciding = [_cells(line)[2] for line in glance]
+    verdict = readme.split("## The verdict", 1)[1].split("\n\n")[1]
+    return NUMBER.findall("\n".join([*deciding, verdict]).replace("−", "-"))
+
+
+def test_the_glance_block_and_the_readmes_verdicts_quote_poil_claims(tmp_path):
+    from poil.reproduce.claims import claims_lines
+
+    claims = set(NUMBER.findall("\n".join(claims_lines(ROOT / "results", tmp_path))))
+    quoted = quoted_numbers(REPORT.read_text(), (ROOT / "README.md").read_text())
+    assert len(quoted) > 30  # not vacuous: both lists were found
+    assert [n for n in quoted if n not in claims] == []
+
+
 def test_refresh_rewrites_the_verbatim_tables_and_their_group_count(tmp_path):
     """A report whose verbatim table is stale (one number, the group count) gets the store's
     numbers back; a table with its own columns is left as it is."""

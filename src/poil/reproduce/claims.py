@@ -43,6 +43,12 @@ COMPARISONS = (
         ["table1:full"],
     ),
     ("Table 1 (§4.1), R0: POIL λ=0 against BC", "table1:full:POIL λ=0", ["table1:full:BC"]),
+    # H1 (the ε = 1e-6 clamp) is the reading that gives the paper's Table 1 pattern.
+    (
+        "Table 1 (§4.1), H1: POIL λ=0 against BC on the same head",
+        "table1_reading_h1:full:POIL λ=0 · H1",
+        ["table1_reading_h1:full:BC · H1"],
+    ),
     # Why POIL beats BC under H1: its weighting of the pairs (the stopped negative keeps only
     # that) or its negative (table1_mechanism).
     (

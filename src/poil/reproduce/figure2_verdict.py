@@ -196,12 +196,12 @@ def task_summary(mean: CellMeans) -> str:
     lam_trend = falling_trend_p(mean)
     if lam_trend is not None:
         parts.append(
-            f"Page's test of return falling with λ p = {lam_trend[0]:.3g} ({lam_trend[1]} β)"
+            f"Page's test of return falling with λ p = {lam_trend[0]:.2g} ({lam_trend[1]} β)"
         )
     parts.append(f"β=0.2 best at {beta02_best} of {len(lams)} λ")
     beta_trend = falling_trend_p({(lam, b): v for (b, lam), v in mean.items()})
     if beta_trend is not None:
-        parts.append(f"of return falling with β p = {beta_trend[0]:.3g} ({beta_trend[1]} λ)")
+        parts.append(f"of return falling with β p = {beta_trend[0]:.2g} ({beta_trend[1]} λ)")
     if (0.2, 0.0) in mean:
         rank = 1 + sum(v > mean[(0.2, 0.0)] for v in mean.values())
         parts.append(f"(β=0.2, λ=0) ranks {rank} of {len(mean)}")
