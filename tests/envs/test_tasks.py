@@ -108,3 +108,32 @@ def test_a_pen_run_of_the_id_trains_and_evaluates_as_pen(tmp_path, capsys):
     assert "AdroitHandPen-v1 is task" not in err and raw["task"] == "AdroitHandPen-v1"
     assert raw["members"][0]["length_mean"] == 200 and raw["members"][0]["score"] is None
     assert raw["reference_scores"]["source"] is None
+
+
+def test_mujocos_compiler_warning_shows_once_however_many_envs_are_made(monkeypatch):
+    """mujoco 4 deprecates half_cheetah.xml's ``settotalmass``: one warning for three
+    environments, not three printed lines; a handler the user set gets every message."""
+    import warnings
+
+    import mujoco
+
+    from poil.envs import tasks
+
+    monkeypatch.setattr(tasks, "_MUJOCO_WARNED", set())
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        envs = [TASKS["halfcheetah"].make_env() for _ in range(3)]
+    assert [str(w.message) for w in caught if w.category is tasks.MujocoWarning] == [
+        str(caught[0].message)
+    ]
+    assert "settotalmass" in str(caught[0].message)
+    assert mujoco.get_mju_user_warning() is None  # MuJoCo's own handler back
+    mine: list[str] = []
+    mujoco.set_mju_user_warning(mine.append)
+    try:
+        envs.append(TASKS["halfcheetah"].make_env())
+    finally:
+        mujoco.set_mju_user_warning(None)
+    assert len(mine) == 1 and "settotalmass" in mine[0]
+    for env in envs:
+        env.close()

@@ -26,6 +26,38 @@ D4RL_SOURCE = "D4RL reference scores (d4rl/infos.py, d4rl/hand_manipulation_suit
 PEN_DROP_HEIGHT = 0.075  # D4RL pen-v0: the episode ends when the pen's z falls below this
 
 
+class MujocoWarning(UserWarning):
+    """A warning MuJoCo's compiler gave while a model loaded."""
+
+
+_MUJOCO_WARNED: set[str] = set()
+
+
+@contextlib.contextmanager
+def mujoco_warnings_once():
+    """MuJoCo prints its compiler's warnings each time a model loads (mujoco 4 deprecates the
+    ``settotalmass`` of gymnasium's half_cheetah.xml), so an evaluation of 30 environments
+    printed 30 copies. Within this block each message is a Python warning
+    (:class:`MujocoWarning`) the first time in a process, and nothing after; a handler the
+    user installed is left as it is."""
+    import mujoco
+
+    if mujoco.get_mju_user_warning() is not None:
+        yield
+        return
+
+    def once(message: str) -> None:
+        if message not in _MUJOCO_WARNED:
+            _MUJOCO_WARNED.add(message)
+            warnings.warn(message, MujocoWarning, stacklevel=2)
+
+    mujoco.set_mju_user_warning(once)
+    try:
+        yield
+    finally:
+        mujoco.set_mju_user_warning(None)
+
+
 class UnknownTaskError(ValueError):
     """Raised for a task name that is neither registered here nor a gymnasium id."""
 
@@ -46,7 +78,8 @@ class Task:
     def make_env(self, **kwargs: Any) -> gym.Env:
         """A fresh environment with this task's episode semantics."""
         _register_robotics()
-        env = gym.make(self.env_id, max_episode_steps=self.max_episode_steps, **kwargs)
+        with mujoco_warnings_once():
+            env = gym.make(self.env_id, max_episode_steps=self.max_episode_steps, **kwargs)
         if self.terminate_on_pen_drop:
             env = PenDropTermination(env)
         return env
