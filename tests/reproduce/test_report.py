@@ -190,22 +190,36 @@ NUMBER = re.compile(r"(?<![\w.±])-?\d+\.\d+")
 """A decimal number (a "±0.999" clamp is the reading's definition, not a result)."""
 
 
-def quoted_numbers(report: str, readme: str) -> list[str]:
-    """The numbers the at-a-glance table's deciding column and the README's verdict list
-    quote: each should be one that ``poil claims`` prints."""
+BEYOND_VERDICT = "- **Which loss from one demonstration**"
+"""The README's verdict beyond the paper: it quotes ``poil beyond``, the others ``poil claims``."""
+
+
+def quoted_numbers(report: str, readme: str) -> tuple[list[str], list[str]]:
+    """The numbers the at-a-glance table's deciding column and the README's verdicts on the
+    paper's claims quote (each should be one that ``poil claims`` prints), and those of the
+    README's verdict beyond the paper (``poil beyond``'s)."""
     glance = report.split("**At a glance**", 1)[1].split("\n\n")[1].splitlines()[2:]
     deciding = [_cells(line)[2] for line in glance]
-    verdict = readme.split("## The verdict", 1)[1].split("\n\n")[1]
-    return NUMBER.findall("\n".join([*deciding, verdict]).replace("−", "-"))
+    verdicts = readme.split("## The verdict", 1)[1].split("\n\n")[1].splitlines()
+    beyond = [line for line in verdicts if line.startswith(BEYOND_VERDICT)]
+    paper = [line for line in verdicts if line not in beyond]
+
+    def numbers(lines: list[str]) -> list[str]:
+        return NUMBER.findall("\n".join(lines).replace("−", "-"))
+
+    return numbers([*deciding, *paper]), numbers(beyond)
 
 
-def test_the_glance_block_and_the_readmes_verdicts_quote_poil_claims(tmp_path):
+def test_the_glance_block_and_the_readmes_verdicts_quote_poil_claims_and_beyond(tmp_path):
+    from poil.reproduce.beyond import block_lines
     from poil.reproduce.claims import claims_lines
 
     claims = set(NUMBER.findall("\n".join(claims_lines(ROOT / "results", tmp_path))))
-    quoted = quoted_numbers(REPORT.read_text(), (ROOT / "README.md").read_text())
-    assert len(quoted) > 30  # not vacuous: both lists were found
-    assert [n for n in quoted if n not in claims] == []
+    beyond = set(NUMBER.findall("\n".join(block_lines(ROOT / "results"))))
+    paper, beyond_quoted = quoted_numbers(REPORT.read_text(), (ROOT / "README.md").read_text())
+    assert len(paper) > 30 and beyond_quoted  # not vacuous: every list was found
+    assert [n for n in paper if n not in claims] == []
+    assert [n for n in beyond_quoted if n not in beyond] == []
 
 
 def test_refresh_rewrites_the_verbatim_tables_and_their_group_count(tmp_path):
