@@ -27,8 +27,8 @@ class ClaimsArgs:
 class BeyondArgs:
     """Which loss to use from one demonstration (docs/REPORT.md, "Beyond the paper"): per
     reading and loss, IQM [95% CI] and P(> BC) [95% CI] against BC over the slices both have,
-    the runs in, and the recommendation the numbers give; "not yet run" where a store or a loss
-    is not in yet."""
+    the runs in, the recommendation the numbers give per reading, and the readings' picks
+    against each other; "not yet run" where a store or a loss is not in yet."""
 
     results: str = "results"
     """Where the experiments' results stores are."""
