@@ -168,3 +168,37 @@ def test_the_cli_choices_are_those_of_the_modules_behind_them():
     assert choices(cli.CompareArgs, "metric") == METRICS
     assert set(choices(cli.ExperimentArgs, "scale")) == set(SCALES)
     assert set(choices(cli.StatusArgs, "scale")) == set(SCALES)
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["beyond", "--help"],
+        ["status", "table1:full", "--brief", "--work", "{tmp}", "--results", "{tmp}"],
+    ],
+)
+def test_a_reader_that_went_away_stops_poil_quietly(argv, tmp_path):
+    """``poil ... | head``: writing to a pipe nobody reads ends poil with 128 + SIGPIPE and
+    no traceback."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from poil.cli import READER_GONE
+
+    poil = str(Path(sys.executable).with_name("poil"))
+    read, write = os.pipe()
+    os.close(read)  # the reader is gone before poil writes a line
+    try:
+        done = subprocess.run(
+            [poil, *(a.replace("{tmp}", str(tmp_path)) for a in argv)],
+            stdout=write,
+            stderr=subprocess.PIPE,
+            text=True,
+            timeout=120,
+        )
+    finally:
+        os.close(write)
+    assert done.returncode == READER_GONE
+    assert done.stderr == ""

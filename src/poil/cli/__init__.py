@@ -4,6 +4,7 @@ your own (``poil expert --help``)."""
 
 from __future__ import annotations
 
+import os
 import sys
 import typing
 from dataclasses import dataclass
@@ -192,9 +193,24 @@ COMPILING = (RunOutput, EvalArgs, ExportArgs, ReproduceArgs)
 """Commands that compile XLA programs: they get the persistent compilation cache."""
 
 
+READER_GONE = 128 + 13
+"""Exit status when the reader of poil's output went away (``poil status | head``): 128 +
+SIGPIPE, as the shell reports a command a closed pipe stopped."""
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point of the ``poil`` console script. Arguments are parsed before anything heavy
     is imported, so that ``--help`` and argument errors answer at once."""
+    try:
+        _main(argv)
+    except BrokenPipeError:
+        # Quietly, as a Unix tool stops: the rest of the output goes nowhere, also what Python
+        # flushes on its way out.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        sys.exit(READER_GONE)
+
+
+def _main(argv: list[str] | None) -> None:
     argv = sys.argv[1:] if argv is None else list(argv)
     args = _parse(argv)
 
