@@ -215,7 +215,6 @@ def choice(rows: list[Row], reading: str) -> str | None:
 def across_readings(rows: list[Row], results: str | Path = "results") -> str:
     """The two readings' picks against each other over the slices both have, by the same rule:
     which head and loss to train from one demonstration."""
-    first, second = STUDIES
     picks = [(study, choice(rows, study.reading)) for study in STUDIES]
     head = "- Across readings"
     if any(loss is None for _, loss in picks):
@@ -226,18 +225,18 @@ def across_readings(rows: list[Row], results: str | Path = "results") -> str:
     a = f"{a_study.label}:{a_study.method(a_loss)}"
     b = f"{b_study.label}:{b_study.method(b_loss)}"
     (e,) = compare_stores(a, [b], Path(results), METRIC)
-    names = f"{a_loss} under {first.reading} against {b_loss} under {second.reading}"
+    names = f"{a_loss} under {a_study.reading} against {b_loss} under {b_study.reading}"
     if not e["slices"]:
         return f"{head}: {names}: no slice shared yet."
     pair = Row("", a_loss, 0, 0, tuple(e["slices"]), e["a_iqm"], e["b_iqm"], e["p_a_better_ci"])
     numbers = (
         f"IQM {format_ci(pair.iqm)} against {format_ci(pair.bc_iqm)} {_where(pair)}, "
-        f"P({first.reading}'s > {second.reading}'s) = {_p(pair.p)}"
+        f"P({a_study.reading}'s > {b_study.reading}'s) = {_p(pair.p)}"
     )
     if pair.verdict == "above":
-        return f"{head}: use {a_loss} under {first.reading}: {names}, {numbers}."
+        return f"{head}: use {a_loss} under {a_study.reading}: {names}, {numbers}."
     if pair.verdict == "below":
-        return f"{head}: use {b_loss} under {second.reading}: {names}, {numbers}."
+        return f"{head}: use {b_loss} under {b_study.reading}: {names}, {numbers}."
     return f"{head}: {names} are not separated: {numbers}."
 
 
