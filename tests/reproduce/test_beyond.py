@@ -184,3 +184,43 @@ def test_the_readings_picks_are_compared_with_each_other(tmp_path):
     assert beyond.choice(rows, "R0") == "BC"
     below = beyond.across_readings(rows, tmp_path)
     assert below.startswith(f"- Across readings (so far): use POIL λ=0 under {reading}: BC under")
+
+
+NARROW_SCORES = {
+    # the chosen reading's: POIL λ=0 above BC by the rule at 95% per interval, not at 99.3%
+    "BC": {"traj1": [10.0, 11.0, 14.0], "traj2": [20.0, 21.0, 24.0]},
+    "POIL λ=0": {"traj1": [13.0, 15.0, 16.0], "traj2": [23.0, 25.0, 26.0]},
+}
+
+
+def test_the_rules_separations_are_checked_again_corrected_for_seven_comparisons(tmp_path):
+    _prefs_store(tmp_path)
+    assert beyond.corrected([], tmp_path).endswith("nothing to correct, no loss is separated.")
+    reading = beyond.STUDIES[1].reading
+    _prefs_store(tmp_path, "table1_prefs_reading", NARROW_SCORES, reading)
+    rows = beyond.beyond_rows(tmp_path)
+    narrow = next(r for r in rows if r.reading == reading and r.loss == "POIL λ=0")
+    assert narrow.verdict == "above"  # at 95%: 18.5 above BC's 18.25, P from 0.67
+    line = beyond.corrected(rows, tmp_path)
+    assert line == beyond.block_lines(tmp_path)[-2]
+    assert line.startswith("- Corrected for the 7 losses each reading compares with BC")
+    assert "(Bonferroni, every interval at 99.3%)" in line and beyond.CORRECTED_LEVEL > 0.99
+    parts = line.split(": ", 1)[1].split("; ")
+    # R0's wide separations survive; the narrow one does not
+    assert [p.split("'s IQM")[0] for p in parts] == [
+        "under R0, POIL λ=0",
+        "under R0, SimPO",
+        "under R0, RRHF",
+        f"under {reading}, POIL λ=0",
+    ]
+    assert [p.rsplit(": ", 1)[1] for p in parts] == [
+        "still above BC",
+        "still above BC",
+        "still below BC",
+        "not separated.",
+    ]
+    # the corrected intervals are wider than the rule's, around the same points
+    iqm = parts[3].split("IQM ")[1].split(" against")[0]
+    assert iqm.startswith("19.8 [") and iqm != beyond.format_ci(narrow.iqm)
+    lo = float(iqm.split("[")[1].split(",")[0])
+    assert lo < narrow.iqm[1]

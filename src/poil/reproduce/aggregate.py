@@ -109,7 +109,9 @@ def aggregates(
     return out
 
 
-def _compare(by: dict[str, dict[tuple, list]], a: str, b: str) -> dict[str, Any] | None:
+def _compare(
+    by: dict[str, dict[tuple, list]], a: str, b: str, level: float = 0.95
+) -> dict[str, Any] | None:
     shared = sorted(set(by.get(a, {})) & set(by.get(b, {})))
     if not shared:
         return None
@@ -117,20 +119,21 @@ def _compare(by: dict[str, dict[tuple, list]], a: str, b: str) -> dict[str, Any]
     ys = [np.asarray(by[b][k]) for k in shared]
     return {
         "slices": shared,
-        "reference_iqm": stratified_bootstrap_ci(xs),
-        "iqm": stratified_bootstrap_ci(ys),
+        "reference_iqm": stratified_bootstrap_ci(xs, level=level),
+        "iqm": stratified_bootstrap_ci(ys, level=level),
         "p_reference_better": probability_of_improvement(xs, ys),
-        "p_reference_better_ci": probability_of_improvement_ci(xs, ys),
+        "p_reference_better_ci": probability_of_improvement_ci(xs, ys, level=level),
     }
 
 
 def compare(
-    rows: list[dict[str, Any]], a: str, b: str, metric: str = "last10_score"
+    rows: list[dict[str, Any]], a: str, b: str, metric: str = "last10_score", level: float = 0.95
 ) -> dict[str, Any] | None:
-    """``a`` against ``b`` over the task slices both have: ``a``'s IQM [95% CI]
-    (``reference_iqm``), ``b``'s (``iqm``) and P(a > b), alone and with its 95% CI
-    (``p_reference_better_ci``: (point, low, high)); None while they share no slice."""
-    return _compare(_scores_by_method(rows, metric), a, b)
+    """``a`` against ``b`` over the task slices both have: ``a``'s IQM with its interval
+    (``reference_iqm``), ``b``'s (``iqm``) and P(a > b), alone and with its interval
+    (``p_reference_better_ci``: (point, low, high)), each interval at ``level``; None while
+    they share no slice."""
+    return _compare(_scores_by_method(rows, metric), a, b, level)
 
 
 def pairwise(

@@ -7,9 +7,10 @@ same task slices, and P(loss > BC) [95% CI], compared by ``poil compare``'s code
 (:func:`~poil.reproduce.compare_stores.compare_stores`, the claims' comparison) against the BC
 of the same store, with how many of the loss's runs are in. A loss beats BC where both
 intervals say so (:attr:`Row.verdict`); the recommendation is that rule's, its sentence filled
-with the numbers, and the two readings' picks are compared with each other by the same rule
-(:func:`across_readings`). A store not written yet, or a loss not yet in it, is a row that
-says so.
+with the numbers; the separations are checked again with Bonferroni's correction for the
+seven comparisons of a reading (:func:`corrected`); and the two readings' picks are compared
+with each other by the same rule (:func:`across_readings`). A store not written yet, or a
+loss not yet in it, is a row that says so.
 
 The report's block between ``BEGIN`` and ``END`` is :func:`block_lines`' (``poil beyond
 --refresh docs/REPORT.md``); tests/reproduce/test_report.py checks it against the stores.
@@ -19,7 +20,7 @@ from __future__ import annotations
 
 import json
 from collections import Counter
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from poil.io import atomic_write_text
@@ -40,6 +41,10 @@ METRIC = "last10_score"
 BASELINE = "BC"
 LOSSES = ("POIL λ=0", *(m for m, _, _ in PREFERENCE_METHODS), "BC + entropy")
 """The losses compared with BC, as the experiments' columns name them (without the reading)."""
+
+CORRECTED_LEVEL = 1 - 0.05 / len(LOSSES)
+"""Bonferroni's level for a reading's comparisons with BC: each interval at 1 - 0.05 / 7, so
+that the seven together are wrong with probability at most 5%."""
 
 BEGIN = "<!-- beyond: made by poil beyond, do not edit by hand -->"
 END = "<!-- end of beyond -->"
@@ -240,6 +245,30 @@ def across_readings(rows: list[Row], results: str | Path = "results") -> str:
     return f"{head}: {names} are not separated: {numbers}."
 
 
+def corrected(rows: list[Row], results: str | Path = "results") -> str:
+    """The rule's separations again with every interval at ``CORRECTED_LEVEL``: one of seven
+    comparisons separated at 95% each can be chance, and this says which survive."""
+    head = (
+        f"- Corrected for the {len(LOSSES)} losses each reading compares with BC (Bonferroni, "
+        f"every interval at {CORRECTED_LEVEL:.1%})"
+    )
+    separated = [r for r in rows if r.verdict in ("above", "below")]
+    if not separated:
+        return f"{head}: nothing to correct, no loss is separated."
+    parts = []
+    for r in separated:
+        study = next(s for s in STUDIES if s.reading == r.reading)
+        a, bc = (f"{study.label}:{study.method(loss)}" for loss in (r.loss, BASELINE))
+        (e,) = compare_stores(a, [bc], Path(results), METRIC, CORRECTED_LEVEL)
+        again = replace(r, iqm=e["a_iqm"], bc_iqm=e["b_iqm"], p=e["p_a_better_ci"])
+        kept = f"still {r.verdict} BC" if again.verdict == r.verdict else "not separated"
+        parts.append(
+            f"under {r.reading}, {r.loss}'s IQM {format_ci(again.iqm)} against BC's "
+            f"{format_ci(again.bc_iqm)}, P(> BC) = {_p(again.p)}: {kept}"
+        )
+    return f"{head}: " + "; ".join(parts) + "."
+
+
 def recommendation(rows: list[Row]) -> list[str]:
     """Per reading, the loss to use from one demonstration, by the rule of ``Row.verdict``:
     the losses above BC (highest lower bound of P first), else BC (and the loss of highest
@@ -301,6 +330,7 @@ def block_lines(results: str | Path = "results") -> list[str]:
         "slices and P(> BC)'s interval above 0.5):",
         "",
         *recommendation(rows),
+        corrected(rows, results),
         across_readings(rows, results),
     ]
 

@@ -67,14 +67,18 @@ def _relabelled(ref: MethodRef, rows: list[dict[str, Any]], results: Path) -> li
 
 
 def compare_stores(
-    a: str, others: list[str], results: str | Path = "results", metric: str = "last10_score"
+    a: str,
+    others: list[str],
+    results: str | Path = "results",
+    metric: str = "last10_score",
+    level: float = 0.95,
 ) -> list[dict[str, Any]]:
     """``a`` (``EXPERIMENT:SCALE:METHOD``) against each of ``others`` (the same, or
     ``EXPERIMENT:SCALE`` for every method of that store but ``a`` itself): one entry per B,
     with ``slices`` (shared task slices), ``a_iqm``, ``b_iqm`` ((point, lo, hi)),
-    ``p_a_better`` and its 95% CI ``p_a_better_ci`` ((point, lo, hi)); an entry with no shared
-    slice has ``slices`` empty and nothing else. ``datasets_differ`` lists the shared slices
-    whose two stores read different datasets."""
+    ``p_a_better`` and its CI ``p_a_better_ci`` ((point, lo, hi)), every interval at ``level``
+    (95% unless told); an entry with no shared slice has ``slices`` empty and nothing else.
+    ``datasets_differ`` lists the shared slices whose two stores read different datasets."""
     if metric not in METRICS:
         raise ValueError(f"compare: metric {metric!r}: expected one of {METRICS}")
     results = Path(results)
@@ -92,7 +96,7 @@ def compare_stores(
             if ref_b == ref_a:
                 continue
             rows_b = _relabelled(ref_b, rows, results)
-            e = compare(rows_a + rows_b, ref_a.label, ref_b.label, metric)
+            e = compare(rows_a + rows_b, ref_a.label, ref_b.label, metric, level)
             entry: dict[str, Any] = {"a": ref_a.label, "b": ref_b.label, "slices": []}
             if e is not None:
                 entry.update(
