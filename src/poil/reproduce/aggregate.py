@@ -13,6 +13,9 @@ from typing import Any
 
 import numpy as np
 
+LEVEL = 0.95
+"""The intervals' confidence level unless a caller sets another (the tables', the claims')."""
+
 
 def iqm(scores: np.ndarray) -> float:
     """Interquartile mean: the mean of the middle 50% of all scores (trimmed 25% each side)."""
@@ -23,7 +26,7 @@ def iqm(scores: np.ndarray) -> float:
 
 
 def stratified_bootstrap_ci(
-    per_task: list[np.ndarray], stat=iqm, reps: int = 2000, seed: int = 0, level: float = 0.95
+    per_task: list[np.ndarray], stat=iqm, reps: int = 2000, seed: int = 0, level: float = LEVEL
 ) -> tuple[float, float, float]:
     """(statistic, low, high): seeds are resampled with replacement within each task."""
     rng = np.random.default_rng(seed)
@@ -52,7 +55,7 @@ def probability_of_improvement(x: list[np.ndarray], y: list[np.ndarray]) -> floa
 
 
 def probability_of_improvement_ci(
-    x: list[np.ndarray], y: list[np.ndarray], reps: int = 2000, seed: int = 0, level: float = 0.95
+    x: list[np.ndarray], y: list[np.ndarray], reps: int = 2000, seed: int = 0, level: float = LEVEL
 ) -> tuple[float, float, float]:
     """(P(X > Y), low, high): ``probability_of_improvement`` with its stratified-bootstrap
     interval, X's seeds and Y's resampled with replacement within each task, independently (as
@@ -110,7 +113,7 @@ def aggregates(
 
 
 def _compare(
-    by: dict[str, dict[tuple, list]], a: str, b: str, level: float = 0.95
+    by: dict[str, dict[tuple, list]], a: str, b: str, level: float = LEVEL
 ) -> dict[str, Any] | None:
     shared = sorted(set(by.get(a, {})) & set(by.get(b, {})))
     if not shared:
@@ -127,7 +130,7 @@ def _compare(
 
 
 def compare(
-    rows: list[dict[str, Any]], a: str, b: str, metric: str = "last10_score", level: float = 0.95
+    rows: list[dict[str, Any]], a: str, b: str, metric: str = "last10_score", level: float = LEVEL
 ) -> dict[str, Any] | None:
     """``a`` against ``b`` over the task slices both have: ``a``'s IQM with its interval
     (``reference_iqm``), ``b``'s (``iqm``) and P(a > b), alone and with its interval

@@ -24,7 +24,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from poil.io import atomic_write_text
-from poil.reproduce.aggregate import aggregates, format_ci
+from poil.reproduce.aggregate import LEVEL, aggregates, format_ci
 from poil.reproduce.compare_stores import compare_stores
 from poil.reproduce.experiments import (
     CHOSEN_READING,
@@ -42,7 +42,7 @@ BASELINE = "BC"
 LOSSES = ("POIL λ=0", *(m for m, _, _ in PREFERENCE_METHODS), "BC + entropy")
 """The losses compared with BC, as the experiments' columns name them (without the reading)."""
 
-CORRECTED_LEVEL = 1 - 0.05 / len(LOSSES)
+CORRECTED_LEVEL = 1 - (1 - LEVEL) / len(LOSSES)
 """Bonferroni's level for a reading's comparisons with BC: each interval at 1 - 0.05 / 7, so
 that the seven together are wrong with probability at most 5%."""
 
@@ -104,6 +104,13 @@ class Row:
         return "not separated"
 
 
+def _against_bc(study: Study, loss: str, results: Path, level: float = LEVEL) -> dict:
+    """``poil compare``'s entry for the study's ``loss`` against the study's own BC."""
+    a, bc = (f"{study.label}:{study.method(name)}" for name in (loss, BASELINE))
+    (e,) = compare_stores(a, [bc], results, METRIC, level)
+    return e
+
+
 def study_rows(study: Study, results: Path) -> list[Row]:
     """BC's row, then each loss's, of one study (every row pending while it has no store)."""
     exp = get_experiment(study.experiment)
@@ -136,8 +143,7 @@ def study_rows(study: Study, results: Path) -> list[Row]:
         if not runs[bc]:
             out.append(row(loss, runs[method], pending="BC not yet run"))
             continue
-        a, b = f"{study.label}:{method}", f"{study.label}:{bc}"
-        (e,) = compare_stores(a, [b], results, METRIC)
+        e = _against_bc(study, loss, results)
         if not e["slices"]:
             out.append(row(loss, runs[method], pending="no slice shared with BC yet"))
             continue
@@ -258,8 +264,7 @@ def corrected(rows: list[Row], results: str | Path = "results") -> str:
     parts = []
     for r in separated:
         study = next(s for s in STUDIES if s.reading == r.reading)
-        a, bc = (f"{study.label}:{study.method(loss)}" for loss in (r.loss, BASELINE))
-        (e,) = compare_stores(a, [bc], Path(results), METRIC, CORRECTED_LEVEL)
+        e = _against_bc(study, r.loss, Path(results), CORRECTED_LEVEL)
         again = replace(r, iqm=e["a_iqm"], bc_iqm=e["b_iqm"], p=e["p_a_better_ci"])
         kept = f"still {r.verdict} BC" if again.verdict == r.verdict else "not separated"
         parts.append(

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from poil.reproduce.aggregate import compare, format_ci
+from poil.reproduce.aggregate import LEVEL, compare, format_ci
 from poil.reproduce.experiments import SCALES, get_experiment, one_row_per_run
 from poil.reproduce.store import read_store, require_store, store_path
 
@@ -71,7 +71,7 @@ def compare_stores(
     others: list[str],
     results: str | Path = "results",
     metric: str = "last10_score",
-    level: float = 0.95,
+    level: float = LEVEL,
 ) -> list[dict[str, Any]]:
     """``a`` (``EXPERIMENT:SCALE:METHOD``) against each of ``others`` (the same, or
     ``EXPERIMENT:SCALE`` for every method of that store but ``a`` itself): one entry per B,
