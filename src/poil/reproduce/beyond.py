@@ -43,8 +43,8 @@ LOSSES = ("POIL λ=0", *(m for m, _, _ in PREFERENCE_METHODS), "BC + entropy")
 """The losses compared with BC, as the experiments' columns name them (without the reading)."""
 
 CORRECTED_LEVEL = 1 - (1 - LEVEL) / len(LOSSES)
-"""Bonferroni's level for a reading's comparisons with BC: each interval at 1 - 0.05 / 7, so
-that the seven together are wrong with probability at most 5%."""
+"""Bonferroni's level for a reading's comparisons with BC: each of the seven intervals at
+1 - (1 - LEVEL) / 7, so that together they are wrong with probability at most 1 - LEVEL."""
 
 BEGIN = "<!-- beyond: made by poil beyond, do not edit by hand -->"
 END = "<!-- end of beyond -->"
