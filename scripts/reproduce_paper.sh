@@ -3,7 +3,7 @@
 # (the main question), then the reduced experiments (cheap, every table filled), then the
 # expensive rest. Resumable: rerun it after any stop and it continues.
 #
-#   scripts/reproduce_paper.sh            # EXPERTS (else POIL_EXPERTS), WORK, DATA_ROOT, LANES, DEADLINE, RESUMABLE may be set
+#   scripts/reproduce_paper.sh            # EXPERTS (else POIL_EXPERTS), WORK, DATA_ROOT, LANES, DEADLINE, RESUMABLE, POIL may be set
 #   scripts/reproduce_paper.sh --status   # where each experiment stands (one `poil status`), any time
 #
 # DEADLINE (any time `date -d` reads: "02:40", "now + 150 minutes"): the end of this sitting;
@@ -32,8 +32,10 @@ if [ -n "${DEADLINE:-}" ]; then  # absolute once, so every later command has the
   DEADLINE=$(date -d "$DEADLINE" +%Y-%m-%dT%H:%M:%S)
   export DEADLINE
 fi
+# POIL: the poil command to run (default .venv's, else the one on PATH).
 poil=(poil)
 if [ -x .venv/bin/poil ]; then poil=(.venv/bin/poil); fi
+if [ -n "${POIL:-}" ]; then poil=("$POIL"); fi
 
 queue() {  # the experiments in order; "$@": the executor's options
   local common=(--work "$WORK" --results results --no-progress "$@")

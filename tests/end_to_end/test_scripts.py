@@ -5,6 +5,8 @@ import os
 import re
 import shlex
 import subprocess
+import sys
+from pathlib import Path
 
 from tests import ROOT
 
@@ -49,7 +51,8 @@ def test_the_paper_queue_reports_where_each_experiment_stands(tmp_path):
     work = tmp_path / "work"
     out = subprocess.run(
         [str(SCRIPTS / "reproduce_paper.sh"), "--status"],
-        env={**os.environ, "WORK": str(work)},
+        # The poil of the interpreter running the tests (make test-newer's is not .venv's).
+        env={**os.environ, "WORK": str(work), "POIL": str(Path(sys.executable).parent / "poil")},
         capture_output=True,
         text=True,
         check=True,

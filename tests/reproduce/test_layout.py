@@ -67,6 +67,7 @@ def test_check_reruns_a_stored_group_to_the_stores_rows(tiny_store):
     line = next(x for x in done.stdout.splitlines() if "rows equal the store's" in x)
     n = int(line.split(" of ")[1].split()[0])
     assert n > 0 and f": {n} of {n} rows equal" in line
+    assert "  versions as stored" in done.stdout  # same environment as the store's
     # One stored number changed: the check names that row and fails.
     csv_path = store / "results.csv"
     text = csv_path.read_text()
@@ -82,6 +83,9 @@ def test_check_reruns_a_stored_group_to_the_stores_rows(tiny_store):
         csv_path.write_text(text)
     assert bad.returncode == 1
     assert f"{n - 1} of {n} rows equal" in bad.stdout and "last10_return: store" in bad.stdout
+    # By how much: the one changed row, 1.0 off; the other metrics agree, so say nothing.
+    (summary,) = [x for x in bad.stdout.splitlines() if "rows differ" in x]
+    assert summary.strip().startswith("last10_return: 1 of ") and "largest difference 1;" in summary
 
 
 def test_another_layout_is_refused_in_the_same_store(tiny_store):
@@ -121,3 +125,23 @@ def test_a_run_resumes_only_in_the_layout_it_started_in(demo_path, tmp_path):
     given = {**settings, **cfg.params.given(), "out": str(out), "resume": True}
     resumed = algorithm_args(cfg.algo)(**given)
     assert resumed.process_layout() == ONE_CORE
+
+
+def test_check_names_the_versions_that_moved_since_the_store(tmp_path):
+    from poil.provenance import package_versions
+    from poil.reproduce.runner import versions_against_store
+
+    now = package_versions()
+    prov = tmp_path / "provenance.json"
+    prov.write_text(json.dumps({"versions": {**now, "jax": "0.0.1"}, "groups": {}}))
+    assert (
+        versions_against_store(prov, "abc")
+        == f"versions stored -> rerun: jax 0.0.1 -> {now['jax']}"
+    )
+    # A group's own record, where it has one, over the store's.
+    entry = {"run_dir": "<work>/reduced/abc", "versions": {**now, "numpy": "1.0"}}
+    prov.write_text(json.dumps({"versions": now, "groups": {"k": entry}}))
+    assert (
+        versions_against_store(prov, "abc")
+        == f"versions stored -> rerun: numpy 1.0 -> {now['numpy']}"
+    )

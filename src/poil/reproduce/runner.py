@@ -342,11 +342,59 @@ def check_group(
     differ = [r for r in stored if by_key.get(_row_key(r), {}).get("value") != r["value"]]
     extra = "" if len(again) == len(stored) else f" (the rerun has {len(again)} rows)"
     out(f"{group.key}: {len(stored) - len(differ)} of {len(stored)} rows equal the store's{extra}")
+    out(f"  {versions_against_store(store_dir(results, experiment, scale) / PROVENANCE_FILE, gid)}")
     for r in differ[:10]:
         got = by_key.get(_row_key(r), {}).get("value", "missing")
         where = f"{r['method']} seed {r['seed']} step {r['step']} {r['metric']}"
         out(f"  {where}: store {r['value']}, rerun {got}")
+    for line in differences(stored, by_key):
+        out(f"  {line}")
     return not differ and len(again) == len(stored)
+
+
+def versions_against_store(provenance: Path, gid: str) -> str:
+    """The packages whose versions differ between the group's record and this process."""
+    import json
+
+    from poil.provenance import package_versions
+
+    prov = json.loads(provenance.read_text())
+    entry = next(
+        (e for e in prov.get("groups", {}).values() if Path(e.get("run_dir", "")).name == gid), {}
+    )
+    then = entry.get("versions") or prov.get("versions") or {}
+    now = package_versions()
+    moved = [f"{k} {then.get(k)} -> {v}" for k, v in now.items() if k in then and then[k] != v]
+    return "versions as stored" if not moved else "versions stored -> rerun: " + ", ".join(moved)
+
+
+def differences(stored: list[dict], rerun: dict[tuple, dict]) -> list[str]:
+    """By how much a rerun's rows differ from the stored ones, per metric: the largest absolute
+    difference and where the rows first part (an equal start then a drift is rounding that
+    compounds; a difference from the first step is another computation), and the metric's mean
+    at the last step, stored and rerun."""
+    lines = []
+    for metric in dict.fromkeys(r["metric"] for r in stored):
+        pairs = [
+            (r, float(rerun[_row_key(r)]["value"]))
+            for r in stored
+            if r["metric"] == metric and _row_key(r) in rerun
+        ]
+        parted = [(r, v) for r, v in pairs if v != float(r["value"])]
+        if not parted:
+            continue
+        worst = max(abs(v - float(r["value"])) for r, v in parted)
+        first = min(int(r["step"]) for r, _ in parted)
+        last = max(int(r["step"]) for r, _ in pairs)
+        at_last = [(float(r["value"]), v) for r, v in pairs if int(r["step"]) == last]
+        mean_stored = sum(a for a, _ in at_last) / len(at_last)
+        mean_rerun = sum(b for _, b in at_last) / len(at_last)
+        lines.append(
+            f"{metric}: {len(parted)} of {len(pairs)} rows differ, from step {first}; largest "
+            f"difference {worst:.6g}; mean at step {last}: store {mean_stored:.6g}, "
+            f"rerun {mean_rerun:.6g}"
+        )
+    return lines
 
 
 def _row_key(row: dict) -> tuple:
