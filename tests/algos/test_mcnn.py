@@ -215,3 +215,26 @@ def test_prepared_memories_are_cached_and_rebuilt_when_the_data_changes(tmp_path
     changed = {**data, "actions": -data["actions"]}
     with pytest.raises(AssertionError, match="prepare ran"):
         trainer(dataclasses.replace(algo, prepare=refuse), changed)
+
+
+def test_the_memory_weight_uses_the_distance_between_normalised_states():
+    """d = ||z(s) - z(s_m)|| with z the stored normalisation: with a std of 4 along the first
+    axis, a raw shift of 0.2 there is a distance of 0.05 (weight e^(-0.5)), not 0.2 (e^(-2))."""
+    spec = PolicySpec(2, 1, hidden=(4,))
+    cfg = mcnn.Config(spec, lipschitz=1.0)
+    params = init_policy(
+        jnp.zeros(2, jnp.uint32), spec, obs_mean=np.array([3.0, -1.0]), obs_std=np.array([4.0, 0.5])
+    )
+    params["net"] = cfg.network.init(jnp.zeros(2, jnp.uint32), jnp.zeros((1, 2)))["params"]
+    params["lam"] = jnp.float32(1.0)
+    obs = jnp.array([[1.0, 2.0]])
+    mem_action = jnp.array([[0.4]])
+    net = np.clip(
+        cfg.network.apply({"params": params["net"]}, mcnn.normalize_obs(params, obs)), -1, 1
+    )
+    for shift, d in (([0.2, 0.0], 0.05), ([0.0, 0.2], 0.4), ([0.6, 0.15], np.hypot(0.15, 0.3))):
+        got = mcnn.interpolate(
+            cfg, params, obs, obs + jnp.array([shift]), mem_action, jnp.zeros(())
+        )
+        w = np.exp(-10 * d)
+        np.testing.assert_allclose(got, w * 0.4 + (1 - w) * net, rtol=1e-5, atol=1e-6)

@@ -473,3 +473,32 @@ def test_d4rl_corrupt_and_minari_file(tmp_path, minari_root):
     main = minari_root / "test" / "h-v0" / "data" / "main_data.hdf5"
     with pytest.raises(DataError, match="looks like a Minari main_data.hdf5"):
         load_dataset(str(main))
+
+
+def test_the_digest_changes_with_any_single_value_anywhere():
+    """A property over random positions (a seeded loop): any one value of any array training
+    reads, at any row (far past the first hundred too), changes the digest; so does one more
+    episode, and the same arrays give the same digest."""
+    import dataclasses
+
+    lengths = (120, 90, 150, 80)
+    ds = make_ds(lengths)
+    base = ds.digest()
+    assert make_ds(lengths).digest() == base
+    rng = np.random.default_rng(7)
+    n = sum(lengths)
+    for _ in range(40):
+        name = str(rng.choice(["observations", "actions", "next_observations", "rewards"]))
+        arr = getattr(ds, name).copy()
+        index = (int(rng.integers(n)),) + tuple(int(rng.integers(d)) for d in arr.shape[1:])
+        arr[index] += np.float32(0.5)
+        changed = dataclasses.replace(ds, **{name: arr})
+        assert changed.digest() != base, (name, index)
+    # How an episode ends: the third terminated instead of truncated (the flags are checked
+    # to sit on episode ends, so only such a change is possible).
+    end = sum(lengths[:3]) - 1
+    term, trunc = ds.terminations.copy(), ds.truncations.copy()
+    term[end], trunc[end] = True, False
+    assert dataclasses.replace(ds, terminations=term, truncations=trunc).digest() != base
+    assert make_ds((*lengths, 10)).digest() != base  # one episode more
+    assert make_ds((*lengths[:-1], 79)).digest() != base  # the last one step shorter

@@ -69,18 +69,20 @@ def image(tmp_path_factory):
     for folder in (wheels, site, bin_):
         folder.mkdir()
     left_out = set(carried) | {"poil"}
-    kept_entries, dropped_entries = set(), set()
+    kept: dict[str, Path] = {}  # a site-packages entry's name -> where it is
+    dropped: set[str] = set()
     for dist in metadata.distributions():
         name = canonicalize_name(dist.metadata["Name"])
         if name in carried:
             _wheel_from_installed(dist, wheels)
         tops = {f.parts[0] for f in dist.files or [] if f.parts[0] != ".."}
-        (dropped_entries if name in left_out else kept_entries).update(
-            Path(dist.locate_file(t)) for t in tops
-        )
-    for entry in kept_entries - dropped_entries:
-        if entry.exists() and not entry.name.endswith(".pth"):
-            (site / entry.name).symlink_to(entry)
+        if name in left_out:
+            dropped |= tops
+        else:
+            kept.update((t, Path(dist.locate_file(t))) for t in tops)
+    for entry, where in kept.items():
+        if entry not in dropped and where.exists() and not entry.endswith(".pth"):
+            (site / entry).symlink_to(where)
     # The image's python3: this interpreter without its site-packages, seeing the farm instead.
     python = bin_ / "python3"
     path = f'PYTHONPATH="${{PYTHONPATH:+$PYTHONPATH:}}{site}"'

@@ -10,7 +10,15 @@ import pytest
 
 from poil.cli import _parse, main
 from poil.data.loaders import save_npz
-from poil.envs.tasks import TASKS, PenDropTermination, resolve_task, time_limit, wrapper_chain
+from poil.envs.tasks import (
+    D4RL_SOURCE,
+    TASKS,
+    PenDropTermination,
+    get_task,
+    resolve_task,
+    time_limit,
+    wrapper_chain,
+)
 from tests.random_demos import random_demonstrations
 
 PEN_NOTE = (
@@ -137,3 +145,48 @@ def test_mujocos_compiler_warning_shows_once_however_many_envs_are_made(monkeypa
     assert len(mine) == 1 and "settotalmass" in mine[0]
     for env in envs:
         env.close()
+
+
+# Typed from the published sources, not from poil: D4RL's d4rl/infos.py (REF_MIN_SCORE and
+# REF_MAX_SCORE, the -random-v0 and -expert-v0 returns of the MuJoCo tasks) and
+# d4rl/hand_manipulation_suite/__init__.py (the Adroit tasks'), which every D4RL normalised
+# score, the paper's included, is computed with.
+D4RL_REFERENCES = {
+    "halfcheetah": (-280.178953, 12135.0),
+    "hopper": (-20.272305, 3234.3),
+    "walker2d": (1.629008, 4592.3),
+    "door": (-56.512833, 2880.5693087298737),
+    "hammer": (-274.856578, 12794.134825156867),
+    "pen": (96.262799, 3076.8331017826877),
+    "relocate": (-6.425911, 4233.877797728884),
+}
+
+
+@pytest.mark.parametrize("name", sorted(D4RL_REFERENCES))
+def test_reference_scores_are_d4rls_published_ones(name):
+    low, high = D4RL_REFERENCES[name]
+    for task in [get_task(name)] + ([get_task(f"{name}-v4")] if name in MUJOCO else []):
+        assert task.reference_scores == {"min": low, "max": high, "source": D4RL_SOURCE}
+        assert task.normalized_score(low) == 0.0
+        assert task.normalized_score(high) == pytest.approx(100.0, abs=1e-12)
+
+
+# One hand-computed value a task: 100 * (R - min) / (max - min) for a round return R.
+HAND_SCORES = {
+    "halfcheetah": (5000.0, 42.53002694),
+    "hopper": (1000.0, 31.34889040),
+    "walker2d": (2000.0, 43.53113075),
+    "door": (1000.0, 35.97151125),
+    "hammer": (1000.0, 9.75481993),
+    "pen": (1000.0, 30.32094899),
+    "relocate": (1000.0, 23.73476006),
+}
+MUJOCO = ("halfcheetah", "hopper", "walker2d")
+
+
+@pytest.mark.parametrize("name", sorted(HAND_SCORES))
+def test_normalized_score_at_a_hand_computed_value(name):
+    ret, score = HAND_SCORES[name]
+    assert get_task(name).normalized_score(ret) == pytest.approx(score, abs=1e-6)
+    # Increasing in the return: a swapped min and max would make it fall.
+    assert get_task(name).normalized_score(ret + 1.0) > score

@@ -55,3 +55,27 @@ def test_pairwise_compares_each_method_with_the_reference_on_the_slices_they_sha
     line = "| MCNN | 1 | 1.0 [1.0, 1.0] | 90.0 [90.0, 90.0] | 1.00 |"
     assert line in pairwise_lines("POIL", store)
     assert pairwise(score_rows("BC", "a", [1]), "POIL") == {}
+
+
+def test_the_bootstrap_resamples_within_each_task_not_across_them():
+    """Two task slices of constant scores, 0 and 100, three seeds each: resampling seeds within
+    each slice keeps three of each in every draw, so the IQM's interval is the point itself,
+    through the store's rows (``aggregates``, ``compare``) as through the function; a
+    bootstrap that pooled the slices would draw six of one at times, an interval 100 wide. With
+    spread within the slices (0-2 and 100-102) the mean stays within [50, 52]."""
+    from poil.reproduce.aggregate import aggregates, compare, stratified_bootstrap_ci
+
+    rows = score_rows("BC", "a", [0.0] * 3) + score_rows("BC", "b", [100.0] * 3)
+    rows += score_rows("POIL", "a", [0.0] * 3) + score_rows("POIL", "b", [100.0] * 3)
+    assert aggregates(rows, "POIL")["methods"]["BC"] == {
+        "iqm": 50.0,
+        "ci95": [50.0, 50.0],
+        "p_reference_better": 0.5,
+    }
+    assert compare(rows, "POIL", "BC")["iqm"] == (50.0, 50.0, 50.0)
+    low, high = np.array([0.0, 1.0, 2.0]), np.array([100.0, 101.0, 102.0])
+    point, lo, hi = stratified_bootstrap_ci([low, high], stat=np.mean, reps=4000)
+    assert point == 51.0 and 50.0 <= lo < point < hi <= 52.0
+    # The same scores as one slice: what stratification prevents.
+    pooled = stratified_bootstrap_ci([np.concatenate([low, high])], stat=np.mean, reps=4000)
+    assert pooled[2] - pooled[1] > 40.0

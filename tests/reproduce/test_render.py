@@ -165,3 +165,25 @@ def test_the_readings_table_puts_each_slices_readings_together(tmp_path):
     distance = (3001.67 / 3501.67 + 0.03 / 52.73 + 1746.74 / 253.26) / 3
     assert f"| {distance:.2f} (3) |" in summary["H1"]
     assert "n/a (MuJoCo only)" in summary["H4"]
+
+
+def test_each_header_stands_over_its_own_methods_cells(tmp_path):
+    """Every method of Table 1 a value of its own: under each column's header, that method's
+    number (two seeds of one value: mean, std 0), wherever the markdown puts the columns."""
+    import re
+
+    methods = ["BC", "IQ-Learn", "MCNN", "O-DICE", "POIL λ=1", "POIL λ=0"]
+    value = {m: 1000.0 + 111.0 * i for i, m in enumerate(methods)}
+    rows = [store_row(method=m, seed=seed, value=value[m]) for m in methods for seed in (0, 1)]
+    write_store(tmp_path / "table1" / "full" / "results.csv", rows)
+    markdown, _ = render("table1", "full", tmp_path)
+    lines = markdown.splitlines()
+    line = next(x for x in lines if x.startswith("| hopper | traj1 |"))
+    header = next(x for x in reversed(lines[: lines.index(line)]) if x.startswith("| task"))
+    names = [c.strip() for c in header.strip("|").split("|")]
+    cells = [c.strip() for c in line.strip("|").split("|")]
+    assert len(names) == len(cells) and set(methods) <= set(names)
+    for name, cell in zip(names, cells, strict=True):
+        if name in value:
+            number = re.sub(r"[*<>/u]", "", cell.split("<br>")[0]).strip()
+            assert number == f"{value[name]:.1f} ± 0.0", (name, cell)

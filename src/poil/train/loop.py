@@ -8,7 +8,7 @@ How the member axis runs (``members``): ``vmap`` batches the members' matmuls to
 what an accelerator wants; on a CPU, ``map`` (one member's whole chunk after another) keeps one
 member's working set (~2 MB for a 2x256 policy with Adam) in cache, which measured ~9% more
 member-steps/s at 28 members (``benchmarks/RESULTS.md``), and runs each member through the same
-one-member program (``one_by_one``), so a member's numbers do not depend on how many members
+one-member program (``OneByOne``), so a member's numbers do not depend on how many members
 train beside it or on how many devices they are split across.
 
 Randomness: member keys come from the seed alone (``PRNGKey(seed)``; ``fold_in`` 0 for the
@@ -73,27 +73,32 @@ def _data_digest(data: dict[str, np.ndarray], config: str) -> str:
     return h.hexdigest()
 
 
-def one_by_one(program: Callable[..., Any]) -> Callable[..., Any]:
+class OneByOne:
     """``program`` (members stacked on the leading axis of its first three arguments) called once
     per member, on one-member slices, and the results joined: every member runs the very same
     compiled program, whatever the number of members beside it. XLA may compile a loop over
     several members differently from a loop over one (JAX 0.12's does; 0.10's did not), and a
     member's last bits would then depend on how many members share its device."""
 
+    def __init__(self, program: Any) -> None:
+        self.program = program
+        self._join = jax.jit(lambda parts: jax.tree.map(lambda *xs: jnp.concatenate(xs), *parts))
+
+    @staticmethod
     @jax.jit
-    def split(tree):
+    def _split(tree: Any) -> list[Any]:
         n = jax.tree.leaves(tree)[0].shape[0]
         return [jax.tree.map(lambda x, i=i: x[i : i + 1], tree) for i in range(n)]
 
-    join = jax.jit(lambda parts: jax.tree.map(lambda *xs: jnp.concatenate(xs), *parts))
-
-    def run(algo_state, data_key, hp, data):
+    def __call__(self, algo_state: Any, data_key: Any, hp: Any, data: Any) -> Any:
         if jax.tree.leaves(data_key)[0].shape[0] == 1:
-            return program(algo_state, data_key, hp, data)
-        parts = split((algo_state, data_key, hp))
-        return join([program(*part, data) for part in parts])
+            return self.program(algo_state, data_key, hp, data)
+        parts = self._split((algo_state, data_key, hp))
+        return self._join([self.program(*part, data) for part in parts])
 
-    return run
+    def lower(self, *args: Any) -> Any:
+        """The one-member program's lowering (a one-member chunk is that program)."""
+        return self.program.lower(*args)
 
 
 def member_devices(members: int, devices: Sequence[Any] | None = None) -> list[Any]:
@@ -232,7 +237,7 @@ class Trainer:
                 def all_members(algo_state, data_key, hp, data):
                     return jax.lax.map(lambda xs: one_member(*xs, data), (algo_state, data_key, hp))
 
-                self._chunks[length] = one_by_one(jax.jit(all_members, donate_argnums=(0, 1)))
+                self._chunks[length] = OneByOne(jax.jit(all_members, donate_argnums=(0, 1)))
             else:
                 all_members = jax.vmap(one_member, in_axes=(0, 0, 0, None))
                 self._chunks[length] = jax.jit(all_members, donate_argnums=(0, 1))
