@@ -53,6 +53,29 @@ def git_commit() -> str | None:
         return None
 
 
+VECTOR_ISAS = ("avx512f", "avx2", "avx", "sse4_2")
+"""The x86 vector extensions named in a record, widest first: XLA's CPU code and oneDNN's
+kernels pick theirs by what the processor has, and round differently with another width."""
+
+
+def cpu_description() -> dict[str, str | None]:
+    """The processor's model and its widest vector extension (Linux's /proc/cpuinfo; None
+    where it cannot be read)."""
+    model = isa = None
+    try:
+        text = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return {"model": platform.processor() or None, "vector_isa": None}
+    for line in text.splitlines():
+        key, _, value = line.partition(":")
+        if key.strip() == "model name" and model is None:
+            model = value.strip()
+        elif key.strip() == "flags" and isa is None:
+            flags = set(value.split())
+            isa = next((f for f in VECTOR_ISAS if f in flags), None)
+    return {"model": model, "vector_isa": isa}
+
+
 def provenance() -> dict:
     import jax
 
@@ -65,6 +88,7 @@ def provenance() -> dict:
         "poil_commit": git_commit(),
         "devices": [str(d) for d in jax.local_devices()],
         "cpu_cores": available_cores(),
+        "cpu": cpu_description(),
         "xla_flags": " ".join(os.environ.get("XLA_FLAGS", "").split()),
         "layout": None if (layout := current_layout()) is None else layout.to_json(),
     }

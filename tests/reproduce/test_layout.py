@@ -128,7 +128,7 @@ def test_a_run_resumes_only_in_the_layout_it_started_in(demo_path, tmp_path):
 
 
 def test_check_names_the_versions_that_moved_since_the_store(tmp_path):
-    from poil.provenance import package_versions
+    from poil.provenance import cpu_description, package_versions
     from poil.reproduce.runner import versions_against_store
 
     now = package_versions()
@@ -144,4 +144,11 @@ def test_check_names_the_versions_that_moved_since_the_store(tmp_path):
     assert (
         versions_against_store(prov, "abc")
         == f"versions stored -> rerun: numpy 1.0 -> {now['numpy']}"
+    )
+    # The processor's vector width, where the store recorded it.
+    here = cpu_description()["vector_isa"]
+    prov.write_text(json.dumps({"versions": now, "cpu": {"vector_isa": "sse2"}, "groups": {}}))
+    assert (
+        versions_against_store(prov, "abc")
+        == f"versions stored -> rerun: vector ISA sse2 -> {here}"
     )

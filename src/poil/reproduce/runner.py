@@ -356,7 +356,7 @@ def versions_against_store(provenance: Path, gid: str) -> str:
     """The packages whose versions differ between the group's record and this process."""
     import json
 
-    from poil.provenance import package_versions
+    from poil.provenance import cpu_description, package_versions
 
     prov = json.loads(provenance.read_text())
     entry = next(
@@ -365,6 +365,11 @@ def versions_against_store(provenance: Path, gid: str) -> str:
     then = entry.get("versions") or prov.get("versions") or {}
     now = package_versions()
     moved = [f"{k} {then.get(k)} -> {v}" for k, v in now.items() if k in then and then[k] != v]
+    # The processor's vector width changes XLA's and oneDNN's rounding (docs/reproducing.md);
+    # stores made before it was recorded say nothing of it.
+    isa = (entry.get("cpu") or prov.get("cpu") or {}).get("vector_isa")
+    if isa is not None and isa != (here := cpu_description()["vector_isa"]):
+        moved.append(f"vector ISA {isa} -> {here}")
     return "versions as stored" if not moved else "versions stored -> rerun: " + ", ".join(moved)
 
 
