@@ -6,7 +6,8 @@
 # Minari, tyro and their small dependencies) from wheels brought in .whl/, with
 # `pip --no-index --no-deps --target`. Then: nvidia-smi, every version poil relies on checked,
 # JAX on the GPU, the GPU tests (tests/end_to_end/test_gpu.py, marker `gpu`), and
-# `poil bench --json` with 1, 27 and 105 members and both PyTorch peers, in under 8 minutes.
+# `poil bench --json` with 1, 27 and 105 members and both PyTorch peers, then an estimate of
+# Table 1 at full scale from rates measured there (scripts/table1_estimate.py), in under 8 minutes.
 # Its figures go to benchmarks/RESULTS.md, the card named (docs/usage.md, "GPU").
 #
 #   scripts/gpu_check.sh --download   # here (PyPI): fetch those wheels for CPython 3.12 into .whl/
@@ -20,11 +21,11 @@
 #   IMAGE      the file naming the image's distributions (default scripts/gpu_image.txt): what
 #              --download leaves out
 #   SITE       where the wheels are installed (default a fresh folder under /tmp)
-#   OUT        where nvidia-smi.txt, the logs, bench.json and summary.txt go (default
-#              gpu-check-out/; on a device machine the tool's own $OUT)
+#   OUT        where nvidia-smi.txt, the logs, bench.json, table1_estimate.json and summary.txt
+#              go (default gpu-check-out/; on a device machine the tool's own $OUT)
 #   PEERS      the folder of peer_torch_poil.py and peer_torch_vmap.py; default shared/bench in
 #              the checkout, else ../shared/bench
-#   MEMBERS    the bench's member counts (default "1 27 105"); empty: no bench
+#   MEMBERS    the bench's member counts (default "1 27 105"); empty: no bench, no estimate
 #   BUDGET     seconds for the whole check (default 470); every step runs under `timeout` with
 #              at most what is left, so the bench gets whatever the steps before it did not use
 #   BACKEND    the JAX backend the check insists on (default gpu; `cpu` rehearses the check on a
@@ -172,6 +173,11 @@ if [[ -n $MEMBERS ]]; then
   fi
 else
   summary "bench: not run (MEMBERS is empty)"
+fi
+
+# Table 1 at full scale on this machine, from the rates measured here (what is left of the budget).
+if [[ -n $MEMBERS ]]; then
+  step table1-estimate 150 "$PYTHON" scripts/table1_estimate.py --out "$OUT/table1_estimate.json"
 fi
 
 summary "total: $((SECONDS - start))s; failed: ${failed[*]:-none}"
