@@ -94,3 +94,21 @@ def test_json_records_the_device_it_trained_on(monkeypatch, capsys, tmp_path):
     assert out["device"] == jax.devices()[0].device_kind
     assert out["device_count"] == out["cpu_devices"] == jax.local_device_count() == 2
     assert [t["devices"] for t in out["train"]] == [1, 2]  # members split across both
+
+
+def test_the_regression_check_flags_a_fall_of_more_than_15_percent():
+    import importlib.util
+
+    from tests import ROOT
+
+    spec = importlib.util.spec_from_file_location("regression", ROOT / "benchmarks/regression.py")
+    regression = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(regression)
+    recorded = {"eval_vs_plain_loop": 5.0, "collect_vs_bare": 1.0, "help_s": 0.30}
+    now = {"eval_vs_plain_loop": 4.0, "collect_vs_bare": 0.9, "roofline_fraction": 0.1}
+    now["help_s"] = 0.36
+    fell = regression.falls(now, recorded)
+    # Evaluation 20% down and start-up 20% slower fail; collection 10% down does not; a figure
+    # with no record is not judged.
+    assert [line.split(" ")[0] for line in fell] == ["eval_vs_plain_loop", "help_s"]
+    assert regression.falls({**now, "eval_vs_plain_loop": 4.5, "help_s": 0.3}, recorded) == []

@@ -179,6 +179,7 @@ def main(names: list[str]) -> int:
             verdict = "caught" if done.returncode != 0 else "SURVIVED"
             caught += done.returncode != 0
             print(f"{verdict}: {mutant.name} ({' '.join(mutant.tests)})")
+            print(f"    src/poil/{mutant.file}: {mutant.old.strip()!r} -> {mutant.new.strip()!r}")
             for line in failed[:2]:
                 print(f"    {line}")
     print(f"{caught} of {len(chosen)} caught")
