@@ -11,13 +11,15 @@ change touches envs/, evaluate/, data/collect* or train/:
     python benchmarks/regression.py              # compare; exit 1 on a fall of > 15%
     python benchmarks/regression.py --record     # write this run's figures as the baseline
 
-``POIL_EXPERTS``, when set, gives the collection figure its door expert (as `poil bench`).
+``POIL_EXPERTS``, when set, gives the collection figure its door expert (as `poil bench`); the
+baseline was recorded with it, and a collection on another task is not compared.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import statistics
 import subprocess
 import sys
 from pathlib import Path
@@ -35,10 +37,30 @@ FIGURES = {
 }
 
 
-def figures(bench: dict) -> dict[str, float]:
+EVAL_REPEATS = 2
+"""Evaluation figures measured beside the bench's own, the median of all taken: the plain loop
+it is held to varies by more than the tolerance from one measurement to the next (2.87 and
+4.07 in two quiet bench runs one after the other)."""
+
+EVAL_SNIPPET = (
+    "import json; from poil.bench import eval_throughput as e; r = e(); "
+    "print(json.dumps(r['eval_env_steps_per_s'] / r['eval_plain_loop_env_steps_per_s']))"
+)
+
+
+def eval_ratio(bench: dict) -> float:
+    ratios = [bench["eval_env_steps_per_s"] / bench["eval_plain_loop_env_steps_per_s"]]
+    for _ in range(EVAL_REPEATS):
+        done = subprocess.run(
+            [sys.executable, "-c", EVAL_SNIPPET], capture_output=True, text=True, check=True
+        )
+        ratios.append(float(done.stdout.strip().splitlines()[-1]))
+    return float(statistics.median(ratios))
+
+
+def figures(bench: dict, eval_vs_plain_loop: float) -> dict[str, float]:
     return {
-        "eval_vs_plain_loop": bench["eval_env_steps_per_s"]
-        / bench["eval_plain_loop_env_steps_per_s"],
+        "eval_vs_plain_loop": eval_vs_plain_loop,
         "collect_vs_bare": bench["collect_vs_bare"],
         "roofline_fraction": bench["roofline_fraction"],
         "help_s": bench["help_s"],
@@ -69,14 +91,21 @@ def main() -> int:
         check=True,
     )
     bench = json.loads(done.stdout.strip().splitlines()[-1])
-    now = figures(bench)
+    now = figures(bench, eval_ratio(bench))
     for name, value in now.items():
         print(f"{name}: {value:.4g}  ({FIGURES[name][0]})")
     if args.record:
         BASELINE.write_text(json.dumps({"figures": now, "bench": bench}, indent=1) + "\n")
         print(f"recorded in {BASELINE}")
         return 0
-    recorded = json.loads(BASELINE.read_text())["figures"]
+    baseline = json.loads(BASELINE.read_text())
+    recorded = dict(baseline["figures"])
+    if (was := baseline["bench"]["collect_task"]) != bench["collect_task"]:
+        # Another task's collection is another ratio: not compared (POIL_EXPERTS names door's).
+        print(
+            f"collect_vs_bare not compared: recorded on {was}, measured on {bench['collect_task']}"
+        )
+        recorded.pop("collect_vs_bare")
     bad = falls(now, recorded)
     for line in bad:
         print(f"FELL: {line}")
