@@ -15,12 +15,14 @@ store's refresh (:mod:`~poil.reproduce.refresh`) and its portable provenance
 
 from __future__ import annotations
 
+import json
 import time
 from collections.abc import Callable
 from pathlib import Path
 
 from poil.data.expert_files import experts_folder
 from poil.devices import ONE_CORE, CpuLayout, apply_layout, current_layout
+from poil.provenance import cpu_description, package_versions
 from poil.reproduce.data import ensure_data
 from poil.reproduce.experiments import (
     SCALES,
@@ -354,10 +356,6 @@ def check_group(
 
 def versions_against_store(provenance: Path, gid: str) -> str:
     """The packages whose versions differ between the group's record and this process."""
-    import json
-
-    from poil.provenance import cpu_description, package_versions
-
     prov = json.loads(provenance.read_text())
     entry = next(
         (e for e in prov.get("groups", {}).values() if Path(e.get("run_dir", "")).name == gid), {}

@@ -82,7 +82,11 @@ class OneByOne:
 
     def __init__(self, program: Any) -> None:
         self.program = program
-        self._join = jax.jit(lambda parts: jax.tree.map(lambda *xs: jnp.concatenate(xs), *parts))
+
+    @staticmethod
+    @jax.jit
+    def _join(parts: list[Any]) -> Any:
+        return jax.tree.map(lambda *xs: jnp.concatenate(xs), *parts)
 
     @staticmethod
     @jax.jit
