@@ -12,7 +12,7 @@ TESTS ?=
 # training, evaluation and the CLI; the cluster, kill and harness tests run on the first one.
 NEWER_VENV ?= .venv-newer
 NEWER_TESTS ?= tests/algos tests/cli tests/data tests/envs tests/evaluate tests/expert \
-	tests/nets tests/policy tests/train tests/test_losses.py tests/test_devices.py \
+	tests/nets tests/policy tests/training tests/test_losses.py tests/test_devices.py \
 	tests/test_embedded.py tests/end_to_end/test_readme.py tests/end_to_end/test_newcomer.py \
 	tests/end_to_end/test_guard_rails.py tests/end_to_end/test_gpu_check.py
 

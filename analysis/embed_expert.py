@@ -21,7 +21,7 @@ from poil.envs.tasks import get_task
 from poil.expert.train import export_run
 from poil.io import atomic_write_text, file_sha256
 from poil.provenance import provenance
-from poil.train.run_dir import RunDir
+from poil.training.run_dir import RunDir
 
 
 def main() -> None:

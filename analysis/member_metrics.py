@@ -18,7 +18,7 @@ import statistics
 from collections import defaultdict
 from pathlib import Path
 
-from poil.train.run_dir import RunDir
+from poil.training.run_dir import RunDir
 
 
 def member_table(run_dir: Path, window: int, keys: list[str] | None) -> list[str]:

@@ -9,7 +9,8 @@ finishes what is missing. Hopper: traj 1, 100k steps, beta 0.2 for POIL and DPO;
 100 demonstrations, 20k steps, beta 1 (the paper's Adroit setting). POIL appears twice
 (lambda 0 and 1, the paper's two rows). The table is rewritten after every run from the run
 directories: last-10 return and normalised score (mean +- std over seeds) and the wall time
-(training + evaluation, summed from the run's timings: ``poil.train.run_dir.RunDir.wall_seconds``).
+(training + evaluation, summed from the run's timings:
+``poil.training.run_dir.RunDir.wall_seconds``).
 """
 
 from __future__ import annotations
@@ -21,8 +22,8 @@ from pathlib import Path
 from poil.algos import REGISTRY
 from poil.devices import configure_cpu
 from poil.io import atomic_write_text
-from poil.train.run import TrainConfig, train
-from poil.train.run_dir import RunDir
+from poil.training.run import TrainConfig, train
+from poil.training.run_dir import RunDir
 
 TASKS = {
     "hopper": {"selection": {"traj": 1}, "steps": 100_000, "beta": 0.2, "label": "Hopper, traj 1"},

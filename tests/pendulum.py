@@ -13,7 +13,7 @@ import numpy as np
 
 from poil.data.dataset import ExpertDataset
 from poil.envs.tasks import get_task
-from poil.train.run import TrainConfig
+from poil.training.run import TrainConfig
 
 DEMO_TASK = "InvertedPendulum-v5"
 GAINS = np.array([1.0, 10.0, 1.0, 1.0])  # force = K . (x, theta, x_dot, theta_dot), clipped

@@ -4,7 +4,7 @@ Everything is measured in one process tree, at the same time, so ratios are mean
 
 * training: POIL (obs 17, act 6, batch 256, 2x256 policy) for 1, 3 and 27 members, steps/s per
   member and aggregate member-steps/s after compilation (compile time apart), members split
-  across the devices as in training (``poil.train.loop``: one per core on a CPU,
+  across the devices as in training (``poil.training.loop``: one per core on a CPU,
   ``poil.devices``; all on one GPU), with the device recorded (``device_info``);
 * the float32 matmul roofline: GFLOP/s of a large matmul, and the FLOPs of one POIL step from
   XLA's cost analysis, so throughput is also a fraction of that roofline;
@@ -47,7 +47,7 @@ import numpy as np
 from poil.algos import get_algorithm
 from poil.data.expert_files import experts_folder
 from poil.nets.policy import PolicySpec, act, init_policy
-from poil.train.loop import Trainer, member_devices
+from poil.training.loop import Trainer, member_devices
 from poil.types import DataStats
 
 OBS, ACT, BATCH = 17, 6, 256
@@ -317,7 +317,7 @@ def startup_times() -> dict[str, Any]:
     compilation cache: time to the first line on screen, first chunk (with compilation), wall
     time and peak RSS of each (module docstring)."""
     from poil.embedded import demos_path
-    from poil.train.run_dir import RunDir
+    from poil.training.run_dir import RunDir
 
     poil = [sys.executable, "-m", "poil.cli"]
     t0 = time.perf_counter()

@@ -20,8 +20,8 @@ import numpy as np
 
 from poil import embedded, plotting
 from poil.envs.tasks import get_task
-from poil.train.run import TrainConfig, train
-from poil.train.run_dir import RunDir
+from poil.training.run import TrainConfig, train
+from poil.training.run_dir import RunDir
 
 DEMO_SET = "hopper"
 METHODS = (

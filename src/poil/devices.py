@@ -55,7 +55,7 @@ def will_run_on_cpu(
     an NVIDIA device file exists and $CUDA_VISIBLE_DEVICES hides none of them (Ray sets it empty
     for tasks that ask for no GPU), a ROCm plugin where ROCm's driver does. A plugin that fails
     all the same falls back to the CPU with one device: slower, but the same numbers (members'
-    numbers do not depend on the device count, ``poil.train.loop``). Other accelerators: name
+    numbers do not depend on the device count, ``poil.training.loop``). Other accelerators: name
     them in $JAX_PLATFORMS.
     """
     if platforms:
@@ -95,7 +95,7 @@ def configure_cpu(count: int | None = None) -> int | None:
     """Expose ``count`` CPU devices (default: $POIL_CPU_DEVICES, else the available cores).
 
     Returns the count asked for, or None where JAX's backend will not be the CPU (nothing is
-    set: the members then share the accelerator, ``poil.train.loop``). Too late (JAX's backend
+    set: the members then share the accelerator, ``poil.training.loop``). Too late (JAX's backend
     already exists) is a warning, not an error: training still runs, on the devices that exist.
     """
     import jax

@@ -12,8 +12,8 @@ from poil import losses
 from poil.algos import REGISTRY
 from poil.algos.preference import _log_box_prob, log_odds
 from poil.nets.policy import PolicySpec
-from poil.train.checkpoint import load_checkpoint, save_checkpoint
-from poil.train.loop import Trainer
+from poil.training.checkpoint import load_checkpoint, save_checkpoint
+from poil.training.loop import Trainer
 from poil.types import DataStats
 
 SPEC = PolicySpec(5, 3, hidden=(16, 16))

@@ -183,7 +183,7 @@ def test_prepared_memories_are_cached_and_rebuilt_when_the_data_changes(tmp_path
     import dataclasses
 
     from poil.algos import get_algorithm
-    from poil.train.loop import Trainer
+    from poil.training.loop import Trainer
     from poil.types import DataStats
 
     algo = get_algorithm("mcnn")

@@ -16,7 +16,7 @@ from poil.algos.params import PARAMS, RECORD_NAMES, to_record
 from poil.reproduce.experiments import EXPERIMENTS, groups
 from poil.reproduce.model import SCALES
 from poil.reproduce.runner import train_config
-from poil.train.config import TrainConfig
+from poil.training.config import TrainConfig
 
 RECORDED = json.loads((Path(__file__).parent / "fixtures" / "config_records.json").read_text())
 

@@ -14,7 +14,7 @@ from poil.expert.config import ExpertConfig
 from poil.expert.export import export_actor
 from poil.nets.policy import PolicySpec, init_policy
 from poil.reproduce.experiments import ADROIT, MUJOCO
-from poil.train.run import train
+from poil.training.run import train
 from tests import ROOT
 from tests.pendulum import controller_demonstrations, tiny_config
 

@@ -15,7 +15,7 @@ from poil import devices
 from poil.data.loaders import save_npz
 from poil.envs.tasks import get_task
 from poil.evaluate.rollout import Evaluator
-from poil.train.run import train, trainer_for
+from poil.training.run import train, trainer_for
 from tests.pendulum import DEMO_TASK, controller_demonstrations, tiny_config
 
 pytestmark = [
@@ -66,8 +66,8 @@ def test_training_runs_on_the_gpu_and_matches_the_cpu(demos):
     for k in c_first:
         np.testing.assert_allclose(g_first[k], c_first[k], rtol=1e-4, atol=1e-6)
     # 31 updates on: ten times the tolerance that vmap against one-member programs needs after
-    # 61 updates on the CPU alone (tests/train/test_loop.py), rounding of the same size compounding
-    # through Adam in the same way.
+    # 61 updates on the CPU alone (tests/training/test_loop.py), rounding of the same size
+    # compounding through Adam in the same way.
     for x, y in zip(leaves(g_state), leaves(c_state), strict=True):
         np.testing.assert_allclose(x, y, rtol=1e-3, atol=1e-4)
     for k in c_metrics:

@@ -6,7 +6,7 @@ import pytest
 
 from poil.cli import _parse, main
 from poil.cli.train import EvalArgs, ExportArgs
-from poil.train.config import TrainConfig, setting_flags
+from poil.training.config import TrainConfig, setting_flags
 
 
 def refused(argv, capsys) -> str:

@@ -7,7 +7,7 @@ import subprocess
 import sys
 
 from poil.data.loaders import save_npz
-from poil.train.run import train
+from poil.training.run import train
 from tests import ROOT
 from tests.pendulum import controller_demonstrations, tiny_config
 from tests.random_demos import random_demonstrations

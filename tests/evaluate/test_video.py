@@ -1,6 +1,6 @@
 """Videos of a policy (``poil.evaluate.video``) decode to frames of their size."""
 
-from poil.train.run import train
+from poil.training.run import train
 from tests.pendulum import DEMO_TASK, tiny_config
 
 

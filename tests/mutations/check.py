@@ -81,14 +81,14 @@ MUTANTS = (
         "train/run.py",
         "last10 = float(np.mean(curve[-10:]))",
         "last10 = float(np.mean(curve[-11:]))",
-        ("tests/train/test_headline.py",),
+        ("tests/training/test_headline.py",),
     ),
     Mutant(
         "the dense evaluation window one evaluation short",
         "evaluate/rollout.py",
         "points |= set(range(start + dense_every, total + 1, dense_every))",
         "points |= set(range(start + 2 * dense_every, total + 1, dense_every))",
-        ("tests/train/test_headline.py",),
+        ("tests/training/test_headline.py",),
     ),
     Mutant(
         "the bootstrap pools every task slice",
@@ -126,7 +126,7 @@ MUTANTS = (
         "return [jax.tree.map(lambda x, i=i: x[i : i + 1], tree) for i in range(n)]",
         "return [jax.tree.map(lambda x, i=i: x[(i + 1) % n : (i + 1) % n + 1], tree) "
         "for i in range(n)]",
-        ("tests/train/test_loop.py",),
+        ("tests/training/test_loop.py",),
     ),
 )
 

@@ -16,7 +16,7 @@ from poil.algos import REGISTRY
 from poil.cli import main
 from poil.envs.tasks import get_task
 from poil.policy.run_eval import load_run
-from poil.train.run import train
+from poil.training.run import train
 from tests.pendulum import DEMO_TASK, tiny_config
 
 

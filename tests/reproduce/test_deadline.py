@@ -109,7 +109,7 @@ def test_a_deadline_counts_the_data_preparation_still_ahead(tiny, monkeypatch):
         prepare_s_left,
         train_core_s_left,
     )
-    from poil.train.run_dir import RunDir
+    from poil.training.run_dir import RunDir
 
     data = ex.get_experiment("tiny").cells[0].data
     cell = ex.Cell("prep", "MCNN", "mcnn", "hopper", data, traj=1)

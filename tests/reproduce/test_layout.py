@@ -16,8 +16,8 @@ import pytest
 
 from poil.devices import ONE_CORE, CpuLayout, recorded_layout
 from poil.reproduce.refresh import common_layout
-from poil.train.run import RunExistsError, train
-from poil.train.run_dir import RunDir
+from poil.training.run import RunExistsError, train
+from poil.training.run_dir import RunDir
 from poil.validation import ConfigError
 from tests import TESTS
 from tests.expert_files import hopper_experts

@@ -12,7 +12,7 @@ from poil.reproduce.render import render
 from poil.reproduce.runner import reproduce, train_config
 from poil.reproduce.store import read_store
 from poil.reproduce.work import group_dir
-from poil.train.run import train
+from poil.training.run import train
 from tests.reproduce.data_locks import hold_data_lock, two_datasets, wait_for
 from tests.store_rows import row_key
 

@@ -8,7 +8,7 @@ import pytest
 from poil.reproduce import experiments as ex
 from poil.reproduce.runner import reproduce, train_config
 from poil.reproduce.work import group_dir
-from poil.train.run import train
+from poil.training.run import train
 
 
 def test_status_reports_each_group_without_touching_the_runs(tiny, capsys):

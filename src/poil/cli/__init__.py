@@ -56,7 +56,7 @@ from poil.cli.train import (
     run_export,
     run_train,
 )
-from poil.train.config import AlgorithmChoice
+from poil.training.config import AlgorithmChoice
 from poil.validation import did_you_mean, flag
 
 COMMAND_ARGS: dict[str, type] = {
@@ -218,7 +218,7 @@ def _main(argv: list[str] | None) -> None:
     from poil.data.dataset import DataError
     from poil.envs.tasks import UnknownTaskError
     from poil.reproduce.experiments import UnknownExperimentError
-    from poil.train.run_dir import RunExistsError
+    from poil.training.run_dir import RunExistsError
 
     handlers = {
         ExpertTrainArgs: run_expert_train,

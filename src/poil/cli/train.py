@@ -15,7 +15,7 @@ from poil.algos.params import PARAMS
 from poil.cli.data_root import DataRoot
 from poil.cli.task_flag import RawEnv, task_name
 from poil.evaluate.video import VIDEO_SIZE
-from poil.train.config import RunSettings, TrainConfig
+from poil.training.config import RunSettings, TrainConfig
 from poil.validation import ConfigError, flag, require_int
 
 
@@ -45,7 +45,7 @@ class RunOutput:
     def process_layout(self):
         """With --resume: the layout the run recorded (``poil.devices.CpuLayout``), so that it
         goes on with the same numbers on another machine; else None (the machine's)."""
-        from poil.train.run_dir import RunDir
+        from poil.training.run_dir import RunDir
 
         if not self.resume:
             return None
@@ -223,7 +223,7 @@ class ExportArgs:
 def format_summary(summary: dict) -> str:
     """A small markdown table: one row per hyper-parameter setting, under the algorithm's own
     names; the first line says what else sets the run apart (its head, clamp, negative)."""
-    from poil.train.config import hparams_label
+    from poil.training.config import hparams_label
 
     source = summary["reference_scores"]["source"]
     setting = summary.get("setting")
@@ -259,8 +259,8 @@ def format_summary(summary: dict) -> str:
 
 
 def run_train(args: AlgorithmTrainArgs) -> None:
-    from poil.train.run import train
-    from poil.train.run_dir import RunDir
+    from poil.training.run import train
+    from poil.training.run_dir import RunDir
 
     task_name(args.task, args.raw_env, announce=True)
     out = args.out if args.out is not None else str(args.config().default_run_dir())

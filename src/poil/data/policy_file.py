@@ -1,7 +1,7 @@
 """The ``poil-policy/1`` file, poil's one policy format: every member's policy parameters and
 what rebuilds the policy (``np.load(path, allow_pickle=False)``, plain arrays only). ``poil
 train`` writes it into its run directory (at every checkpoint, and for each member's
-best-evaluated policy: ``poil.train.run_dir.POLICY_FILES``) and ``poil export`` one member of
+best-evaluated policy: ``poil.training.run_dir.POLICY_FILES``) and ``poil export`` one member of
 it; ``poil expert train`` writes its best actor so far and ``poil expert export`` its actor
 (:mod:`poil.expert.export`). :mod:`poil.policy` loads, acts with and evaluates it;
 :func:`as_expert` reads a Gaussian-MLP one as an expert (``poil collect --expert``).

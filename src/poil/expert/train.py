@@ -32,9 +32,9 @@ from poil.expert import sac, td3
 from poil.expert.config import ExpertConfig
 from poil.nets.policy import PolicySpec
 from poil.provenance import provenance
-from poil.train.checkpoint import load_checkpoint
-from poil.train.loop import stack
-from poil.train.run_dir import RunDir
+from poil.training.checkpoint import load_checkpoint
+from poil.training.loop import stack
+from poil.training.run_dir import RunDir
 from poil.types import DataStats
 
 ALGOS: dict[str, ModuleType] = {"td3": td3, "sac": sac}
@@ -152,7 +152,7 @@ def train_expert(
     cfg: ExpertConfig, out: str | Path, *, resume: bool = False, progress: bool = True
 ):
     """Run TD3 or SAC; returns the evaluation rows. Writes into ``out`` a run directory
-    (``poil.train.run_dir``: record, metrics, evaluations, checkpoint), ``curve.png`` and
+    (``poil.training.run_dir``: record, metrics, evaluations, checkpoint), ``curve.png`` and
     ``best_actor.npz``."""
     cfg.validate()
     run = RunDir(out, "an expert run")

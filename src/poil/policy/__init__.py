@@ -1,7 +1,7 @@
 """A trained policy as a product: load it, act with it, export it (``poil-policy/1``).
 
 ``poil train`` keeps every member's latest policy beside its checkpoint, and each member's
-best-evaluated one (``poil.train.run_dir.POLICY_FILES``), so a run directory needs no dataset
+best-evaluated one (``poil.training.run_dir.POLICY_FILES``), so a run directory needs no dataset
 to be evaluated, loaded or exported. :func:`load_policy` reads a run directory or an exported
 file, ``poil expert export``'s (a TD3 or SAC actor) among them; ``Policy.act`` takes numpy
 observations and returns numpy actions inside the action bounds (state normalisation, head and
@@ -23,7 +23,7 @@ import numpy as np
 
 from poil.data.dataset import DataError
 from poil.data.policy_file import EXPERT_TRAINER, read_policies, save_policies, trained_by
-from poil.train.run_dir import RunDir
+from poil.training.run_dir import RunDir
 
 if TYPE_CHECKING:
     from poil.nets.policy import PolicySpec
@@ -94,7 +94,7 @@ class Policy:
         return out[0] if single else out
 
     def __repr__(self) -> str:
-        from poil.train.config import hparams_label
+        from poil.training.config import hparams_label
 
         return (
             f"Policy({self.algo} on {self.task}"
@@ -108,8 +108,8 @@ class Policy:
 def _algo_config(meta: dict[str, Any], source: str | Path) -> Any:
     """The config that rebuilds the file's policy: its algorithm's, or an expert actor's."""
     from poil.algos import get_algorithm
-    from poil.train.config import TrainConfig
-    from poil.train.run import make_algo_config, policy_spec
+    from poil.training.config import TrainConfig
+    from poil.training.run import make_algo_config, policy_spec
 
     if trained_by(meta) == EXPERT_TRAINER:
         from poil.nets.policy import PolicySpec
@@ -147,7 +147,7 @@ def _act_fn(algo: str, config: Any, deterministic: bool) -> Any:
 def _run_settings(meta: dict[str, Any], source: str | Path) -> tuple[int, str]:
     """(the run's evaluation seed, what sets it apart as flags: ``setting_flags``) of a file;
     an expert run's are its ``ExpertConfig``'s seed and no flags."""
-    from poil.train.config import TrainConfig, setting_flags
+    from poil.training.config import TrainConfig, setting_flags
 
     if trained_by(meta) == EXPERT_TRAINER:
         seed = meta["config"].get("eval_seed")
@@ -351,7 +351,7 @@ def format_evaluation(out: dict[str, Any]) -> str:
     """The evaluation as the table ``poil train`` prints: one row per hyper-parameter setting,
     mean ± std over its seeds of each seed's mean return (and score); a setting of one member
     (an exported policy) shows the spread over its episodes instead, and says so."""
-    from poil.train.config import hparams_label
+    from poil.training.config import hparams_label
 
     source = (out.get("reference_scores") or {}).get("source")
     setting = out.get("setting")

@@ -12,9 +12,9 @@ from poil.envs.tasks import get_task
 from poil.evaluate.rollout import Evaluator
 from poil.io import atomic_write_text, json_text
 from poil.policy import Policy, evaluate_policies, load_policy, member_result
-from poil.train.checkpoint import load_checkpoint
-from poil.train.run import TrainConfig, prepare_data, trainer_for
-from poil.train.run_dir import RunDir
+from poil.training.checkpoint import load_checkpoint
+from poil.training.run import TrainConfig, prepare_data, trainer_for
+from poil.training.run_dir import RunDir
 
 
 class LoadedRun(NamedTuple):

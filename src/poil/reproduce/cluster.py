@@ -28,7 +28,7 @@ from poil.reproduce.experiments import Group, Scale
 from poil.reproduce.runner import run_group
 from poil.reproduce.storage import Storage, StorageSpec, write_node_record
 from poil.reproduce.work import group_id
-from poil.train.run_dir import RunDir
+from poil.training.run_dir import RunDir
 from poil.validation import ConfigError
 
 NODE_DIR_ENV = "POIL_NODE_DIR"

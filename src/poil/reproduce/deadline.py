@@ -28,7 +28,7 @@ from poil.reproduce.status import (
     train_core_s_left,
 )
 from poil.reproduce.work import group_dir
-from poil.train.run_dir import RunDir
+from poil.training.run_dir import RunDir
 
 MARGIN = 1.25
 """The training estimate times this: the rates leave out compilation, and a resume repeats up

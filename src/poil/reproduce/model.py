@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from poil.algos import REGISTRY
-from poil.train.config import selection_label
+from poil.training.config import selection_label
 
 
 @dataclass(frozen=True)

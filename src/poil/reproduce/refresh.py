@@ -30,7 +30,7 @@ from poil.reproduce.store import (
     write_store,
 )
 from poil.reproduce.work import group_dir
-from poil.train.run_dir import RunDir
+from poil.training.run_dir import RunDir
 from poil.validation import ConfigError
 
 PROVENANCE_FILE = "provenance.json"

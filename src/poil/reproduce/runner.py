@@ -35,8 +35,8 @@ from poil.reproduce.refresh import PROVENANCE_FILE, refresh_store, store_layout
 from poil.reproduce.storage import StorageSpec
 from poil.reproduce.store import store_dir, store_path
 from poil.reproduce.work import group_dir
-from poil.train.run import TrainConfig, train
-from poil.train.run_dir import RunLockedError
+from poil.training.run import TrainConfig, train
+from poil.training.run_dir import RunLockedError
 from poil.validation import ConfigError
 
 
@@ -77,7 +77,7 @@ def run_group(
     The unit of work of both executors. ``layout``: give this process that layout first (a
     fresh Ray worker: ``poil.devices.apply_layout``), so that the group's numbers are the
     store's, pinned to cores no other group holds (``pin``) or to its first allowed ones;
-    ``on_checkpoint``: see ``poil.train.run.train``."""
+    ``on_checkpoint``: see ``poil.training.run.train``."""
     if layout is not None:
         apply_layout(layout, claim=pin)
     t0 = time.perf_counter()

@@ -19,7 +19,7 @@ from poil.reproduce.experiments import SCALES, Group, Scale, get_experiment, gro
 from poil.reproduce.refresh import holds, stored_groups
 from poil.reproduce.storage import Storage, node_name, read_node_record
 from poil.reproduce.work import group_dir, group_id
-from poil.train.run_dir import RunDir
+from poil.training.run_dir import RunDir
 
 State = Literal["done", "started", "queued"]
 

@@ -4,7 +4,7 @@ local folder, ``file://...``, ``s3://bucket/prefix`` or any other fsspec URL.
 Storage holds ``<root>/<scale>/<group id>/``, the files of the group's run directory. Only the
 node training a group writes it (Ray runs a group once at a time), after every checkpoint, in
 the order the run directory itself was written (the record first, the checkpoint before the
-files rewritten from it, the summary last: ``poil.train.run_dir``): a node lost mid-copy leaves
+files rewritten from it, the summary last: ``poil.training.run_dir``): a node lost mid-copy leaves
 what a process killed mid-write leaves in a local run directory, which a resume already
 handles. A group is finished in storage when its summary is there.
 """
@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from poil.io import atomic_write_text, replace_dir
-from poil.train.run_dir import CONFIG_FILE, PREPARED_FILE, SUMMARY_FILE, TIMING_FILE
+from poil.training.run_dir import CONFIG_FILE, PREPARED_FILE, SUMMARY_FILE, TIMING_FILE
 from poil.validation import ConfigError
 
 NODE_FILE = "node.json"

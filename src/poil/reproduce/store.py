@@ -16,7 +16,7 @@ from typing import Any
 
 from poil.io import atomic_write_text
 from poil.reproduce.experiments import Cell, Experiment, Group
-from poil.train.run_dir import RunDir
+from poil.training.run_dir import RunDir
 
 COLUMNS = (
     "experiment",

@@ -7,7 +7,7 @@ import pytest
 
 from poil.algos import get_algorithm
 from poil.nets.policy import PolicySpec
-from poil.train.loop import Trainer, member_devices, member_keys, wrap_schedule
+from poil.training.loop import Trainer, member_devices, member_keys, wrap_schedule
 from poil.types import DataStats
 
 SPEC = PolicySpec(4, 2, hidden=(16, 16))

@@ -10,7 +10,7 @@ import pytest
 
 from poil.algos import UnknownAlgorithmError, get_algorithm
 from poil.envs.tasks import UnknownTaskError
-from poil.train.run import RunExistsError, TrainConfig, expand_members, train
+from poil.training.run import RunExistsError, TrainConfig, expand_members, train
 from tests.pendulum import DEMO_TASK, tiny_config
 
 
@@ -36,7 +36,7 @@ def test_interrupted_then_resumed_equals_uninterrupted(two_demos_path, tmp_path)
 
 
 def test_checkpoints_between_evaluations_by_wall_time(two_demos_path, tmp_path, monkeypatch):
-    import poil.train.run_dir as run  # RunDir.save writes the checkpoint
+    import poil.training.run_dir as run  # RunDir.save writes the checkpoint
 
     cfg = tiny(two_demos_path, steps=80, eval_every=40)  # chunks end at 20, 40, 60, 80
     saved = []
@@ -147,7 +147,7 @@ def test_a_run_directory_trains_in_one_process_at_a_time(two_demos_path, tmp_pat
 
 
 def test_wall_seconds_counts_a_redone_chunk_once_and_caps_pauses(tmp_path):
-    from poil.train.run_dir import RunDir
+    from poil.training.run_dir import RunDir
 
     assert RunDir(tmp_path).wall_seconds() is None
     records = [
@@ -164,7 +164,7 @@ def test_wall_seconds_counts_a_redone_chunk_once_and_caps_pauses(tmp_path):
 
 def test_only_the_run_directory_module_spells_a_run_files_name():
     """One home per run file: a second spelling of a name drifts from the first."""
-    import poil.train.run_dir as run_dir
+    import poil.training.run_dir as run_dir
 
     names = [
         run_dir.CONFIG_FILE,

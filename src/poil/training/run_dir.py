@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from poil.io import atomic_write_text, csv_text, json_text, try_lock
-from poil.train.checkpoint import load_checkpoint, save_checkpoint
+from poil.training.checkpoint import load_checkpoint, save_checkpoint
 from poil.validation import ConfigError
 
 CONFIG_FILE = "config.json"

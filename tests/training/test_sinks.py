@@ -1,4 +1,4 @@
-"""TensorBoard and W&B sinks (``poil.train.sinks``) hold the scalars of metrics.jsonl."""
+"""TensorBoard and W&B sinks (``poil.training.sinks``) hold the scalars of metrics.jsonl."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from poil.train.run import train
-from poil.train.sinks import tag
+from poil.training.run import train
+from poil.training.sinks import tag
 from tests.pendulum import tiny_config
 
 

@@ -1,6 +1,6 @@
 """``TrainConfig``: everything that determines a training run's numbers.
 
-Apart from ``poil.train.run`` so that the command line can describe it (``poil train --help``)
+Apart from ``poil.training.run`` so that the command line can describe it (``poil train --help``)
 without importing JAX.
 """
 

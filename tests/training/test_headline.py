@@ -10,8 +10,8 @@ import pytest
 from poil.envs.tasks import get_task
 from poil.evaluate.rollout import evaluation_steps
 from poil.reproduce.model import SCALES
-from poil.train.config import Member
-from poil.train.run import TrainConfig, summarize
+from poil.training.config import Member
+from poil.training.run import TrainConfig, summarize
 
 
 def test_last10_is_the_mean_of_exactly_the_last_ten_of_fifteen_evaluations():

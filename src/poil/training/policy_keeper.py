@@ -12,8 +12,8 @@ from poil.data import policy_file as policy_files
 from poil.envs.tasks import Task
 from poil.nets.policy import PolicySpec
 from poil.provenance import provenance
-from poil.train.config import Member, TrainConfig
-from poil.train.run_dir import RunDir
+from poil.training.config import Member, TrainConfig
+from poil.training.run_dir import RunDir
 
 
 class PolicyKeeper:

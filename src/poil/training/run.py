@@ -1,4 +1,4 @@
-"""A training run: config -> run directory (:mod:`poil.train.run_dir`) with checkpoints,
+"""A training run: config -> run directory (:mod:`poil.training.run_dir`) with checkpoints,
 metrics, evaluations and a summary. An interrupted run resumed with ``resume=True`` ends with the
 same files and numbers as an uninterrupted one.
 """
@@ -27,17 +27,17 @@ from poil.envs.tasks import Task, env_spaces, get_task
 from poil.evaluate.rollout import Evaluator, evaluation_steps
 from poil.nets.policy import PolicySpec, clamped_actions_warning
 from poil.provenance import provenance
-from poil.train.config import (
+from poil.training.config import (
     Member,
     TrainConfig,
     config_differences,
     selection_label,
     setting_flags,
 )
-from poil.train.loop import Trainer
-from poil.train.policy_keeper import PolicyKeeper
-from poil.train.run_dir import RunDir, RunExistsError
-from poil.train.sinks import Sinks, check_log
+from poil.training.loop import Trainer
+from poil.training.policy_keeper import PolicyKeeper
+from poil.training.run_dir import RunDir, RunExistsError
+from poil.training.sinks import Sinks, check_log
 from poil.types import DataStats
 
 CHECKPOINT_EVERY_S = 300.0
@@ -239,7 +239,7 @@ def train(
     on_checkpoint: Callable[[], None] | None = None,
 ) -> dict[str, Any] | None:
     """Train, evaluate and summarise; returns the summary (None if stopped by ``stop_after``).
-    ``log``: also send the scalars to "tensorboard" or "wandb" (``poil.train.sinks``).
+    ``log``: also send the scalars to "tensorboard" or "wandb" (``poil.training.sinks``).
     ``on_checkpoint``: called after every checkpoint and after the summary is written (a Ray
     worker copies the run directory to storage there).
 
