@@ -71,10 +71,17 @@ class DataChangedError(RunExistsError):
     """The data a run directory was trained on is not the data at its path now."""
 
 
-def prepare_data(cfg: TrainConfig, task: Task, recorded: dict[str, Any] | None = None):
-    """The selected, validated data of ``cfg``; with ``recorded`` (a run's record), it
+def prepare_data(
+    cfg: TrainConfig,
+    task: Task,
+    recorded: dict[str, Any] | None = None,
+    given: ExpertDataset | None = None,
+):
+    """The selected, validated data of ``cfg`` (read from ``cfg.dataset``, or ``given``, data
+    already in memory that ``cfg.dataset`` names); with ``recorded`` (a run's record), it
     must be the data that run was trained on (same content: ``ExpertDataset.digest``)."""
-    data = load_dataset(cfg.dataset).select(traj=cfg.traj, demos=cfg.demos)
+    source = given if given is not None else load_dataset(cfg.dataset)
+    data = source.select(traj=cfg.traj, demos=cfg.demos)
     data.validate_for(task)
     expected = (recorded or {}).get("data", {}).get("sha256")
     if expected is not None and (found := data.digest()) != expected:
@@ -237,8 +244,11 @@ def train(
     checkpoint_every_s: float = CHECKPOINT_EVERY_S,
     log: str = "none",
     on_checkpoint: Callable[[], None] | None = None,
+    data: ExpertDataset | None = None,
 ) -> dict[str, Any] | None:
     """Train, evaluate and summarise; returns the summary (None if stopped by ``stop_after``).
+    ``data``: the demonstrations in memory (``cfg.dataset`` then only names them; a resumed run
+    is refused unless they are the data it started on).
     ``log``: also send the scalars to "tensorboard" or "wandb" (``poil.training.sinks``).
     ``on_checkpoint``: called after every checkpoint and after the summary is written (a Ray
     worker copies the run directory to storage there).
@@ -258,12 +268,12 @@ def train(
     differences = () if recorded is None else config_differences(recorded, cfg)
     run.check(same, resume, finished=run.is_finished(), differences=differences)
     if record is not None and run.is_finished():
-        prepare_data(cfg, task, record)  # refused if the data changed, as a resume is
+        prepare_data(cfg, task, record, data)  # refused if the data changed, as a resume is
         return run.read_summary()
     if record is not None:
         _check_layout(record, run)
 
-    data = prepare_data(cfg, task, record)  # read and checked before the run directory is made
+    data = prepare_data(cfg, task, record, data)  # checked before the run directory is made
     if cfg.head == "tanh":
         _, _, low, high = env_spaces(task)
         warning = clamped_actions_warning(
