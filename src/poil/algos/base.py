@@ -120,6 +120,9 @@ class Algorithm:
     act: Callable[..., jnp.ndarray] | None = None
     """``act(config, params, obs, key, deterministic)`` -> environment action, for algorithms
     whose policy is not ``poil.nets.policy.act`` on ``config.policy``."""
+    scores_expert_actions: bool = True
+    """Whether the loss computes log pi(a_E|s) of the expert's actions (where the tanh head's
+    clamp of actions at +-1 sets its scale); MSE, critics and memories do not."""
 
     @property
     def params(self) -> type[Params]:

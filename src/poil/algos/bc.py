@@ -104,6 +104,7 @@ BC_MSE = Algorithm.of(
     "bc_mse",
     "behaviour cloning, mean squared error of the deterministic action",
     update=update_mse,
+    scores_expert_actions=False,
 )
 BC_ENT = Algorithm.of(
     __name__,

@@ -132,4 +132,6 @@ def policy_params(state: State) -> dict:
 
 
 SUMMARY = "IQ-Learn offline (value_expert + chi^2 on expert rows, SAC actor, bounded Q)"
-ALGORITHM = Algorithm.of(__name__, "iq_learn", SUMMARY, batch_fields=TRANSITION_FIELDS)
+ALGORITHM = Algorithm.of(
+    __name__, "iq_learn", SUMMARY, batch_fields=TRANSITION_FIELDS, scores_expert_actions=False
+)

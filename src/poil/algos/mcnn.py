@@ -164,4 +164,6 @@ def update(
 
 SUMMARY = "MCNN + MLP: neural-gas memories, Lipschitz interpolation, MSE (Sridhar et al. 2024)"
 MEMORY_FIELDS = ("observations", "actions", "mem_observations", "mem_actions")
-ALGORITHM = Algorithm.of(__name__, "mcnn", SUMMARY, batch_fields=MEMORY_FIELDS)
+ALGORITHM = Algorithm.of(
+    __name__, "mcnn", SUMMARY, batch_fields=MEMORY_FIELDS, scores_expert_actions=False
+)

@@ -165,4 +165,6 @@ def policy_params(state: State) -> dict:
 
 
 SUMMARY = "ValueDICE offline (replay regularisation 0, absorbing states, GP, orthogonal reg.)"
-ALGORITHM = Algorithm.of(__name__, "valuedice", SUMMARY, batch_fields=TRANSITION_FIELDS)
+ALGORITHM = Algorithm.of(
+    __name__, "valuedice", SUMMARY, batch_fields=TRANSITION_FIELDS, scores_expert_actions=False
+)

@@ -17,7 +17,11 @@ TQC_LOG_STD_MIN, TQC_LOG_STD_MAX = -20.0, 2.0  # SB3's LOG_STD_MIN / LOG_STD_MAX
 ACTIVATIONS: dict[str, Callable[[np.ndarray], np.ndarray]] = {
     "tanh": np.tanh,
     "relu": lambda v: np.maximum(v, 0.0),
+    "elu": lambda v: np.where(v > 0.0, v, np.expm1(np.minimum(v, 0.0))),
+    "silu": lambda v: v / (1.0 + np.exp(-v)),
 }
+"""The hidden layers' nonlinearities, by name: expert files' and every one
+``poil.nets.mlp.ACTIVATIONS`` trains with."""
 
 
 @dataclass(frozen=True, eq=False)

@@ -147,7 +147,7 @@ def _f64(x: np.ndarray) -> np.ndarray:
 def as_expert(path: str | Path) -> ExpertPolicy:
     """A ``poil-policy/1`` file of one member as an expert that ``poil collect`` rolls out, a
     numpy forward pass of :func:`poil.nets.policy.act`: Gaussian-MLP policies of either head
-    (``params/net/dense_i``, ReLU between layers; the log-std is the last layer's second half
+    (``params/net/dense_i``, the record's ``activation`` between layers; the log-std is the last layer's second half
     with ``log_std="state"``, ``params/net/log_std`` with ``"vector"``). MCNN's memory-based
     policy is not one. A gauss head's noise is in normalised units, so its log-std is shifted
     by log((high - low) / 2) (equal ranges only)."""
@@ -197,7 +197,7 @@ def as_expert(path: str | Path) -> ExpertPolicy:
         obs_dim=int(meta["obs_dim"]),
         act_dim=act_dim,
         layers=tuple(layers),
-        activation="relu",
+        activation=policy_record(meta).get("activation", "relu"),  # files before the field: relu
         in_shift=_f64(params["obs_mean"][0]),
         in_scale=_f64(params["obs_std"][0]),
         out_shift=np.zeros(act_dim) if squash else (high + low) / 2,

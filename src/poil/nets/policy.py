@@ -28,7 +28,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from poil.nets.mlp import MLP
+from poil.nets.mlp import ACTIVATIONS, INITS, MLP, Activation, Init
 
 Head = Literal["tanh", "gauss"]
 LogStd = Literal["state", "vector"]
@@ -50,17 +50,26 @@ class PolicySpec:
     log_std_max: float = 2.0
     tanh_eps: float = 1e-6
     log_std: LogStd = "state"
+    activation: Activation = "relu"
+    init: Init = "flax"
 
     def __post_init__(self) -> None:
         if self.head not in ("tanh", "gauss"):
             raise ValueError(f"policy head: expected 'tanh' or 'gauss', got {self.head!r}")
         if self.log_std not in ("state", "vector"):
             raise ValueError(f"policy log_std: expected 'state' or 'vector', got {self.log_std!r}")
+        if self.activation not in ACTIVATIONS:
+            raise ValueError(
+                f"policy activation: expected one of {', '.join(ACTIVATIONS)}, got "
+                f"{self.activation!r}"
+            )
+        if self.init not in INITS:
+            raise ValueError(f"policy init: expected one of {', '.join(INITS)}, got {self.init!r}")
 
     @property
     def network(self) -> MLP:
         outputs = 2 * self.act_dim if self.log_std == "state" else self.act_dim
-        return MLP((*self.hidden, outputs))
+        return MLP((*self.hidden, outputs), activation=self.activation, layer_init=self.init)
 
 
 def init_policy(

@@ -112,6 +112,20 @@ READINGS = (
 )
 
 
+NETWORK_READINGS = (
+    # Added after a comparison with d3rlpy's BC (issue 65): from one demonstration its
+    # PyTorch-initialised network did better than poil's flax-initialised one, and
+    # re-initialising it the flax way brought it level. Not screened in the readings study:
+    # its own experiment, table1_init, runs Table 1's setting under it beside R0.
+    Reading(
+        "I1",
+        "PyTorch's nn.Linear initialisation of every method's policy network",
+        policy=opt_items(init="torch"),
+    ),
+)
+"""Readings of the policy network itself, outside the readings study."""
+
+
 READING_VARIANTS = (
     ("POIL w/o sigmoid", opt_items(sigmoid=False)),
     ("POIL w/o stochastic", opt_items(negative="mean")),
@@ -206,12 +220,12 @@ def _readings() -> Experiment:
     )
 
 
-READING_BY_NAME = {r.name: r for r in READINGS}
+READING_BY_NAME = {r.name: r for r in READINGS + NETWORK_READINGS}
 
 
 ASCII_READING_NAMES = {
     r.name.replace("ε", e).replace("′", q): r.name
-    for r in READINGS
+    for r in READINGS + NETWORK_READINGS
     for e in ("e", "eps")
     for q in ("'", "p")
     if r.name.isascii() is False
@@ -229,7 +243,7 @@ def reading_fields(name: str, option_names: tuple[str, ...]) -> dict[str, Any]:
     if name not in READING_BY_NAME:
         raise ValueError(
             f"--reading {name}: unknown reading{did_you_mean(name, READING_BY_NAME)}: expected "
-            f"one of {', '.join(r.name for r in READINGS if _trains(r))}"
+            f"one of {', '.join(r.name for r in READING_BY_NAME.values() if _trains(r))}"
         )
     r = READING_BY_NAME[name]
     if not _trains(r):

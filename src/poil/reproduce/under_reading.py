@@ -33,6 +33,39 @@ def _table1_reading(
     return _table1_setting(name, title, r, cells, note, ("POIL λ=0", "POIL λ=1"))
 
 
+def _table1_init() -> Experiment:
+    """Whether the policy network's initialisation decides Table 1 (beyond the paper): BC and
+    POIL λ=0 on every slice under R0 (flax's init) and I1 (PyTorch's), slice by slice, so that
+    a stopped queue leaves pairs."""
+    pair = (READING_BY_NAME["R0"], READING_BY_NAME["I1"])
+    cells = tuple(
+        cell
+        for traj in (1, 2, 3)
+        for task in MUJOCO
+        for r in pair
+        for cell in _reading_cells(
+            "table1_init", r, reading_methods(r, 0.2, (0.0,)), [(task, traj)]
+        )
+    )
+    flax, torch = (r.name for r in pair)
+    return Experiment(
+        "table1_init",
+        "4.1",
+        "Single demonstration, MuJoCo (beta 0.2): the policy network's initialisation",
+        cells,
+        notes=tuple(f"{r.name}: {r.summary}." for r in pair)
+        + ("Beyond the paper: whether the initialisation moves Table 1's BC against POIL λ=0.",),
+        reference=with_head("POIL λ=0", torch),
+        comparisons=(
+            (with_head("POIL λ=0", torch), with_head("BC", torch)),
+            (with_head("POIL λ=0", flax), with_head("BC", flax)),
+            (with_head("BC", torch), with_head("BC", flax)),
+            (with_head("POIL λ=0", torch), with_head("POIL λ=0", flax)),
+        ),
+        paper_numbers="table1",
+    )
+
+
 def _reading_cells(
     name: str, r: Reading, methods: list, slices: list[tuple[str, int]]
 ) -> tuple[Cell, ...]:
@@ -320,4 +353,5 @@ def experiments() -> tuple[Experiment, ...]:
         _table3_negative(),
         _table1_mechanism(),
         _table1_preferences_reading(),
+        _table1_init(),
     )

@@ -24,7 +24,12 @@ from poil.validation import (
     require_widths,
 )
 
-_CHOICES = {"head": ("gauss", "tanh"), "log_std": ("state", "vector")}
+_CHOICES = {
+    "head": ("gauss", "tanh"),
+    "log_std": ("state", "vector"),
+    "activation": ("relu", "tanh", "elu", "silu"),
+    "init": ("flax", "torch"),
+}
 
 
 def selection_label(traj: int | None, demos: int | None) -> str:
@@ -79,6 +84,12 @@ class RunSettings:
     """Upper clamp of the policy's state-dependent log-std."""
     log_std: Literal["state", "vector"] = "state"
     """Policy log-std: an output of the network ('state') or one learned vector ('vector')."""
+    activation: Literal["relu", "tanh", "elu", "silu"] = "relu"
+    """Nonlinearity between the policy network's hidden layers."""
+    init: Literal["flax", "torch"] = "flax"
+    """Initialisation of the policy network's layers: flax's default (LeCun-normal kernel, zero
+    bias) or PyTorch's nn.Linear default (kernel and bias uniform in +-1/sqrt(fan_in)), what a
+    PyTorch implementation starts from."""
     batch_size: int = 256
     """Expert transitions per update, drawn with replacement on the device."""
     chunk: int = 1000
@@ -93,6 +104,11 @@ class RunSettings:
     """Episodes per member and evaluation (deterministic actions)."""
     eval_seed: int = 10_000
     """Evaluation episode e resets with seed eval_seed + e (apart from training seeds)."""
+
+
+RECORDED_WHEN_SET = ("activation", "init")
+"""Settings added after runs were stored: a record holds one only where it is not its default,
+so every config made before keeps its record and digest (``tests/algos/test_params.py``)."""
 
 
 @dataclass(frozen=True)
@@ -178,9 +194,14 @@ class TrainConfig(RunSettings, AlgorithmChoice):
         }
 
     def to_json(self) -> dict[str, Any]:
-        """The run record's config: the settings, and the parameters under their record
-        names (``poil.algos.params``), every one present (None: the default)."""
-        return {**self.settings(), **to_record(self.params)}
+        """The run record's config: the settings (those of :data:`RECORDED_WHEN_SET` where
+        set), and the parameters under their record names (``poil.algos.params``), every one
+        present (None: the default)."""
+        settings = self.settings()
+        for name in RECORDED_WHEN_SET:
+            if settings[name] == getattr(RunSettings, name):
+                del settings[name]
+        return {**settings, **to_record(self.params)}
 
     @classmethod
     def from_json(cls, d: dict[str, Any]) -> TrainConfig:
@@ -228,6 +249,8 @@ _POLICY_FIELDS = (
     "log_std_max",
     "hidden",
     "normalize_obs",
+    "activation",
+    "init",
 )
 
 

@@ -113,6 +113,8 @@ def policy_spec(cfg: TrainConfig, obs_dim: int, act_dim: int) -> PolicySpec:
         cfg.log_std_max,
         cfg.tanh_eps,
         cfg.log_std,
+        cfg.activation,
+        cfg.init,
     )
 
 
@@ -258,7 +260,7 @@ def train(
     state is saved, never what is computed). ``stop_after`` ends the process's work after that
     many steps (as if interrupted), leaving a resumable checkpoint; tests and schedulers use it.
     """
-    check_config(cfg)  # a bad argument fails before any data is read
+    algo = check_config(cfg)  # a bad argument fails before any data is read
     check_log(log)
     task = get_task(cfg.task)
     run = RunDir(out if out is not None else cfg.default_run_dir())
@@ -274,7 +276,7 @@ def train(
         _check_layout(record, run)
 
     data = prepare_data(cfg, task, record, data)  # checked before the run directory is made
-    if cfg.head == "tanh":
+    if cfg.head == "tanh" and algo.scores_expert_actions:
         _, _, low, high = env_spaces(task)
         warning = clamped_actions_warning(
             2.0 * (data.actions - low) / (high - low) - 1.0, cfg.tanh_eps
