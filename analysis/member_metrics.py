@@ -23,7 +23,8 @@ from poil.training.run_dir import RunDir
 
 def member_table(run_dir: Path, window: int, keys: list[str] | None) -> list[str]:
     """Markdown rows: seed, hyper-parameters, each metric's mean over the last ``window``
-    logged steps, last-10 return; one row per member in the run's order."""
+    logged steps, last-k return (of the last up to 10 evaluations); one row per member in the
+    run's order."""
     run = RunDir(run_dir)
     metrics_path = run.metrics_path
     if not run.is_finished():
@@ -42,7 +43,7 @@ def member_table(run_dir: Path, window: int, keys: list[str] | None) -> list[str
         {k for by_step in logged.values() for r in by_step.values() for k in r} - {"step", "member"}
     )
     hp_names = sorted({k for m in members for k in m["hparams"]})
-    head = ["member", "seed", *hp_names, *names, "last10_return"]
+    head = ["member", "seed", *hp_names, *names, "last_k_return"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for m in members:
         by_step = logged.get(m["member"], {})
@@ -57,7 +58,7 @@ def member_table(run_dir: Path, window: int, keys: list[str] | None) -> list[str
         lines.append(
             f"| {m['member']} | {m['seed']} | "
             + " | ".join([*hps, *cells])
-            + f" | {m['last10_return']:.1f} |"
+            + f" | {m['last_k_return']:.1f} |"
         )
     return lines
 

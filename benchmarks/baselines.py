@@ -59,7 +59,7 @@ def table(runs: Path, tasks: list[str]) -> str:
                 cells.append("not run" if not run_dir.exists() else "unfinished")
                 continue
             g = run.read_summary()["groups"][0]
-            r, s = g["last10_return"], g.get("last10_score")
+            r, s = g["last_k_return"], g.get("last_k_score")
             wall = run.wall_seconds()
             cell = f"{r['mean']:.1f} ± {r['std']:.1f}"
             if s:
@@ -106,7 +106,7 @@ def main() -> None:
             )
             t0 = time.perf_counter()
             summary = train(cfg, args.runs / task / label, resume=True, progress=False)
-            g = summary["groups"][0]["last10_return"]
+            g = summary["groups"][0]["last_k_return"]
             print(
                 f"{task} {label}: {g['mean']:.1f} ± {g['std']:.1f} "
                 f"({time.perf_counter() - t0:.0f} s this call)",

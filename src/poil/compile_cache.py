@@ -1,7 +1,8 @@
 """A persistent XLA compilation cache, so that a second identical run skips compilation.
 
 The command line turns it on for every command that compiles (``poil train``, ``eval``,
-``reproduce``); library users call :func:`enable_compile_cache` themselves. Where it lives:
+``reproduce``), and so does :func:`poil.training.run.train` for library users; others call
+:func:`enable_compile_cache` themselves. Where it lives:
 ``$POIL_COMPILE_CACHE`` if set (``off`` turns it off), else ``$XDG_CACHE_HOME/poil/xla``, else
 ``~/.cache/poil/xla``. A cache that JAX was already given (``JAX_COMPILATION_CACHE_DIR``, as the
 tests set) is left as it is. A cached program is the program XLA compiled: same numbers.
@@ -32,8 +33,9 @@ def cache_dir() -> Path | None:
 
 
 def enable_compile_cache() -> Path | None:
-    """Point JAX's persistent compilation cache at :func:`cache_dir` (before the first
-    compilation); returns the directory in use, or None when the cache is off."""
+    """Point JAX's persistent compilation cache at :func:`cache_dir`; returns the directory in
+    use, or None when the cache is off. The programs compiled after the call go there (JAX
+    builds its cache at the first compilation that has a directory)."""
     import jax
 
     given = jax.config.jax_compilation_cache_dir

@@ -90,8 +90,8 @@ def run_demo(
         rows.append(
             {
                 "method": label,
-                "return": group["last10_return"],
-                "score": group.get("last10_score"),
+                "return": group["last_k_return"],
+                "score": group.get("last_k_score"),
                 "wall_s": time.perf_counter() - t0,
             }
         )

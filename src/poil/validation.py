@@ -7,8 +7,10 @@ refused before any file or directory is made.
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from typing import Any
 
 
@@ -16,8 +18,29 @@ class ConfigError(ValueError):
     """A bad argument or option value."""
 
 
+_PYTHON_SPELLING = contextvars.ContextVar("poil_python_spelling", default=False)
+
+
 def flag(name: str) -> str:
-    return "--" + name.replace("_", "-")
+    """A field as the caller spells it: ``--bc-weight`` on the command line, ``bc_weight=``
+    inside :func:`python_spelling` (the Python API)."""
+    return f"{name}=" if _PYTHON_SPELLING.get() else "--" + name.replace("_", "-")
+
+
+def setting(name: str, value: str) -> str:
+    """A field given a value, as the caller writes it: ``--tanh-eps 0.01`` or
+    ``tanh_eps=0.01``."""
+    return f"{flag(name)}{value}" if _PYTHON_SPELLING.get() else f"{flag(name)} {value}"
+
+
+@contextlib.contextmanager
+def python_spelling() -> Iterator[None]:
+    """Messages name fields as keyword arguments (``bc_weight=``) while this is active."""
+    token = _PYTHON_SPELLING.set(True)
+    try:
+        yield
+    finally:
+        _PYTHON_SPELLING.reset(token)
 
 
 def did_you_mean(word: str, choices: Iterable[str]) -> str:

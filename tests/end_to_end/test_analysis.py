@@ -292,7 +292,7 @@ def test_member_metrics_puts_each_members_training_scalars_beside_its_return(
         assert cells[1] == str(member["seed"])
         assert float(cells[-3]) == float(f"{np.mean([r['log_std'] for r in mine]):.3g}")
         assert cells[-2] == "—"  # a metric the run did not log
-        assert cells[-1] == f"{member['last10_return']:.1f}"
+        assert cells[-1] == f"{member['last_k_return']:.1f}"
     (tmp_path / "run" / "metrics.jsonl").write_text("{broken\n")
     bad = subprocess.run(
         [sys.executable, script, str(tmp_path / "run")], capture_output=True, text=True

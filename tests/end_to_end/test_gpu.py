@@ -103,4 +103,4 @@ def test_a_run_trains_and_evaluates_end_to_end_on_the_gpu(demos, tmp_path):
     assert summary["devices"] == [str(d) for d in jax.local_devices()]  # what the run records
     assert len(summary["members"]) == 2
     for m in summary["members"]:
-        assert not m["diverged"] and np.isfinite(m["last10_return"]) and m["last10_return"] > 0
+        assert not m["diverged"] and np.isfinite(m["last_k_return"]) and m["last_k_return"] > 0

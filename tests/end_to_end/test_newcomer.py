@@ -158,7 +158,7 @@ def test_a_finished_run_rerun_says_nothing_was_trained_and_refuses_changed_data(
     said = capsys.readouterr()
     assert said.err.splitlines() == [
         f"poil: {run} already finished at step 40: nothing trained (--out another folder to "
-        "train again); its summary:"
+        "train again, or a larger --steps with --resume to go on); its summary:"
     ]
     assert "| beta=0.2, bc_weight=0, lr=0.0003 | 2 |" in said.out
     # Another config in the same folder: each differing field named.

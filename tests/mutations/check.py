@@ -78,9 +78,9 @@ MUTANTS = (
     ),
     Mutant(
         "the headline 'last 10' over the last 11 evaluations",
-        "train/run.py",
-        "last10 = float(np.mean(curve[-10:]))",
-        "last10 = float(np.mean(curve[-11:]))",
+        "training/run.py",
+        "k = min(LAST_K, len(curve))",
+        "k = min(LAST_K + 1, len(curve))",
         ("tests/training/test_headline.py",),
     ),
     Mutant(
@@ -122,7 +122,7 @@ MUTANTS = (
     ),
     Mutant(
         "a member trains on its neighbour's state",
-        "train/loop.py",
+        "training/loop.py",
         "return [jax.tree.map(lambda x, i=i: x[i : i + 1], tree) for i in range(n)]",
         "return [jax.tree.map(lambda x, i=i: x[(i + 1) % n : (i + 1) % n + 1], tree) "
         "for i in range(n)]",

@@ -1,5 +1,6 @@
 """The headline numbers against their definitions, on runs long enough to tell windows apart:
-"last 10" is the mean over the last ten evaluations (not nine, not eleven), and the evaluation
+"last k" is the mean over the last ten evaluations (not nine, not eleven; every one of a run
+with fewer), and the evaluation
 schedule is the one its docstring and the paper's protocol state, at every scale."""
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from poil.training.config import Member
 from poil.training.run import TrainConfig, summarize
 
 
-def test_last10_is_the_mean_of_exactly_the_last_ten_of_fifteen_evaluations():
+def test_last_k_is_the_mean_of_exactly_the_last_ten_of_fifteen_evaluations():
     steps = [1000 * (i + 1) for i in range(15)]
     # Each step's episodes average to a distinct power of two, so any other window sums to
     # another number.
@@ -27,12 +28,41 @@ def test_last10_is_the_mean_of_exactly_the_last_ten_of_fifteen_evaluations():
     cfg = TrainConfig(algo="bc", task="hopper", dataset="unused.npz", steps=15_000)
     summary = summarize(cfg, get_task("hopper"), [Member(0)], rows)
     (member,) = summary["members"]
-    assert member["eval_steps_in_last10"] == steps[-10:]
-    assert member["last10_return"] == sum(2.0**i for i in range(5, 15)) / 10
-    assert member["last10_score"] == pytest.approx(
-        100 * (member["last10_return"] + 20.272305) / (3234.3 + 20.272305)
+    assert member["last_k"] == 10 and member["last_k_steps"] == steps[-10:]
+    assert member["last_k_return"] == sum(2.0**i for i in range(5, 15)) / 10
+    assert member["last_k_score"] == pytest.approx(
+        100 * (member["last_k_return"] + 20.272305) / (3234.3 + 20.272305)
     )
     assert member["final_return"] == 2.0**14 and member["best_step"] == 15_000
+    assert summary["groups"][0]["last_k"] == 10
+    assert "mean over the last 10 evaluations" in summary["headline"]
+
+
+def test_a_run_of_five_evaluations_says_its_headline_averages_five():
+    """A 5000-step run evaluated every 1000 steps: its headline is the mean of those 5, and
+    every name and text says 5, not 10."""
+    from poil.cli.train import format_summary
+
+    steps = [1000 * (i + 1) for i in range(5)]
+    rows = [
+        {"member": m, "step": s, "episode": 0, "return": float(s + m)}
+        for s in steps
+        for m in (0, 1)
+    ]
+    cfg = TrainConfig(algo="bc", task="hopper", dataset="unused.npz", steps=5000, seeds=2)
+    summary = summarize(cfg, get_task("hopper"), [Member(0), Member(1)], rows)
+    for m, member in enumerate(summary["members"]):
+        assert member["last_k"] == 5 and member["last_k_steps"] == steps
+        assert member["last_k_return"] == np.mean(steps) + m
+    (group,) = summary["groups"]
+    assert group["last_k"] == 5
+    assert group["last_k_return"] == {"mean": 3000.5, "std": 0.5}  # ddof=0: not 0.707
+    assert "mean over the last 5 evaluations" in summary["headline"]
+    assert "ddof=0" in summary["std"]
+    assert not any("last10" in key for m in summary["members"] for key in m)
+    table = format_summary({**summary, "reference_scores": {"source": None}, "env_id": "x"})
+    assert "| last-5 return | last-5 score |" in table
+    assert "3000.5 ± 0.5" in table and "ddof=0" in table and "last 5 evaluations" in table
 
 
 def test_the_docstrings_schedule_for_100k_steps():

@@ -73,17 +73,17 @@ def test_run_directory_contents_and_summary(two_demos_path, tmp_path):
     m = summary["members"][0]
     returns = [float(r["return"]) for r in rows if r["member"] == "0"]
     per_step = np.array(returns).reshape(3, 2).mean(1)
-    assert m["last10_return"] == pytest.approx(per_step.mean())
+    assert m["last_k"] == 3 and m["last_k_return"] == pytest.approx(per_step.mean())
     assert m["final_return"] == pytest.approx(per_step[-1])
     assert m["best_return"] == pytest.approx(per_step.max())
     g = summary["groups"][0]
-    values = [x["last10_return"] for x in summary["members"] if x["hparams"] == g["hparams"]]
-    assert g["last10_return"]["mean"] == pytest.approx(np.mean(values))
-    assert g["last10_return"]["std"] == pytest.approx(np.std(values))
+    values = [x["last_k_return"] for x in summary["members"] if x["hparams"] == g["hparams"]]
+    assert g["last_k_return"]["mean"] == pytest.approx(np.mean(values))
+    assert g["last_k_return"]["std"] == pytest.approx(np.std(values))
     # a finished run returns its summary; a different config in the same directory is refused
     assert train(cfg, tmp_path / "run", progress=False) == summary
     with pytest.raises(RunExistsError, match="different config"):
-        train(replace(cfg, steps=80), tmp_path / "run", progress=False)
+        train(replace(cfg, batch_size=8), tmp_path / "run", progress=False)
 
 
 def test_members_grid_and_bad_names(two_demos_path):

@@ -1,6 +1,6 @@
 """The ``poil`` command: train, eval, export, collect, bench, reproduce, status, table, compare,
 plot, claims, beyond, index, readme-table; and ``poil expert train | export`` for experts of
-your own (``poil expert --help``)."""
+your own (``poil expert --help``); ``poil --version`` prints the version."""
 
 from __future__ import annotations
 
@@ -46,6 +46,7 @@ from poil.cli.reproduce import (
 )
 from poil.cli.spelling import normalise, suggestion
 from poil.cli.train import (
+    INTERRUPTED,
     AlgorithmTrainArgs,
     EvalArgs,
     ExportArgs,
@@ -198,6 +199,22 @@ READER_GONE = 128 + 13
 SIGPIPE, as the shell reports a command a closed pipe stopped."""
 
 
+def version() -> str:
+    """``poil <version>``: the package's ``__version__``, and the installed distribution's
+    version where that differs (an install older than the source tree it points at)."""
+    from importlib import metadata
+
+    from poil import __version__
+
+    try:
+        installed = metadata.version("poil")
+    except metadata.PackageNotFoundError:
+        installed = __version__
+    return f"poil {__version__}" + (
+        f" (installed as {installed})" if installed != __version__ else ""
+    )
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point of the ``poil`` console script. Arguments are parsed before anything heavy
     is imported, so that ``--help`` and argument errors answer at once."""
@@ -208,10 +225,16 @@ def main(argv: list[str] | None = None) -> None:
         # flushes on its way out.
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         sys.exit(READER_GONE)
+    except KeyboardInterrupt:  # Ctrl-C outside training (which says where it stopped)
+        print("poil: interrupted", file=sys.stderr)
+        sys.exit(INTERRUPTED)
 
 
 def _main(argv: list[str] | None) -> None:
     argv = sys.argv[1:] if argv is None else list(argv)
+    if argv in (["--version"], ["-V"]):
+        print(version())
+        return
     args = _parse(argv)
 
     from poil.algos import UnknownAlgorithmError
@@ -223,7 +246,7 @@ def _main(argv: list[str] | None) -> None:
     handlers = {
         ExpertTrainArgs: run_expert_train,
         ExpertExportArgs: run_expert_export,
-        AlgorithmTrainArgs: run_train,
+        AlgorithmTrainArgs: lambda a: run_train(a, argv),
         EvalArgs: run_eval,
         ExportArgs: run_export,
         CollectArgs: run_collect,

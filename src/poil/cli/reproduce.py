@@ -183,13 +183,15 @@ class TableArgs(OnlyTasks, ExperimentArgs):
 class CompareArgs:
     """Compare one method with methods of other results stores: IQM [95% CI] of each and
     P(A > B), over the task slices both have (e.g. `poil compare "table1_reading_h1:full:POIL
-    λ=0 · H1" table1:full`)."""
+    λ=0 · H1" table1:full`); or your own runs: `poil compare RUN_DIR RUN_DIR ...`, each against
+    the first (its P(> first) and the IQM of each, over the task and data both have)."""
 
     a: Annotated[str, tyro.conf.Positional]
-    """The method compared, EXPERIMENT:SCALE:METHOD (the method as its store's table names it)."""
+    """The method compared, EXPERIMENT:SCALE:METHOD (the method as its store's table names it),
+    or a run directory (the baseline the others are compared with)."""
     b: Annotated[tuple[str, ...], tyro.conf.Positional]
     """What it is compared with: EXPERIMENT:SCALE:METHOD, or EXPERIMENT:SCALE for every method
-    of that store."""
+    of that store; or run directories."""
     metric: Literal["last10_score", "last10_return"] = "last10_score"
     """The per-seed headline compared: normalised score (across tasks) or raw return."""
     results: str = "results"
@@ -202,7 +204,15 @@ class CompareArgs:
 
 @dataclass(frozen=True)
 class PlotArgs(OnlyTasks, ExperimentArgs):
-    """Plot an experiment's results store: learning curves, Figure 2, aggregate intervals."""
+    """Plot an experiment's results store: learning curves, Figure 2, aggregate intervals; or
+    your own runs' learning curves: `poil plot RUN_DIR [RUN_DIR ...] --out FILE`."""
+
+    more_runs: Annotated[tuple[str, ...], tyro.conf.Positional] = ()
+    """With run directories: the runs after the first."""
+    out: str = "learning_curves.png"
+    """With run directories: the figure's file (its suffix the format)."""
+    metric: Literal["return", "score"] = "return"
+    """With run directories: the curves' value, the mean episode return or normalised score."""
 
 
 def _without_deadline(argv: list[str]) -> list[str]:
@@ -270,7 +280,20 @@ def run_reproduce(args: ReproduceArgs, argv: list[str] | None = None) -> None:
         print(path)
 
 
+def _is_run(path: str) -> bool:
+    from poil.training.run_dir import RunDir
+
+    return RunDir(path).record() is not None
+
+
 def run_plot(args: PlotArgs) -> None:
+    if _is_run(args.experiment):
+        from poil.api import plot
+
+        print(plot([args.experiment, *args.more_runs], args.out, metric=args.metric))
+        return
+    if args.more_runs:
+        raise ValueError(f"{args.more_runs[0]}: one experiment at a time (or run directories)")
     from poil.reproduce.plot import write_plots
 
     for path in write_plots(args.experiment, args.scale, args.results, tuple(args.tasks)):
@@ -354,6 +377,9 @@ def run_table(args: TableArgs) -> None:
 
 
 def run_compare(args: CompareArgs) -> None:
+    if _is_run(args.a):
+        _compare_runs(args)
+        return
     from poil.reproduce.compare_stores import compare_lines, compare_stores
 
     entries = compare_stores(args.a, list(args.b), args.results, args.metric)
@@ -367,3 +393,22 @@ def run_compare(args: CompareArgs) -> None:
         print(json.dumps(entries, indent=1, ensure_ascii=False))
     else:
         print("\n".join(compare_lines(entries, args.metric)))
+
+
+def _compare_runs(args: CompareArgs) -> None:
+    """``poil compare RUN_DIR ...``: ``poil.compare`` over the runs, the first the baseline."""
+    from poil.api import compare
+    from poil.api.compare import comparison_lines
+
+    missing = [b for b in args.b if not _is_run(b)]
+    if missing:
+        raise ValueError(
+            f"{missing[0]}: not a run directory (no config.json): compare runs "
+            "with runs, or stores with stores"
+        )
+    metric = "return" if args.metric == "last10_return" else "score"
+    table = compare([args.a, *args.b], baseline=Path(args.a), metric=metric)
+    if args.json:
+        print(table.to_json(orient="records", indent=1))
+    else:
+        print("\n".join(comparison_lines(table)))

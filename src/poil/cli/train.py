@@ -16,7 +16,7 @@ from poil.cli.data_root import DataRoot
 from poil.cli.task_flag import RawEnv, task_name
 from poil.evaluate.video import VIDEO_SIZE
 from poil.training.config import RunSettings, TrainConfig
-from poil.validation import ConfigError, flag, require_int
+from poil.validation import ConfigError, require_int
 
 
 def fields_of(obj: object, cls: type) -> dict:
@@ -31,7 +31,8 @@ class RunOutput:
     out: str | None = None
     """Run directory (default: runs/<algo>_<task>_<selection>_<config hash>)."""
     resume: bool = False
-    """Continue an interrupted run in --out from its last checkpoint."""
+    """Continue an interrupted run in --out from its last checkpoint; with a larger --steps,
+    extend a run (finished or not) to that many steps."""
     progress: bool = True
     """Show a progress bar."""
     log: Literal["none", "tensorboard", "wandb"] = "none"
@@ -56,32 +57,6 @@ class RunOutput:
         from poil.devices import CpuLayout
 
         return CpuLayout.from_json(record["layout"])
-
-
-def with_reading(cfg: TrainConfig, reading: str | None) -> TrainConfig:
-    """``cfg`` with the fields ``reading`` stands for (``poil.reproduce.readings``); a field
-    the user set to another value than the reading's is refused, not overridden."""
-    if reading is None:
-        return cfg
-    from poil.reproduce.readings import reading_fields
-
-    fields = reading_fields(reading, cfg.params.option_names())
-    defaults = TrainConfig(algo=cfg.algo)
-    settings = {k: v for k, v in fields.items() if k in defaults.settings()}
-    own = {cfg.params.own_name(k): v for k, v in fields.items() if k not in settings}
-    given = [(n, getattr(cfg, n), getattr(defaults, n), v) for n, v in settings.items()]
-    given += [(n, getattr(cfg.params, n), None, v) for n, v in own.items()]
-    for name, value, default, wanted in given:
-        if value not in (wanted, default):
-            raise ConfigError(
-                f"{flag(name)} {_shown(value)}: --reading {reading} sets {flag(name)} "
-                f"{_shown(wanted)} (leave it out, or drop --reading)"
-            )
-    return dataclasses.replace(cfg, **settings, params=dataclasses.replace(cfg.params, **own))
-
-
-def _shown(value: object) -> str:
-    return " ".join(f"{v:g}" for v in value) if isinstance(value, tuple) else f"{value}"
 
 
 @dataclass(frozen=True)
@@ -120,6 +95,8 @@ class AlgorithmTrainArgs(RequiredDataset, RunOutput, DataRoot, RawEnv, RunSettin
             own[name] = None if value == ((p.default,) if p.traced else p.default) else value
         settings = {**fields_of(self, RunSettings), "task": task_name(self.task, self.raw_env)}
         cfg = TrainConfig(algo=self.algo, **settings, params=cls(**own))  # type: ignore[attr-defined]
+        from poil.api.readings import with_reading
+
         return with_reading(cfg, self.reading)
 
     def validate(self) -> None:
@@ -227,8 +204,8 @@ def format_summary(summary: dict) -> str:
 
     source = summary["reference_scores"]["source"]
     setting = summary.get("setting")
-    evaluations = len(summary["members"][0]["eval_steps_in_last10"]) if summary["members"] else 0
-    last = f"last-{evaluations}"
+    k = summary["members"][0]["last_k"] if summary["members"] else 0
+    last = f"last-{k}"
     lines = [
         f"{summary['algo']} on {summary['task']} ({summary['env_id']})"
         + (f", {setting}" if setting else "")
@@ -247,34 +224,61 @@ def format_summary(summary: dict) -> str:
         hp = hparams_label(summary["algo"], g["hparams"])
         diverged = g.get("diverged_seeds") or []
         lines.append(
-            f"| {hp} | {len(g['seeds'])} | {cell(g, 'last10_return')} | {cell(g, 'last10_score')} "
+            f"| {hp} | {len(g['seeds'])} | {cell(g, 'last_k_return')} | {cell(g, 'last_k_score')} "
             f"| {cell(g, 'final_return')} | {cell(g, 'best_return')} |"
             + (f" diverged: seed(s) {', '.join(map(str, diverged))}" if diverged else "")
         )
     lines += [
         "",
-        f"(mean ± std over seeds; {last}: the mean of the last {evaluations} evaluations)",
+        f"(mean ± std over seeds, std with ddof=0; {last}: the mean of the last {k} evaluations)",
+        *(f"warning: {w}" for w in summary.get("warnings", [])),
     ]
     return "\n".join(lines)
 
 
-def run_train(args: AlgorithmTrainArgs) -> None:
-    from poil.training.run import train
+def run_train(args: AlgorithmTrainArgs, argv: list[str] | None = None) -> None:
+    """``poil train``; ``argv``: its command line (after ``poil``), for the command that
+    resumes it after Ctrl-C."""
+    from poil.training.run import TrainingInterrupted, train
     from poil.training.run_dir import RunDir
 
     task_name(args.task, args.raw_env, announce=True)
-    out = args.out if args.out is not None else str(args.config().default_run_dir())
-    finished = RunDir(out).is_finished()
-    summary = train(args.config(), out, resume=args.resume, progress=args.progress, log=args.log)
+    cfg = args.config()
+    out = args.out if args.out is not None else str(cfg.default_run_dir())
+    run = RunDir(out)
+    finished = run.is_finished() and (run.record() or {})["config"]["steps"] == cfg.steps
+    try:
+        summary = train(cfg, out, resume=args.resume, progress=args.progress, log=args.log)
+    except TrainingInterrupted as e:
+        print(f"poil: {e.args[0]}: `{resume_command(argv, out)}` continues", file=sys.stderr)
+        raise SystemExit(INTERRUPTED) from None
     if finished:
         print(
-            f"poil: {out} already finished at step {args.config().steps}: nothing trained "
-            "(--out another folder to train again); its summary:",
+            f"poil: {out} already finished at step {cfg.steps}: nothing trained "
+            "(--out another folder to train again, or a larger --steps with --resume to go "
+            "on); its summary:",
             file=sys.stderr,
         )
     print(format_summary(summary))
     if args.progress:
         print(f"poil: finished; run directory {out}", file=sys.stderr)
+
+
+INTERRUPTED = 128 + 2
+"""Exit status of a command stopped by Ctrl-C: 128 + SIGINT, as the shell reports it."""
+
+
+def resume_command(argv: list[str] | None, out: str) -> str:
+    """The command line that continues an interrupted ``poil train ARGV``: the same arguments
+    with ``--resume`` (and ``--out``, when they left it to the default)."""
+    import shlex
+
+    if argv is None:
+        return shlex.join(["poil", "train", "...", "--out", out, "--resume"])
+    words = [w for w in argv if w not in ("--resume", "--no-resume")]
+    if not any(w == "--out" or w.startswith("--out=") for w in words):
+        words += ["--out", out]
+    return shlex.join(["poil", *words, "--resume"])
 
 
 def run_eval(args: EvalArgs) -> None:

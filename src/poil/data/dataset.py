@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -204,6 +205,8 @@ ARRAY_FIELDS = (
 )
 """The arrays an ``ExpertDataset`` is made of and training reads, in the order its digest and
 poil's .npz files take them."""
+_ROW_FIELDS = ARRAY_FIELDS[:-1]
+"""Those with one row per transition."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -280,6 +283,37 @@ class ExpertDataset:
         """(E,) float64 undiscounted sum of rewards of each episode."""
         return np.add.reduceat(self.rewards.astype(np.float64), self.episode_starts)
 
+    def _some_episodes(self, indices: list[int]) -> ExpertDataset:
+        """Episodes ``indices`` (0-based) as a new dataset, in that order."""
+        e = self.num_episodes
+        bad = [i for i in indices if not 0 <= i < e]
+        if not indices or bad:
+            raise DataError(
+                f"{self.source}: selection: expected episodes=[...] of indices in 0..{e - 1} "
+                f"(0-based; the dataset has {e} episodes), got {indices}"
+            )
+        ends = np.append(self.episode_starts[1:], self.num_transitions)
+        rows = np.concatenate([np.arange(self.episode_starts[i], ends[i]) for i in indices])
+        lengths = ends[indices] - self.episode_starts[indices]
+        label = "episodes=" + ",".join(map(str, indices))
+        return dataclasses.replace(
+            self,
+            **{name: getattr(self, name)[rows] for name in _ROW_FIELDS},
+            episode_starts=np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64),
+            infos={k: v[rows] for k, v in self.infos.items()},
+            selection=label if self.selection == "all" else f"{self.selection},{label}",
+        )
+
+    def __repr__(self) -> str:
+        returns = self.episode_returns()
+        shown = f"{returns.mean():.1f} ± {returns.std():.1f}" if len(returns) else "-"
+        return (
+            f"ExpertDataset({self.source}"
+            + ("" if self.selection == "all" else f" [{self.selection}]")
+            + f": {self.num_episodes} episode(s), {self.num_transitions} transitions, obs_dim "
+            f"{self.obs_dim}, act_dim {self.act_dim}, episode return {shown})"
+        )
+
     def _episodes(self, first: int, stop: int, selection: str) -> ExpertDataset:
         """Episodes ``first .. stop-1`` (0-based) as a new dataset."""
         lo = int(self.episode_starts[first])
@@ -298,16 +332,27 @@ class ExpertDataset:
             selection=selection if self.selection == "all" else f"{self.selection},{selection}",
         )
 
-    def select(self, *, traj: int | None = None, demos: int | None = None) -> ExpertDataset:
+    def select(
+        self,
+        *,
+        traj: int | None = None,
+        demos: int | None = None,
+        episodes: Sequence[int] | None = None,
+    ) -> ExpertDataset:
         """A subset of episodes: ``traj=K`` keeps only episode K (1-based, the paper's trajK);
-        ``demos=N`` keeps the first N episodes. Neither: ``self``. Both, or out of range: DataError.
+        ``demos=N`` keeps the first N episodes; ``episodes=[i, j, ...]`` keeps those (0-based
+        indices, in the order given). None: ``self``. More than one, or out of range: DataError.
         """
-        if traj is not None and demos is not None:
+        given = {"traj": traj, "demos": demos, "episodes": episodes}
+        chosen = {k: v for k, v in given.items() if v is not None}
+        if len(chosen) > 1:
             raise DataError(
-                f"{self.source}: selection: expected at most one of traj= and demos=, "
-                f"got traj={traj} and demos={demos}"
+                f"{self.source}: selection: expected at most one of traj=, demos= and "
+                f"episodes=, got {', '.join(f'{k}={v}' for k, v in chosen.items())}"
             )
         e = self.num_episodes
+        if episodes is not None:
+            return self._some_episodes([int(i) for i in episodes])
         if traj is not None:
             if not 1 <= traj <= e:
                 raise DataError(

@@ -147,10 +147,11 @@ def _f64(x: np.ndarray) -> np.ndarray:
 def as_expert(path: str | Path) -> ExpertPolicy:
     """A ``poil-policy/1`` file of one member as an expert that ``poil collect`` rolls out, a
     numpy forward pass of :func:`poil.nets.policy.act`: Gaussian-MLP policies of either head
-    (``params/net/dense_i``, the record's ``activation`` between layers; the log-std is the last layer's second half
-    with ``log_std="state"``, ``params/net/log_std`` with ``"vector"``). MCNN's memory-based
-    policy is not one. A gauss head's noise is in normalised units, so its log-std is shifted
-    by log((high - low) / 2) (equal ranges only)."""
+    (``params/net/dense_i``, the record's ``activation`` between layers; the log-std is the
+    last layer's second half with ``log_std="state"``, ``params/net/log_std`` with
+    ``"vector"``). MCNN's memory-based policy is not one. A gauss head's noise is in
+    normalised units, so its log-std is shifted by log((high - low) / 2) (equal ranges
+    only)."""
     path = Path(path)
     params, meta = read_policies(path)
     net = params.get("net")

@@ -2,7 +2,9 @@
 
 Columns: experiment, scale, method, task, dataset, selection, seed, hparams (JSON), step, metric,
 value. Metrics: ``return`` and ``score`` (mean over the evaluation's episodes) at every evaluated
-step, and ``last10_return`` / ``last10_score`` (the headline, step = the final step) per seed.
+step, and ``last10_return`` / ``last10_score`` (the headline, step = the final step) per seed:
+the summary's ``last_k_return`` / ``last_k_score``, the mean over the last ``last_k`` (up to 10)
+evaluations, under the names stores have always had.
 """
 
 from __future__ import annotations
@@ -80,12 +82,13 @@ def group_rows(exp: Experiment, scale: str, group: Group, run_dir: Path) -> list
     for (member, step), metrics in sorted(per_step.items()):
         for metric, values in metrics.items():
             add(member, step, metric, sum(values) / len(values))
-    summary = run.read_summary()
+    summary = run.read_summary()  # an older summary's last10_* keys read as last_k_*
     final = max(step for _, step in per_step) if per_step else 0
     for m in summary["members"]:
-        add(m["member"], final, "last10_return", m["last10_return"])
-        if m.get("last10_score") is not None:
-            add(m["member"], final, "last10_score", m["last10_score"])
+        # The store's metric names are a frozen file format: the headline stays "last10_*".
+        add(m["member"], final, "last10_return", m["last_k_return"])
+        if m.get("last_k_score") is not None:
+            add(m["member"], final, "last10_score", m["last_k_score"])
     return rows
 
 

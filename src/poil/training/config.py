@@ -162,9 +162,9 @@ class TrainConfig(RunSettings, AlgorithmChoice):
             raise ConfigError("an algorithm is required: poil train NAME (`poil train --help`)")
         params_of(self.algo)
         if not self.task:
-            raise ConfigError("--task is required")
+            raise ConfigError(f"{flag('task')} is required")
         if not self.dataset:
-            raise ConfigError("--dataset is required")
+            raise ConfigError(f"{flag('dataset')} is required")
         for name in ("steps", "seeds", "batch_size", "chunk", "eval_episodes"):
             require_int(name, getattr(self, name), 1)
         for name in ("seed_offset", "eval_every", "eval_dense_every", "eval_dense_window"):

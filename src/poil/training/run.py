@@ -8,6 +8,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import json
+import os
 import sys
 import time
 from collections.abc import Callable
@@ -20,6 +21,8 @@ import numpy as np
 
 from poil.algos import get_algorithm
 from poil.algos.base import Algorithm
+from poil.compile_cache import ENV_VAR as CACHE_VAR
+from poil.compile_cache import cache_dir, enable_compile_cache
 from poil.data.dataset import ExpertDataset
 from poil.data.loaders import load_dataset
 from poil.devices import CpuLayout, current_layout
@@ -42,6 +45,13 @@ from poil.types import DataStats
 
 CHECKPOINT_EVERY_S = 300.0
 """Longest stretch of training between checkpoints (big groups run minutes per chunk)."""
+
+LAST_K = 10
+"""The headline (``last_k_return``) averages a member's last this many evaluations, or every
+one of them when the run has fewer (``last_k`` in the summary says how many)."""
+
+COLLAPSE_MARGIN = 0.05
+"""A member's mean log-std this close to the clamp ``log_std_max`` counts as at the clamp."""
 
 
 def expand_members(algo: Algorithm, cfg: TrainConfig) -> list[Member]:
@@ -192,8 +202,9 @@ def summarize(
         rows = [r for r in eval_rows if r["member"] == m]
         steps = sorted({r["step"] for r in rows})
         curve = np.array([np.mean([r["return"] for r in rows if r["step"] == s]) for s in steps])
-        last10 = float(np.mean(curve[-10:]))
-        score = task.normalized_score(last10)
+        k = min(LAST_K, len(curve))
+        last_k = float(np.mean(curve[-k:]))
+        score = task.normalized_score(last_k)
         per_member.append(
             {
                 "member": m,
@@ -203,12 +214,13 @@ def summarize(
                 "selection": selection_label(cfg.traj, cfg.demos),
                 "seed": member.seed,
                 "hparams": member.hparams,
-                "last10_return": last10,
-                "last10_score": None if score is None else float(score),
+                "last_k": k,
+                "last_k_return": last_k,
+                "last_k_score": None if score is None else float(score),
                 "final_return": float(curve[-1]),
                 "best_return": float(curve.max()),
                 "best_step": int(steps[int(curve.argmax())]),
-                "eval_steps_in_last10": steps[-10:],
+                "last_k_steps": steps[-k:],
                 "diverged": m in diverged,
             }
         )
@@ -218,22 +230,81 @@ def summarize(
         group = [m for m in per_member if json.dumps(m["hparams"], sort_keys=True) == key]
         entry: dict[str, Any] = {"hparams": json.loads(key), "seeds": [m["seed"] for m in group]}
         entry["diverged_seeds"] = [m["seed"] for m in group if m["diverged"]]
-        for metric in ("last10_return", "last10_score", "final_return", "best_return"):
+        entry["last_k"] = group[0]["last_k"]
+        for metric in ("last_k_return", "last_k_score", "final_return", "best_return"):
             values = [m[metric] for m in group if m[metric] is not None]
             if values:
                 entry[metric] = {"mean": float(np.mean(values)), "std": float(np.std(values))}
         groups.append(entry)
+    k = per_member[0]["last_k"] if per_member else 0
+    evaluated = {r["step"] for r in eval_rows}
+    collapsed = collapsed_members(list(metrics_rows), cfg.log_std_max, evaluated)
     return {
         "algo": cfg.algo,
         "task": cfg.task,
         "env_id": task.env_id,
         "setting": setting_flags(cfg),
         "reference_scores": task.reference_scores,
-        "headline": "last10_return: mean over the last 10 evaluations of the mean episode return",
-        "std": "population std (ddof=0) over seeds",
+        "headline": (
+            f"last_k_return: mean over the last {k} evaluations of the mean episode return "
+            f"(last_k = {k}: the last {LAST_K}, or every evaluation when a run has fewer)"
+        ),
+        "std": "population std (ddof=0) over seeds, of each group's members",
         "members": per_member,
         "groups": groups,
+        "warnings": [] if not collapsed else [collapse_warning(collapsed, cfg.log_std_max)],
     }
+
+
+def collapsed_members(
+    metrics_rows: list[dict[str, Any]], log_std_max: float, steps: set[int] | None = None
+) -> dict[int, dict[str, Any]]:
+    """Members in POIL's collapse, each with its first metrics row (at one of ``steps``; any
+    step when None) that shows it: a preference loss (``preference_accuracy`` among its
+    metrics) at accuracy 1.0 with the mean log-std within ``COLLAPSE_MARGIN`` of its clamp
+    ``log_std_max``. The policy has spread out until its own samples are unlikely: the loss
+    is won without imitating."""
+    found: dict[int, dict[str, Any]] = {}
+    for r in metrics_rows:
+        if r["member"] in found or (steps is not None and r["step"] not in steps):
+            continue
+        accuracy, log_std = r.get("preference_accuracy"), r.get("log_std")
+        if accuracy is None or log_std is None:
+            continue
+        if accuracy >= 1.0 and log_std >= log_std_max - COLLAPSE_MARGIN:
+            found[r["member"]] = r
+    return found
+
+
+def collapse_warning(collapsed: dict[int, dict[str, Any]], log_std_max: float) -> str:
+    """The one line that says which members ``collapsed_members`` found, and the cure."""
+    first, *others = sorted(collapsed)
+    row = collapsed[first]
+    also = f" (also member(s) {', '.join(map(str, others))})" if others else ""
+    return (
+        f"member {first}: log-std at its clamp ({row['log_std']:.2f} of {float(log_std_max)}) with "
+        f"preference accuracy {row['preference_accuracy']:.1f} at step {row['step']}{also}: "
+        "POIL's collapse (the policy spreads out to make its own samples unlikely); a BC term "
+        "(--bc-weight 1) or the tanh head (--head tanh) prevents it"
+    )
+
+
+class TrainingInterrupted(KeyboardInterrupt):
+    """Ctrl-C (SIGINT) stopped ``train``: the step it had reached, of how many, and the step
+    of the run's last checkpoint (None: none yet), from which ``resume=True`` goes on."""
+
+    def __init__(self, run_dir: Path, step: int, steps: int, checkpoint: int | None) -> None:
+        self.run_dir, self.step, self.steps, self.checkpoint = run_dir, step, steps, checkpoint
+        saved = "no checkpoint yet" if checkpoint is None else f"last checkpoint: step {checkpoint}"
+        super().__init__(f"interrupted at step {step} of {steps} ({saved}, in {run_dir})")
+
+
+@dataclasses.dataclass
+class _Position:
+    """How far a run has trained, and the step of its last checkpoint (None: none yet)."""
+
+    step: int = 0
+    saved: int | None = None
 
 
 def train(
@@ -259,17 +330,24 @@ def train(
     boundary ``checkpoint_every_s`` seconds after the last one (wall time only decides when
     state is saved, never what is computed). ``stop_after`` ends the process's work after that
     many steps (as if interrupted), leaving a resumable checkpoint; tests and schedulers use it.
+    A run (finished or not) given its own config with a larger ``steps`` and ``resume`` is
+    extended from its last checkpoint (a smaller ``steps`` is refused). Ctrl-C raises
+    ``TrainingInterrupted``. The persistent compilation cache is turned on
+    (:func:`poil.compile_cache.enable_compile_cache`: ``POIL_COMPILE_CACHE=off`` keeps it off).
     """
     algo = check_config(cfg)  # a bad argument fails before any data is read
     check_log(log)
+    enable_compile_cache()
     task = get_task(cfg.task)
     run = RunDir(out if out is not None else cfg.default_run_dir())
     record = run.record()
     recorded = None if record is None else TrainConfig.from_json(record["config"])
-    same = None if recorded is None else recorded == cfg
+    extending = _extends(run, recorded, cfg, resume)
+    same = None if recorded is None else (recorded == cfg or extending)
     differences = () if recorded is None else config_differences(recorded, cfg)
-    run.check(same, resume, finished=run.is_finished(), differences=differences)
-    if record is not None and run.is_finished():
+    finished = run.is_finished() and not extending
+    run.check(same, resume, finished=finished, differences=differences)
+    if record is not None and finished:
         prepare_data(cfg, task, record, data)  # refused if the data changed, as a resume is
         return run.read_summary()
     if record is not None:
@@ -286,10 +364,45 @@ def train(
     run.create()
     if progress:
         print(f"poil: run directory {run.path}", file=sys.stderr)
+    where = _Position()
     with run.locked():
-        return _train(
-            cfg, task, data, run, progress, stop_after, checkpoint_every_s, log, on_checkpoint
+        if extending:
+            assert record is not None and recorded is not None
+            longer = record.get("extended_from_steps", []) + [recorded.steps]
+            run.extend({**record, "config": cfg.to_json(), "extended_from_steps": longer})
+        try:
+            return _train(
+                cfg,
+                task,
+                data,
+                run,
+                progress,
+                stop_after,
+                checkpoint_every_s,
+                log,
+                on_checkpoint,
+                where,
+            )
+        except KeyboardInterrupt:
+            raise TrainingInterrupted(run.path, where.step, cfg.steps, where.saved) from None
+
+
+def _extends(run: RunDir, recorded: TrainConfig | None, cfg: TrainConfig, resume: bool) -> bool:
+    """Whether ``cfg`` extends the run recorded in ``run``: its config with a larger ``steps``,
+    given ``resume``. Fewer steps, or more without ``resume``, are refused."""
+    if recorded is None or recorded == cfg or dataclasses.replace(recorded, steps=cfg.steps) != cfg:
+        return False
+    if cfg.steps < recorded.steps:
+        raise RunExistsError(
+            f"{run.path} holds this run with --steps {recorded.steps}: --steps {cfg.steps} would "
+            "shorten it, and a run is only ever extended (use another --out)"
         )
+    if not resume:
+        raise RunExistsError(
+            f"{run.path} holds this run with --steps {recorded.steps}: pass --resume to extend "
+            f"it to {cfg.steps} steps from its last checkpoint (or use another --out)"
+        )
+    return True
 
 
 def _check_layout(record: dict[str, Any], run: RunDir) -> None:
@@ -305,18 +418,37 @@ def _check_layout(record: dict[str, Any], run: RunDir) -> None:
         )
 
 
-def _report_evaluation(sinks: Sinks, task: Task, step: int, result: Any) -> None:
-    """Each member's mean return, normalised score and length to the scalar sinks."""
-    for m in range(result.returns.shape[0]):
-        mean_return = float(result.returns[m].mean())
+def _evaluation_scalars(
+    task: Task, rows: list[dict[str, Any]]
+) -> list[tuple[int, int, float, float | None, float]]:
+    """(step, member, mean return, its normalised score, mean length) of each evaluation in
+    ``rows`` (``_eval_rows``'), in step and member order: what the scalar sinks get, live and
+    when a resumed run rewrites them."""
+    by_key: dict[tuple[int, int], list[dict[str, Any]]] = {}
+    for r in rows:
+        by_key.setdefault((r["step"], r["member"]), []).append(r)
+    out = []
+    for (step, member), rs in sorted(by_key.items()):
+        mean_return = float(np.mean([r["return"] for r in rs]))
         score = task.normalized_score(mean_return)
-        sinks.evaluation(
-            step,
-            m,
-            mean_return,
-            None if score is None else float(score),
-            float(result.lengths[m].mean()),
-        )
+        length = float(np.mean([r["length"] for r in rs]))
+        out.append((step, member, mean_return, None if score is None else float(score), length))
+    return out
+
+
+def _unevaluated_steps(evals: list[int], step: int, eval_rows: list[dict[str, Any]]) -> str:
+    """The line that says which of the schedule's steps up to ``step`` (where a resumed run
+    goes on) have no evaluation (a run extended to more steps, whose dense window moved), or
+    "" when every one has."""
+    done = {r["step"] for r in eval_rows}
+    missing = [s for s in evals if s <= step and s not in done]
+    if not missing:
+        return ""
+    return (
+        f"poil: note: the evaluation schedule of this run's length holds step(s) "
+        f"{', '.join(map(str, missing))}, which the run went past without evaluating (it goes "
+        f"on from step {step}): they stay without an evaluation"
+    )
 
 
 def _run_record(
@@ -357,7 +489,7 @@ def _run_chunk(
     """One jitted call of ``steps`` updates: (state, metrics, seconds). The first compiles,
     and the progress bar says so."""
     if first and progress:
-        bar.write(_compiling_line(n), file=sys.stderr)
+        bar.write(_compiling_line(n, jax.config.jax_compilation_cache_dir), file=sys.stderr)
     t0 = time.perf_counter()
     state, metrics = trainer.run(state, steps)
     dt = time.perf_counter() - t0
@@ -378,8 +510,11 @@ def _train(
     checkpoint_every_s: float,
     log: str = "none",
     on_checkpoint: Callable[[], None] | None = None,
+    where: _Position | None = None,
 ) -> dict[str, Any] | None:
-    """``train`` once the run directory is this process's (locked)."""
+    """``train`` once the run directory is this process's (locked); ``where`` follows its
+    progress (for the message of an interruption)."""
+    where = where if where is not None else _Position()
     saved = on_checkpoint or (lambda: None)
     run_dir = run.path
     trainer, members, spec = trainer_for(cfg, data, task, run)
@@ -388,7 +523,10 @@ def _train(
         run.append_timing({"prepare_s": round(trainer.prepare_s, 4)})
 
     state, step, metrics_rows, eval_rows = _start(trainer, run)
+    where.step, where.saved = step, (step or None)
     evals = evaluation_steps(cfg.steps, cfg.eval_every, cfg.eval_dense_every, cfg.eval_dense_window)
+    if note := _unevaluated_steps(evals, step, eval_rows):
+        print(note, file=sys.stderr)
     boundaries = sorted(set(evals) | set(range(cfg.chunk, cfg.steps + 1, cfg.chunk)) | {cfg.steps})
     evaluator = Evaluator(
         task, spec, len(members), cfg.eval_episodes, cfg.eval_seed, policy=trainer.act_fn()
@@ -397,11 +535,14 @@ def _train(
     saved_step, saved_at = step, time.monotonic()
     compiled = False
     policies = PolicyKeeper(run, cfg, task, spec, members, eval_rows)
-    sinks = Sinks(log, run_dir, len(members), cfg.to_json(), resume_step=step)
+    sinks = Sinks(log, run_dir, len(members), cfg.to_json())
+    sinks.restore(metrics_rows, _evaluation_scalars(task, eval_rows))
+    warned = bool(collapsed_members(metrics_rows, cfg.log_std_max, set(evals)))  # said before
 
     def save() -> None:
         nonlocal saved_step, saved_at
         run.save(state, {"step": step, "metrics": metrics_rows, "eval": eval_rows})
+        where.saved = step
         policies.save(trainer.policy_params(state), step)
         run.write_records(metrics_rows, eval_rows)
         saved_step, saved_at = step, time.monotonic()
@@ -424,18 +565,21 @@ def _train(
                 row.update({k: float(v[m]) for k, v in chunk_metrics.items()})
                 metrics_rows.append(row)
                 sinks.metrics(row)
-            step = end
+            step = where.step = end
             timing = {"step": step, "train_s": round(dt, 4)}
             if step in evals:
                 t0 = time.perf_counter()
                 params = trainer.policy_params(state)
                 result = evaluator(params)
                 timing["eval_s"] = round(time.perf_counter() - t0, 4)
-                eval_rows.extend(_eval_rows(task, members, step, result))
-                _report_evaluation(sinks, task, step, result)
+                new_rows = _eval_rows(task, members, step, result)
+                eval_rows.extend(new_rows)
+                for scalars in _evaluation_scalars(task, new_rows):
+                    sinks.evaluation(*scalars)
                 policies.evaluated(params, result.returns.mean(axis=1))
                 bar.set_description(f"return {result.returns.mean():.0f}")
                 save()
+                warned = _say_collapse(bar, cfg, metrics_rows, set(evals), warned)
             elif time.monotonic() - saved_at >= checkpoint_every_s:
                 save()
             sinks.flush()
@@ -451,13 +595,25 @@ def _train(
     return summary
 
 
-def _compiling_line(members: int) -> str:
-    cache = jax.config.jax_compilation_cache_dir
-    where = (
-        f"cached in {cache}: an identical run compiles from it"
-        if cache
-        else "no compilation cache: POIL_COMPILE_CACHE is off"
-    )
+def _say_collapse(
+    bar: Any, cfg: TrainConfig, rows: list[dict[str, Any]], evaluated: set[int], said: bool
+) -> bool:
+    """Print POIL's collapse warning the first time the metrics ``rows`` at ``evaluated``
+    steps show it (``said``: already printed); returns whether it has been printed."""
+    if said or not (found := collapsed_members(rows, cfg.log_std_max, evaluated)):
+        return said
+    bar.write(f"poil: warning: {collapse_warning(found, cfg.log_std_max)}", file=sys.stderr)
+    return True
+
+
+def _compiling_line(members: int, cache: str | None) -> str:
+    """What the first chunk says while it compiles, with JAX's compilation cache ``cache``."""
+    if cache:
+        where = f"cached in {cache}: an identical run compiles from it"
+    elif (value := os.environ.get(CACHE_VAR)) is not None and cache_dir() is None:
+        where = f"no compilation cache: {CACHE_VAR}={value} turns it off"
+    else:  # JAX was told to keep none by other means
+        where = "no compilation cache"
     return f"poil: compiling the training program for {members} member(s) ({where})"
 
 

@@ -145,6 +145,13 @@ class RunDir:
         if not self.config_path.exists():
             atomic_write_text(self.config_path, json_text(record, indent=2))
 
+    def extend(self, record: dict[str, Any]) -> None:
+        """The run goes on to more steps: ``record`` (its record with the longer config)
+        replaces ``config.json``, and a finished run's summary goes first, so that a process
+        stopped between the two leaves an unfinished run of the old length."""
+        self.summary_path.unlink(missing_ok=True)
+        atomic_write_text(self.config_path, json_text(record, indent=2))
+
     def load(self, template: Any) -> tuple[Any, dict[str, Any]] | None:
         """The checkpoint's (state shaped like ``template``, metadata), or None if none yet."""
         if not self.checkpoint_path.exists():
@@ -169,8 +176,9 @@ class RunDir:
         return self.summary_path.exists()
 
     def read_summary(self) -> dict[str, Any]:
-        """The summary of a finished run (``is_finished``)."""
-        return json.loads(self.summary_path.read_text())
+        """The summary of a finished run (``is_finished``), under today's names whenever it
+        was written (:func:`with_last_k_names`)."""
+        return with_last_k_names(json.loads(self.summary_path.read_text()))
 
     def write_summary(self, summary: dict[str, Any]) -> None:
         atomic_write_text(self.summary_path, json_text(summary, indent=2))
@@ -225,3 +233,34 @@ class RunDir:
             return sum(v if v <= 3 * median else median for v in values)
 
         return robust_sum(list(train.values())) + robust_sum(list(evals.values()))
+
+
+OLD_HEADLINE_NAMES = {
+    "last10_return": "last_k_return",
+    "last10_score": "last_k_score",
+    "eval_steps_in_last10": "last_k_steps",
+}
+"""The headline's keys in summaries written before they said how many evaluations they average
+(``last_k``), and their names now."""
+
+
+def with_last_k_names(summary: dict[str, Any]) -> dict[str, Any]:
+    """``summary`` with the headline keys of older summaries (``last10_return``,
+    ``last10_score``, ``eval_steps_in_last10``) under today's names, and ``last_k`` (how many
+    evaluations the headline averages) added; a summary of today's as it is."""
+    members = summary.get("members", [])
+    if not any("last10_return" in m for m in members):
+        return summary
+
+    def renamed(entry: dict[str, Any]) -> dict[str, Any]:
+        return {OLD_HEADLINE_NAMES.get(k, k): v for k, v in entry.items()}
+
+    members = [renamed(m) for m in members]
+    for m in members:
+        m.setdefault("last_k", len(m.get("last_k_steps", [])))
+    ks = {json.dumps(m["hparams"], sort_keys=True): m["last_k"] for m in members}
+    groups = [
+        {**renamed(g), "last_k": ks.get(json.dumps(g["hparams"], sort_keys=True))}
+        for g in summary.get("groups", [])
+    ]
+    return {**summary, "members": members, "groups": groups}
