@@ -82,6 +82,8 @@ queue() {  # the experiments in order; "$@": the executor's options
   "${poil[@]}" reproduce table1_tqc --scale reduced "${common[@]}"
   "${poil[@]}" reproduce table3_negative --scale full "${common[@]}"
   "${poil[@]}" reproduce table3_reading_h1 --scale full "${common[@]}"  # Table 3 under H1
+  # Whether the policy network's initialisation (flax's or PyTorch's) moves Table 1's verdict
+  "${poil[@]}" reproduce table1_init --scale reduced "${common[@]}"
 }
 
 status_of() {  # stands in for poil under --status: notes "reproduce EXP --scale S ..." once

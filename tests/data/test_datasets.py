@@ -112,7 +112,7 @@ def test_select_out_of_range(kwargs, needle):
 
 
 def test_select_both_is_an_error():
-    with pytest.raises(DataError, match="at most one of traj= and demos="):
+    with pytest.raises(DataError, match="at most one of traj=, demos= and episodes="):
         make_ds().select(traj=1, demos=2)
 
 

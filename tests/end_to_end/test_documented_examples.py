@@ -16,8 +16,10 @@ registry does not classify fails, and so does an entry that names no block.
   the reason). Blocks with the same ``shared`` name run in one directory, where a command one of
   them ran is not run again (the committed stores, read by many blocks alike); ``after`` names
   the registry key of a block of the same directory that makes this one's inputs, run first.
-- A Python block runs as written (``exec`` in its directory) after its setup; README's runs in
-  tests/end_to_end/test_readme.py (on Hopper, door and pen runs), which finds it by its marker.
+- A Python block runs as written (``exec`` in its directory) after its setup, but for a
+  declared ``replace`` (fewer steps). README's runs in tests/end_to_end/test_readme.py (on
+  pendulum, door and Hopper runs) and docs/python.md's in tests/api/test_python_doc.py, which
+  find them by their markers (``RunBy``).
 
 ``test_the_summary`` prints what runs with which substitutions, which blocks and commands do
 not run here and why, and how many blocks run (``pytest -s``).
@@ -97,6 +99,28 @@ def hopper_run(out: str) -> Setup:
         train(cfg, place / out, progress=False)
 
     setup.__doc__ = f"a 20-update Hopper POIL run (seeds 0, 1) at {out}"
+    return setup
+
+
+def hopper_dataset(dataset_id: str, episodes: int = 3) -> Setup:
+    """Minari dataset ``dataset_id`` in the block's data root: the embedded expert's
+    deterministic Hopper episodes, as ``poil collect --actions mean`` writes them."""
+
+    def setup(place: Path) -> None:
+        from poil.data.collect import collect
+
+        collect(
+            embedded.expert_path("hopper"),
+            "hopper",
+            episodes=episodes,
+            actions="mean",
+            seed=0,
+            dataset_id=dataset_id,
+            root=str(place / "minari"),
+            progress=False,
+        )
+
+    setup.__doc__ = f"{episodes} expert Hopper episodes as Minari dataset {dataset_id}"
     return setup
 
 
@@ -219,11 +243,13 @@ class Bash:
 
 @dataclass(frozen=True)
 class Python:
-    """Run the block as written (``exec`` in its directory) after ``setup``; its output
-    starts with ``prints`` where given. ``xfail``: the reason it is known to fail, raising
-    ``raises`` (strict: a block that runs, or fails otherwise, fails the test)."""
+    """Run the block (``exec`` in its directory) after ``setup``, as written but for
+    ``replace`` (printed); its output holds ``prints`` where given. ``xfail``: the reason it
+    is known to fail, raising ``raises`` (strict: a block that runs, or fails otherwise, fails
+    the test)."""
 
     setup: tuple[Setup, ...] = ()
+    replace: dict[str, str] = field(default_factory=dict)
     prints: str | None = None
     xfail: str | None = None
     raises: type[BaseException] | None = None
@@ -231,11 +257,11 @@ class Python:
 
 @dataclass(frozen=True)
 class RunBy:
-    """Run as written by another test file, which finds the block by the marker comment above
-    it; this test checks that the marker and the file are there."""
+    """Run as written by another test file, which reads the block's file (and finds the block
+    by ``marker``, the comment above it, where given); this test checks that they are there."""
 
     test: str
-    marker: str
+    marker: str | None = None
 
 
 STEPS = {"--steps 100000": "--steps 40"}
@@ -310,8 +336,10 @@ REGISTRY: dict[tuple[str, str], Bash | Python | RunBy] = {
             "poil train odice": "--steps 40",
         },
     ),
-    ("docs/usage.md", "from poil.training.run import TrainConfig"): Python(
-        xfail="replaced by docs/python.md: issue 65", raises=TypeError
+    ("docs/usage.md", "import poil"): Python(
+        setup=(hopper_dataset("poil/hopper/expert-v0"),),
+        replace={'out="runs/hopper-poil",': 'out="runs/hopper-poil", steps=40,'},
+        prints="bc_weight",
     ),
     ("docs/usage.md", "D=poil-reproduce/door/door-sample-5000ep-s0-v0"): Bash(
         setup=(door_dataset("poil-reproduce/door/door-sample-5000ep-s0-v0"),),
@@ -324,6 +352,12 @@ REGISTRY: dict[tuple[str, str], Bash | Python | RunBy] = {
     ),
     ("docs/usage.md", "import gymnasium as gym"): Python(
         setup=(hopper_run("runs/hopper-poil"),), prints="Policy(poil on hopper, --hidden 8,"
+    ),
+    ("docs/python.md", "import poil"): RunBy(
+        "tests/api/test_python_doc.py", marker="<!-- run verbatim by tests/api/test_python_doc.py"
+    ),
+    ("docs/python.md", "poil compare runs/hopper-poil runs/hopper-bc"): RunBy(
+        "tests/api/test_python_doc.py"
     ),
     ("docs/usage.md", "poil export runs/hopper-poil"): Bash(
         setup=(hopper_run("runs/hopper-poil"),),
@@ -517,12 +551,16 @@ def test_the_documented_block_runs(
 
 
 def run_by(block: Block, entry: RunBy) -> None:
-    lines = (ROOT / block.file).read_text().splitlines()
-    above = lines[block.line - 2] if block.line >= 2 else ""
-    assert entry.marker in above and Path(entry.test).name in above, (
-        f"{block.where}: the line above the block should be the marker {entry.test} finds it by"
-    )
-    assert (ROOT / entry.test).is_file(), f"{block.where}: {entry.test} is gone"
+    test = ROOT / entry.test
+    assert test.is_file(), f"{block.where}: {entry.test} is gone"
+    assert Path(block.file).name in test.read_text(), f"{entry.test} reads no {block.file}"
+    if entry.marker is not None:
+        lines = (ROOT / block.file).read_text().splitlines()
+        above = lines[block.line - 2] if block.line >= 2 else ""
+        assert entry.marker in above, (
+            f"{block.where}: the line above the block should be the marker {entry.test} finds "
+            f"it by ({entry.marker!r})"
+        )
     print(f"\n{block.where}: run by {entry.test}")
 
 
@@ -531,13 +569,18 @@ def run_python(block: Block, entry: Python, place: Path, monkeypatch) -> None:
         setup(place)
     monkeypatch.chdir(place)
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(place / "minari"))
-    print(f"\n{block.where}: python, as written, in {place}")
+    print(f"\n{block.where}: python, in {place}")
+    text = block.text
+    for old, new in entry.replace.items():
+        assert old in text, f"{block.where}: replace key {old!r} is not in the block (stale)"
+        text = text.replace(old, new)
+        print(f"  replace {old!r} -> {new!r}")
     out = io.StringIO()
     with contextlib.redirect_stdout(out):
-        exec(compile(block.text, block.where, "exec"), {"__name__": "__main__"})
+        exec(compile(text, block.where, "exec"), {"__name__": "__main__"})
     print(out.getvalue())
     if entry.prints is not None:
-        assert out.getvalue().startswith(entry.prints), (block.where, out.getvalue())
+        assert entry.prints in out.getvalue(), (block.where, out.getvalue())
 
 
 ENV = {"POIL_CPU_DEVICES": "1"}
@@ -664,6 +707,9 @@ def test_the_summary() -> None:
             not_run.append(f"  {block.where}: python, fails as it stands: {entry.xfail}")
         elif isinstance(entry, Python):
             ran += 1
+            if entry.replace:
+                edits = [f"replace {a!r} -> {b!r}" for a, b in entry.replace.items()]
+                changed.append(f"  {block.where}: " + "; ".join(edits))
         else:
             planned = plan(block, entry)
             skipped = [c for c in planned if c.how != "run"]

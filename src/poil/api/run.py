@@ -99,7 +99,7 @@ class Run:
 
     @property
     def metrics(self) -> pd.DataFrame:
-        """The training metrics, one row per member and chunk (``metrics.jsonl``)."""
+        """The training metrics, one row per member and chunk (the metrics file)."""
         import pandas as pd
 
         path = self.path / METRICS_FILE

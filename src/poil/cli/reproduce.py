@@ -25,8 +25,9 @@ class ExperimentArgs:
     the chosen reading), table1_tqc (the TQC experts' data),
     readings (the paper's unstated choices), table1_reading, table3_reading, table4_reading,
     fig2_reading (the chosen reading), table3_negative (its mean negative detached),
-    table1_reading_h1, table3_reading_h1 (the first choice, H1) and table1_mechanism (H1's
-    POIL with its negative's gradient stopped; docs/reproducing.md)."""
+    table1_reading_h1, table3_reading_h1 (the first choice, H1), table1_mechanism (H1's
+    POIL with its negative's gradient stopped) and table1_init (flax's against PyTorch's
+    initialisation of the policy network; docs/reproducing.md)."""
     scale: Literal["smoke", "reduced", "full"] = "smoke"
     """smoke: 200 steps, 1 seed, 3 demos (a check); reduced: 20k steps, 3 seeds, all demos;
     full: the paper's 100k steps, 3 seeds, all demos."""
@@ -403,8 +404,7 @@ def _compare_runs(args: CompareArgs) -> None:
     missing = [b for b in args.b if not _is_run(b)]
     if missing:
         raise ValueError(
-            f"{missing[0]}: not a run directory (no config.json): compare runs "
-            "with runs, or stores with stores"
+            f"{missing[0]}: not a run directory: compare runs with runs, or stores with stores"
         )
     metric = "return" if args.metric == "last10_return" else "score"
     table = compare([args.a, *args.b], baseline=Path(args.a), metric=metric)
