@@ -71,7 +71,11 @@ def two_demos_path(tmp_path_factory: pytest.TempPathFactory) -> str:
     return _demo_file(tmp_path_factory, 2)
 
 
-SLOW_FIRST = ("tests/end_to_end/test_cluster.py", "tests/end_to_end/test_kills.py")
+SLOW_FIRST = (
+    "tests/end_to_end/test_cluster.py",
+    "tests/end_to_end/test_kills.py",
+    "tests/end_to_end/test_documented_examples.py",
+)
 """The files of the longest tests (real Ray clusters, real kills: one to three minutes each),
 started first so that pytest-xdist's workers end together instead of one waiting on a long
 test begun last. Paths from the repository's root."""

@@ -375,7 +375,8 @@ REGISTRY: dict[tuple[str, str], Bash | Python | RunBy] = {
     ("docs/cluster.md", "ray start --head"): Bash(
         skip={
             "ray start": "starts Ray nodes that block (the cluster test starts them itself)",
-            "unshare --mount": "a mount namespace needs root",
+            "unshare --mount": "the second Ray node, blocking, in a mount namespace of its own "
+            "(test_cluster.py starts one)",
         },
         parse={"poil reproduce": "needs the two-node cluster above; test_cluster.py runs it"},
     ),
