@@ -14,7 +14,7 @@ NEWER_VENV ?= .venv-newer
 NEWER_TESTS ?= tests/algos tests/cli tests/data tests/envs tests/evaluate tests/expert \
 	tests/nets tests/policy tests/training tests/test_losses.py tests/test_devices.py \
 	tests/test_embedded.py tests/end_to_end/test_readme.py tests/end_to_end/test_newcomer.py \
-	tests/end_to_end/test_guard_rails.py tests/end_to_end/test_gpu_check.py
+	tests/end_to_end/test_guard_rails.py tests/end_to_end/test_gpu_check.py tests/api
 
 .PHONY: demo test test-newer lint clean
 

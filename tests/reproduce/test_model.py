@@ -3,6 +3,8 @@ program only where their settings are a product; a missing algorithm is reported
 
 import json
 
+import pytest
+
 from poil.reproduce import experiments as ex
 
 
@@ -60,3 +62,34 @@ def test_cells_that_set_a_hyper_parameter_others_leave_default_group_apart():
     assert json.loads(fast.key)[-1] == "lr=0.001" and json.loads(plain.key)[-1] == "gauss"
     # The group that sets no learning rate is the one other experiments have (same run).
     assert plain.key == ex.groups(cells[:2])[0].key
+
+
+def test_a_method_typed_in_ascii_is_the_method():
+    from poil.reproduce.model import method_named
+
+    known = {
+        "POIL λ=0 · H1ε",
+        "POIL λ=1 · H1ε",
+        "BC · H1′",
+        "POIL w/o stochastic, μ detached · H1ε",
+    }
+    assert method_named("POIL lambda=0 · H1eps", known) == "POIL λ=0 · H1ε"
+    assert method_named("poil lam=1 h1e", known) == "POIL λ=1 · H1ε"
+    assert method_named("BC H1'", known) == "BC · H1′"
+    assert method_named("POIL w/o stochastic, mu detached . H1eps", known) == (
+        "POIL w/o stochastic, μ detached · H1ε"
+    )
+    assert method_named("POIL λ=0 · H1ε", known) == "POIL λ=0 · H1ε"
+    assert method_named("POIL lambda=2", known) == "POIL lambda=2"  # none: the caller refuses
+
+
+def test_select_takes_an_ascii_method_name():
+    from poil.reproduce.experiments import get_experiment
+    from poil.reproduce.model import groups
+    from poil.reproduce.runner import select
+
+    todo = groups(get_experiment("table1_init").cells)
+    picked = select(todo, "table1_init", ("hopper",), ("POIL lambda=0 . I1",))
+    assert {c.method for g in picked for c in g.cells} == {"POIL λ=0 · I1"}
+    with pytest.raises(ValueError, match="unknown method"):
+        select(todo, "table1_init", (), ("POIL lambda=3",))

@@ -121,3 +121,58 @@ def test_storage_options_are_a_json_object():
     for bad in ("[1]", "{nope"):
         with pytest.raises(StorageError, match="--storage-options: expected a JSON object"):
             parse_options(bad)
+
+
+@pytest.mark.parametrize("kind", ["folder", "s3"])
+def test_status_reads_storage_only_after_a_read_probe(tmp_path, kind, request, capsys):
+    """`poil status --storage`: a missing bucket, a mistyped prefix or an empty folder is one
+    line and exit 2, not "0 of N done"; storage that holds runs is read."""
+    from poil.cli import main
+
+    if kind == "folder":
+        good, missing = str(tmp_path / "store"), str(tmp_path / "typo")
+        (tmp_path / "store").mkdir()
+    else:
+        good = request.getfixturevalue("s3")
+        missing = "s3://no-such-bucket/reproduce"
+    status = ["status", "table1", "--work", str(tmp_path / "w"), "--results", str(tmp_path)]
+    for uri in (missing, good):  # the good one is empty yet
+        with pytest.raises(SystemExit) as out:
+            main([*status, "--storage", uri])
+        assert out.value.code == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "no such bucket or folder, or nothing in it yet" in err[0]
+    spec = StorageSpec(good).open()
+    spec.pusher(_run_dir(tmp_path / "run", 3), "smoke", "g")()
+    main([*status, "--storage", good])
+    assert "table1 at scale smoke" in capsys.readouterr().out
+
+
+def test_status_names_an_endpoint_that_does_not_answer(tmp_path, capsys, monkeypatch):
+    pytest.importorskip("s3fs")
+    from poil.cli import main
+
+    monkeypatch.setenv("AWS_ACCESS_KEY_ID", "x")
+    monkeypatch.setenv("AWS_SECRET_ACCESS_KEY", "x")
+    options = json.dumps(
+        {
+            "endpoint_url": "http://127.0.0.1:9",
+            "config_kwargs": {"retries": {"max_attempts": 1}, "connect_timeout": 1},
+        }
+    )
+    with pytest.raises(SystemExit) as out:
+        main(
+            [
+                "status",
+                "table1",
+                "--results",
+                str(tmp_path),
+                "--storage",
+                "s3://b/p",
+                "--storage-options",
+                options,
+            ]
+        )
+    assert out.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "s3://b/p: cannot read there" in err[0]

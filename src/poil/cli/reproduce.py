@@ -69,8 +69,9 @@ class ReproduceArgs(StorageArgs, ExperimentArgs):
     tasks: tuple[str, ...] = ()
     """Only these tasks (default: all of the experiment's)."""
     methods: tuple[str, ...] = ()
-    """Only the groups with these methods, as the table names them (e.g. BC 'POIL λ=1'); a
-    group trains whole, so POIL λ=1 brings the λ=0 members of its program along."""
+    """Only the groups with these methods, as the table names them (e.g. BC 'POIL λ=1', or in
+    ASCII 'POIL lambda=1', 'BC . H1eps'); a group trains whole, so POIL λ=1 brings the λ=0
+    members of its program along."""
     executor: Literal["local", "ray"] = "local"
     """local: groups one after another here; ray: each group a Ray task (pip install poil[ray])."""
     address: str | None = None
@@ -328,6 +329,8 @@ def run_status(args: StatusArgs) -> None:
     unstarted = 0
     spec = args.storage_spec()
     storage = None if spec is None else spec.open()
+    if storage is not None:
+        storage.read_probe()
     for i, (experiment, scale) in enumerate(pairs):
         statuses = experiment_status(experiment, scale, args.work, args.results, storage=storage)
         if args.tasks:

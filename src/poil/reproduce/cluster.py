@@ -17,7 +17,7 @@ import os
 import shutil
 import socket
 import tempfile
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -56,7 +56,9 @@ def connect(address: str | None, task_cpus: int, task_gpus: float = 0.0) -> None
     import ray
 
     if not ray.is_initialized():
-        if address not in (None, "auto"):
+        if address == "auto":
+            _probe(resolved_auto_address(), "auto")
+        elif address is not None:
             _probe(address)
         with _stderr_to(tempfile.TemporaryFile()) as captured:
             try:
@@ -70,11 +72,7 @@ def connect(address: str | None, task_cpus: int, task_gpus: float = 0.0) -> None
                 captured.seek(0)
                 said = captured.read().decode(errors="replace") + str(e.__cause__ or "")
                 if "Unauthenticated" in said or "InvalidAuthToken" in said:
-                    raise ClusterError(
-                        f"--address: the Ray cluster at {address} refused this client's token "
-                        "(RAY_AUTH_MODE=token, with RAY_AUTH_TOKEN or RAY_AUTH_TOKEN_PATH as the "
-                        "cluster's)"
-                    ) from None
+                    raise ClusterError(refused_token_message(address, os.environ)) from None
                 raise ClusterError(f"--address: no Ray cluster at {address} ({e})") from None
     alive = [n["Resources"] for n in ray.nodes() if n.get("Alive")]
     wanted = {"CPU": task_cpus, "GPU": task_gpus}
@@ -87,9 +85,40 @@ def connect(address: str | None, task_cpus: int, task_gpus: float = 0.0) -> None
         )
 
 
-def _probe(address: str) -> None:
+TOKEN_VARS = ("RAY_AUTH_TOKEN", "RAY_AUTH_TOKEN_PATH")
+"""Where a Ray client finds its token (with ``RAY_AUTH_MODE=token``)."""
+
+
+def refused_token_message(address: str | None, env: Mapping[str, str]) -> str:
+    """What a cluster's refusal means: this client sent no token (none of :data:`TOKEN_VARS`
+    set), or sent one that is not the cluster's."""
+    fix = "(RAY_AUTH_MODE=token, with RAY_AUTH_TOKEN or RAY_AUTH_TOKEN_PATH as the cluster's)"
+    if not any(env.get(v) for v in TOKEN_VARS):
+        return (
+            f"--address: the Ray cluster at {address} wants a token and this client has none {fix}"
+        )
+    return f"--address: the Ray cluster at {address} refused this client's token {fix}"
+
+
+def resolved_auto_address() -> str:
+    """The cluster ``--address auto`` means, found as ``ray.init`` finds it (``RAY_ADDRESS``,
+    the last ``ray start`` on this machine, or a Ray process running here), so that it can be
+    probed first: a stale one would keep ``ray.init`` retrying for minutes."""
+    from ray._private.services import get_ray_address_from_environment
+
+    try:
+        return get_ray_address_from_environment("auto", None)
+    except ConnectionError:
+        raise ClusterError(
+            "--address auto: no Ray cluster found on this machine (no RAY_ADDRESS, no `ray "
+            "start` here): give the head's HOST:PORT"
+        ) from None
+
+
+def _probe(address: str, given: str | None = None) -> None:
     """A TCP connection to the cluster's GCS port: an address nothing answers fails in
-    seconds, where ``ray.init`` would retry for a minute."""
+    seconds, where ``ray.init`` would retry for a minute. ``given``: what the user typed, where
+    ``address`` was found from it (``auto``)."""
     host, _, port = address.rpartition(":")
     if not host or not port.isdigit():
         raise ClusterError(f"--address: expected HOST:PORT, got {address!r}")
@@ -97,7 +126,8 @@ def _probe(address: str) -> None:
         with socket.create_connection((host, int(port)), timeout=_PROBE_TIMEOUT_S):
             pass
     except OSError:
-        raise ClusterError(f"--address: no Ray cluster at {address}") from None
+        found = f" ({given} found {address}: a stale Ray process or `ray start`?)" if given else ""
+        raise ClusterError(f"--address: no Ray cluster at {given or address}{found}") from None
 
 
 @contextlib.contextmanager

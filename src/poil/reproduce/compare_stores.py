@@ -15,6 +15,7 @@ from typing import Any
 
 from poil.reproduce.aggregate import LEVEL, compare, format_ci
 from poil.reproduce.experiments import SCALES, get_experiment, one_row_per_run
+from poil.reproduce.model import method_named
 from poil.reproduce.store import read_store, require_store, store_path
 
 METRICS = ("last10_score", "last10_return")
@@ -57,7 +58,8 @@ def _methods(rows: list[dict[str, Any]]) -> list[str]:
 
 def _relabelled(ref: MethodRef, rows: list[dict[str, Any]], results: Path) -> list[dict]:
     """The store's rows of ``ref.method``, the method renamed to its qualified label."""
-    mine = [r for r in rows if r["method"] == ref.method]
+    method = method_named(ref.method, {r["method"] for r in rows})
+    mine = [r for r in rows if r["method"] == method]
     if not mine:
         raise ValueError(
             f"compare: {store_path(results, ref.experiment, ref.scale)} has no method "

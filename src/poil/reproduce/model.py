@@ -157,6 +157,38 @@ def with_head(method: str, head: str) -> str:
     return f"{method}{HEAD_SEP}{head}"
 
 
+_ASCII = {"λ": ("lambda", "lam"), "ε": ("eps", "e"), "′": ("'", "p"), "μ": ("mu", "u")}
+"""How a method name's Greek letters and prime are typed without them."""
+
+
+def _plain(name: str) -> str:
+    """A name compared loosely: case folded, the head separator (``·``, or ``.`` typed for
+    it) and spaces around ``=`` and ``,`` dropped (``poil lambda=0 H1eps`` for ``POIL λ=0 ·
+    H1ε``)."""
+    words = [w for w in name.replace(HEAD_SEP.strip(), " ").casefold().split() if w != "."]
+    return " ".join(words).replace(" =", "=").replace("= ", "=").replace(" ,", ",")
+
+
+def method_named(typed: str, known: set[str] | list[str]) -> str:
+    """The method of ``known`` that ``typed`` names: itself, or its name typed in ASCII
+    (``lambda`` or ``lam`` for λ, ``eps`` or ``e`` for ε, ``'`` or ``p`` for ′, ``mu`` or ``u``
+    for μ, any case, ``·`` left out); ``typed`` unchanged where none matches (the caller says
+    what is known)."""
+    if typed in known:
+        return typed
+    spellings: dict[str, set[str]] = {}
+    for name in known:
+        forms = [name]
+        for letter, typings in _ASCII.items():
+            forms = (
+                [f.replace(letter, t) for f in forms for t in typings] if letter in name else forms
+            )
+        for form in forms:
+            spellings.setdefault(_plain(form), set()).add(name)
+    found = spellings.get(_plain(typed), set())
+    return next(iter(found)) if len(found) == 1 else typed
+
+
 def head_comparisons(
     methods: tuple[str, ...], baseline: str, heads: tuple[str, ...] = ("gauss", "tanh")
 ) -> tuple[tuple[str, str], ...]:

@@ -31,6 +31,7 @@ from poil.reproduce.experiments import (
     get_experiment,
     groups,
 )
+from poil.reproduce.model import method_named
 from poil.reproduce.refresh import PROVENANCE_FILE, refresh_store, store_layout
 from poil.reproduce.storage import StorageSpec
 from poil.reproduce.store import store_dir, store_path
@@ -96,9 +97,11 @@ def select(
 ) -> list[Group]:
     """The groups with one of ``tasks`` and a cell of one of ``methods`` (empty: all). A group
     trains whole (its cells share one program), so asking for one of its methods runs them all."""
+    named = {c.method for g in todo for c in g.cells}
+    methods = tuple(method_named(m, named) for m in methods)
     for asked, known, what in (
         (tasks, {c.task for g in todo for c in g.cells}, "task"),
-        (methods, {c.method for g in todo for c in g.cells}, "method"),
+        (methods, named, "method"),
     ):
         if unknown := sorted(set(asked) - known):
             raise ValueError(

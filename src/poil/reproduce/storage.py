@@ -110,6 +110,24 @@ class Storage:
                 f"--storage {self.spec.uri}: cannot write there ({_reason(e)})"
             ) from e
 
+    def read_probe(self) -> None:
+        """List the root without writing anything (``poil status`` only reads): a missing
+        bucket or folder, one that holds nothing (a mistyped prefix), refused credentials or an
+        endpoint nothing answers fail here, one line each."""
+        try:
+            names = self.fs.ls(self.root, detail=False)
+        except FileNotFoundError:
+            names = []
+        except Exception as e:  # OSError, and botocore's errors, which are not OSErrors
+            raise StorageError(
+                f"--storage {self.spec.uri}: cannot read there ({_reason(e)})"
+            ) from e
+        if not names:
+            raise StorageError(
+                f"--storage {self.spec.uri}: no such bucket or folder, or nothing in it yet (no "
+                "run directory of `poil reproduce --storage`): a mistyped name?"
+            )
+
     def finished(self, scale: str, gid: str) -> bool:
         return SUMMARY_FILE in self._names(self.path(scale, gid))
 
