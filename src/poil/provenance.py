@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+import hashlib
 import os
 import platform
 import subprocess
@@ -20,6 +22,32 @@ def package_versions() -> dict[str, str | None]:
         except metadata.PackageNotFoundError:
             out[name] = None
     return out
+
+
+NUMBERS_PACKAGES = (*PINNED, "jax", "jaxlib", "flax", "optax", "numpy")
+"""The packages whose versions change a run's numbers (environments' rewards and dynamics, the
+computation): a cluster node must have the driver's."""
+
+
+@functools.cache
+def code_digest(package: Path | None = None) -> str:
+    """sha256 of poil's code as installed here: every file of the package (``package``, default
+    this one) but compiled caches, by path and content. A commit names a checkout; this names
+    the code whichever way it was installed (a wheel, an editable checkout, a node's copy)."""
+    root = package or Path(__file__).resolve().parent
+    h = hashlib.sha256()
+    for path in sorted(p for p in root.rglob("*") if p.is_file()):
+        if "__pycache__" in path.parts or path.suffix == ".pyc":
+            continue
+        h.update(path.relative_to(root).as_posix().encode() + b"\0")
+        h.update(hashlib.sha256(path.read_bytes()).digest())
+    return h.hexdigest()
+
+
+def numbers_versions() -> dict[str, str | None]:
+    """The versions of :data:`NUMBERS_PACKAGES` installed here."""
+    versions = package_versions()
+    return {k: versions[k] for k in NUMBERS_PACKAGES}
 
 
 def git_commit() -> str | None:
@@ -86,6 +114,7 @@ def provenance() -> dict:
     return {
         "versions": package_versions(),
         "poil_commit": git_commit(),
+        "poil_code": code_digest(),
         "devices": [str(d) for d in jax.local_devices()],
         "cpu_cores": available_cores(),
         "cpu": cpu_description(),

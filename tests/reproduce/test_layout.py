@@ -152,3 +152,11 @@ def test_check_names_the_versions_that_moved_since_the_store(tmp_path):
         versions_against_store(prov, "abc")
         == f"versions stored -> rerun: vector ISA sse2 -> {here}"
     )
+    # The code's content, where the group recorded it.
+    from poil.provenance import code_digest
+
+    entry = {"run_dir": "<work>/reduced/abc", "poil_code": "f" * 64}
+    prov.write_text(json.dumps({"versions": now, "groups": {"k": entry}}))
+    assert versions_against_store(prov, "abc") == (
+        f"versions stored -> rerun: poil code {'f' * 16} -> {code_digest()[:16]}"
+    )

@@ -23,6 +23,7 @@ from pathlib import Path
 
 from poil.devices import ONE_CORE, CpuLayout
 from poil.io import pack_dir, try_lock, unpack_dir
+from poil.provenance import code_digest, numbers_versions
 from poil.reproduce.data import collect_all, scaled_dataset_id
 from poil.reproduce.experiments import Group, Scale
 from poil.reproduce.runner import run_group
@@ -161,11 +162,44 @@ class NodeJob:
     storage: StorageSpec | None
     layout: CpuLayout | None
     pin: bool
+    code: str = ""
+    """The driver's poil code (``poil.provenance.code_digest``); a node must run the same."""
+    versions: tuple[tuple[str, str | None], ...] = ()
+    """The driver's versions of the packages that change numbers (``numbers_versions``)."""
+
+
+class VersionSkewError(RuntimeError):
+    """A node that runs other code, or other versions of what changes numbers, than the driver."""
+
+
+def check_same_code(job: NodeJob, node: str) -> None:
+    """Refuse ``job`` on ``node`` unless it runs the driver's poil code and package versions:
+    one line naming the node and both, before anything is trained (another poil's numbers
+    would land in the driver's store unannounced)."""
+    here = code_digest()
+    if job.code and here != job.code:
+        raise VersionSkewError(
+            f"node {node}: its poil code is {here[:16]}, the driver's {job.code[:16]} (install "
+            "the driver's poil on every node: docs/cluster.md); nothing trained"
+        )
+    driver = dict(job.versions)
+    moved = [
+        f"{k} {v} (driver {driver[k]})"
+        for k, v in numbers_versions().items()
+        if k in driver and driver[k] != v
+    ]
+    if moved:
+        raise VersionSkewError(
+            f"node {node}: versions that change numbers differ from the driver's: "
+            f"{', '.join(moved)}; nothing trained"
+        )
 
 
 def run_on_node(job: NodeJob, dataset: bytes) -> tuple[bytes, float]:
     """Train ``job``'s group on this node; returns its run directory (a tar) and the wall time.
-    Ray resolves ``dataset`` from the object store (fetched once per node while referenced)."""
+    Ray resolves ``dataset`` from the object store (fetched once per node while referenced).
+    A node that runs other code than the driver's refuses it (:func:`check_same_code`)."""
+    check_same_code(job, socket.gethostname())
     import ray
 
     root = node_root()
@@ -265,6 +299,8 @@ def run_on_cluster(
             spec,
             layout,
             pin,
+            code_digest(),
+            tuple(numbers_versions().items()),
         )
         pending[task.remote(job, ref)] = i
     failed = []

@@ -128,6 +128,7 @@ def refresh_results(
             "reference_scores": task.reference_scores,
             "dataset": record["config"]["dataset"],
             "poil_commit": record.get("poil_commit"),  # the code that trained it
+            **({"poil_code": record["poil_code"]} if record.get("poil_code") else {}),
         }
     prov["groups"] = entries
     # "Made with": the commands that trained some of the store's groups, not every pass over

@@ -22,7 +22,7 @@ from pathlib import Path
 
 from poil.data.expert_files import experts_folder
 from poil.devices import ONE_CORE, CpuLayout, apply_layout, current_layout
-from poil.provenance import cpu_description, package_versions
+from poil.provenance import code_digest, cpu_description, package_versions
 from poil.reproduce.data import ensure_data
 from poil.reproduce.experiments import (
     SCALES,
@@ -371,6 +371,10 @@ def versions_against_store(provenance: Path, gid: str) -> str:
     isa = (entry.get("cpu") or prov.get("cpu") or {}).get("vector_isa")
     if isa is not None and isa != (here := cpu_description()["vector_isa"]):
         moved.append(f"vector ISA {isa} -> {here}")
+    # Groups trained before it was recorded say nothing of the code's content.
+    code = entry.get("poil_code")
+    if code is not None and code != (ours := code_digest()):
+        moved.append(f"poil code {code[:16]} -> {ours[:16]}")
     return "versions as stored" if not moved else "versions stored -> rerun: " + ", ".join(moved)
 
 
