@@ -133,7 +133,7 @@ def test_status_reads_storage_only_after_a_read_probe(tmp_path, kind, request, c
         good, missing = str(tmp_path / "store"), str(tmp_path / "typo")
         (tmp_path / "store").mkdir()
     else:
-        good = request.getfixturevalue("s3")
+        good = request.getfixturevalue("s3") + "-status"  # a prefix no other test fills
         missing = "s3://no-such-bucket/reproduce"
     status = ["status", "table1", "--work", str(tmp_path / "w"), "--results", str(tmp_path)]
     for uri in (missing, good):  # the good one is empty yet
