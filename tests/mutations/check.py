@@ -78,7 +78,7 @@ MUTANTS = (
     ),
     Mutant(
         "the headline 'last 10' over the last 11 evaluations",
-        "training/run.py",
+        "training/summary.py",
         "k = min(LAST_K, len(curve))",
         "k = min(LAST_K + 1, len(curve))",
         ("tests/training/test_headline.py",),

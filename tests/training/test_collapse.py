@@ -5,7 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from poil.training.run import collapse_warning, collapsed_members, train
+from poil.training.run import train
+from poil.training.summary import collapse_warning, collapsed_members
 from tests.pendulum import tiny_config
 
 

@@ -12,7 +12,8 @@ from poil.envs.tasks import get_task
 from poil.evaluate.rollout import evaluation_steps
 from poil.reproduce.model import SCALES
 from poil.training.config import Member
-from poil.training.run import TrainConfig, summarize
+from poil.training.run import TrainConfig
+from poil.training.summary import summarize
 
 
 def test_last_k_is_the_mean_of_exactly_the_last_ten_of_fifteen_evaluations():

@@ -8,8 +8,9 @@ import json
 
 from poil.reproduce import experiments as ex
 from poil.reproduce.store import group_rows
-from poil.training.run import LAST_K, train
+from poil.training.run import train
 from poil.training.run_dir import RunDir, with_last_k_names
+from poil.training.summary import LAST_K
 from tests.pendulum import tiny_config
 
 OLD_NAMES = {"last_k_return": "last10_return", "last_k_score": "last10_score"}
